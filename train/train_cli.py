@@ -1,0 +1,242 @@
+"""``snaketrack train``: PPO (stable-baselines3) on SnakeTracking-v0 with random tracks and randomization.
+
+A run's folder holds everything needed to export and reproduce it::
+
+    runs/NAME/
+      config.json            the TrainConfig (and the policy interface it was trained against)
+      progress.csv           reward, episode length, tracking measures and losses per update
+      checkpoints/           ppo_<steps>_steps.zip + ppo_vecnormalize_<steps>_steps.pkl
+      model.zip, vecnormalize.pkl   the final policy and its observation normalization
+      train.log              wall time and steps/s
+
+Usage::
+
+    snaketrack train --run-dir runs/default --total-steps 3000000 --seed 1
+    snaketrack train --resume runs/default/checkpoints/ppo_1000000_steps.zip --run-dir runs/default
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from snaketrack.interface import POLICY_INTERFACE
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO training of the tracking policy."""
+
+    run_dir: str = "runs/default"
+    """Folder for checkpoints, logs and the final model."""
+    total_steps: int = 3_000_000
+    """Environment steps to train for (the paper used 3 million)."""
+    seed: int = 1
+    """Seeds PPO, the envs and their random tracks."""
+    n_envs: int = 2
+    """Parallel envs, each in its own subprocess."""
+    n_steps: int = 1024
+    """Steps per env per update (the paper: 1024 steps per update)."""
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float = -1.6
+    """Initial log std of the Gaussian policy (raw action units; -1.6 is std 0.2, about 0.2 rad)."""
+    hidden_sizes: tuple[int, ...] = (128, 128)
+    """Two hidden layers, as in the paper."""
+    max_episode_steps: int = 1000
+    lost_after_s: float = 1.0
+    """Seconds without the target in view before an episode ends."""
+    randomize: bool = True
+    """Domain randomization on (the default DomainRandomization ranges)."""
+    pace: str = "authors"
+    """Target pace during training: "authors" (2-to-6 m rule) or "constant"."""
+    checkpoint_every: int = 200_000
+    """Save a checkpoint every this many env steps."""
+    resume: str | None = None
+    """Checkpoint .zip to continue from (its vecnormalize .pkl must lie beside it)."""
+    init_policy: str | None = None
+    """A model .zip whose policy weights (and beside it, vecnormalize .pkl) start this run, e.g. from
+    `snaketrack.train.pretrain`."""
+    progress_bar: bool = True
+
+
+def env_config(cfg: TrainConfig):
+    from snaketrack.train.env import EnvConfig
+    from snaketrack.train.randomization import DomainRandomization
+    from snaketrack.train.tracks import PaceRule
+
+    return EnvConfig(
+        track="random",
+        track_seed=None,
+        pace=PaceRule(mode=cfg.pace),
+        max_steps=cfg.max_episode_steps,
+        lost_after_s=cfg.lost_after_s,
+        randomization=DomainRandomization() if cfg.randomize else None,
+    )
+
+
+def _make_env(env_cfg, rank: int, seed: int):
+    def thunk():
+        from stable_baselines3.common.monitor import Monitor
+
+        from snaketrack.train.env import SnakeTrackingEnv
+
+        env = Monitor(SnakeTrackingEnv(env_cfg))
+        env.reset(seed=seed + 1000 * rank)
+        return env
+
+    return thunk
+
+
+def make_vec_env(cfg: TrainConfig):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    env_cfg = env_config(cfg)
+    thunks = [_make_env(env_cfg, i, cfg.seed) for i in range(cfg.n_envs)]
+    if cfg.n_envs == 1:
+        return DummyVecEnv(thunks)
+    return SubprocVecEnv(thunks, start_method="forkserver")
+
+
+def _tracking_callback():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TrackingMetrics(BaseCallback):
+        """Logs tracking measures per finished episode: steps in view, mean |d - 4|, share truncated."""
+
+        def _on_training_start(self):
+            n = self.training_env.num_envs
+            self._err = [[] for _ in range(n)]
+            self._done = []
+
+        def _on_step(self):
+            for i, info in enumerate(self.locals["infos"]):
+                self._err[i].append(abs(info["distance"] - 4.0))
+                if self.locals["dones"][i]:
+                    self._done.append((len(self._err[i]), float(np.mean(self._err[i])), bool(info.get("TimeLimit.truncated", False) or info.get("episode", {}).get("l", 0) >= 1000)))
+                    self._err[i] = []
+            return True
+
+        def _on_rollout_end(self):
+            if self._done:
+                arr = np.array(self._done, dtype=float)
+                self.logger.record("tracking/episode_steps", float(arr[:, 0].mean()))
+                self.logger.record("tracking/mean_distance_error_m", float(arr[:, 1].mean()))
+                self.logger.record("tracking/share_kept_to_limit", float(arr[:, 2].mean()))
+                self._done = []
+
+    return TrackingMetrics()
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Run PPO as configured; returns the run folder."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    run_dir = Path(cfg.run_dir)
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(
+        json.dumps({"train": asdict(cfg), "interface": POLICY_INTERFACE.to_dict(), "interface_hash": POLICY_INTERFACE.hash}, indent=2)
+    )
+    venv = make_vec_env(cfg)
+    start_from = cfg.resume or cfg.init_policy
+    if start_from:
+        stats = _vecnormalize_beside(Path(start_from))
+        venv = VecNormalize.load(str(stats), venv)
+        venv.training = True
+        model = PPO.load(start_from, env=venv, device="cpu")
+        if cfg.init_policy and not cfg.resume:
+            model.num_timesteps = 0
+    else:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=cfg.n_steps,
+            batch_size=cfg.batch_size,
+            n_epochs=cfg.n_epochs,
+            learning_rate=cfg.learning_rate,
+            gamma=cfg.gamma,
+            gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range,
+            ent_coef=cfg.ent_coef,
+            policy_kwargs=dict(
+                net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
+                log_std_init=cfg.log_std_init,
+                activation_fn=torch.nn.Tanh,
+            ),
+            seed=cfg.seed,
+            device="cpu",
+            verbose=0,
+        )
+    formats = ["csv", "log"]
+    try:
+        import tensorboard  # noqa: F401
+
+        formats.append("tensorboard")
+    except ModuleNotFoundError:
+        pass
+    model.set_logger(configure(str(run_dir), formats))
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(1, cfg.checkpoint_every // cfg.n_envs),
+                save_path=str(run_dir / "checkpoints"),
+                name_prefix="ppo",
+                save_vecnormalize=True,
+            ),
+            _tracking_callback(),
+        ]
+    )
+    t0 = time.time()
+    steps0 = model.num_timesteps
+    model.learn(
+        total_timesteps=cfg.total_steps,
+        callback=callbacks,
+        reset_num_timesteps=cfg.resume is None,
+        progress_bar=cfg.progress_bar,
+    )
+    wall = time.time() - t0
+    model.save(run_dir / "model.zip")
+    venv.save(str(run_dir / "vecnormalize.pkl"))
+    steps = model.num_timesteps - steps0
+    with open(run_dir / "train.log", "a") as f:
+        f.write(json.dumps({"steps": int(steps), "wall_s": round(wall, 1), "steps_per_s": round(steps / wall, 1), "total_steps": int(model.num_timesteps)}) + "\n")
+    venv.close()
+    return run_dir
+
+
+def _vecnormalize_beside(model_zip: Path) -> Path:
+    """The VecNormalize stats saved with a model: ppo_vecnormalize_<N>_steps.pkl or vecnormalize.pkl."""
+    name = model_zip.name
+    candidates = [model_zip.with_name("vecnormalize.pkl")]
+    if name.startswith("ppo_") and name.endswith("_steps.zip"):
+        candidates.insert(0, model_zip.with_name(name.replace("ppo_", "ppo_vecnormalize_").replace(".zip", ".pkl")))
+    for c in candidates:
+        if c.exists():
+            return c
+    raise FileNotFoundError(
+        f"no observation normalization found beside {model_zip} (looked for {', '.join(c.name for c in candidates)}); "
+        "a checkpoint needs its vecnormalize .pkl"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(TrainConfig, args=argv, description=__doc__)
+    run_dir = train(cfg)
+    print(f"trained; run folder: {run_dir}")
+    return 0
