@@ -1,0 +1,161 @@
+"""SnakeTracking-v0 conformance (dm_control suite_test style) and the paper's reward."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import snaketrack.train  # noqa: F401  (registers the env)
+from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.train.env import EnvConfig, RewardConfig, SnakeTrackingEnv, distance_reward
+from snaketrack.train.randomization import DomainRandomization
+
+ENV_IDS = [env_id for env_id in gym.registry if env_id.startswith("SnakeTracking")]
+
+
+def rollout(env, seed, steps=60, action_seed=0):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(action_seed)
+    out = [obs]
+    rewards = []
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(rng.uniform(-0.5, 0.5, 8).astype(np.float32))
+        out.append(obs)
+        rewards.append(r)
+        if term or trunc:
+            break
+    return np.array(out), np.array(rewards)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_check_env(env_id):
+    env = gym.make(env_id).unwrapped
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("randomization", [None, DomainRandomization()])
+def test_same_seed_same_rollout(randomization):
+    a = rollout(SnakeTrackingEnv(EnvConfig(randomization=randomization)), seed=7)
+    b = rollout(SnakeTrackingEnv(EnvConfig(randomization=randomization)), seed=7)
+    c = rollout(SnakeTrackingEnv(EnvConfig(randomization=randomization)), seed=8)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_observations_are_finite_not_constant_and_not_shared():
+    env = SnakeTrackingEnv(EnvConfig(randomization=DomainRandomization()))
+    obs, _ = rollout(env, seed=1, steps=100, action_seed=3)
+    assert np.all(np.isfinite(obs))
+    varying = obs[:, :17].std(axis=0) > 0
+    assert varying.all(), f"constant entries: {np.nonzero(~varying)[0]}"
+    row = obs[:, POLICY_INTERFACE.obs_slice("red_row")]
+    assert row.max() > 0 and row.min() >= 0 and row.max() <= 1
+    o1, _ = env.reset(seed=1)
+    o2, *_ = env.step(np.zeros(8, np.float32))
+    assert not np.shares_memory(o1, o2)
+
+
+def test_observation_layout_matches_the_interface():
+    env = SnakeTrackingEnv(EnvConfig(initial_joint_noise=0.0))
+    env.reset(seed=0)
+    obs, *_ = env.step(np.full(8, 0.75, np.float32))
+    i = POLICY_INTERFACE
+    np.testing.assert_allclose(obs[i.obs_slice("joint_pos")], env.robot.joint_pos(), atol=1e-6)
+    np.testing.assert_allclose(obs[i.obs_slice("joint_vel")], env.robot.joint_vel(), atol=1e-5)
+    assert obs[i.obs_slice("head_speed")][0] == pytest.approx(env.robot.head_speed(), abs=1e-6)
+    assert env.observation_space.shape == (i.obs_size,)
+    assert env.action_space.low.min() == -1.5 and env.action_space.high.max() == 1.5
+
+
+def test_reward_is_the_sum_of_its_terms_and_the_papers_formula():
+    # hand-computed: d_t = 4, d_r = 2; from 5.0 m to 4.6 m the error shrinks by 0.4 m -> 0.2
+    assert distance_reward(5.0, 4.6, RewardConfig()) == {"reward_distance": pytest.approx(0.2)}
+    # overshooting from 4.2 to 3.6 grows the error from 0.2 to 0.4 -> -0.1
+    assert distance_reward(4.2, 3.6, RewardConfig())["reward_distance"] == pytest.approx(-0.1)
+    env = SnakeTrackingEnv()
+    env.reset(seed=2)
+    for _ in range(30):
+        _, r, _, _, info = env.step(env.action_space.sample())
+        terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+        assert r == pytest.approx(sum(terms.values()))
+        assert r == pytest.approx((abs(4 - info["d_before"]) - abs(4 - info["d_after"])) / 2)
+        assert info["d_after"] == pytest.approx(info["distance"])
+
+
+def test_d_before_is_taken_after_the_target_moves():
+    env = SnakeTrackingEnv(EnvConfig(track="line"))
+    env.reset(seed=0)
+    d0 = env.robot.distance_and_bearing()[0]
+    _, _, _, _, info = env.step(np.zeros(8, np.float32))
+    # the target moved 0.015 m ahead before d_before was measured
+    assert info["d_before"] == pytest.approx(d0 + 0.3 * 0.05, abs=2e-3)
+
+
+def test_truncated_at_the_step_limit_not_terminated():
+    env = SnakeTrackingEnv(EnvConfig(max_steps=25))
+    env.reset(seed=0)
+    for k in range(25):
+        _, _, term, trunc, _ = env.step(np.zeros(8, np.float32))
+    assert trunc and not term
+
+
+def test_terminated_after_one_second_without_the_target_in_view():
+    env = SnakeTrackingEnv(EnvConfig(track="line", lost_after_s=1.0))
+    env.reset(seed=0)
+    env.pacer.s = 1e4  # teleport the target far away: nothing red in view from now on
+    for k in range(1, 40):
+        _, _, term, _, info = env.step(np.zeros(8, np.float32))
+        if term:
+            break
+    assert term and k == 20 and not info["target_visible"]
+
+
+def test_randomization_is_drawn_seeded_recorded_and_applied():
+    cfg = EnvConfig(randomization=DomainRandomization())
+    env = SnakeTrackingEnv(cfg)
+    _, info_a = env.reset(seed=11)
+    friction = env.robot.model.geom_friction[env.robot.model.geom("w0l").id, 0]
+    _, info_b = SnakeTrackingEnv(cfg).reset(seed=11)
+    _, info_c = env.reset(seed=12)
+    draw = info_a["randomization"]
+    assert draw == info_b["randomization"] and draw != info_c["randomization"]
+    assert friction == pytest.approx(draw["wheel_friction"])
+    assert 0.6 <= draw["wheel_friction"] <= 1.2 and draw["latency_steps"] in (0, 1, 2)
+    assert 0.25 <= draw["target_speed"] <= 0.35
+    _, info_off = SnakeTrackingEnv().reset(seed=11)
+    assert info_off["randomization"]["latency_steps"] == 0 and info_off["randomization"]["joint_pos_noise"] == 0
+
+
+def test_latency_delays_the_action_by_whole_steps():
+    env = SnakeTrackingEnv(EnvConfig(initial_joint_noise=0.0))
+    env.reset(seed=0)
+    env.draw = type(env.draw)(**{**env.draw.__dict__, "latency_steps": 2})
+    from collections import deque
+
+    env._pending = deque([np.zeros(8)] * 2, maxlen=3)
+    applied = []
+    for a in (0.3, 0.6, 0.9):
+        env.step(np.full(8, a, np.float32))
+        applied.append(env.robot.data.ctrl[0])
+    np.testing.assert_allclose(applied, [0.0, 0.0, 0.3 * POLICY_INTERFACE.action_scale])
+
+
+def test_rendered_camera_source_gives_the_same_kind_of_observation():
+    env = SnakeTrackingEnv(EnvConfig(camera="render", track="line"))
+    obs, _ = env.reset(seed=0)
+    row = obs[POLICY_INTERFACE.obs_slice("red_row")]
+    assert row.max() > 0 and abs(int(row.argmax()) - 15.5) <= 1.5
+    env.close()
+
+
+def test_bad_config_names_the_problem():
+    with pytest.raises(ValueError, match="unknown camera source"):
+        EnvConfig(camera="lidar")
+    with pytest.raises(ValueError, match="unknown track"):
+        SnakeTrackingEnv(EnvConfig(track="spiral")).reset(seed=0)
+    env = SnakeTrackingEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step(np.full(8, np.nan, np.float32))

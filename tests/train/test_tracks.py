@@ -1,0 +1,76 @@
+import numpy as np
+import pytest
+
+from snaketrack.train.tracks import TEST_TRACKS, TRACKS, PaceRule, TargetPacer, Track, make_track, register_track
+
+
+def _headings(track: Track) -> np.ndarray:
+    seg = np.diff(track.points, axis=0)
+    return np.degrees(np.arctan2(seg[:, 1], seg[:, 0]))
+
+
+@pytest.mark.parametrize("name", TEST_TRACKS)
+def test_every_track_starts_straight_along_x(name):
+    track = make_track(name, seed=3)
+    for s in (0.0, 2.0, 4.9):
+        p, h = track.pose(s)
+        np.testing.assert_allclose(p, [s, 0.0], atol=1e-9)
+        assert h == pytest.approx(0.0)
+    assert track.length > 45.0  # 3000 steps at 0.3 m/s cover 45 m
+
+
+def test_zigzag_turns_alternate_by_60_degrees():
+    turns = np.diff(_headings(make_track("zigzag")))
+    assert turns[0] == pytest.approx(30.0)  # into the first, half-length leg
+    np.testing.assert_allclose(np.abs(turns[1:]), 60.0, atol=1e-9)
+    assert np.all(np.sign(turns[1:-1]) == -np.sign(turns[2:]))
+
+
+def test_random_track_turns_are_integers_within_60_degrees_and_seeded():
+    a, b, c = make_track("random", 5), make_track("random", 5), make_track("random", 6)
+    np.testing.assert_array_equal(a.points, b.points)
+    assert not np.array_equal(a.points, c.points)
+    turns = (np.diff(_headings(a)) + 180) % 360 - 180
+    assert np.all(np.abs(turns) <= 60 + 1e-9)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(a.points, axis=0), axis=1), 5.0)
+
+
+def test_wave_is_the_authors_sine():
+    track = make_track("wave")
+    p, _ = track.pose(5.0 + 10.0)  # arc length, not x: the point lies on y = 5 sin(0.2 (x - 5))
+    assert p[1] == pytest.approx(5 * np.sin(0.2 * (p[0] - 5)), abs=1e-3)
+
+
+def test_constant_pace_moves_at_0_3_m_per_s_whatever_the_robot_does():
+    pacer = TargetPacer(make_track("line"), origin=np.array([4.0, 0.0]), rule=PaceRule(mode="constant"))
+    for _ in range(200):
+        pacer.advance(0.05, head_xy=np.array([100.0, 0.0]))
+    assert pacer.s == pytest.approx(0.3 * 10.0)
+
+
+def test_authors_pace_waits_advances_and_pushes():
+    pacer = TargetPacer(make_track("line"), origin=np.array([4.0, 0.0]), rule=PaceRule(mode="authors"))
+    pacer.advance(0.05, head_xy=np.array([-3.0, 0.0]))  # 7 m behind: waits
+    assert pacer.s == 0.0
+    pacer.advance(0.05, head_xy=np.array([0.0, 0.0]))  # 4 m: advances at v_t
+    assert pacer.s == pytest.approx(0.015)
+    pacer.advance(0.05, head_xy=np.array([3.5, 0.0]))  # too close: pushed to 2 m ahead
+    assert np.linalg.norm(pacer.pose()[0] - [3.5, 0.0]) == pytest.approx(2.0, abs=0.011)
+
+
+def test_unknown_track_and_pace_name_the_choices():
+    with pytest.raises(ValueError, match="known tracks: line, random, wave, zigzag"):
+        make_track("spiral")
+    with pytest.raises(ValueError, match="unknown target pace"):
+        PaceRule(mode="fast")
+
+
+def test_users_can_register_a_track():
+    register_track("square_test", lambda seed: Track("square_test", [[0, 0], [5, 0], [5, 5], [0, 5]]))
+    try:
+        p, h = make_track("square_test").pose(7.5)
+        np.testing.assert_allclose(p, [5.0, 2.5])
+        assert h == pytest.approx(np.pi / 2)
+    finally:
+        del TRACKS["square_test"]
