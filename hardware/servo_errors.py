@@ -62,3 +62,7 @@ class BusClosed(ServoError):
 
 class EmergencyStop(ServoError):
     """The emergency stop is latched (by the user, the host watchdog or a fault); torque is off."""
+
+
+class NotEnabled(ServoError):
+    """Joint commands were sent while the servos are disabled; call ``enable()`` first."""

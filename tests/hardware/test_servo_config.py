@@ -1,0 +1,78 @@
+"""The joint map: the packaged snake config, mapping between joint and servo space, validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from snaketrack.hardware.robot_description import joint_names
+from snaketrack.hardware.servo_config import load_servo_config, parse_servo_config
+from snaketrack.hardware.servo_errors import ConfigError
+
+
+def _minimal(**joint) -> dict:
+    return {"joints": [{"name": "j1", "can_id": 1, **joint}, {"name": "j2", "can_id": 2}]}
+
+
+def test_packaged_snake_config() -> None:
+    cfg = load_servo_config()
+    assert cfg.joint_names == tuple(joint_names()) == tuple(f"j{i}" for i in range(1, 9))
+    assert [j.can_id for j in cfg.joints] == list(range(1, 9))
+    assert np.allclose(cfg.lower_rad, -math.pi / 2) and np.allclose(cfg.upper_rad, math.pi / 2)
+    assert {j.model.name for j in cfg.joints} == {"DM4310"}
+    assert cfg.bus.interface == "virtual"
+    assert cfg.bus.reply_timeout_s < 0.01  # below the 100 Hz tick
+
+
+def test_sign_and_offset_map_both_ways() -> None:
+    cfg = parse_servo_config(_minimal(sign=-1, offset_rad=0.3))
+    q = np.array([0.5, -0.2])
+    servo = cfg.joint_to_servo(q)
+    assert np.allclose(servo, [-0.5 + 0.3, -0.2])
+    assert np.allclose(cfg.servo_to_joint(servo), q)
+
+
+def test_model_override_and_defaults() -> None:
+    data = {
+        "models": {"DM4310": {"v_max": 45.0}},
+        "defaults": {"kp": 5.0},
+        "joints": [{"name": "a", "can_id": 1}, {"name": "b", "can_id": 2, "model": "AK80-6", "kp": 7.0}],
+    }
+    cfg = parse_servo_config(data)
+    assert cfg.joints[0].model.v_max == 45.0 and cfg.joints[0].model.p_max == 12.5
+    assert cfg.joints[0].kp == 5.0 and cfg.joints[1].kp == 7.0
+    assert cfg.joints[1].model.name == "AK80-6"
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        ({"joints": []}, "no joints"),
+        ({"joints": [{"name": "j1", "can_id": 1}, {"name": "j2", "can_id": 1}]}, "CAN ids must be unique"),
+        ({"joints": [{"name": "j1", "can_id": 1}, {"name": "j1", "can_id": 2}]}, "names must be unique"),
+        (_minimal(sign=2), "sign must be 1 or -1"),
+        (_minimal(lower_rad=1.0, upper_rad=0.5), "must be below"),
+        (_minimal(upper_rad=20.0), "outside"),
+        (_minimal(offset_rad=12.0), "outside"),
+        (_minimal(model="XYZ"), "unknown servo model"),
+        (_minimal(kp=1e4), "kp/kd"),
+        (_minimal(kpp=1.0), "unknown keys"),
+        ({"bus": {"interface": "pcan"}, **_minimal()}, "bus.interface"),
+        ({"bus": {"host_id": 1}, **_minimal()}, "host_id"),
+        ({"joints": [{"name": "a", "can_id": 1}, {"name": "b", "can_id": 17}]}, "low 4 bits"),
+    ],
+)
+def test_invalid_configs_are_rejected_with_the_field_named(data: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        parse_servo_config(data)
+
+
+def test_load_from_file(tmp_path) -> None:
+    path = tmp_path / "two.toml"
+    path.write_text('[bus]\nchannel = "x"\n[[joints]]\nname = "j1"\ncan_id = 3\n')
+    cfg = load_servo_config(path)
+    assert cfg.bus.channel == "x" and cfg.joints[0].can_id == 3
+    path.write_text("[[joints]\n")
+    with pytest.raises(ConfigError):
+        load_servo_config(path)
