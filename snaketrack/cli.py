@@ -16,7 +16,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("snaketrack.train.eval_cli", "evaluate controllers on the test tracks with the paper's metrics"),
     "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env"),
     "export": ("snaketrack.train.export", "export a trained checkpoint to one ONNX file"),
-    "sim": ("snaketrack.train.sim_cli", "run one simulated episode with an open-loop gait or a controller"),
 }
 
 
