@@ -60,6 +60,10 @@ class GaitParams:
 
     The phase phi advances at omega (rad/s), set by the speed controller; the wave travels head to tail,
     which drives the snake forward. Angles in rad.
+
+    The defaults are the result of ``python -m snaketrack.train.baseline_search`` (random tracks only,
+    never the test tracks; see ``reports/baseline_search.md``). The two reference coverages were measured
+    with the snake at rest and the ball 4 m straight ahead.
     """
 
     amplitude: float = 0.45
@@ -82,18 +86,30 @@ class GaitParams:
     """|C| bound (rad); also bounds the integral (anti-windup)."""
     speed_kp: float = 1.0
     """Relative change of omega per metre of estimated distance error."""
-    reference_share: float = 0.02
-    """Share of red pixels in the image when the target is at the desired distance."""
+    speed_filter_s: float = 1.0
+    """Time constant (s) of the first-order low-pass on the distance estimate (the head's undulation makes
+    the red area flicker at the gait frequency); 0 turns the filter off."""
+    reference_coverage: float = 0.0013
+    """Red coverage (mean red intensity over the frame) of a full image (e.g. 128 x 80) when the target is at
+    the desired distance. Coverage falls with the square of the distance."""
+    reference_coverage_row: float = 0.021
+    """Red coverage of a single sampled row (shape (1, W, 3), the ray-cast row) at the desired distance.
+    A row crosses the ball's disc, so its coverage falls with the distance itself."""
     desired_distance: float = 4.0
     """The distance to keep (m)."""
 
 
 class GaitEquationController:
-    """The paper's gait-equation baseline, with a PI steering loop and a pixel-count speed loop.
+    """The paper's gait-equation baseline, with a PI steering loop and a red-area speed loop.
 
-    Works on any image size: the paper's 128 x 80 frame, or a (1, 32) row. A pixel is "red" when its red
-    intensity under the colour model is above zero. The distance estimate assumes the red area falls
-    with the square of the distance: d ~ desired_distance * sqrt(reference_share / share).
+    Works on any image size: the paper's 128 x 80 frame, or a (1, 32) row. The red "share" is the red
+    coverage, the mean red intensity over the frame (a fully red pixel counts 1, a partly covered one its
+    covered fraction), which is the paper's red pixel count made insensitive to pixel size. The distance
+    estimate is d = desired_distance * (reference / coverage) ** (1 / k), k = 2 for a full image and k = 1
+    for a single row, low-passed with ``speed_filter_s``.
+
+    Attributes:
+        camera: the env camera source this controller is meant for ("render": the paper's 128 x 80 frame).
     """
 
     name = "gait_equation"
@@ -101,12 +117,14 @@ class GaitEquationController:
     def __init__(
         self,
         params: GaitParams = GaitParams(),
-        colour_model: ColourModel = ColourModel(),
+        colour_model: ColourModel | None = None,
         interface: PolicyInterface = POLICY_INTERFACE,
+        camera: str = "render",
     ):
         self.params = params
-        self.colour_model = colour_model
+        self.colour_model = colour_model if colour_model is not None else ColourModel()
         self.interface = interface
+        self.camera = camera
         self.reset()
 
     def reset(self) -> None:
@@ -114,33 +132,56 @@ class GaitEquationController:
         self._integral = 0.0
         self._bias = 0.0
         self._omega = self.params.omega_nominal
+        self._distance: float | None = None
         self._last_t: float | None = None
 
     def perceive(self, frame_bgr: np.ndarray) -> tuple[float, float] | None:
-        """(horizontal moment in [-1, 1], + is right of centre; red pixel share) or None if no red."""
+        """(horizontal moment in [-1, 1], + is right of centre; red coverage in [0, 1]) or None if no red.
+
+        Args:
+            frame_bgr: uint8 BGR image, shape (H, W, 3).
+        """
         inten = red_intensity(frame_bgr, self.colour_model)
         mask = inten > 0.0
-        count = int(mask.sum())
-        if count == 0:
+        if not mask.any():
             return None
         w = inten.shape[1]
         cols = np.nonzero(mask)[1]
         weights = inten[mask]
         centroid = float((cols * weights).sum() / weights.sum())
         moment = (centroid + 0.5 - w / 2) / (w / 2)
-        return moment, count / mask.size
+        return moment, float(inten.mean())
+
+    def estimate_distance(self, coverage: float, rows: int) -> float:
+        """Distance (m) from the red coverage of a frame with `rows` rows (see the class docstring)."""
+        p = self.params
+        if rows == 1:
+            return p.desired_distance * p.reference_coverage_row / coverage
+        return p.desired_distance * math.sqrt(p.reference_coverage / coverage)
 
     def act(self, sensed: Sensed) -> np.ndarray:
         p = self.params
-        dt = self.interface.control_period_s if self._last_t is None else max(0.0, sensed.time_s - self._last_t)
+        dt = (
+            self.interface.control_period_s
+            if self._last_t is None
+            else max(0.0, sensed.time_s - self._last_t)
+        )
         self._last_t = sensed.time_s
         seen = self.perceive(sensed.frame_bgr)
         if seen is not None:
-            moment, share = seen
-            self._integral = float(np.clip(self._integral + moment * dt, -p.steer_limit / max(p.steer_ki, 1e-9), p.steer_limit / max(p.steer_ki, 1e-9)))
-            self._bias = float(np.clip(p.steer_kp * moment + p.steer_ki * self._integral, -p.steer_limit, p.steer_limit))
-            distance = p.desired_distance * math.sqrt(p.reference_share / share)
-            self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * (distance - p.desired_distance)), 0.0, p.omega_max))
+            moment, coverage = seen
+            i_lim = p.steer_limit / max(p.steer_ki, 1e-9)
+            self._integral = float(np.clip(self._integral + moment * dt, -i_lim, i_lim))
+            self._bias = float(
+                np.clip(p.steer_kp * moment + p.steer_ki * self._integral, -p.steer_limit, p.steer_limit)
+            )
+            raw = self.estimate_distance(coverage, sensed.frame_bgr.shape[0])
+            if self._distance is None or p.speed_filter_s <= 0:
+                self._distance = raw
+            else:
+                self._distance += min(1.0, dt / p.speed_filter_s) * (raw - self._distance)
+            error = self._distance - p.desired_distance
+            self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * error), 0.0, p.omega_max))
         self._phase += self._omega * dt
         n = self.interface.num_joints
         m = np.arange(n)
