@@ -1,0 +1,117 @@
+"""A short training run, its export to ONNX, and the exported graph's parity with the trained policy."""
+
+import json
+import math
+import pickle
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+
+from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.policy_file import PolicyFileError, PolicyInterfaceMismatch, check_policy_interface, load_policy_metadata
+from snaketrack.train.export import export_onnx
+from snaketrack.train.train_cli import TrainConfig, train
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run")
+    cfg = TrainConfig(
+        run_dir=str(run_dir), total_steps=2048, n_envs=1, n_steps=512, batch_size=128, n_epochs=2,
+        hidden_sizes=(32, 32), max_episode_steps=200, checkpoint_every=1024, progress_bar=False,
+    )  # fmt: skip
+    train(cfg)
+    return run_dir
+
+
+def test_training_writes_everything_needed_to_export_and_reproduce(trained):
+    for name in ("config.json", "progress.csv", "model.zip", "vecnormalize.pkl", "train.log"):
+        assert (trained / name).is_file(), name
+    assert sorted(p.name for p in (trained / "checkpoints").iterdir()) == [
+        "ppo_1024_steps.zip", "ppo_2048_steps.zip",
+        "ppo_vecnormalize_1024_steps.pkl", "ppo_vecnormalize_2048_steps.pkl",
+    ]  # fmt: skip
+    config = json.loads((trained / "config.json").read_text())
+    assert config["interface_hash"] == POLICY_INTERFACE.hash and config["train"]["total_steps"] == 2048
+    log = json.loads((trained / "train.log").read_text().splitlines()[-1])
+    assert log["steps"] == 2048 and log["steps_per_s"] > 0
+
+
+def test_onnx_equals_the_trained_deterministic_action_in_radians(trained, tmp_path):
+    from stable_baselines3 import PPO
+
+    out = export_onnx(trained / "model.zip", tmp_path / "policy.onnx")
+    onnx.checker.check_model(onnx.load(str(out)))
+    model = PPO.load(str(trained / "model.zip"), device="cpu")
+    with open(trained / "vecnormalize.pkl", "rb") as f:
+        vecnormalize = pickle.load(f)
+    # the statistics are not trivial: normalization matters for the comparison
+    assert np.abs(vecnormalize.obs_rms.mean).max() > 0.01
+    assert np.abs(vecnormalize.obs_rms.var - 1).max() > 0.1
+    rng = np.random.default_rng(0)
+    obs = (rng.normal(size=(64, 49)) * np.sqrt(vecnormalize.obs_rms.var) + vecnormalize.obs_rms.mean).astype(np.float32)
+    obs[:5] *= 50  # far outside the data: clipping of observations and actions is exercised too
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["obs"] and [o.name for o in session.get_outputs()] == ["actions"]
+    got = session.run(None, {"obs": obs})[0]
+    action, _ = model.predict(vecnormalize.normalize_obs(obs), deterministic=True)
+    want = np.clip(action, -1.5, 1.5) * (math.pi / 2) / 1.5
+    assert got.shape == (64, 8)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert np.abs(got).max() <= math.pi / 2 + 1e-6
+
+
+def test_metadata_carries_the_interface_and_the_run(trained, tmp_path):
+    out = export_onnx(trained / "checkpoints" / "ppo_1024_steps.zip", tmp_path / "p.onnx")
+    meta = load_policy_metadata(out)
+    check_policy_interface(meta)
+    assert meta["env_id"] == "SnakeTracking-v0" and float(meta["control_period_s"]) == 0.05
+    assert meta["steps_trained"] == "1024"
+    assert json.loads(meta["train_config"])["n_steps"] == 512
+    assert json.loads(meta["action_mapping"])["scale_rad_per_unit"] == pytest.approx(math.pi / 3)
+    assert meta["code_version"].startswith("0.1.0") and meta["exported_at"].endswith("+00:00")
+
+
+def test_export_refuses_a_checkpoint_of_another_interface(trained, tmp_path):
+    config = json.loads((trained / "config.json").read_text())
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "model.zip").write_bytes((trained / "model.zip").read_bytes())
+    (other / "vecnormalize.pkl").write_bytes((trained / "vecnormalize.pkl").read_bytes())
+    config["interface_hash"] = "0000000000000000"
+    (other / "config.json").write_text(json.dumps(config))
+    with pytest.raises(PolicyInterfaceMismatch, match="trained against policy interface 0000000000000000"):
+        export_onnx(other / "model.zip", tmp_path / "x.onnx")
+
+
+def test_missing_checkpoint_and_missing_normalization_are_named(trained, tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        export_onnx(tmp_path / "nope.zip", tmp_path / "x.onnx")
+    lonely = tmp_path / "lonely"
+    lonely.mkdir()
+    (lonely / "model.zip").write_bytes((trained / "model.zip").read_bytes())
+    (lonely / "config.json").write_text((trained / "config.json").read_text())
+    with pytest.raises(FileNotFoundError, match="no observation normalization"):
+        export_onnx(lonely / "model.zip", tmp_path / "x.onnx")
+
+
+def test_corrupt_or_foreign_onnx_files_give_clear_errors(tmp_path):
+    corrupt = tmp_path / "corrupt.onnx"
+    corrupt.write_bytes(b"\x08\x07garbage that is not a protobuf" * 10)
+    with pytest.raises(PolicyFileError, match="not a readable ONNX file"):
+        load_policy_metadata(corrupt)
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["obs"], ["actions"])], "g",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["b", 49])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["b", 49])],
+    )  # fmt: skip
+    foreign = tmp_path / "foreign.onnx"
+    onnx.save(helper.make_model(graph), str(foreign))
+    with pytest.raises(PolicyFileError, match="lacks snaketrack metadata"):
+        load_policy_metadata(foreign)
+    with pytest.raises(PolicyFileError, match="does not exist"):
+        load_policy_metadata(tmp_path / "missing.onnx")
