@@ -31,6 +31,7 @@ from snaketrack.hardware.servo_errors import (
     BusSendError,
     EmergencyStop,
     InvalidCommand,
+    NotEnabled,
     ServoError,
     ServoFault,
     StaleFeedback,
@@ -179,7 +180,11 @@ class SafetyGuard:
             safe = self.filter.apply(targets_rad)
         except InvalidCommand as exc:
             self._trip(exc)
-        fb = self.bus.cycle(safe, **kwargs)
+        try:
+            fb = self.bus.cycle(safe, **kwargs)
+        except NotEnabled:
+            self._check_estop()  # disabled by the watchdog thread since the check above: say so
+            raise
         self._last_cycle = self._clock()
         self._check_estop()  # the watchdog thread may have stopped us during the exchange
         self._check_feedback(fb)
@@ -214,12 +219,13 @@ class SafetyGuard:
             return
         self._shutting_down = True
         try:
-            self.torque_off()
-        finally:
-            self._closed = True
+            # Stop the watchdog first so that it cannot race this torque-off (or the bus closing after it).
             self._stop.set()
             if self._watchdog is not None and self._watchdog is not threading.current_thread():
                 self._watchdog.join(timeout=1.0)
+            self.torque_off()
+        finally:
+            self._closed = True
             self._restore_signal_handlers()
 
     def __enter__(self) -> SafetyGuard:

@@ -148,13 +148,24 @@ class ServoConfig:
         """Servo positions (rad) -> joint positions (rad, joint order). Shape (num_joints,)."""
         return self.signs * (np.asarray(servo_rad, dtype=float) - self.offsets_rad)
 
+    def replace(
+        self, *, bus: dict[str, Any] | None = None, safety: dict[str, Any] | None = None
+    ) -> ServoConfig:
+        """A validated copy with some fields of :class:`BusConfig` and :class:`SafetyConfig` changed, e.g.
+        ``replace(bus={"channel": "test-1", "reply_timeout_s": 0.1}, safety={"max_reply_age_s": 0.3})``."""
+        return dataclasses.replace(
+            self,
+            bus=dataclasses.replace(self.bus, **(bus or {})),
+            safety=dataclasses.replace(self.safety, **(safety or {})),
+        )
+
     def replace_bus(self, **changes: Any) -> ServoConfig:
         """A copy with some :class:`BusConfig` fields changed, e.g. ``replace_bus(channel="test-1")``."""
-        return dataclasses.replace(self, bus=dataclasses.replace(self.bus, **changes))
+        return self.replace(bus=changes)
 
     def replace_safety(self, **changes: Any) -> ServoConfig:
         """A copy with some :class:`SafetyConfig` fields changed."""
-        return dataclasses.replace(self, safety=dataclasses.replace(self.safety, **changes))
+        return self.replace(safety=changes)
 
 
 def _validate(cfg: ServoConfig) -> None:
@@ -179,6 +190,11 @@ def _validate(cfg: ServoConfig) -> None:
         s.max_step_rad > 0 and s.max_reply_age_s > 0 and s.host_watchdog_s > 0 and s.max_invalid_ticks >= 0
     ):
         raise ConfigError(f"safety limits must be positive, got {s}")
+    if s.max_reply_age_s <= cfg.bus.reply_timeout_s:
+        raise ConfigError(
+            f"safety.max_reply_age_s ({s.max_reply_age_s} s) must exceed bus.reply_timeout_s "
+            f"({cfg.bus.reply_timeout_s} s): one late reply would otherwise make every joint stale"
+        )
     nibbles = [
         i & 0xF for j, i in zip(cfg.joints, ids, strict=True) if j.model.reply_format is ReplyFormat.DAMIAO
     ]

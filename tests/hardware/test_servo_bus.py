@@ -58,7 +58,7 @@ def test_sign_and_offset_reach_the_servo(config: ServoConfig) -> None:
     cfg = dataclasses.replace(config, joints=tuple(joints))
     with SimServos(cfg) as sim, ServoBus(cfg) as bus:
         bus.enable()
-        bus.cycle(np.full(8, 0.5))
+        assert bus.cycle(np.full(8, 0.5)).ok
         res = mit.SERVO_MODELS["DM4310"].position.resolution
         assert _servo_positions_sent(sim, 3)[-1] == pytest.approx(-0.5 + 0.25, abs=res)
         assert _servo_positions_sent(sim, 1)[-1] == pytest.approx(0.5, abs=res)
@@ -67,7 +67,7 @@ def test_sign_and_offset_reach_the_servo(config: ServoConfig) -> None:
 def test_targets_are_clamped_to_joint_limits(config: ServoConfig) -> None:
     with SimServos(config) as sim, ServoBus(config) as bus:
         bus.enable()
-        bus.cycle(np.array([10.0, -10.0, 1e300, -1e300, 2.0, -2.0, 0.0, 1.5]))
+        assert bus.cycle(np.array([10.0, -10.0, 1e300, -1e300, 2.0, -2.0, 0.0, 1.5])).ok
         sent = {i: _servo_positions_sent(sim, i)[-1] for i in sim.can_ids}
         res = mit.SERVO_MODELS["DM4310"].position.resolution
         assert sent[1] == pytest.approx(np.pi / 2, abs=res) and sent[2] == pytest.approx(-np.pi / 2, abs=res)

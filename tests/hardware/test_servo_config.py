@@ -61,6 +61,7 @@ def test_model_override_and_defaults() -> None:
         ({"bus": {"interface": "pcan"}, **_minimal()}, "bus.interface"),
         ({"bus": {"host_id": 1}, **_minimal()}, "host_id"),
         ({"joints": [{"name": "a", "can_id": 1}, {"name": "b", "can_id": 17}]}, "low 4 bits"),
+        ({"bus": {"reply_timeout_s": 0.1}, "safety": {"max_reply_age_s": 0.05}, **_minimal()}, "must exceed"),
     ],
 )
 def test_invalid_configs_are_rejected_with_the_field_named(data: dict, match: str) -> None:
