@@ -141,10 +141,12 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
     """Load the frames, fit, write the calibration file and the overlay. Returns what was written."""
     out, overlay = Path(cfg.out), overlay_path(cfg)
     for path in (out, overlay):  # refuse before any work is done
-        if path.exists() and not cfg.overwrite:
-            raise FileExistsError(
-                f"{path} already exists; not overwriting it. Pass --overwrite to replace it"
-            )
+        if path.exists():
+            if not cfg.overwrite:
+                raise FileExistsError(
+                    f"{path} already exists; not overwriting it. Pass --overwrite to replace it"
+                )
+            print(f"--overwrite: replacing the existing {path}")
     roi = parse_roi(cfg.roi) if cfg.roi else None
     frames, names, camera_name, device, sources = load_frames(cfg)
     sizes = sorted({f.shape[:2] for f in frames})

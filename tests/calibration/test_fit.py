@@ -135,3 +135,23 @@ def test_overlay_marks_what_was_taken():
     changed = (img != f.bgr).any(axis=2)
     assert changed[shrink(f.target_mask, 1)].all()
     assert not changed[~grow(f.target_mask, 2)].any()
+
+
+def test_rendered_frame_with_the_target_out_of_view():
+    from snaketrack.calibration.sim_frames import render_frames
+    from snaketrack.train.scene import SceneSpec
+
+    (behind,) = render_frames(SceneSpec(), [(-3.0, 0.0, 0.2)], 160, 100)
+    assert not behind.target_mask.any()
+    assert detect_target(behind.bgr) is None
+    with pytest.raises(FitError, match="no red target"):
+        fit_colour_model([behind.bgr])
+
+
+def test_shipped_default_gives_the_column_on_nominal_frames():
+    from snaketrack.calibration.calibration_file import default_colour_model
+
+    model = default_colour_model()
+    for f in scene_frames("nominal", held_out=True):
+        assert abs(row_column(extract_red_row(f.bgr, model)) - f.column) <= 0.5
+        assert (redness(f.bgr)[~grow(f.target_mask, 2)] > model.threshold).mean() == 0.0
