@@ -110,7 +110,7 @@ class DeployLoop:
         recorder: a :class:`snaketrack.deploy.recording.Recorder` or None.
         sim: the :class:`snaketrack.deploy.sim_backend.SimBackend` when the robot is simulated (its hooks run
             before each camera read; its world state is logged).
-        on_tick: optional ``f(tick, phase)`` called at the start of each tick (tests inject faults with it).
+        on_tick: optional ``f(loop, tick, phase)`` called at the start of each tick (tests inject faults with it).
     """
 
     def __init__(self, controller: Controller, camera: CameraSource, guard, head_speed, clock, config: LoopConfig,
@@ -184,7 +184,7 @@ class DeployLoop:
         for i in range(1, n + 1):
             self._wait_tick()
             if self.on_tick:
-                self.on_tick(self._k, PHASE_RAMP)
+                self.on_tick(self, self._k, PHASE_RAMP)
             if self.sim is not None:
                 self.sim.before_tick(self.clock.now(), move_target=False)
             s = 0.5 - 0.5 * math.cos(math.pi * i / n)
@@ -211,7 +211,7 @@ class DeployLoop:
             if late > cfg.late_tolerance_s:
                 st.late_ticks += 1
             if self.on_tick:
-                self.on_tick(self._k, PHASE_RUN)
+                self.on_tick(self, self._k, PHASE_RUN)
             if self.sim is not None:
                 self.sim.before_tick(self.clock.now(), move_target=run_k > 0)
             frame = self.camera.read()

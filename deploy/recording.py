@@ -91,6 +91,7 @@ class Recorder:
         self._ate_sum = 0.0
         self._ate_n = 0
         self._closed = False
+        self._faults = 0
         # Pay rerun's lazy set-up (about 230 ms) here, not in the first tick.
         self.rec.set_time("tick", sequence=-1)
         self.rec.send_columns(
@@ -163,7 +164,10 @@ class Recorder:
     def fault(self, k: int, t: float, text: str, level: str = "ERROR") -> None:
         """Log a fault or the stop reason now (not buffered) and flush to disk."""
         self.set_time(k, t)
+        self._faults += 1  # its own timeline: two faults in one tick stay two rows when read back
+        self.rec.set_time("fault", sequence=self._faults)
         self.rec.log("/faults", self.rr.TextLog(text, level=level))
+        self.rec.disable_timeline("fault")
         self.flush_scalars()
         self.rec.flush()
 

@@ -1,0 +1,49 @@
+"""Fixtures of the deploy tests: a random-weight ONNX policy file with the exporter's metadata."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.policy_file import attach_metadata, policy_metadata
+
+
+def make_policy_file(path, interface: PolicyInterface = POLICY_INTERFACE, seed: int = 0, n_obs: int | None = None):
+    """A 2x16 tanh MLP obs (batch, 49) -> actions (batch, 8) rad, clipped and scaled inside, random weights."""
+    rng = np.random.default_rng(seed)
+    n_obs = interface.obs_size if n_obs is None else n_obs
+    n_act, h = interface.num_joints, 16
+    inits = [
+        numpy_helper.from_array(rng.normal(0, 0.3, (n_obs, h)).astype(np.float32), "w1"),
+        numpy_helper.from_array(np.zeros(h, np.float32), "b1"),
+        numpy_helper.from_array(rng.normal(0, 0.3, (h, n_act)).astype(np.float32), "w2"),
+        numpy_helper.from_array(np.zeros(n_act, np.float32), "b2"),
+        numpy_helper.from_array(np.array(interface.action_low, np.float32), "lo"),
+        numpy_helper.from_array(np.array(interface.action_high, np.float32), "hi"),
+        numpy_helper.from_array(np.array(interface.action_scale, np.float32), "scale"),
+    ]
+    nodes = [
+        helper.make_node("MatMul", ["obs", "w1"], ["m1"]), helper.make_node("Add", ["m1", "b1"], ["a1"]),
+        helper.make_node("Tanh", ["a1"], ["h1"]), helper.make_node("MatMul", ["h1", "w2"], ["m2"]),
+        helper.make_node("Add", ["m2", "b2"], ["raw"]), helper.make_node("Clip", ["raw", "lo", "hi"], ["clipped"]),
+        helper.make_node("Mul", ["clipped", "scale"], ["actions"]),
+    ]  # fmt: skip
+    graph = helper.make_graph(
+        nodes, "policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", n_obs])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", n_act])],
+        inits,
+    )  # fmt: skip
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    attach_metadata(model, policy_metadata(interface))
+    onnx.save(model, str(path))
+    return path
+
+
+@pytest.fixture
+def policy_file(tmp_path):
+    return make_policy_file(tmp_path / "policy.onnx")
