@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import gymnasium as gym
 import numpy as np
 
+from snaketrack.calibration.calibration_file import default_colour_model
 from snaketrack.calibration.colour_model import ColourModel, extract_red_row
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
@@ -74,7 +75,8 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     snake: SnakeSpec = field(default_factory=SnakeSpec)
     scene: SceneSpec = field(default_factory=SceneSpec)
-    colour_model: ColourModel = field(default_factory=ColourModel)
+    colour_model: ColourModel = field(default_factory=default_colour_model)
+    """The red-intensity map; by default the calibration shipped for the simulated camera."""
 
     def __post_init__(self):
         if self.camera not in CAMERA_SOURCES:

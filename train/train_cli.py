@@ -123,7 +123,9 @@ def _tracking_callback():
             for i, info in enumerate(self.locals["infos"]):
                 self._err[i].append(abs(info["distance"] - 4.0))
                 if self.locals["dones"][i]:
-                    self._done.append((len(self._err[i]), float(np.mean(self._err[i])), bool(info.get("TimeLimit.truncated", False) or info.get("episode", {}).get("l", 0) >= 1000)))
+                    # SB3's vec envs mark an episode that ended at the step limit (not by losing the target)
+                    kept = bool(info.get("TimeLimit.truncated", False))
+                    self._done.append((len(self._err[i]), float(np.mean(self._err[i])), kept))
                     self._err[i] = []
             return True
 
