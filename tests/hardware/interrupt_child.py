@@ -33,7 +33,7 @@ def main(log_path: str, channel: str, mode: str) -> None:
         with SimServos(config), ServoBus(config, log_path=log_path) as bus, SafetyGuard(bus) as guard:
             _loop(guard)
     else:
-        SimServos(config)  # noqa: F841 - its daemon thread keeps answering during interpreter exit
+        _servos = SimServos(config)  # its daemon thread keeps answering during interpreter exit
         bus = ServoBus(config, log_path=log_path)
         _loop(SafetyGuard(bus))
 
