@@ -43,14 +43,16 @@ def check_frame(frame: object, source: str) -> np.ndarray:
     """Return `frame` if it is a uint8 (H, W, 3) array, else raise CameraError naming what is wrong."""
     if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.size == 0:
         shape = getattr(frame, "shape", None)
-        raise CameraError(f"{source}: malformed frame {type(frame).__name__} of shape {shape}; expected (H, W, 3) BGR")
+        raise CameraError(
+            f"{source}: malformed frame {type(frame).__name__} of shape {shape}; expected (H, W, 3) BGR"
+        )
     if frame.dtype != np.uint8:
         raise CameraError(f"{source}: frame dtype {frame.dtype}, expected uint8 (8-bit BGR)")
     return frame
 
 
 def parse_camera_spec(spec: str) -> int | str:
-    """"0" -> device index 0; anything else (a path or URL) is passed to OpenCV as is."""
+    """ "0" -> device index 0; anything else (a path or URL) is passed to OpenCV as is."""
     return int(spec) if spec.strip().isdigit() else spec
 
 
@@ -85,8 +87,14 @@ class OpenCVCamera:
         params += [cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(read_timeout_s * 1000)]
         self._cap = cv2.VideoCapture(source, cv2.CAP_ANY, params)
         if not self._cap.isOpened():
-            what = f"device {source} (is it plugged in? ls /dev/video*)" if isinstance(source, int) else f"{source!r}"
-            raise CameraError(f"cannot open camera {what}; check the path/URL and that no other program holds it")
+            what = (
+                f"device {source} (is it plugged in? ls /dev/video*)"
+                if isinstance(source, int)
+                else f"{source!r}"
+            )
+            raise CameraError(
+                f"cannot open camera {what}; check the path/URL and that no other program holds it"
+            )
         if width is not None:
             self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
         if height is not None:
@@ -134,7 +142,9 @@ class OpenCVCamera:
                     if remaining <= 0 or not self._cond.wait(remaining):
                         break
                 if self._seq == self._read_seq:
-                    why = "the stream ended" if self._ended else f"no new frame within {self.read_timeout_s} s"
+                    why = (
+                        "the stream ended" if self._ended else f"no new frame within {self.read_timeout_s} s"
+                    )
                     raise CameraLost(f"{self.name}: {why}; check the cable/stream")
                 frame, self._read_seq = self._frame, self._seq
         frame = check_frame(frame, self.name)

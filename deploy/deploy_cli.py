@@ -117,11 +117,16 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
     from snaketrack.hardware.servo_config import load_servo_config
+
     from snaketrack.interface import POLICY_INTERFACE
 
     period = POLICY_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
     if abs(period - POLICY_INTERFACE.control_period_s) > 1e-9:
-        logging.warning("control period %.4f s differs from the policy's %.4f s", period, POLICY_INTERFACE.control_period_s)
+        logging.warning(
+            "control period %.4f s differs from the policy's %.4f s",
+            period,
+            POLICY_INTERFACE.control_period_s,
+        )
     if args.camera == "sim" and args.bus != "sim":
         raise SystemExit("--camera sim needs --bus sim (the rendered camera looks into the simulated world)")
     if not args.realtime and args.bus == "socketcan":
@@ -177,15 +182,31 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             "argv": sys.argv, **(sim.describe() if sim is not None else {}),
         }  # fmt: skip
         if not args.no_record:
-            path = args.record or default_recording_path(controller.name, args.bus, args.track if sim else None)
+            path = args.record or default_recording_path(
+                controller.name, args.bus, args.track if sim else None
+            )
             recorder = Recorder(path, info, simulated=sim is not None)
             info["recording"] = str(recorder.path)
         bus = ServoBus(config, log_path=args.can_log, clock=clock.now)
         closers.append(bus.shutdown)
-        guard = SafetyGuard(bus, clock=clock.now, handle_signals=threading.current_thread() is threading.main_thread())
+        guard = SafetyGuard(
+            bus, clock=clock.now, handle_signals=threading.current_thread() is threading.main_thread()
+        )
         closers.append(guard.shutdown)
-        loop_cfg = LoopConfig(duration_s=args.duration, period_s=period, ramp_s=args.ramp_s, stop_mode=args.stop_mode)
-        loop = DeployLoop(controller, camera, guard, head_speed, clock, loop_cfg, recorder=recorder, sim=sim, on_tick=on_tick)
+        loop_cfg = LoopConfig(
+            duration_s=args.duration, period_s=period, ramp_s=args.ramp_s, stop_mode=args.stop_mode
+        )
+        loop = DeployLoop(
+            controller,
+            camera,
+            guard,
+            head_speed,
+            clock,
+            loop_cfg,
+            recorder=recorder,
+            sim=sim,
+            on_tick=on_tick,
+        )
         try:
             stats = loop.run()
             code = 1 if stats.fault else 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
-
 from snaketrack.hardware.robot_description import SnakeSpec
 
 
@@ -36,7 +35,9 @@ def _perp(v: np.ndarray) -> np.ndarray:
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
 
 
-def kinematic_head_speed(joint_pos: np.ndarray, joint_vel: np.ndarray, spacing_m: float) -> tuple[float, float, float]:
+def kinematic_head_speed(
+    joint_pos: np.ndarray, joint_vel: np.ndarray, spacing_m: float
+) -> tuple[float, float, float]:
     """(v_1 m/s, head yaw rate rad/s, condition number) from the no-side-slip constraints.
 
     Joint j sits halfway between modules j-1 and j; module i's heading is the sum of joints 1..i
@@ -69,8 +70,14 @@ class KinematicHeadSpeed:
 
     name = "kinematic"
 
-    def __init__(self, spec: SnakeSpec = SnakeSpec(), max_condition: float = 200.0, decay: float = 0.9, smoothing: float = 0.3):
-        self.spacing = spec.module_spacing
+    def __init__(
+        self,
+        spec: SnakeSpec | None = None,
+        max_condition: float = 200.0,
+        decay: float = 0.9,
+        smoothing: float = 0.3,
+    ):
+        self.spacing = (spec or SnakeSpec()).module_spacing
         self.max_condition = max_condition
         self.decay = decay
         self.smoothing = smoothing

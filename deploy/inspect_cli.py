@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import tyro
-
 from snaketrack.deploy.recording import SCALAR_ENTITIES
 
 
@@ -34,7 +33,9 @@ class InspectArgs:
     """Print the summary as JSON."""
 
 
-def read_recording(path: str | Path) -> tuple[dict, dict[str, np.ndarray], list[tuple[int, str, str]], dict | None]:
+def read_recording(
+    path: str | Path,
+) -> tuple[dict, dict[str, np.ndarray], list[tuple[int, str, str]], dict | None]:
     """(info, columns, faults, stored summary) of a recording.
 
     columns: "tick" (N,) and one (N, k) float array per scalar entity (NaN where a tick lacks it);
@@ -57,7 +58,11 @@ def read_recording(path: str | Path) -> tuple[dict, dict[str, np.ndarray], list[
     info = static_doc("/run/info") or {}
     summary = static_doc("/run/summary")
     tab = store.reader(index="tick", contents=list(SCALAR_ENTITIES)).to_arrow_table()
-    ticks = np.asarray(tab.column("tick").to_numpy(zero_copy_only=False), dtype=np.int64) if tab.num_rows else np.zeros(0, np.int64)
+    ticks = (
+        np.asarray(tab.column("tick").to_numpy(zero_copy_only=False), dtype=np.int64)
+        if tab.num_rows
+        else np.zeros(0, np.int64)
+    )
     order = np.argsort(ticks)
     columns: dict[str, np.ndarray] = {"tick": ticks[order]}
     for entity in SCALAR_ENTITIES:
@@ -72,10 +77,22 @@ def read_recording(path: str | Path) -> tuple[dict, dict[str, np.ndarray], list[
                 arr[i, : len(r)] = r
         columns[entity] = arr[order]
     faults = []
-    ftab = store.reader(index="fault", contents="/faults").to_arrow_table()
-    if ftab.num_rows and "/faults:TextLog:text" in ftab.column_names:
-        levels = ftab.column("/faults:TextLog:level").to_pylist() if "/faults:TextLog:level" in ftab.column_names else [None] * ftab.num_rows
-        for k, lv, txt in zip(ftab.column("tick").to_pylist(), levels, ftab.column("/faults:TextLog:text").to_pylist(), strict=True):
+    try:
+        ftab = store.reader(index="fault", contents="/faults").to_arrow_table()
+    except ValueError:  # no fault was ever logged (e.g. a killed run): the timeline does not exist
+        ftab = None
+    if ftab is not None and ftab.num_rows and "/faults:TextLog:text" in ftab.column_names:
+        levels = (
+            ftab.column("/faults:TextLog:level").to_pylist()
+            if "/faults:TextLog:level" in ftab.column_names
+            else [None] * ftab.num_rows
+        )
+        for k, lv, txt in zip(
+            ftab.column("tick").to_pylist(),
+            levels,
+            ftab.column("/faults:TextLog:text").to_pylist(),
+            strict=True,
+        ):
             for j, t in enumerate(txt or []):
                 faults.append((int(k), (lv or ["INFO"])[min(j, len(lv or ["INFO"]) - 1)], t))
     return info, columns, faults, summary

@@ -29,10 +29,10 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-
-from snaketrack.controller import Controller, Sensed
 from snaketrack.deploy.camera_source import CameraError, CameraSource
 from snaketrack.hardware.servo_errors import ServoError
+
+from snaketrack.controller import Controller, Sensed
 from snaketrack.interface import POLICY_INTERFACE
 
 log = logging.getLogger(__name__)
@@ -153,6 +153,11 @@ class DeployLoop:
         cfg, st = self.config, self.stats
         wall0 = time.perf_counter()
         try:
+            # connect: the camera must deliver and the controller must answer before the torque goes on
+            # (this also pays their first-call costs outside the real-time loop)
+            frame = self.camera.read()
+            n = POLICY_INTERFACE.num_joints
+            self.controller.act(Sensed(0.0, np.zeros(n), np.zeros(n), 0.0, frame))
             self._feedback = self.guard.enable()
             self._t0 = self.clock.now()
             self._ramp()
@@ -161,7 +166,9 @@ class DeployLoop:
         except KeyboardInterrupt:
             self._stop("SIGINT (Ctrl-C) received", fault=True, healthy=False)
         except SystemExit as exc:
-            self._stop(f"{self.guard.estop_reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False)
+            self._stop(
+                f"{self.guard.estop_reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False
+            )
             raise
         except CameraError as exc:
             self._stop(f"camera: {exc}", fault=True)
@@ -218,11 +225,15 @@ class DeployLoop:
             t_start = time.perf_counter()
             fb = self._feedback
             v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
-            sensed = Sensed(run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame)
+            sensed = Sensed(
+                run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame
+            )
             targets = np.asarray(self.controller.act(sensed), dtype=np.float64)
             t_act = time.perf_counter()
             if targets.shape != (n,) or not np.isfinite(targets).all():
-                raise NonFiniteOutput(f"{self.controller.name} returned {targets!r}; expected {n} finite joint targets (rad)")
+                raise NonFiniteOutput(
+                    f"{self.controller.name} returned {targets!r}; expected {n} finite joint targets (rad)"
+                )
             self._feedback = self.guard.cycle(targets)
             self._last_cmd = self.guard.filter.previous
             t_bus = time.perf_counter()
@@ -233,7 +244,11 @@ class DeployLoop:
             if rec is not None:
                 pre, inf = getattr(self.controller, "last_timing", (t_act - t_start, 0.0))
                 obs = getattr(self.controller, "last_obs", None)
-                row = obs[POLICY_INTERFACE.obs_slice("red_row")] if obs is not None else _row(frame, self.controller)
+                row = (
+                    obs[POLICY_INTERFACE.obs_slice("red_row")]
+                    if obs is not None
+                    else _row(frame, self.controller)
+                )
                 if obs is None:
                     obs = POLICY_INTERFACE.pack_observation({"joint_pos": fb.position_rad, "joint_vel": fb.velocity_rad_s,
                                                              "head_speed": v, "red_row": row})  # fmt: skip
@@ -290,7 +305,9 @@ class DeployLoop:
             text += f"; no disable confirmation from {', '.join(fb.missing)}"
         if self.recorder is not None:
             try:
-                self.recorder.fault(self._k, self._now(), text, level=level if fb is None or not fb.missing else "ERROR")
+                self.recorder.fault(
+                    self._k, self._now(), text, level=level if fb is None or not fb.missing else "ERROR"
+                )
             except Exception:  # noqa: BLE001
                 log.exception("logging the torque off failed")
         tr = st.tracking

@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+
 from snaketrack.controller import Sensed
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.policy_file import (
@@ -64,9 +64,13 @@ class OnnxPolicyController:
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         opts.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(
+                str(self.path), sess_options=opts, providers=["CPUExecutionProvider"]
+            )
         except Exception as err:  # onnxruntime raises its own Fail/InvalidGraph/... types
-            raise PolicyFileError(f"{self.path}: onnxruntime cannot load the graph ({err}); re-export it") from err
+            raise PolicyFileError(
+                f"{self.path}: onnxruntime cannot load the graph ({err}); re-export it"
+            ) from err
         self._check_signature()
         self.last_obs = np.zeros(interface.obs_size, dtype=np.float32)
         self.last_timing = (0.0, 0.0)
@@ -85,14 +89,21 @@ class OnnxPolicyController:
             return arg.shape[-1] if arg.shape else None
 
         i, o = inputs[INPUT_NAME], outputs[OUTPUT_NAME]
-        if last_dim(i) != n_obs or last_dim(o) != n_act or i.type != "tensor(float)" or o.type != "tensor(float)":
+        if (
+            last_dim(i) != n_obs
+            or last_dim(o) != n_act
+            or i.type != "tensor(float)"
+            or o.type != "tensor(float)"
+        ):
             raise PolicyFileError(
                 f"{self.path}: {INPUT_NAME} is {i.type} {i.shape} and {OUTPUT_NAME} is {o.type} {o.shape}; "
                 f"expected float32 (batch, {n_obs}) -> (batch, {n_act})"
             )
         probe = self.session.run([OUTPUT_NAME], {INPUT_NAME: np.zeros((1, n_obs), np.float32)})[0]
         if probe.shape != (1, n_act):
-            raise PolicyFileError(f"{self.path}: a (1, {n_obs}) observation gave actions of shape {probe.shape}")
+            raise PolicyFileError(
+                f"{self.path}: a (1, {n_obs}) observation gave actions of shape {probe.shape}"
+            )
 
     def reset(self) -> None:
         """The exported MLP has no state."""

@@ -40,7 +40,9 @@ SCALAR_ENTITIES = (
 APPLICATION_ID = "snaketrack_deploy"
 
 
-def default_recording_path(controller: str, bus: str, track: str | None, logs_dir: str | Path = "logs") -> Path:
+def default_recording_path(
+    controller: str, bus: str, track: str | None, logs_dir: str | Path = "logs"
+) -> Path:
     """logs/deploy_<bus>_<track>_<controller>_<UTC time>.rrd, e.g. logs/deploy_sim_random_gait_equation_20261213T120000.rrd."""
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S")
     parts = ["deploy", bus] + ([track] if track else []) + [controller]
@@ -52,11 +54,18 @@ def blueprint(simulated: bool):
     """The views: camera and row, joints, policy, timing, faults; the 3D scene and tracking when simulated."""
     import rerun.blueprint as rrb
 
-    left = [rrb.Spatial2DView(name="camera", origin="/camera"), rrb.Spatial2DView(name="red row", origin="/perception")]
+    left = [
+        rrb.Spatial2DView(name="camera", origin="/camera"),
+        rrb.Spatial2DView(name="red row", origin="/perception"),
+    ]
     if simulated:
         left.insert(0, rrb.Spatial3DView(name="world", origin="/world"))
     right = [
-        rrb.TimeSeriesView(name="joints commanded vs measured (rad)", origin="/joints", contents=["/joints/commanded", "/joints/measured"]),
+        rrb.TimeSeriesView(
+            name="joints commanded vs measured (rad)",
+            origin="/joints",
+            contents=["/joints/commanded", "/joints/measured"],
+        ),
         rrb.TimeSeriesView(name="action (rad)", origin="/policy/action"),
         rrb.TimeSeriesView(name="loop timing (ms)", origin="/loop", contents=["/loop/*_ms"]),
     ]
@@ -70,7 +79,9 @@ def blueprint(simulated: bool):
 class Recorder:
     """Writes one run to ``path``. ``info``: JSON-able description of the run (stored as /run/info)."""
 
-    def __init__(self, path: str | Path, info: dict, simulated: bool, batch_ticks: int = 10, image_size=(80, 50)):
+    def __init__(
+        self, path: str | Path, info: dict, simulated: bool, batch_ticks: int = 10, image_size=(80, 50)
+    ):
         import rerun as rr
 
         self.rr = rr
@@ -95,9 +106,17 @@ class Recorder:
         # Pay rerun's lazy set-up (about 230 ms) here, not in the first tick.
         self.rec.set_time("tick", sequence=-1)
         self.rec.send_columns(
-            "/loop/phase", indexes=[rr.TimeColumn("tick", sequence=[-1])], columns=rr.Scalars.columns(scalars=[0.0])
+            "/loop/phase",
+            indexes=[rr.TimeColumn("tick", sequence=[-1])],
+            columns=rr.Scalars.columns(scalars=[0.0]),
         )
         self.log_image(np.zeros((50, 80, 3), np.uint8), np.zeros(32, np.float32))
+        for archetype in (
+            rr.LineStrips3D([[[0, 0, 0], [0, 0, 0]]]),
+            rr.Points3D([[0, 0, 0]]),
+            rr.TextLog("recording started"),
+        ):
+            self.rec.log("/warmup", archetype)
         self.rec.flush()
 
     # -- per tick -----------------------------------------------------------------------------------------
@@ -132,7 +151,11 @@ class Recorder:
         import cv2
 
         rr = self.rr
-        small = cv2.resize(frame_bgr, self.image_size, interpolation=cv2.INTER_AREA) if frame_bgr.shape[0] > 1 else frame_bgr
+        small = (
+            cv2.resize(frame_bgr, self.image_size, interpolation=cv2.INTER_AREA)
+            if frame_bgr.shape[0] > 1
+            else frame_bgr
+        )
         ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
         if ok:
             self.rec.log("/camera/image", rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"))
@@ -154,8 +177,14 @@ class Recorder:
         self._head_path.append(np.array([*state.head_xy, z]))
         self._target_path.append(target[0])
         if k % 20 == 0:
-            self.rec.log("/world/head_path", rr.LineStrips3D([np.array(self._head_path[-6000:])], radii=0.01, colors=[(40, 90, 200)]))
-            self.rec.log("/world/target_path", rr.LineStrips3D([np.array(self._target_path[-6000:])], radii=0.01, colors=[(200, 60, 60)]))
+            self.rec.log(
+                "/world/head_path",
+                rr.LineStrips3D([np.array(self._head_path[-6000:])], radii=0.01, colors=[(40, 90, 200)]),
+            )
+            self.rec.log(
+                "/world/target_path",
+                rr.LineStrips3D([np.array(self._target_path[-6000:])], radii=0.01, colors=[(200, 60, 60)]),
+            )
         self._ate_sum += float(step_errors(np.array([state.distance]), np.array([state.bearing]))[0])
         self._ate_n += 1
         return {"/sim/distance": state.distance, "/sim/bearing_deg": math.degrees(state.bearing),
@@ -178,6 +207,8 @@ class Recorder:
         self._closed = True
         self.flush_scalars()
         if summary is not None:
-            self.rec.log("/run/summary", self.rr.TextDocument(json.dumps(summary, indent=1, default=str)), static=True)
+            self.rec.log(
+                "/run/summary", self.rr.TextDocument(json.dumps(summary, indent=1, default=str)), static=True
+            )
         self.rec.flush()
         self.rec.disconnect()

@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-
 from snaketrack.hardware.servo_config import ServoConfig
 from snaketrack.hardware.sim_servos import ServoCommands, ServoStates, SimServos
+
 from snaketrack.interface import POLICY_INTERFACE
 
 
@@ -153,8 +153,9 @@ class SimBackend:
         # The servo thread steps the physics up to its clock; in lockstep it reads the loop's clock plus half
         # a physics step, so that float rounding never leaves a step undone.
         servo_clock = self.clock.now if realtime else (lambda: self.clock.now() + self._lead)
-        self.servos = SimServos(config, dynamics=self.dynamics, poll_s=0.001, clock=servo_clock,
-                                max_catch_up_s=0.25)  # fmt: skip
+        # Firmware watchdog: three control periods (the real servos' setting must exceed one period too).
+        self.servos = SimServos(config, dynamics=self.dynamics, poll_s=0.001, clock=servo_clock, max_catch_up_s=0.25,
+                                watchdog_timeout_s=3 * POLICY_INTERFACE.control_period_s)  # fmt: skip
         self._lead = self.dynamics.dt_s / 2
         self._moves = 0
 
@@ -166,7 +167,9 @@ class SimBackend:
         while self.robot.time < t - self.dynamics.dt_s / 2:
             self.servos.check()
             if time.monotonic() > deadline:
-                raise TimeoutError(f"simulated servos did not advance the physics to t={t:.3f} s within {timeout_s} s")
+                raise TimeoutError(
+                    f"simulated servos did not advance the physics to t={t:.3f} s within {timeout_s} s"
+                )
             time.sleep(0.0002)
 
     def before_tick(self, t: float, move_target: bool) -> None:
@@ -185,7 +188,12 @@ class SimBackend:
             return SimTickState(r.head_xy(), r.head_heading(), r.target_xy(), r.module_xy(), d, b)
 
     def describe(self) -> dict:
-        return {"track": self.track_name, "track_seed": self.track_seed, "pace": self.pace, "realtime": self.realtime}
+        return {
+            "track": self.track_name,
+            "track_seed": self.track_seed,
+            "pace": self.pace,
+            "realtime": self.realtime,
+        }
 
     def close(self) -> None:
         self.servos.shutdown()

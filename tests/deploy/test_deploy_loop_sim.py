@@ -5,7 +5,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-
 from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
 from snaketrack.deploy.inspect_cli import read_recording, summarize
 from snaketrack.hardware import mit_protocol as mit
@@ -59,8 +58,10 @@ def test_lost_camera_stops_within_two_ticks(tmp_path):
     writer.release()
     args = _args(tmp_path, camera=str(video), policy="baseline", duration=10.0)
     summary, code = build_and_run(args)
-    assert code == 1 and summary["fault"] and "camera" in summary["stop_reason"]
-    assert summary["ticks"] == 30  # frame 31 is missing
+    assert code == 1 and summary["fault"] and "camera" in summary["stop_reason"], {
+        k: summary[k] for k in ("ticks", "stop_tick", "ramp_ticks")
+    }
+    assert summary["ticks"] == 29  # 30 frames: one read at connect, 29 in the run, then none
     assert summary["torque_off_tick"] - summary["stop_tick"] <= 2
     assert _disable_ids(args.can_log) == set(range(1, 9))
     _, _, faults, _ = read_recording(args.record)
@@ -88,7 +89,9 @@ def test_non_finite_output_stops(tmp_path, monkeypatch):
     from snaketrack.controller import GaitEquationController
 
     real_act = GaitEquationController.act
-    monkeypatch.setattr(GaitEquationController, "act", lambda self, s: real_act(self, s) * (np.nan if s.time_s > 1.0 else 1))
+    monkeypatch.setattr(
+        GaitEquationController, "act", lambda self, s: real_act(self, s) * (np.nan if s.time_s > 1.0 else 1)
+    )
     args = _args(tmp_path, policy="baseline", duration=5.0)
     summary, code = build_and_run(args)
     assert code == 1 and "controller" in summary["stop_reason"] and summary["ticks"] == 21
