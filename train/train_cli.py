@@ -49,6 +49,8 @@ class TrainConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
+    target_kl: float | None = None
+    """Stop an update's epochs early when the policy's KL divergence exceeds this (None: never)."""
     log_std_init: float = -1.6
     """Initial log std of the Gaussian policy (raw action units; -1.6 is std 0.2, about 0.2 rad)."""
     hidden_sizes: tuple[int, ...] = (128, 128)
@@ -160,9 +162,16 @@ def train(cfg: TrainConfig) -> Path:
         stats = _vecnormalize_beside(Path(start_from))
         venv = VecNormalize.load(str(stats), venv)
         venv.training = True
-        model = PPO.load(start_from, env=venv, device="cpu")
+        # the config's PPO settings apply to a resumed or warm-started run too (load sets them before setup)
+        model = PPO.load(
+            start_from, env=venv, device="cpu", n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+            n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=cfg.seed,
+        )  # fmt: skip
         if cfg.init_policy and not cfg.resume:
             model.num_timesteps = 0
+            with torch.no_grad():
+                model.policy.log_std.fill_(cfg.log_std_init)
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = PPO(
@@ -176,6 +185,7 @@ def train(cfg: TrainConfig) -> Path:
             gae_lambda=cfg.gae_lambda,
             clip_range=cfg.clip_range,
             ent_coef=cfg.ent_coef,
+            target_kl=cfg.target_kl,
             policy_kwargs=dict(
                 net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
                 log_std_init=cfg.log_std_init,
