@@ -202,6 +202,8 @@ class ServoModel:
 SERVO_MODELS: dict[str, ServoModel] = {
     # Damiao's default PMAX/VMAX/TMAX for the DM-J4310-2EC (stored in the servo, settable with its tool).
     "DM4310": ServoModel("DM4310", p_max=12.5, v_max=30.0, t_max=10.0, reply_format=ReplyFormat.DAMIAO),
+    # Damiao DM-J8009P-2EC (default PMAX/VMAX/TMAX): 40 N m peak, enough for the simulated snake's 20 N m servos.
+    "DM8009": ServoModel("DM8009", p_max=12.5, v_max=45.0, t_max=54.0, reply_format=ReplyFormat.DAMIAO),
     # CubeMars AK80-6 in MIT mode (AK series manual; older T-Motor firmware used other ranges).
     "AK80-6": ServoModel("AK80-6", p_max=12.5, v_max=76.0, t_max=12.0, reply_format=ReplyFormat.CLASSIC),
 }

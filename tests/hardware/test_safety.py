@@ -144,7 +144,7 @@ def test_dynamics_hook_gets_servo_space_mit_commands(config: ServoConfig) -> Non
             time.sleep(0.005)
     active = [c for c in dyn.seen if c.kp.all()]
     last = active[-1]
-    assert last.position_rad.shape == (8,) and last.t_max_nm.tolist() == [10.0] * 8
+    assert last.position_rad.shape == (8,) and last.t_max_nm.tolist() == [54.0] * 8
     res = mit.SERVO_MODELS["DM4310"].position.resolution
     assert last.position_rad[0] == pytest.approx(-0.2, abs=res)  # sign applied: servo space
     assert last.position_rad[1] == pytest.approx(0.2, abs=res)

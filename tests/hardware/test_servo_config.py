@@ -20,7 +20,7 @@ def test_packaged_snake_config() -> None:
     assert cfg.joint_names == tuple(joint_names()) == tuple(f"j{i}" for i in range(1, 9))
     assert [j.can_id for j in cfg.joints] == list(range(1, 9))
     assert np.allclose(cfg.lower_rad, -math.pi / 2) and np.allclose(cfg.upper_rad, math.pi / 2)
-    assert {j.model.name for j in cfg.joints} == {"DM4310"}
+    assert {j.model.name for j in cfg.joints} == {"DM8009"}
     assert cfg.bus.interface == "virtual"
     assert cfg.bus.reply_timeout_s < 0.01  # below the 100 Hz tick
 
