@@ -67,8 +67,8 @@ class MuJoCoServoDynamics:
         self.lock = lock
         m = robot.model
         self.dt_s = float(m.opt.timestep)
-        self._act = robot._act_ids
-        self._dof = robot._dof_adr
+        self._act = robot.actuator_ids
+        self._dof = robot.joint_dof_adr
         self._signs = config.signs
         self._offsets = config.offsets_rad
         t_max = np.array([j.model.t_max for j in config.joints])

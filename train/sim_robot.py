@@ -47,6 +47,16 @@ class SimRobot:
         self._target_z = scene.target_radius
         mujoco.mj_forward(m, self.data)
 
+    @property
+    def actuator_ids(self) -> np.ndarray:
+        """MuJoCo actuator ids of the joint servos, shape (num_joints,), head to tail."""
+        return self._act_ids.copy()
+
+    @property
+    def joint_dof_adr(self) -> np.ndarray:
+        """Indices of the yaw joints in ``data.qvel`` / ``qfrc_applied``, shape (num_joints,)."""
+        return self._dof_adr.copy()
+
     def reset(self, joint_pos: np.ndarray | None = None, target_xy=(4.0, 0.0)) -> None:
         """Put the snake straight (or at `joint_pos`, rad) at the origin heading +x, at rest."""
         m, d = self.model, self.data
