@@ -90,21 +90,10 @@ def resolve_policy(spec: str, colour_model):
 
 
 def load_colour_model(path: Path | None):
-    """The colour model from a calibration file, or the packaged default (ColourModel() if none exists)."""
-    try:
-        from snaketrack.calibration import calibration_file as cf
-    except ImportError:
-        cf = None
-    if path is None:
-        if cf is not None and hasattr(cf, "default_colour_model"):
-            return cf.default_colour_model()
-        from snaketrack.calibration.colour_model import ColourModel
+    """The colour model from a calibration file, or the packaged default for the simulated camera."""
+    from snaketrack.calibration.calibration_file import default_colour_model, load_calibration
 
-        return ColourModel()
-    if cf is None:
-        raise SystemExit(f"--calibration {path}: this install has no calibration file reader")
-    cal = cf.load_calibration(path)
-    return getattr(cal, "colour_model", cal)
+    return default_colour_model() if path is None else load_calibration(path).colour_model
 
 
 def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
@@ -254,7 +243,16 @@ def main(argv: list[str] | None = None) -> int:
 
     args = tyro.cli(DeployArgs, args=argv, prog="snaketrack deploy")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    summary, code = build_and_run(args)
+    from snaketrack.calibration.calibration_file import CalibrationFileError
+    from snaketrack.hardware.servo_errors import ConfigError
+    from snaketrack.policy_file import PolicyFileError
+
+    try:
+        summary, code = build_and_run(args)
+    except (CalibrationFileError, PolicyFileError, ConfigError, FileNotFoundError) as err:
+        # bad input found before the robot moved: say what is wrong, nothing to stop
+        print(f"snaketrack deploy: {err}", file=sys.stderr)
+        return 2
     print(format_summary(summary))
     if os.environ.get("SNAKETRACK_SUMMARY_JSON"):
         Path(os.environ["SNAKETRACK_SUMMARY_JSON"]).write_text(json.dumps(summary, indent=1, default=str))

@@ -320,6 +320,7 @@ class DeployLoop:
 
 
 def _row(frame: np.ndarray, controller) -> np.ndarray:
-    from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+    from snaketrack.calibration.calibration_file import default_colour_model
+    from snaketrack.calibration.colour_model import extract_red_row
 
-    return extract_red_row(frame, getattr(controller, "colour_model", None) or ColourModel())
+    return extract_red_row(frame, getattr(controller, "colour_model", None) or default_colour_model())

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from snaketrack.calibration.calibration_file import default_colour_model
 from snaketrack.calibration.colour_model import ColourModel, extract_red_row
 
 from snaketrack.controller import Sensed
@@ -54,7 +55,7 @@ class OnnxPolicyController:
 
         self.path = Path(path)
         self.interface = interface
-        self.colour_model = colour_model if colour_model is not None else ColourModel()
+        self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.metadata = load_policy_metadata(self.path)
         check_policy_interface(self.metadata, interface)
         self.name = f"onnx:{self.path.stem}"
