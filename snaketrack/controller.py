@@ -61,34 +61,35 @@ class GaitParams:
     The phase phi advances at omega (rad/s), set by the speed controller; the wave travels head to tail,
     which drives the snake forward. Angles in rad.
 
-    The defaults are the result of ``python -m snaketrack.train.baseline_search`` (random tracks only,
-    never the test tracks; see ``reports/baseline_search.md``). The two reference coverages were measured
-    with the snake at rest and the ball 4 m straight ahead.
+    The defaults (rounded to 4 digits) are the result of ``python -m snaketrack.train.baseline_search``
+    (random tracks only, never the test tracks; see ``reports/baseline_search.md``). The two reference
+    coverages were measured with the snake at rest and the ball 4 m straight ahead.
     """
 
-    amplitude: float = 0.45
+    amplitude: float = 0.5361
     """A: serpentine amplitude (rad)."""
-    spatial_freq: float = 0.6
+    spatial_freq: float = 0.4708
     """lambda: phase lag between neighbouring joints (rad)."""
-    omega_nominal: float = 2 * math.pi * 0.5
+    omega_nominal: float = 2.993
     """Temporal frequency (rad/s) when the target is at the desired distance."""
-    omega_max: float = 2 * math.pi * 1.0
+    omega_max: float = 5.907
     """Upper bound on the temporal frequency (rad/s)."""
-    shape_x: float = 0.0
+    shape_x: float = -0.2274
     """x: amplitude growth along the body."""
     shape_y: float = 1.0
     """y: constant amplitude factor."""
-    steer_kp: float = 0.25
+    steer_kp: float = 0.6620
     """Proportional gain from the target's horizontal moment (in [-1, 1], + right) to C (rad)."""
-    steer_ki: float = 0.05
+    steer_ki: float = 0.01094
     """Integral gain (rad/s per unit moment)."""
-    steer_limit: float = 0.35
+    steer_limit: float = 0.6385
     """|C| bound (rad); also bounds the integral (anti-windup)."""
-    speed_kp: float = 1.0
+    speed_kp: float = 0.5548
     """Relative change of omega per metre of estimated distance error."""
-    speed_filter_s: float = 1.0
-    """Time constant (s) of the first-order low-pass on the distance estimate (the head's undulation makes
-    the red area flicker at the gait frequency); 0 turns the filter off."""
+    speed_filter_s: float = 0.0
+    """Time constant (s) of the first-order low-pass on the distance estimate; 0 turns the filter off.
+    The search chose 0.0062 s, below the 0.05 s control period, which is the same as off: smoothing the
+    flickering red area delayed the speed loop more than it helped."""
     reference_coverage: float = 0.0013
     """Red coverage (mean red intensity over the frame) of a full image (e.g. 128 x 80) when the target is at
     the desired distance. Coverage falls with the square of the distance."""

@@ -239,10 +239,12 @@ def figure7(trajs: list[Trajectory], path: Path) -> None:
         runs = [t for t in trajs if t.track == track]
         longest = max(runs, key=lambda t: t.steps)
         ax.plot(*longest.target_xy.T, "--", color="tab:blue", lw=1.2, label="target")
+        ax.plot(*longest.snapshot_target_xy[0], "ko", ms=5, label="target start")
         for t in runs:
             ax.plot(*t.head_xy.T, "-", color=colours[t.controller], lw=0.8, label=f"head: {t.controller}")
-            for body, target in zip(t.body_xy, t.snapshot_target_xy, strict=True):
-                ax.plot(*body.T, "-o", color="tab:green", lw=2.0, ms=2.5)
+            for i, (body, target) in enumerate(zip(t.body_xy, t.snapshot_target_xy, strict=True)):
+                label = f"body, target at steps {', '.join(map(str, t.snapshot_steps))}" if i == 0 else None
+                ax.plot(*body.T, "-o", color="tab:green", lw=2.0, ms=2.5, label=label)
                 ax.plot(*target, "o", color="tab:green", ms=7, mfc="none")
         ax.set_title(f"{track} ({longest.pace} pace)")
         ax.set_xlabel("x (m)")

@@ -1,0 +1,52 @@
+"""snaketrack eval: the report files exist and parse; bad arguments exit 2 with a clear message."""
+
+import json
+import sys
+
+import pytest
+
+from snaketrack.train import eval_cli
+
+
+def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
+    out = tmp_path / "rep"
+    argv = ["--tracks", "line", "--steps", "200", "--out", str(out), "--baseline-camera", "raycast", "--no-progress"]
+    assert eval_cli.main(argv) == 0
+    doc = json.loads((out / "report.json").read_text())
+    assert [(r["track"], r["pace"], r["steps"]) for r in doc["runs"]] == [("line", "authors", 200), ("line", "constant", 200)]
+    for r in doc["runs"]:
+        assert r["controller"] == "gait_equation" and not r["target_lost"]
+        assert 0.0 <= r["ate"] < 1.0 and set(r["distance"]) == {"mean", "std", "min", "max"}
+    assert set(doc["protocols"]) == {"authors", "constant"}
+    assert doc["paper"]["table2_rl"]["line"]["mean"] == 3.99
+    for fig in doc["figures"]:
+        assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(doc["figures"]) == 6
+    md = (out / "report.md").read_text()
+    assert "snaketrack eval --tracks line" in md and "| line |" in md and "3.99/0.18/3.60/4.49" in md
+    assert "Table 2 layout" in (out / "report.txt").read_text()
+    assert "ATE gait_equation" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--tracks", "moon"], "unknown track(s) 'moon'; known tracks: line, random, wave, zigzag"),
+        (["--policy", "no/such/policy.onnx"], "policy file 'no/such/policy.onnx' not found"),
+        (["--controllers", "no/such.onnx"], "policy file 'no/such.onnx' not found"),
+        (["--controllers", "ppo"], "unknown controller 'ppo'"),
+        (["--controllers"], "no controller to run"),
+        (["--steps", "0"], "--steps must be >= 1"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_clear_error(argv, message, tmp_path, capsys):
+    sys.modules.pop("snaketrack.deploy.policy_runner", None)
+    assert eval_cli.main([*argv, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+    assert "snaketrack.deploy.policy_runner" not in sys.modules
+    assert not any(tmp_path.iterdir())
+
+
+def test_unknown_option_or_protocol_exits_2(capsys):
+    assert eval_cli.main(["--protocols", "fast"]) == 2
+    assert eval_cli.main(["--frobnicate"]) == 2
