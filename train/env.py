@@ -11,7 +11,8 @@ One control step, in this order (reference.md section 6):
 3. the joint targets are applied (after the episode's control latency) and the physics steps;
 4. ``d_after`` is measured, the camera row is taken.
 
-So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion.
+So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion. Two
+optional shaping terms (:class:`RewardConfig`, off by default) pay for small distance and bearing errors.
 
 ``terminated``: the target has not shown in the sampled row (no pixel with intensity > 0) for
 ``lost_after_s`` seconds. ``truncated``: the step limit.
@@ -19,6 +20,7 @@ So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the ro
 
 from __future__ import annotations
 
+import math
 import os
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -40,12 +42,25 @@ CAMERA_SOURCES = ("raycast", "render")
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """The paper's distance-change reward."""
+    """The reward: the paper's distance-change term, plus two optional shaping terms (weight 0: the paper).
+
+    The paper's term pays the robot's own motion toward d_t, so once the robot is beyond d_t every step
+    forward earns the same whatever the distance: it does not say *where* to stay. ``keep_weight`` adds a
+    per-step term that is largest at d_t and ``bearing_weight`` one that is largest with the target centred,
+    the two factors of the paper's ATE metric. Both are positive inside the 2-6 m band and the 60 deg cone,
+    so that losing the target (which ends the episode) never pays.
+    """
 
     target_distance: float = 4.0
     """d_t (m): the distance to keep."""
     distance_radius: float = 2.0
     """d_r (m): normaliser, the distance from d_t to d_min and d_max."""
+    keep_weight: float = 0.0
+    """Weight of reward_keep = 1 - |d_after - d_t| / d_r per step."""
+    bearing_weight: float = 0.0
+    """Weight of reward_bearing = 1 - |bearing error| / bearing_max per step."""
+    bearing_max_deg: float = 60.0
+    """phi_max (deg), as in the paper's ATE."""
 
 
 @dataclass(frozen=True)
@@ -85,10 +100,14 @@ class EnvConfig:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
 
 
-def distance_reward(d_before: float, d_after: float, cfg: RewardConfig) -> dict[str, float]:
-    """The reward's named terms; the step reward is their sum."""
+def reward_terms(d_before: float, d_after: float, bearing_after: float, cfg: RewardConfig) -> dict[str, float]:
+    """The reward's named terms (distances in m, bearing in rad); the step reward is their sum."""
     dt, dr = cfg.target_distance, cfg.distance_radius
-    return {"reward_distance": (abs(dt - d_before) - abs(dt - d_after)) / dr}
+    return {
+        "reward_distance": (abs(dt - d_before) - abs(dt - d_after)) / dr,
+        "reward_keep": cfg.keep_weight * (1.0 - abs(d_after - dt) / dr),
+        "reward_bearing": cfg.bearing_weight * (1.0 - abs(bearing_after) / math.radians(cfg.bearing_max_deg)),
+    }
 
 
 class SnakeTrackingEnv(gym.Env):
@@ -186,8 +205,8 @@ class SnakeTrackingEnv(gym.Env):
             self._last_targets = self._pending.popleft()
         robot.set_joint_targets(self._last_targets)
         robot.step()
-        d_after, _ = robot.distance_and_bearing()
-        terms = distance_reward(d_before, d_after, cfg.reward)
+        d_after, bearing_after = robot.distance_and_bearing()
+        terms = reward_terms(d_before, d_after, bearing_after, cfg.reward)
         reward = sum(terms.values())
         self._steps += 1
         self._last_row = self._red_row()

@@ -58,6 +58,10 @@ class TrainConfig:
     max_episode_steps: int = 1000
     lost_after_s: float = 1.0
     """Seconds without the target in view before an episode ends."""
+    keep_weight: float = 0.0
+    """Weight of the distance-keeping shaping term (0: the paper's reward)."""
+    bearing_weight: float = 0.0
+    """Weight of the bearing shaping term (0: the paper's reward)."""
     randomize: bool = True
     """Domain randomization on (the default DomainRandomization ranges)."""
     pace: str = "authors"
@@ -73,7 +77,7 @@ class TrainConfig:
 
 
 def env_config(cfg: TrainConfig):
-    from snaketrack.train.env import EnvConfig
+    from snaketrack.train.env import EnvConfig, RewardConfig
     from snaketrack.train.randomization import DomainRandomization
     from snaketrack.train.tracks import PaceRule
 
@@ -84,6 +88,7 @@ def env_config(cfg: TrainConfig):
         max_steps=cfg.max_episode_steps,
         lost_after_s=cfg.lost_after_s,
         randomization=DomainRandomization() if cfg.randomize else None,
+        reward=RewardConfig(keep_weight=cfg.keep_weight, bearing_weight=cfg.bearing_weight),
     )
 
 

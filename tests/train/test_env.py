@@ -1,5 +1,7 @@
 """SnakeTracking-v0 conformance (dm_control suite_test style) and the paper's reward."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import snaketrack.train  # noqa: F401  (registers the env)
 from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.train.env import EnvConfig, RewardConfig, SnakeTrackingEnv, distance_reward
+from snaketrack.train.env import EnvConfig, RewardConfig, SnakeTrackingEnv, reward_terms
 from snaketrack.train.randomization import DomainRandomization
 
 ENV_IDS = [env_id for env_id in gym.registry if env_id.startswith("SnakeTracking")]
@@ -71,16 +73,23 @@ def test_observation_layout_matches_the_interface():
 
 def test_reward_is_the_sum_of_its_terms_and_the_papers_formula():
     # hand-computed: d_t = 4, d_r = 2; from 5.0 m to 4.6 m the error shrinks by 0.4 m -> 0.2
-    assert distance_reward(5.0, 4.6, RewardConfig()) == {"reward_distance": pytest.approx(0.2)}
+    paper = reward_terms(5.0, 4.6, 0.3, RewardConfig())
+    assert paper == {"reward_distance": pytest.approx(0.2), "reward_keep": 0.0, "reward_bearing": 0.0}
     # overshooting from 4.2 to 3.6 grows the error from 0.2 to 0.4 -> -0.1
-    assert distance_reward(4.2, 3.6, RewardConfig())["reward_distance"] == pytest.approx(-0.1)
-    env = SnakeTrackingEnv()
+    assert reward_terms(4.2, 3.6, 0.0, RewardConfig())["reward_distance"] == pytest.approx(-0.1)
+    # shaping: 0.6 m off at weight 0.1 -> 0.1 * (1 - 0.6 / 2); 30 deg off at weight 0.2 -> 0.2 * (1 - 0.5)
+    shaped = reward_terms(4.2, 3.4, -math.radians(30), RewardConfig(keep_weight=0.1, bearing_weight=0.2))
+    assert shaped["reward_keep"] == pytest.approx(0.07) and shaped["reward_bearing"] == pytest.approx(0.1)
+    env = SnakeTrackingEnv(EnvConfig(reward=RewardConfig(keep_weight=0.01, bearing_weight=0.01)))
     env.reset(seed=2)
     for _ in range(30):
         _, r, _, _, info = env.step(env.action_space.sample())
         terms = {k: v for k, v in info.items() if k.startswith("reward_")}
         assert r == pytest.approx(sum(terms.values()))
-        assert r == pytest.approx((abs(4 - info["d_before"]) - abs(4 - info["d_after"])) / 2)
+        paper_term = (abs(4 - info["d_before"]) - abs(4 - info["d_after"])) / 2
+        assert info["reward_distance"] == pytest.approx(paper_term)
+        assert info["reward_keep"] == pytest.approx(0.01 * (1 - abs(info["d_after"] - 4) / 2))
+        assert info["reward_bearing"] == pytest.approx(0.01 * (1 - abs(info["bearing_error"]) / math.radians(60)))
         assert info["d_after"] == pytest.approx(info["distance"])
 
 
