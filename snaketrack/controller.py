@@ -19,6 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
+from snaketrack.calibration.calibration_file import default_colour_model
 from snaketrack.calibration.colour_model import ColourModel, red_intensity
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 
@@ -123,7 +124,7 @@ class GaitEquationController:
         camera: str = "render",
     ):
         self.params = params
-        self.colour_model = colour_model if colour_model is not None else ColourModel()
+        self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.interface = interface
         self.camera = camera
         self.reset()

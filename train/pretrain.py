@@ -130,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    data_path = run_dir / "demonstrations.npz"
     obs, actions, stats = collect(cfg)
+    np.savez_compressed(data_path, obs=obs, actions=actions)
     t1 = time.time()
     print(f"collected {len(obs)} samples in {t1 - t0:.0f} s: {stats}", flush=True)
     model, venv, history = fit(cfg, obs, actions)
