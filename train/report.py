@@ -46,6 +46,9 @@ PROTOCOLS: dict[str, str] = {
 LOST_AFTER_STEPS = 20
 """Steps out of view after which the target counts as lost: the env's ``lost_after_s`` (1 s) at 20 Hz."""
 
+PACE_BAND_M = (2.0, 6.0)
+"""The authors' pace rule acts only when the distance leaves this band (m)."""
+
 BASELINE = "gait_equation"
 """Controller name of the gait-equation baseline (``GaitEquationController.name``)."""
 
@@ -68,6 +71,9 @@ def summarize(tr: Trajectory) -> dict:
         "time_in_view": metrics.time_in_view(tr.visible),
         "ate": metrics.ate(tr.distance, tr.phi),
         "mean_phi_deg": float(np.degrees(tr.phi.mean())) if tr.steps else math.nan,
+        "steps_outside_2_6m": int(
+            np.count_nonzero((tr.distance < PACE_BAND_M[0]) | (tr.distance > PACE_BAND_M[1]))
+        ),
         "distance": stats.to_dict() if stats else None,
     }
 
@@ -195,6 +201,13 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
         "",
         _md_table(*_ate_rows(summaries)),
         "",
+        "In a run whose distance never leaves 2-6 m the authors' pace rule never acts, and both protocols "
+        "give the same run (column `steps outside 2-6 m` of the JSON: "
+        + ", ".join(
+            f"{s['controller']}/{s['track']}/{s['pace']}: {s['steps_outside_2_6m']}" for s in summaries
+        )
+        + ").",
+        "",
         "## Target lost",
         "",
         "None of the runs lost the target."
@@ -272,8 +285,7 @@ def figure8(trajs: list[Trajectory], path: Path) -> None:
             ax.plot(t.time, t.distance, color=colours[t.controller], lw=0.8, label=t.controller)
             hx.hist(
                 t.distance,
-                bins=40,
-                range=(0, 10),
+                bins=np.arange(0.0, 10.05, 0.1),
                 orientation="horizontal",
                 color=colours[t.controller],
                 alpha=0.5,

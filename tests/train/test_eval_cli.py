@@ -4,16 +4,28 @@ import json
 import sys
 
 import pytest
-
 from snaketrack.train import eval_cli
 
 
 def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
     out = tmp_path / "rep"
-    argv = ["--tracks", "line", "--steps", "200", "--out", str(out), "--baseline-camera", "raycast", "--no-progress"]
+    argv = [
+        "--tracks",
+        "line",
+        "--steps",
+        "200",
+        "--out",
+        str(out),
+        "--baseline-camera",
+        "raycast",
+        "--no-progress",
+    ]
     assert eval_cli.main(argv) == 0
     doc = json.loads((out / "report.json").read_text())
-    assert [(r["track"], r["pace"], r["steps"]) for r in doc["runs"]] == [("line", "authors", 200), ("line", "constant", 200)]
+    assert [(r["track"], r["pace"], r["steps"]) for r in doc["runs"]] == [
+        ("line", "authors", 200),
+        ("line", "constant", 200),
+    ]
     for r in doc["runs"]:
         assert r["controller"] == "gait_equation" and not r["target_lost"]
         assert 0.0 <= r["ate"] < 1.0 and set(r["distance"]) == {"mean", "std", "min", "max"}
@@ -50,3 +62,41 @@ def test_bad_arguments_exit_2_with_a_clear_error(argv, message, tmp_path, capsys
 def test_unknown_option_or_protocol_exits_2(capsys):
     assert eval_cli.main(["--protocols", "fast"]) == 2
     assert eval_cli.main(["--frobnicate"]) == 2
+
+
+def _zero_policy(path):
+    """A valid exported-policy file whose actions are all 0 rad: obs (batch, 49) @ zeros (49, 8)."""
+    import numpy as np
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    from snaketrack.interface import POLICY_INTERFACE as I
+    from snaketrack.policy_file import attach_metadata, policy_metadata
+
+    w = numpy_helper.from_array(np.zeros((I.obs_size, I.num_joints), np.float32), "w")
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["obs", "w"], ["actions"])],
+        "policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", I.obs_size])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", I.num_joints])],
+        [w],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    attach_metadata(model, policy_metadata(I))
+    onnx.save(model, str(path))
+    return path
+
+
+def test_an_onnx_policy_runs_beside_the_baseline_on_the_row_camera(tmp_path):
+    policy = _zero_policy(tmp_path / "still.onnx")
+    out = tmp_path / "rep"
+    argv = ["--policy", str(policy), "--tracks", "line", "--steps", "60", "--protocols", "authors"]
+    argv += ["--baseline-camera", "raycast", "--out", str(out), "--no-progress"]
+    assert eval_cli.main(argv) == 0
+    runs = json.loads((out / "report.json").read_text())["runs"]
+    assert [(r["controller"], r["camera"], r["steps"]) for r in runs] == [
+        ("gait_equation", "raycast", 60),
+        ("policy:still", "raycast", 60),
+    ]
+    assert "ATE policy:still" in (out / "report.md").read_text()

@@ -1,11 +1,11 @@
 """run_episode: what it records, which camera it gives a controller, and that runs repeat exactly."""
 
 import numpy as np
-
-from snaketrack.controller import GaitEquationController
 from snaketrack.train import metrics
 from snaketrack.train.evaluation import END_STEPS, controller_camera, run_episode
 from snaketrack.train.report import LOST_AFTER_STEPS
+
+from snaketrack.controller import GaitEquationController
 
 
 def test_baseline_keeps_the_target_in_view_for_3000_steps_on_the_line():
@@ -19,7 +19,9 @@ def test_baseline_keeps_the_target_in_view_for_3000_steps_on_the_line():
     assert tr.snapshot_steps.tolist() == [0, 1000, 2000, 3000]
     assert tr.body_xy.shape == (4, 9, 2) and tr.snapshot_target_xy.shape == (4, 2)
     np.testing.assert_allclose(tr.distance, metrics.distances(tr.head_xy, tr.target_xy), atol=1e-9)
-    np.testing.assert_allclose(tr.phi, metrics.bearing_errors(tr.head_xy, tr.heading, tr.target_xy), atol=1e-9)
+    np.testing.assert_allclose(
+        tr.phi, metrics.bearing_errors(tr.head_xy, tr.heading, tr.target_xy), atol=1e-9
+    )
     assert 3.0 < tr.distance.mean() < 5.0
     assert tr.head_xy[-1, 0] > 30.0  # it went somewhere: the target moves 45 m in 150 s at most
 
