@@ -64,7 +64,9 @@ class GaitParams:
 
     The defaults (rounded to 4 digits) are the result of ``python -m snaketrack.train.baseline_search``
     (random tracks only, never the test tracks; see ``reports/baseline_search.md``). The two reference
-    coverages were measured with the snake at rest and the ball 4 m straight ahead.
+    coverages were measured with the snake at rest and the ball 4 m straight ahead, under the colour model
+    threshold 0.02 / full scale 0.6 that the search ran with; the shipped calibration (full scale 0.5765)
+    gives 0.00132 and 0.0215, within 3%, so they were kept.
     """
 
     amplitude: float = 0.5361
