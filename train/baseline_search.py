@@ -31,10 +31,10 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
-from snaketrack.train import metrics
-from snaketrack.train.evaluation import run_episode
 
 from snaketrack.controller import GaitEquationController, GaitParams
+from snaketrack.train import metrics
+from snaketrack.train.evaluation import run_episode
 
 SPACE: dict[str, tuple[float, float, bool]] = {
     "amplitude": (0.25, 0.8, False),

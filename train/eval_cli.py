@@ -108,9 +108,10 @@ def make_controller(label: str, path: Path | None, cfg: EvalConfig):
 
 def run(cfg: EvalConfig, command: str = "") -> dict:
     """Run every (controller, track, seed, protocol) and write the report; return its JSON dict."""
+    from tqdm import tqdm
+
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.report import terminal_report, write_report
-    from tqdm import tqdm
 
     entries = validate(cfg)
     os.environ.setdefault("MUJOCO_GL", "egl")

@@ -19,11 +19,11 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from snaketrack.train.randomization import DomainRandomization
-from snaketrack.train.tracks import PaceRule
 
 from snaketrack.controller import Controller, Sensed
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.train.randomization import DomainRandomization
+from snaketrack.train.tracks import PaceRule
 
 SNAPSHOT_EVERY = 1000
 """Steps between body snapshots (Figure 7 draws the body every 1000 steps)."""

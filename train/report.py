@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
 from snaketrack.train import metrics
 from snaketrack.train.evaluation import END_LOST, Trajectory
 

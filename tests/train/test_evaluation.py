@@ -1,11 +1,11 @@
 """run_episode: what it records, which camera it gives a controller, and that runs repeat exactly."""
 
 import numpy as np
+
+from snaketrack.controller import GaitEquationController
 from snaketrack.train import metrics
 from snaketrack.train.evaluation import END_STEPS, controller_camera, run_episode
 from snaketrack.train.report import LOST_AFTER_STEPS
-
-from snaketrack.controller import GaitEquationController
 
 
 def test_baseline_keeps_the_target_in_view_for_3000_steps_on_the_line():
