@@ -81,11 +81,10 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
 def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     """A PPO model whose actor imitates `actions`, and the VecNormalize holding the obs statistics."""
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from snaketrack.train.env import SnakeTrackingEnv
-    from snaketrack.train.train_cli import env_config
+    from snaketrack.train.train_cli import env_config, new_ppo
 
     torch.manual_seed(cfg.seed)
     tc = cfg.train
@@ -93,13 +92,7 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     venv.obs_rms.mean = obs.mean(axis=0).astype(np.float64)
     venv.obs_rms.var = obs.var(axis=0).astype(np.float64)
     venv.obs_rms.count = len(obs)
-    model = PPO(
-        "MlpPolicy", venv, n_steps=tc.n_steps, batch_size=tc.batch_size, n_epochs=tc.n_epochs,
-        learning_rate=tc.learning_rate, gamma=tc.gamma, gae_lambda=tc.gae_lambda, clip_range=tc.clip_range,
-        ent_coef=tc.ent_coef, seed=cfg.seed, device="cpu",
-        policy_kwargs=dict(net_arch=dict(pi=list(tc.hidden_sizes), vf=list(tc.hidden_sizes)),
-                           log_std_init=tc.log_std_init, activation_fn=torch.nn.Tanh),
-    )  # fmt: skip
+    model = new_ppo(tc, venv)
     x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
     y = torch.as_tensor(actions, dtype=torch.float32)
     policy = model.policy

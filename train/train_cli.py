@@ -147,6 +147,20 @@ def _tracking_callback():
     return TrackingMetrics()
 
 
+def new_ppo(cfg: TrainConfig, venv):
+    """A fresh PPO model with the config's hyperparameters and network on `venv`."""
+    import torch
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=cfg.seed, device="cpu", verbose=0,
+        policy_kwargs=dict(net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
+                           log_std_init=cfg.log_std_init, activation_fn=torch.nn.Tanh),
+    )  # fmt: skip
+
+
 def train(cfg: TrainConfig) -> Path:
     """Run PPO as configured; returns the run folder."""
     import torch
@@ -179,27 +193,7 @@ def train(cfg: TrainConfig) -> Path:
                 model.policy.log_std.fill_(cfg.log_std_init)
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
-        model = PPO(
-            "MlpPolicy",
-            venv,
-            n_steps=cfg.n_steps,
-            batch_size=cfg.batch_size,
-            n_epochs=cfg.n_epochs,
-            learning_rate=cfg.learning_rate,
-            gamma=cfg.gamma,
-            gae_lambda=cfg.gae_lambda,
-            clip_range=cfg.clip_range,
-            ent_coef=cfg.ent_coef,
-            target_kl=cfg.target_kl,
-            policy_kwargs=dict(
-                net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
-                log_std_init=cfg.log_std_init,
-                activation_fn=torch.nn.Tanh,
-            ),
-            seed=cfg.seed,
-            device="cpu",
-            verbose=0,
-        )
+        model = new_ppo(cfg, venv)
     formats = ["csv", "log"]
     try:
         import tensorboard  # noqa: F401
