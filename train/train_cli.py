@@ -49,6 +49,10 @@ class TrainConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
+    freeze_log_std: bool = False
+    """Keep the exploration std at log_std_init instead of learning it. A learned std on this task can grow
+    into the gait itself: the noisy policy slithers while its mean (the deployed, deterministic policy)
+    stands still."""
     target_kl: float | None = None
     """Stop an update's epochs early when the policy's KL divergence exceeds this (None: never)."""
     log_std_init: float = -1.6
@@ -66,6 +70,8 @@ class TrainConfig:
     """Domain randomization on (the default DomainRandomization ranges)."""
     pace: str = "authors"
     """Target pace during training: "authors" (2-to-6 m rule) or "constant"."""
+    eval_every: int = 50_000
+    """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
     """Save a checkpoint every this many env steps."""
     resume: str | None = None
@@ -161,6 +167,40 @@ def new_ppo(cfg: TrainConfig, venv):
     )  # fmt: skip
 
 
+def _deterministic_eval_callback(cfg: TrainConfig, venv):
+    """Every `eval_every` steps: the deterministic policy (what export ships) on a fixed random track with
+    the target at constant pace, no randomization; logs steps kept, mean |d - 4| and distance std."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+    from snaketrack.train.tracks import PaceRule
+
+    class DeterministicTracking(BaseCallback):
+        def _init_callback(self):
+            self._env = SnakeTrackingEnv(EnvConfig(track="random", track_seed=10_001, pace=PaceRule(mode="constant"), max_steps=cfg.max_episode_steps))
+            self._next = 0
+
+        def _on_step(self):
+            if self.num_timesteps < self._next:
+                return True
+            self._next = self.num_timesteps + cfg.eval_every
+            obs, _ = self._env.reset(seed=10_001)
+            distances = []
+            while True:
+                action, _ = self.model.predict(venv.normalize_obs(obs), deterministic=True)
+                obs, _, term, trunc, info = self._env.step(action)
+                distances.append(info["distance"])
+                if term or trunc:
+                    break
+            d = np.array(distances)
+            self.logger.record("eval_deterministic/steps_kept", len(d))
+            self.logger.record("eval_deterministic/mean_distance_error_m", float(np.abs(d - 4.0).mean()))
+            self.logger.record("eval_deterministic/distance_std_m", float(d.std()))
+            return True
+
+    return DeterministicTracking()
+
+
 def train(cfg: TrainConfig) -> Path:
     """Run PPO as configured; returns the run folder."""
     import torch
@@ -194,6 +234,8 @@ def train(cfg: TrainConfig) -> Path:
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
+    if cfg.freeze_log_std:
+        model.policy.log_std.requires_grad_(False)
     formats = ["csv", "log"]
     try:
         import tensorboard  # noqa: F401
@@ -211,6 +253,7 @@ def train(cfg: TrainConfig) -> Path:
                 save_vecnormalize=True,
             ),
             _tracking_callback(),
+            _deterministic_eval_callback(cfg, venv),
         ]
     )
     t0 = time.time()
