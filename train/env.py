@@ -219,7 +219,13 @@ class SnakeTrackingEnv(gym.Env):
         return self._observation(), reward, terminated, truncated, info
 
     def _red_row(self) -> np.ndarray:
-        return extract_red_row(self.camera_frame(), self.config.colour_model, self.interface.camera)
+        self._last_frame = self.camera_frame()
+        return extract_red_row(self._last_frame, self.config.colour_model, self.interface.camera)
+
+    @property
+    def last_frame(self) -> np.ndarray:
+        """The BGR frame the latest observation's red row was taken from (no second render)."""
+        return self._last_frame
 
     def _observation(self) -> np.ndarray:
         draw, rng = self.draw, self.np_random

@@ -147,7 +147,7 @@ def run_episode(
                 joint_pos=obs[sl_q].astype(np.float64),
                 joint_vel=obs[sl_qd].astype(np.float64),
                 head_speed=float(obs[sl_v][0]),
-                frame_bgr=env.camera_frame(),
+                frame_bgr=env.last_frame,
             )
             targets = np.asarray(controller.act(sensed), dtype=np.float64)
             obs, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)

@@ -64,7 +64,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         expert.reset()
         for k in range(cfg.train.max_episode_steps):
-            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.camera_frame())
+            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame)
             label = expert.act(sensed) / scale
             obs_buf[n], act_buf[n] = obs, label
             n += 1
