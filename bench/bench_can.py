@@ -25,6 +25,7 @@ from collections.abc import Callable
 
 import can
 import numpy as np
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.safety import SafetyGuard
 from snaketrack.hardware.servo_bus import ServoBus

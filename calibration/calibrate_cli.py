@@ -22,6 +22,7 @@ from typing import Annotated
 import cv2
 import numpy as np
 import tyro
+
 from snaketrack.calibration.calibration_file import (
     Calibration,
     CameraInfo,

@@ -58,9 +58,13 @@ def sample_row_pixels(frame_bgr: np.ndarray, grid: CameraGrid = POLICY_INTERFACE
     """
     if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
         shape = getattr(frame_bgr, "shape", None)
-        raise ValueError(f"expected a BGR frame of shape (H, W, 3), got {type(frame_bgr).__name__} of shape {shape}")
+        raise ValueError(
+            f"expected a BGR frame of shape (H, W, 3), got {type(frame_bgr).__name__} of shape {shape}"
+        )
     if frame_bgr.dtype != np.uint8:
-        raise ValueError(f"expected a uint8 frame, got dtype {frame_bgr.dtype}; convert with frame.astype(np.uint8)")
+        raise ValueError(
+            f"expected a uint8 frame, got dtype {frame_bgr.dtype}; convert with frame.astype(np.uint8)"
+        )
     h, w = frame_bgr.shape[:2]
     if (h, w) == (1, grid.width):
         return frame_bgr[0]

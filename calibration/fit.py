@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
 from snaketrack.calibration.colour_model import ColourModel, redness
 
 Roi = tuple[int, int, int, int]

@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 import cv2
+
 from snaketrack.calibration import calibrate_cli
 from snaketrack.calibration.sim_frames import render_frames, target_positions
 from snaketrack.train.scene import SceneSpec

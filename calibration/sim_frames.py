@@ -15,11 +15,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
 from snaketrack.hardware.robot_description import SnakeSpec  # noqa: E402
+from snaketrack.interface import POLICY_INTERFACE, CameraGrid  # noqa: E402
 from snaketrack.train.camera import HEAD_CAMERA, RenderedCamera, _head_camera_geomgroup  # noqa: E402
 from snaketrack.train.scene import SceneSpec, build_model  # noqa: E402
-
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -106,7 +106,6 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
     from snaketrack.hardware.servo_config import load_servo_config
-
     from snaketrack.interface import POLICY_INTERFACE
 
     period = POLICY_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
+
 from snaketrack.hardware.robot_description import SnakeSpec
 
 

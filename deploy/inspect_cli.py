@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import tyro
+
 from snaketrack.deploy.recording import SCALAR_ENTITIES
 
 

@@ -29,10 +29,10 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from snaketrack.deploy.camera_source import CameraError, CameraSource
-from snaketrack.hardware.servo_errors import ServoError
 
 from snaketrack.controller import Controller, Sensed
+from snaketrack.deploy.camera_source import CameraError, CameraSource
+from snaketrack.hardware.servo_errors import ServoError
 from snaketrack.interface import POLICY_INTERFACE
 
 log = logging.getLogger(__name__)

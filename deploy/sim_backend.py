@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
 from snaketrack.hardware.servo_config import ServoConfig
 from snaketrack.hardware.sim_servos import ServoCommands, ServoStates, SimServos
-
 from snaketrack.interface import POLICY_INTERFACE
 
 

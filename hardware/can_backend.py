@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import can
+
 from snaketrack.hardware.servo_config import BusConfig
 from snaketrack.hardware.servo_errors import ServoError
 

@@ -96,9 +96,7 @@ def _wheel_geoms(spec: SnakeSpec, i: int) -> str:
         if spec.wheel_shape == "sphere":
             geom = f'<geom name="w{i}{side}" type="sphere" size="{r}" mass="{spec.wheel_mass}"'
         elif spec.wheel_shape == "cylinder":
-            geom = (
-                f'<geom name="w{i}{side}" type="cylinder" size="{r} 0.01" euler="90 0 0" mass="{spec.wheel_mass}"'
-            )
+            geom = f'<geom name="w{i}{side}" type="cylinder" size="{r} 0.01" euler="90 0 0" mass="{spec.wheel_mass}"'
         else:
             raise ValueError(f"wheel_shape must be 'sphere' or 'cylinder', got {spec.wheel_shape!r}")
         out.append(

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from types import FrameType
 
 import numpy as np
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.servo_bus import Feedback, ServoBus
 from snaketrack.hardware.servo_config import SafetyConfig

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.can_backend import open_bus
 from snaketrack.hardware.servo_config import JointConfig, ServoConfig

@@ -53,6 +53,7 @@ from typing import Literal, Protocol
 
 import can
 import numpy as np
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.can_backend import open_bus
 from snaketrack.hardware.servo_config import ServoConfig

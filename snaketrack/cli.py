@@ -12,7 +12,10 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "deploy": ("snaketrack.deploy.deploy_cli", "run the control loop on the robot or the simulated robot"),
     "inspect": ("snaketrack.deploy.inspect_cli", "summarize a rerun recording, export CSV and plots"),
-    "calibrate": ("snaketrack.calibration.calibrate_cli", "calibrate the camera's colour model for the red target"),
+    "calibrate": (
+        "snaketrack.calibration.calibrate_cli",
+        "calibrate the camera's colour model for the red target",
+    ),
     "eval": ("snaketrack.train.eval_cli", "evaluate controllers on the test tracks with the paper's metrics"),
     "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env"),
     "export": ("snaketrack.train.export", "export a trained checkpoint to one ONNX file"),
@@ -20,7 +23,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def _usage() -> str:
-    lines = ["usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options)", "", "commands:"]
+    lines = [
+        "usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options)",
+        "",
+        "commands:",
+    ]
     lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
     return "\n".join(lines)
 

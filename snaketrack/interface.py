@@ -59,7 +59,9 @@ class CameraGrid:
     def row_elevation_deg(self) -> float:
         """Angle (deg) of the sampled row's centre above the optical axis; positive is up."""
         offset_px = self.height / 2 - (self.row + 0.5)
-        return math.degrees(math.atan(offset_px * math.tan(math.radians(self.fovy_deg) / 2) / (self.height / 2)))
+        return math.degrees(
+            math.atan(offset_px * math.tan(math.radians(self.fovy_deg) / 2) / (self.height / 2))
+        )
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,10 @@ class PolicyInterface:
         """Map raw actions (..., num_joints) to joint targets in radians, clipping to the action range."""
         import numpy as np
 
-        return np.clip(np.asarray(action, dtype=np.float64), self.action_low, self.action_high) * self.action_scale
+        return (
+            np.clip(np.asarray(action, dtype=np.float64), self.action_low, self.action_high)
+            * self.action_scale
+        )
 
     def pack_observation(self, parts: dict):
         """Concatenate named parts into one float32 observation of shape (obs_size,), in the layout's order.
@@ -137,10 +142,14 @@ class PolicyInterface:
         start = 0
         for f in self.fields:
             if f.name not in parts:
-                raise ValueError(f"observation part {f.name!r} is missing; expected parts {[g.name for g in self.fields]}")
+                raise ValueError(
+                    f"observation part {f.name!r} is missing; expected parts {[g.name for g in self.fields]}"
+                )
             value = np.asarray(parts[f.name], dtype=np.float32).reshape(-1)
             if value.size != f.size:
-                raise ValueError(f"observation part {f.name!r} has {value.size} values, expected {f.size} ({f.unit})")
+                raise ValueError(
+                    f"observation part {f.name!r} has {value.size} values, expected {f.size} ({f.unit})"
+                )
             out[start : start + f.size] = value
             start += f.size
         return out

@@ -58,7 +58,9 @@ def load_policy_metadata(path: str | Path) -> dict[str, str]:
     try:
         model = onnx.load(str(path), load_external_data=False)
     except Exception as err:  # onnx raises DecodeError, ValueError, ... depending on the corruption
-        raise PolicyFileError(f"{path} is not a readable ONNX file ({type(err).__name__}: {err}); re-export it") from err
+        raise PolicyFileError(
+            f"{path} is not a readable ONNX file ({type(err).__name__}: {err}); re-export it"
+        ) from err
     meta = {p.key: p.value for p in model.metadata_props}
     missing = [k for k in REQUIRED_KEYS if k not in meta]
     if missing:
@@ -115,8 +117,12 @@ def policy_metadata(
         "env_id": interface.env_id,
         "control_period_s": repr(interface.control_period_s),
         "action_mapping": json.dumps(
-            {"low": interface.action_low, "high": interface.action_high,
-             "scale_rad_per_unit": interface.action_scale, "output": "radians"}
+            {
+                "low": interface.action_low,
+                "high": interface.action_high,
+                "scale_rad_per_unit": interface.action_scale,
+                "output": "radians",
+            }
         ),  # fmt: skip
         "train_config": json.dumps(train_config or {}, sort_keys=True),
         "steps_trained": str(int(steps_trained)),

@@ -33,7 +33,12 @@ def test_control_period_is_an_integer_number_of_physics_steps():
 
 def test_pack_observation_orders_parts_and_checks_sizes():
     i = POLICY_INTERFACE
-    parts = {"joint_pos": np.arange(8), "joint_vel": np.arange(8) + 10, "head_speed": 0.5, "red_row": np.ones(32)}
+    parts = {
+        "joint_pos": np.arange(8),
+        "joint_vel": np.arange(8) + 10,
+        "head_speed": 0.5,
+        "red_row": np.ones(32),
+    }
     obs = i.pack_observation(parts)
     assert obs.dtype == np.float32 and obs.shape == (49,)
     assert obs[i.obs_slice("joint_vel")][0] == 10 and obs[16] == 0.5 and obs[48] == 1.0

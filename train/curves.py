@@ -41,7 +41,11 @@ def random_policy_measures(episodes: int = 6, std: float = 0.2, seed: int = 0) -
         returns.append(total)
         lengths.append(n)
         errors.append(float(np.mean(err)))
-    return {"return": float(np.mean(returns)), "episode_steps": float(np.mean(lengths)), "distance_error_m": float(np.mean(errors))}
+    return {
+        "return": float(np.mean(returns)),
+        "episode_steps": float(np.mean(lengths)),
+        "distance_error_m": float(np.mean(errors)),
+    }
 
 
 def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
@@ -84,10 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     for run in args.runs:
         df = pd.read_csv(Path(run) / "progress.csv")
         steps = df["time/total_timesteps"].to_numpy() / 1e6
-        for ax, (col, _, _) in zip(axes, panels):
+        for ax, (col, _, _) in zip(axes, panels, strict=True):
             if col in df:
                 ax.plot(steps, smooth(df[col].to_numpy(dtype=float)), label=Path(run).name)
-    for ax, (_, key, label) in zip(axes, panels):
+    for ax, (_, key, label) in zip(axes, panels, strict=True):
         if rnd is not None:
             ax.axhline(rnd[key], color="grey", linestyle="--", label="random policy (std 0.2)")
         ax.set_ylabel(label)

@@ -100,7 +100,9 @@ class EnvConfig:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
 
 
-def reward_terms(d_before: float, d_after: float, bearing_after: float, cfg: RewardConfig) -> dict[str, float]:
+def reward_terms(
+    d_before: float, d_after: float, bearing_after: float, cfg: RewardConfig
+) -> dict[str, float]:
     """The reward's named terms (distances in m, bearing in rad); the step reward is their sum."""
     dt, dr = cfg.target_distance, cfg.distance_radius
     return {
@@ -115,7 +117,13 @@ class SnakeTrackingEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, config: EnvConfig = EnvConfig(), interface: PolicyInterface = POLICY_INTERFACE, render_mode=None, **overrides):
+    def __init__(
+        self,
+        config: EnvConfig = EnvConfig(),
+        interface: PolicyInterface = POLICY_INTERFACE,
+        render_mode=None,
+        **overrides,
+    ):
         if overrides:
             config = replace(config, **overrides)
         self.config = config
@@ -127,7 +135,9 @@ class SnakeTrackingEnv(gym.Env):
         self._viewer = None
         self.dt = interface.control_period_s
         n = interface.num_joints
-        self.action_space = gym.spaces.Box(interface.action_low, interface.action_high, shape=(n,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(
+            interface.action_low, interface.action_high, shape=(n,), dtype=np.float32
+        )
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
         high = np.full(interface.obs_size, np.inf, dtype=np.float32)
         row = interface.obs_slice("red_row")
@@ -185,7 +195,10 @@ class SnakeTrackingEnv(gym.Env):
         obs = self._observation()
         info = self._info()
         info.update(
-            randomization=draw.to_dict(), track=track_name, track_seed=track_seed, latency_steps=draw.latency_steps
+            randomization=draw.to_dict(),
+            track=track_name,
+            track_seed=track_seed,
+            latency_steps=draw.latency_steps,
         )
         return obs, info
 

@@ -21,7 +21,13 @@ import numpy as np
 import tyro
 
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
-from snaketrack.policy_file import INPUT_NAME, OUTPUT_NAME, PolicyInterfaceMismatch, attach_metadata, policy_metadata
+from snaketrack.policy_file import (
+    INPUT_NAME,
+    OUTPUT_NAME,
+    PolicyInterfaceMismatch,
+    attach_metadata,
+    policy_metadata,
+)
 
 
 def run_config_for(checkpoint: Path) -> dict:
@@ -58,9 +64,15 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = POLICY_INTER
             self.action_net = policy.action_net
             rms = vecnormalize.obs_rms
             self.register_buffer("mean", torch.as_tensor(rms.mean, dtype=torch.float32))
-            self.register_buffer("inv_std", torch.as_tensor(1.0 / np.sqrt(rms.var + vecnormalize.epsilon), dtype=torch.float32))
+            self.register_buffer(
+                "inv_std", torch.as_tensor(1.0 / np.sqrt(rms.var + vecnormalize.epsilon), dtype=torch.float32)
+            )
             self.clip_obs = float(vecnormalize.clip_obs)
-            self.low, self.high, self.scale = interface.action_low, interface.action_high, interface.action_scale
+            self.low, self.high, self.scale = (
+                interface.action_low,
+                interface.action_high,
+                interface.action_scale,
+            )
 
         def forward(self, obs):
             x = torch.clamp((obs - self.mean) * self.inv_std, -self.clip_obs, self.clip_obs)
@@ -85,7 +97,9 @@ def load_checkpoint(checkpoint: Path):
     model = PPO.load(str(checkpoint), device="cpu")
     n_obs = model.observation_space.shape[0]
     if n_obs != POLICY_INTERFACE.obs_size:
-        raise PolicyInterfaceMismatch(f"checkpoint takes {n_obs} observations, the interface has {POLICY_INTERFACE.obs_size}")
+        raise PolicyInterfaceMismatch(
+            f"checkpoint takes {n_obs} observations, the interface has {POLICY_INTERFACE.obs_size}"
+        )
     with open(_vecnormalize_beside(checkpoint), "rb") as f:
         vecnormalize = pickle.load(f)
     return model, vecnormalize, run_config
@@ -106,7 +120,9 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
         dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}}, opset_version=17, dynamo=False,
     )  # fmt: skip
     proto = onnx.load(str(out))
-    attach_metadata(proto, policy_metadata(POLICY_INTERFACE, run_config.get("train", {}), model.num_timesteps))
+    attach_metadata(
+        proto, policy_metadata(POLICY_INTERFACE, run_config.get("train", {}), model.num_timesteps)
+    )
     onnx.checker.check_model(proto)
     onnx.save(proto, str(out))
     return out

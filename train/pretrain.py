@@ -88,7 +88,13 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
 
     torch.manual_seed(cfg.seed)
     tc = cfg.train
-    venv = VecNormalize(DummyVecEnv([lambda: SnakeTrackingEnv(env_config(tc))]), norm_obs=True, norm_reward=True, gamma=tc.gamma, clip_obs=10.0)
+    venv = VecNormalize(
+        DummyVecEnv([lambda: SnakeTrackingEnv(env_config(tc))]),
+        norm_obs=True,
+        norm_reward=True,
+        gamma=tc.gamma,
+        clip_obs=10.0,
+    )
     venv.obs_rms.mean = obs.mean(axis=0).astype(np.float64)
     venv.obs_rms.var = obs.var(axis=0).astype(np.float64)
     venv.obs_rms.count = len(obs)

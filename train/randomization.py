@@ -76,7 +76,9 @@ def sample(cfg: DomainRandomization, rng: np.random.Generator, snake: SnakeSpec,
         return float(rng.uniform(*lo_hi))
 
     def jitter(rgb):
-        return tuple(float(np.clip(c + rng.uniform(-cfg.colour_jitter, cfg.colour_jitter), 0, 1)) for c in rgb)
+        return tuple(
+            float(np.clip(c + rng.uniform(-cfg.colour_jitter, cfg.colour_jitter), 0, 1)) for c in rgb
+        )
 
     b = u(cfg.brightness_scale)
     drawn_scene = replace(

@@ -65,7 +65,11 @@ def line_track(seed: int | None = None, length: float = 200.0) -> Track:
 
 
 def wave_track(
-    seed: int | None = None, straight: float = 5.0, amplitude: float = 5.0, wavenumber: float = 0.2, length: float = 200.0
+    seed: int | None = None,
+    straight: float = 5.0,
+    amplitude: float = 5.0,
+    wavenumber: float = 0.2,
+    length: float = 200.0,
 ) -> Track:
     """Straight for `straight` m, then y = amplitude * sin(wavenumber * (x - straight)) (the authors' wave)."""
     x = np.concatenate([[0.0], np.linspace(straight, straight + length, int(length / 0.1) + 1)])
@@ -110,7 +114,12 @@ def register_track(name: str, factory: TrackFactory) -> None:
     TRACKS[name] = factory
 
 
-for _name, _factory in (("line", line_track), ("wave", wave_track), ("zigzag", zigzag_track), ("random", random_track)):
+for _name, _factory in (
+    ("line", line_track),
+    ("wave", wave_track),
+    ("zigzag", zigzag_track),
+    ("random", random_track),
+):
     register_track(_name, _factory)
 
 TEST_TRACKS = ("line", "wave", "zigzag", "random")

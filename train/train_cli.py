@@ -49,6 +49,10 @@ class TrainConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
+    critic_warmup_steps: int = 0
+    """Train only the value function for this many env steps before the policy may change. A warm-started
+    policy (``init_policy``) meets an untrained critic whose first advantages are noise; without a
+    warm-up the first updates undo the cloned gait."""
     freeze_log_std: bool = False
     """Keep the exploration std at log_std_init instead of learning it. A learned std on this task can grow
     into the gait itself: the noisy policy slithers while its mean (the deployed, deterministic policy)
@@ -167,6 +171,31 @@ def new_ppo(cfg: TrainConfig, venv):
     )  # fmt: skip
 
 
+def _set_actor_trainable(model, cfg: TrainConfig, trainable: bool) -> None:
+    """Let PPO change the policy (mean network, and the std unless frozen) or only the value function."""
+    policy = model.policy
+    for p in list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters()):
+        p.requires_grad_(trainable)
+    policy.log_std.requires_grad_(trainable and not cfg.freeze_log_std)
+
+
+def _critic_warmup_callback(cfg: TrainConfig):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        """Unfreezes the policy once `critic_warmup_steps` env steps have trained the value function."""
+
+        def _on_step(self):
+            return True
+
+        def _on_rollout_end(self):
+            warm = self.num_timesteps >= cfg.critic_warmup_steps
+            _set_actor_trainable(self.model, cfg, trainable=warm)
+            self.logger.record("train/actor_trainable", float(warm))
+
+    return CriticWarmup()
+
+
 def _deterministic_eval_callback(cfg: TrainConfig, venv):
     """Every `eval_every` steps: the deterministic policy (what export ships) on a fixed random track with
     the target at constant pace, no randomization; logs steps kept, mean |d - 4| and distance std."""
@@ -177,7 +206,14 @@ def _deterministic_eval_callback(cfg: TrainConfig, venv):
 
     class DeterministicTracking(BaseCallback):
         def _init_callback(self):
-            self._env = SnakeTrackingEnv(EnvConfig(track="random", track_seed=10_001, pace=PaceRule(mode="constant"), max_steps=cfg.max_episode_steps))
+            self._env = SnakeTrackingEnv(
+                EnvConfig(
+                    track="random",
+                    track_seed=10_001,
+                    pace=PaceRule(mode="constant"),
+                    max_steps=cfg.max_episode_steps,
+                )
+            )
             self._next = 0
 
         def _on_step(self):
@@ -213,7 +249,14 @@ def train(cfg: TrainConfig) -> Path:
     run_dir = Path(cfg.run_dir)
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(
-        json.dumps({"train": asdict(cfg), "interface": POLICY_INTERFACE.to_dict(), "interface_hash": POLICY_INTERFACE.hash}, indent=2)
+        json.dumps(
+            {
+                "train": asdict(cfg),
+                "interface": POLICY_INTERFACE.to_dict(),
+                "interface_hash": POLICY_INTERFACE.hash,
+            },
+            indent=2,
+        )
     )
     venv = make_vec_env(cfg)
     start_from = cfg.resume or cfg.init_policy
@@ -234,8 +277,7 @@ def train(cfg: TrainConfig) -> Path:
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
-    if cfg.freeze_log_std:
-        model.policy.log_std.requires_grad_(False)
+    _set_actor_trainable(model, cfg, trainable=cfg.critic_warmup_steps <= 0)
     formats = ["csv", "log"]
     try:
         import tensorboard  # noqa: F401
@@ -254,6 +296,7 @@ def train(cfg: TrainConfig) -> Path:
             ),
             _tracking_callback(),
             _deterministic_eval_callback(cfg, venv),
+            _critic_warmup_callback(cfg),
         ]
     )
     t0 = time.time()
@@ -269,7 +312,17 @@ def train(cfg: TrainConfig) -> Path:
     venv.save(str(run_dir / "vecnormalize.pkl"))
     steps = model.num_timesteps - steps0
     with open(run_dir / "train.log", "a") as f:
-        f.write(json.dumps({"steps": int(steps), "wall_s": round(wall, 1), "steps_per_s": round(steps / wall, 1), "total_steps": int(model.num_timesteps)}) + "\n")
+        f.write(
+            json.dumps(
+                {
+                    "steps": int(steps),
+                    "wall_s": round(wall, 1),
+                    "steps_per_s": round(steps / wall, 1),
+                    "total_steps": int(model.num_timesteps),
+                }
+            )
+            + "\n"
+        )
     venv.close()
     return run_dir
 
@@ -279,7 +332,9 @@ def _vecnormalize_beside(model_zip: Path) -> Path:
     name = model_zip.name
     candidates = [model_zip.with_name("vecnormalize.pkl")]
     if name.startswith("ppo_") and name.endswith("_steps.zip"):
-        candidates.insert(0, model_zip.with_name(name.replace("ppo_", "ppo_vecnormalize_").replace(".zip", ".pkl")))
+        candidates.insert(
+            0, model_zip.with_name(name.replace("ppo_", "ppo_vecnormalize_").replace(".zip", ".pkl"))
+        )
     for c in candidates:
         if c.exists():
             return c

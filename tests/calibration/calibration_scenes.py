@@ -9,6 +9,7 @@ import functools
 
 import cv2
 import numpy as np
+
 from snaketrack.calibration.sim_frames import SimFrame, render_frames, target_positions
 from snaketrack.train.scene import SceneSpec
 

@@ -6,6 +6,7 @@ from datetime import datetime, timezone
 
 import pytest
 import tomli_w
+
 from snaketrack.calibration.calibration_file import (
     Calibration,
     CalibrationFileError,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from calibration_scenes import SCENES, grow, row_column, scene_frames, shrink
+
 from snaketrack.calibration.colour_model import ColourModel, extract_red_row, redness
 from snaketrack.calibration.fit import (
     FitError,

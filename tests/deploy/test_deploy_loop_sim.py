@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
 from snaketrack.deploy.inspect_cli import read_recording, summarize
 from snaketrack.hardware import mit_protocol as mit

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 from conftest import make_policy_file
-from snaketrack.deploy.policy_runner import OnnxPolicyController
 
 from snaketrack.controller import Sensed
+from snaketrack.deploy.policy_runner import OnnxPolicyController
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.policy_file import PolicyFileError, PolicyInterfaceMismatch
 

@@ -6,6 +6,7 @@ import itertools
 import os
 
 import pytest
+
 from snaketrack.hardware.servo_config import ServoConfig, load_servo_config
 
 _channels = itertools.count()

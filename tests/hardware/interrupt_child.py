@@ -10,6 +10,7 @@ import sys
 import time
 
 import numpy as np
+
 from snaketrack.hardware.safety import SafetyGuard
 from snaketrack.hardware.servo_bus import ServoBus
 from snaketrack.hardware.servo_config import load_servo_config

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
+
 from snaketrack.hardware import mit_protocol as mit
 
 CHILD = Path(__file__).with_name("interrupt_child.py")

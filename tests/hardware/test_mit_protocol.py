@@ -7,6 +7,7 @@ import math
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.servo_errors import InvalidCommand, MalformedFrame
 

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.safety import SafetyGuard
 from snaketrack.hardware.servo_bus import ServoBus

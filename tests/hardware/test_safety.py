@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.safety import SafetyGuard, TargetFilter
 from snaketrack.hardware.servo_bus import ServoBus

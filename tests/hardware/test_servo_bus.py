@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.safety import SafetyGuard
 from snaketrack.hardware.servo_bus import ServoBus

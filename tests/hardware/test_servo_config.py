@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from snaketrack.hardware.robot_description import joint_names
 from snaketrack.hardware.servo_config import load_servo_config, parse_servo_config
 from snaketrack.hardware.servo_errors import ConfigError

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.can_backend import open_bus
 from snaketrack.hardware.safety import SafetyGuard
@@ -193,7 +194,14 @@ def test_host_watchdog_turns_torque_off_when_the_loop_stalls(config: ServoConfig
             while not guard.estopped and time.monotonic() < deadline:
                 time.sleep(0.01)
             assert guard.estopped and "host watchdog" in guard.estop_reason
-            assert _all_limp(sim) and all(sim.status(i) is mit.ServoStatus.DISABLED for i in sim.can_ids)
+
+            def limp_and_disabled() -> bool:
+                return _all_limp(sim) and all(sim.status(i) is mit.ServoStatus.DISABLED for i in sim.can_ids)
+
+            # the stop is latched first; the disable frames reach the servos' thread a moment later
+            while not limp_and_disabled() and time.monotonic() < deadline:
+                time.sleep(0.005)
+            assert limp_and_disabled()
             with pytest.raises(EmergencyStop):
                 guard.cycle(np.zeros(8))
 

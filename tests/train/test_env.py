@@ -89,7 +89,9 @@ def test_reward_is_the_sum_of_its_terms_and_the_papers_formula():
         paper_term = (abs(4 - info["d_before"]) - abs(4 - info["d_after"])) / 2
         assert info["reward_distance"] == pytest.approx(paper_term)
         assert info["reward_keep"] == pytest.approx(0.01 * (1 - abs(info["d_after"] - 4) / 2))
-        assert info["reward_bearing"] == pytest.approx(0.01 * (1 - abs(info["bearing_error"]) / math.radians(60)))
+        assert info["reward_bearing"] == pytest.approx(
+            0.01 * (1 - abs(info["bearing_error"]) / math.radians(60))
+        )
         assert info["d_after"] == pytest.approx(info["distance"])
 
 
@@ -105,7 +107,7 @@ def test_d_before_is_taken_after_the_target_moves():
 def test_truncated_at_the_step_limit_not_terminated():
     env = SnakeTrackingEnv(EnvConfig(max_steps=25))
     env.reset(seed=0)
-    for k in range(25):
+    for _ in range(25):
         _, _, term, trunc, _ = env.step(np.zeros(8, np.float32))
     assert trunc and not term
 
@@ -114,11 +116,12 @@ def test_terminated_after_one_second_without_the_target_in_view():
     env = SnakeTrackingEnv(EnvConfig(track="line", lost_after_s=1.0))
     env.reset(seed=0)
     env.pacer.s = 1e4  # teleport the target far away: nothing red in view from now on
-    for k in range(1, 40):
+    steps = 0
+    term = False
+    while not term and steps < 40:
         _, _, term, _, info = env.step(np.zeros(8, np.float32))
-        if term:
-            break
-    assert term and k == 20 and not info["target_visible"]
+        steps += 1
+    assert term and steps == 20 and not info["target_visible"]
 
 
 def test_randomization_is_drawn_seeded_recorded_and_applied():
@@ -134,7 +137,9 @@ def test_randomization_is_drawn_seeded_recorded_and_applied():
     assert 0.6 <= draw["wheel_friction"] <= 1.2 and draw["latency_steps"] in (0, 1, 2)
     assert 0.25 <= draw["target_speed"] <= 0.35
     _, info_off = SnakeTrackingEnv().reset(seed=11)
-    assert info_off["randomization"]["latency_steps"] == 0 and info_off["randomization"]["joint_pos_noise"] == 0
+    assert (
+        info_off["randomization"]["latency_steps"] == 0 and info_off["randomization"]["joint_pos_noise"] == 0
+    )
 
 
 def test_latency_delays_the_action_by_whole_steps():

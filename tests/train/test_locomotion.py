@@ -27,7 +27,9 @@ def run_gait(amplitude, freq, lag, bias=0.0, direction=+1, seconds=20.0, settle=
     lateral, forward, heights = [], [], []
     for k in range(steps):
         t = k * 0.05
-        robot.set_joint_targets(amplitude * np.sin(2 * math.pi * freq * t - direction * lag * np.arange(8)) + bias)
+        robot.set_joint_targets(
+            amplitude * np.sin(2 * math.pi * freq * t - direction * lag * np.arange(8)) + bias
+        )
         robot.step()
         if t < settle:
             continue

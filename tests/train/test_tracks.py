@@ -1,7 +1,15 @@
 import numpy as np
 import pytest
 
-from snaketrack.train.tracks import TEST_TRACKS, TRACKS, PaceRule, TargetPacer, Track, make_track, register_track
+from snaketrack.train.tracks import (
+    TEST_TRACKS,
+    TRACKS,
+    PaceRule,
+    TargetPacer,
+    Track,
+    make_track,
+    register_track,
+)
 
 
 def _headings(track: Track) -> np.ndarray:

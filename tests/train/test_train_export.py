@@ -10,7 +10,12 @@ import onnxruntime as ort
 import pytest
 
 from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.policy_file import PolicyFileError, PolicyInterfaceMismatch, check_policy_interface, load_policy_metadata
+from snaketrack.policy_file import (
+    PolicyFileError,
+    PolicyInterfaceMismatch,
+    check_policy_interface,
+    load_policy_metadata,
+)
 from snaketrack.train.export import export_onnx
 from snaketrack.train.train_cli import TrainConfig, train
 
@@ -51,10 +56,14 @@ def test_onnx_equals_the_trained_deterministic_action_in_radians(trained, tmp_pa
     assert np.abs(vecnormalize.obs_rms.mean).max() > 0.01
     assert np.abs(vecnormalize.obs_rms.var - 1).max() > 0.1
     rng = np.random.default_rng(0)
-    obs = (rng.normal(size=(64, 49)) * np.sqrt(vecnormalize.obs_rms.var) + vecnormalize.obs_rms.mean).astype(np.float32)
+    obs = (rng.normal(size=(64, 49)) * np.sqrt(vecnormalize.obs_rms.var) + vecnormalize.obs_rms.mean).astype(
+        np.float32
+    )
     obs[:5] *= 50  # far outside the data: clipping of observations and actions is exercised too
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    assert [i.name for i in session.get_inputs()] == ["obs"] and [o.name for o in session.get_outputs()] == ["actions"]
+    assert [i.name for i in session.get_inputs()] == ["obs"] and [o.name for o in session.get_outputs()] == [
+        "actions"
+    ]
     got = session.run(None, {"obs": obs})[0]
     action, _ = model.predict(vecnormalize.normalize_obs(obs), deterministic=True)
     want = np.clip(action, -1.5, 1.5) * (math.pi / 2) / 1.5
