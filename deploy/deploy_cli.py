@@ -19,10 +19,11 @@ import os
 import sys
 import threading
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "snaketrack" / "policies" / "default.onnx"
+DEFAULT_POLICY = Path(str(resources.files("snaketrack") / "policies" / "default.onnx"))
 """The shipped policy; the baseline runs when it does not exist."""
 
 

@@ -62,6 +62,10 @@ class LoopConfig:
     """A tick starting later than this after its deadline (s) counts as late."""
     log_every: int = 1
     """Log the camera image every this many ticks (scalars are logged every tick)."""
+    fresh_feedback: bool = True
+    """Re-send the last command at the start of each tick to read the joints as they are now. MIT servos
+    answer only to commands, so without it the controller sees the state of one period ago, while the
+    training env observes the state at the moment it acts (sim-to-sim: ATE 0.037 stale vs 0.018 in the env)."""
 
     def __post_init__(self):
         if self.stop_mode not in ("hold", "limp"):
@@ -223,7 +227,7 @@ class DeployLoop:
                 self.sim.before_tick(self.clock.now(), move_target=run_k > 0)
             frame = self.camera.read()
             t_start = time.perf_counter()
-            fb = self._feedback
+            fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
             v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
             sensed = Sensed(
                 run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame
