@@ -10,8 +10,11 @@ chain has a long head link and no tail link, and a prototype of that layout move
 forward gaits (reference.md section 10). The locomotion tests in ``tests/train/test_locomotion.py`` pin
 the behaviour that this layout gives.
 
-Why sphere wheels: MuJoCo's solver handles a sphere-plane contact as one point; a cylinder needs several
-and costs about twice as much per step (measured in ``bench/bench_env.py``, ``--wheel cylinder``).
+Wheel shape: spheres, one contact point each. reference.md reports cylinders at about twice the solver
+cost; ``bench/bench_env.py`` measures both side by side, and with MuJoCo 4.0 on this project's machines the
+cylinder model stepped *faster* (about 0.6x the sphere model's time per step). The locomotion tests, the
+training and the shipped policy use spheres; moving to cylinders means re-running the locomotion tests
+and retraining, so it is left as a measured option (``SnakeSpec(wheel_shape="cylinder")``).
 
 This module writes MJCF text only and does not need MuJoCo.
 """
