@@ -53,6 +53,9 @@ class EvalConfig:
     """Camera of the baseline: "render" (the paper's 128 x 80 frame) or "raycast" (the 32-pixel row, faster)."""
     progress: bool = True
     """Show a progress bar."""
+    randomized_tracks: int = 0
+    """Also run each controller on this many random tracks (seeds 1001, 1002, ...) with domain randomization
+    on and the authors' pace, and report the share of runs that keep the target to the end."""
 
 
 def validate(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
@@ -125,10 +128,64 @@ def run(cfg: EvalConfig, command: str = "") -> dict:
         trajs.append(replace(tr, controller="gait_equation" if path is None else label))
     doc = write_report(trajs, cfg.out, command=command)
     print(terminal_report(doc["runs"]))
+    if cfg.randomized_tracks:
+        robustness = run_randomized(cfg, entries)
+        doc["robustness"] = robustness
+        print(robustness_markdown(robustness, command))
     print(
         f"\nreport written to {cfg.out}/ (report.md, report.json, report.txt, {len(doc['figures'])} figures)"
     )
     return doc
+
+
+def run_randomized(cfg: EvalConfig, entries) -> dict:
+    """Each controller on `cfg.randomized_tracks` random tracks under domain randomization (authors' pace);
+    writes robustness.json and robustness.md into `cfg.out` and returns the JSON dict."""
+    import json
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.metrics import ate
+    from snaketrack.train.randomization import DomainRandomization
+
+    seeds = [1001 + i for i in range(cfg.randomized_tracks)]
+    result = {"protocol": "random tracks, DomainRandomization() defaults, pace authors", "steps": cfg.steps,
+              "seeds": seeds, "controllers": {}}  # fmt: skip
+    for label, path in entries:
+        kept, ates, means = [], [], []
+        for seed in tqdm(seeds, desc=f"randomized {label}", disable=not cfg.progress, file=sys.stderr):
+            tr = run_episode(make_controller(label, path, cfg), "random", seed, "authors", steps=cfg.steps,
+                             randomization=DomainRandomization())  # fmt: skip
+            kept.append(tr.end_reason == "steps")
+            ates.append(ate(tr.distance, tr.bearing))
+            means.append(float(tr.distance.mean()))
+        name = "gait_equation" if path is None else label
+        result["controllers"][name] = {
+            "share_kept_to_end": float(np.mean(kept)), "runs": len(seeds), "kept": int(np.sum(kept)),
+            "ate_mean": float(np.mean(ates)), "distance_mean_of_means": float(np.mean(means)),
+        }  # fmt: skip
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "robustness.json").write_text(json.dumps(result, indent=2))
+    (cfg.out / "robustness.md").write_text(robustness_markdown(result, ""))
+    return result
+
+
+def robustness_markdown(result: dict, command: str) -> str:
+    lines = [
+        "## Under domain randomization",
+        "",
+        f"{len(result['seeds'])} random tracks (seeds {result['seeds'][0]}..{result['seeds'][-1]}), "
+        f"{result['steps']} steps, {result['protocol']}.",
+        "",
+        "| controller | kept to the end | mean ATE | mean distance (m) |",
+        "|---|---|---|---|",
+    ]
+    for name, r in result["controllers"].items():
+        lines.append(f"| {name} | {r['kept']}/{r['runs']} ({r['share_kept_to_end']:.0%}) | {r['ate_mean']:.4f} | "
+                     f"{r['distance_mean_of_means']:.2f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

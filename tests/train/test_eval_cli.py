@@ -101,3 +101,17 @@ def test_an_onnx_policy_runs_beside_the_baseline_on_the_row_camera(tmp_path):
         ("policy:still", "raycast", 60),
     ]
     assert "ATE policy:still" in (out / "report.md").read_text()
+
+
+def test_randomized_tracks_report_the_share_kept_to_the_end(tmp_path, capsys):
+    import json
+
+    argv = ["--controllers", "baseline", "--baseline-camera", "raycast", "--tracks", "line", "--steps", "60",
+            "--protocols", "authors", "--randomized-tracks", "2", "--no-progress", "--out", str(tmp_path)]  # fmt: skip
+    assert eval_cli.main(argv) == 0
+    result = json.loads((tmp_path / "robustness.json").read_text())
+    assert result["seeds"] == [1001, 1002] and result["steps"] == 60
+    baseline = result["controllers"]["gait_equation"]
+    assert baseline["runs"] == 2 and 0.0 <= baseline["share_kept_to_end"] <= 1.0
+    assert baseline["share_kept_to_end"] == baseline["kept"] / 2
+    assert "kept to the end" in (tmp_path / "robustness.md").read_text()
