@@ -87,6 +87,7 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     from snaketrack.train.train_cli import env_config, new_ppo
 
     torch.manual_seed(cfg.seed)
+    torch.set_num_threads(1)  # the same result on every machine for a seed
     tc = cfg.train
     venv = VecNormalize(
         DummyVecEnv([lambda: SnakeTrackingEnv(env_config(tc))]),

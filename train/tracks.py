@@ -104,6 +104,27 @@ def random_track(
     return Track("random", _polyline_from_headings(np.full(segments, segment_length), headings))
 
 
+def mixed_track(seed: int | None = None) -> Track:
+    """A training track of a random kind and shape, seeded: a random polyline (half of the seeds), a sine
+    wave or a zigzag whose sizes are drawn away from the test tracks' (amplitude 2-4 or 5.5-6.5 m,
+    wavenumber 0.1-0.15 or 0.24-0.28 /m; legs 6-8 or 12-16 m, turns 40-55 or 65-80 deg), so that a policy meets
+    continuous curves and regular abrupt turns in training without seeing the test tracks themselves."""
+    rng = np.random.default_rng(seed)
+    kind = rng.choice(["random", "random", "wave", "zigzag"])
+
+    def away(a, b, c, d):  # uniform on [a, b] or [c, d]
+        return float(rng.uniform(a, b) if rng.random() < 0.5 else rng.uniform(c, d))
+
+    if kind == "wave":
+        track = wave_track(amplitude=away(2, 4, 5.5, 6.5), wavenumber=away(0.1, 0.15, 0.24, 0.28))
+    elif kind == "zigzag":
+        track = zigzag_track(turn_deg=away(40, 55, 65, 80), leg=away(6, 8, 12, 16))
+    else:
+        track = random_track(int(rng.integers(2**31)))
+    track.name = f"mixed:{track.name}"
+    return track
+
+
 TrackFactory = Callable[[int | None], Track]
 TRACKS: dict[str, TrackFactory] = {}
 """Track factories by name; each takes a seed (used by random tracks) and returns a Track."""
@@ -119,6 +140,7 @@ for _name, _factory in (
     ("wave", wave_track),
     ("zigzag", zigzag_track),
     ("random", random_track),
+    ("mixed", mixed_track),
 ):
     register_track(_name, _factory)
 

@@ -63,6 +63,9 @@ class TrainConfig:
     """Initial log std of the Gaussian policy (raw action units; -1.6 is std 0.2, about 0.2 rad)."""
     hidden_sizes: tuple[int, ...] = (128, 128)
     """Two hidden layers, as in the paper."""
+    track: str = "random"
+    """Training track (a new seed every episode): "random" as in the paper, or "mixed" (random polylines,
+    sine waves and zigzags of other sizes than the test tracks')."""
     max_episode_steps: int = 1000
     lost_after_s: float = 1.0
     """Seconds without the target in view before an episode ends."""
@@ -92,7 +95,7 @@ def env_config(cfg: TrainConfig):
     from snaketrack.train.tracks import PaceRule
 
     return EnvConfig(
-        track="random",
+        track=cfg.track,
         track_seed=None,
         pace=PaceRule(mode=cfg.pace),
         max_steps=cfg.max_episode_steps,

@@ -68,7 +68,7 @@ def test_authors_pace_waits_advances_and_pushes():
 
 
 def test_unknown_track_and_pace_name_the_choices():
-    with pytest.raises(ValueError, match="known tracks: line, random, wave, zigzag"):
+    with pytest.raises(ValueError, match="known tracks: line, mixed, random, wave, zigzag"):
         make_track("spiral")
     with pytest.raises(ValueError, match="unknown target pace"):
         PaceRule(mode="fast")
@@ -82,3 +82,16 @@ def test_users_can_register_a_track():
         assert h == pytest.approx(np.pi / 2)
     finally:
         del TRACKS["square_test"]
+
+
+def test_mixed_training_tracks_are_seeded_start_straight_and_avoid_the_test_shapes():
+    kinds = {make_track("mixed", s).name for s in range(40)}
+    assert kinds == {"mixed:random", "mixed:wave", "mixed:zigzag"}
+    np.testing.assert_array_equal(make_track("mixed", 7).points, make_track("mixed", 7).points)
+    for s in range(40):
+        track = make_track("mixed", s)
+        p, h = track.pose(4.0)
+        np.testing.assert_allclose(p, [4.0, 0.0], atol=1e-9)
+        if track.name == "mixed:zigzag":
+            turns = np.abs(np.diff(_headings(track)))[1:]
+            assert not np.any(np.isclose(turns, 60.0, atol=4.9)), "a training zigzag must not be the test one"
