@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench setup
+.PHONY: demo test lint bench setup policy
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -29,3 +29,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
+
+# Reproduces the shipped policy snaketrack/policies/default.onnx (seed 1) and its evaluation report:
+# behaviour cloning of the tuned gait-equation baseline (see reports/policy/TRAINING.md for why).
+policy: $(STAMP)
+	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/default --samples 300000 --epochs 15 --batch-size 1024 --seed 1
+	$(BIN)/snaketrack export runs/default/model.zip --out snaketrack/policies/default.onnx
+	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 --out reports/policy
+	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized

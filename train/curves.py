@@ -2,8 +2,8 @@
 
 A return proves little on this task: a near-motionless random policy can score the paper's ~2.4. So the
 figure shows, per training run, the episode return, the episode length (time with the target in view,
-out of 1000 steps), and the mean |d - 4 m| over each episode, next to the same measures for a random
-policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
+out of 1000 steps), the mean |d - 4 m| over each episode, and that of the deterministic policy (what
+export ships) on a fixed track at constant pace, next to the same measures for a random policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
 
 Usage::
 
@@ -82,23 +82,35 @@ def main(argv: list[str] | None = None) -> int:
         ("rollout/ep_rew_mean", "return", "episode return"),
         ("rollout/ep_len_mean", "episode_steps", "episode steps (target in view)"),
         ("tracking/mean_distance_error_m", "distance_error_m", "mean |d - 4 m| per episode (m)"),
+        ("eval_deterministic/mean_distance_error_m", None, "deterministic policy:\nmean |d - 4 m| (m)"),
     ]
     rnd = random_policy_measures(args.random_episodes) if args.random_episodes else None
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 9), sharex=True)
-    for run in args.runs:
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 12), sharex=True)
+    for index, run in enumerate(args.runs):
+        colour = f"C{index % 10}"  # one colour per run in every panel
         df = pd.read_csv(Path(run) / "progress.csv")
         steps = df["time/total_timesteps"].to_numpy() / 1e6
         for ax, (col, _, _) in zip(axes, panels, strict=True):
             if col in df:
-                ax.plot(steps, smooth(df[col].to_numpy(dtype=float)), label=Path(run).name)
+                values = df[col].to_numpy(dtype=float)
+                keep = np.isfinite(values)  # the deterministic evaluation is logged every few updates
+                ax.plot(
+                    steps[keep],
+                    smooth(values[keep], 10 if keep.all() else 1),
+                    color=colour,
+                    label=Path(run).name,
+                )
     for ax, (_, key, label) in zip(axes, panels, strict=True):
-        if rnd is not None:
+        if rnd is not None and key is not None:
             ax.axhline(rnd[key], color="grey", linestyle="--", label="random policy (std 0.2)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("environment steps (millions)")
-    fig.suptitle("Training on random tracks, domain randomization on (10-update trailing mean)")
+    fig.suptitle(
+        "Training on random tracks, domain randomization on (10-update trailing mean)\n"
+        "returns include each run's own reward terms: compare tracking measures, not returns"
+    )
     fig.tight_layout()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

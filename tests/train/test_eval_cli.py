@@ -44,7 +44,7 @@ def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--tracks", "moon"], "unknown track(s) 'moon'; known tracks: line, random, wave, zigzag"),
+        (["--tracks", "moon"], "unknown track(s) 'moon'; known tracks: line, mixed, random, wave, zigzag"),
         (["--policy", "no/such/policy.onnx"], "policy file 'no/such/policy.onnx' not found"),
         (["--controllers", "no/such.onnx"], "policy file 'no/such.onnx' not found"),
         (["--controllers", "ppo"], "unknown controller 'ppo'"),
