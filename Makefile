@@ -30,10 +30,15 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
 
-# Reproduces the shipped policy snaketrack/policies/default.onnx (seed 1) and its evaluation report:
-# behaviour cloning of the tuned gait-equation baseline (see reports/policy/TRAINING.md for why).
+# Reproduces the shipped policy snaketrack/policies/default.onnx and its evaluation report: behaviour
+# clones of the tuned gait-equation baseline with seeds 1-4, the best on validation tracks kept
+# (see reports/policy/TRAINING.md for why it is a clone and not a PPO result).
+SEEDS := 1 2 3 4
 policy: $(STAMP)
-	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/default --samples 300000 --epochs 15 --batch-size 1024 --seed 1
-	$(BIN)/snaketrack export runs/default/model.zip --out snaketrack/policies/default.onnx
+	for s in $(SEEDS); do \
+	  $(BIN)/python -m snaketrack.train.pretrain --run-dir runs/seed$$s --samples 300000 --epochs 15 --batch-size 1024 --seed $$s && \
+	  $(BIN)/snaketrack export runs/seed$$s/model.zip --out runs/seed$$s/policy.onnx || exit 1; \
+	done
+	$(BIN)/python -m snaketrack.train.select_policy $(foreach s,$(SEEDS),runs/seed$(s)/policy.onnx) --copy-to snaketrack/policies/default.onnx --report reports/policy/selection.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized
