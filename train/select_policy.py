@@ -27,7 +27,6 @@ def validate(path: Path, steps: int = 1500) -> dict:
     from snaketrack.deploy.policy_runner import OnnxPolicyController
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.metrics import ate
-
     from snaketrack.train.randomization import DomainRandomization
 
     ates, kept, errors = [], [], []
@@ -65,14 +64,20 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"select_policy: not found: {', '.join(map(str, missing))}")
         return 2
-    rows = sorted((validate(p, args.steps) for p in args.policies), key=lambda r: (r["kept"] < r["runs"], r["ate"]))
+    rows = sorted(
+        (validate(p, args.steps) for p in args.policies), key=lambda r: (r["kept"] < r["runs"], r["ate"])
+    )
     for r in rows:
-        print(f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  |d-4| {r['mean_distance_error_m']:.3f} m")
+        print(
+            f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  |d-4| {r['mean_distance_error_m']:.3f} m"
+        )
     best = Path(rows[0]["policy"])
     print(f"best: {best}")
     if args.report is not None:
         args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(json.dumps({"validation_seeds": VALIDATION_SEEDS, "steps": args.steps, "ranking": rows}, indent=2))
+        args.report.write_text(
+            json.dumps({"validation_seeds": VALIDATION_SEEDS, "steps": args.steps, "ranking": rows}, indent=2)
+        )
     if args.copy_to is not None:
         args.copy_to.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(best, args.copy_to)

@@ -7,7 +7,9 @@ from pathlib import Path
 from snaketrack.deploy.deploy_cli import DEFAULT_POLICY
 from snaketrack.train import select_policy
 
-_spec = importlib.util.spec_from_file_location("deploy_fixtures", Path(__file__).parents[1] / "deploy" / "conftest.py")
+_spec = importlib.util.spec_from_file_location(
+    "deploy_fixtures", Path(__file__).parents[1] / "deploy" / "conftest.py"
+)
 _fixtures = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_fixtures)
 
@@ -15,7 +17,16 @@ _spec.loader.exec_module(_fixtures)
 def test_the_shipped_policy_ranks_above_random_weights_and_is_copied(tmp_path, capsys):
     random_weights = _fixtures.make_policy_file(tmp_path / "random.onnx", seed=3)
     out, report = tmp_path / "best.onnx", tmp_path / "selection.json"
-    argv = [str(random_weights), str(DEFAULT_POLICY), "--steps", "300", "--copy-to", str(out), "--report", str(report)]
+    argv = [
+        str(random_weights),
+        str(DEFAULT_POLICY),
+        "--steps",
+        "300",
+        "--copy-to",
+        str(out),
+        "--report",
+        str(report),
+    ]
     assert select_policy.main(argv) == 0
     ranking = json.loads(report.read_text())["ranking"]
     assert ranking[0]["policy"] == str(DEFAULT_POLICY) and ranking[0]["kept"] == 8
