@@ -76,6 +76,10 @@ def blueprint(simulated: bool):
                          collapse_panels=True)  # fmt: skip
 
 
+PATH_CHUNK = 20
+"""Ticks of head and target path sent as one line-strip piece."""
+
+
 class Recorder:
     """Writes one run to ``path``. ``info``: JSON-able description of the run (stored as /run/info)."""
 
@@ -99,6 +103,7 @@ class Recorder:
         self._times: list[float] = []
         self._head_path: list[np.ndarray] = []
         self._target_path: list[np.ndarray] = []
+        self._path_pieces: list[int] = []
         self._ate_sum = 0.0
         self._ate_n = 0
         self._closed = False
@@ -176,15 +181,17 @@ class Recorder:
         self.rec.log("/world/target", rr.Points3D(target, radii=0.2, colors=[(220, 30, 30)]))
         self._head_path.append(np.array([*state.head_xy, z]))
         self._target_path.append(target[0])
-        if k % 20 == 0:
-            self.rec.log(
-                "/world/head_path",
-                rr.LineStrips3D([np.array(self._head_path[-6000:])], radii=0.01, colors=[(40, 90, 200)]),
-            )
-            self.rec.log(
-                "/world/target_path",
-                rr.LineStrips3D([np.array(self._target_path[-6000:])], radii=0.01, colors=[(200, 60, 60)]),
-            )
+        if len(self._head_path) > PATH_CHUNK:
+            # the paths go out in pieces of PATH_CHUNK ticks, each its own entity that stays in view: the
+            # cost per tick stays constant instead of growing with the run (a whole-path strip every 20
+            # ticks was a p99 spike of several ms late in long runs)
+            piece = len(self._path_pieces)
+            self.rec.log(f"/world/head_path/{piece}",
+                         rr.LineStrips3D([np.array(self._head_path)], radii=0.01, colors=[(40, 90, 200)]))  # fmt: skip
+            self.rec.log(f"/world/target_path/{piece}",
+                         rr.LineStrips3D([np.array(self._target_path)], radii=0.01, colors=[(200, 60, 60)]))  # fmt: skip
+            self._path_pieces.append(piece)
+            self._head_path, self._target_path = self._head_path[-1:], self._target_path[-1:]
         self._ate_sum += float(step_errors(np.array([state.distance]), np.array([state.bearing]))[0])
         self._ate_n += 1
         return {"/sim/distance": state.distance, "/sim/bearing_deg": math.degrees(state.bearing),
