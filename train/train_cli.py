@@ -53,6 +53,11 @@ class TrainConfig:
     """Train only the value function for this many env steps before the policy may change. A warm-started
     policy (``init_policy``) meets an untrained critic whose first advantages are noise; without a
     warm-up the first updates undo the cloned gait."""
+    bc_demonstrations: str | None = None
+    """demonstrations.npz from `snaketrack.train.pretrain`: after every PPO update the policy's mean also
+    takes `bc_steps` gradient steps toward these expert actions (a behaviour-cloning anchor, DAPG-like)."""
+    bc_steps: int = 20
+    bc_batch_size: int = 512
     freeze_log_std: bool = False
     """Keep the exploration std at log_std_init instead of learning it. A learned std on this task can grow
     into the gait itself: the noisy policy slithers while its mean (the deployed, deterministic policy)
@@ -199,6 +204,37 @@ def _critic_warmup_callback(cfg: TrainConfig):
     return CriticWarmup()
 
 
+def _bc_anchor_callback(cfg: TrainConfig, venv):
+    """After each PPO update, `bc_steps` Adam steps of mean-action MSE toward the demonstrations."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    data = np.load(cfg.bc_demonstrations)
+    obs_raw, actions = data["obs"], torch.as_tensor(data["actions"], dtype=torch.float32)
+    rng = np.random.default_rng(cfg.seed)
+
+    class BehaviourCloningAnchor(BaseCallback):
+        def _on_step(self):
+            return True
+
+        def _on_rollout_start(self):  # runs right after each PPO update (and once before the first)
+            if self.num_timesteps < cfg.critic_warmup_steps:
+                return
+            policy = self.model.policy
+            losses = []
+            for _ in range(cfg.bc_steps):
+                idx = rng.integers(len(obs_raw), size=cfg.bc_batch_size)
+                x = torch.as_tensor(venv.normalize_obs(obs_raw[idx]), dtype=torch.float32)
+                loss = torch.mean((policy.action_net(policy.mlp_extractor.policy_net(x)) - actions[idx]) ** 2)
+                policy.optimizer.zero_grad()
+                loss.backward()
+                policy.optimizer.step()
+                losses.append(loss.item())
+            self.logger.record("train/bc_anchor_mse", float(np.mean(losses)))
+
+    return BehaviourCloningAnchor()
+
+
 def _deterministic_eval_callback(cfg: TrainConfig, venv):
     """Every `eval_every` steps: the deterministic policy (what export ships) on a fixed random track with
     the target at constant pace, no randomization; logs steps kept, mean |d - 4| and distance std."""
@@ -300,6 +336,7 @@ def train(cfg: TrainConfig) -> Path:
             _tracking_callback(),
             _deterministic_eval_callback(cfg, venv),
             _critic_warmup_callback(cfg),
+            *([_bc_anchor_callback(cfg, venv)] if cfg.bc_demonstrations else []),
         ]
     )
     t0 = time.time()
