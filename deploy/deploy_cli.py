@@ -243,14 +243,24 @@ def main(argv: list[str] | None = None) -> int:
 
     args = tyro.cli(DeployArgs, args=argv, prog="snaketrack deploy")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    import can
+
     from snaketrack.calibration.calibration_file import CalibrationFileError
-    from snaketrack.hardware.servo_errors import ConfigError
+    from snaketrack.deploy.camera_source import CameraError
+    from snaketrack.hardware.servo_errors import ServoError
     from snaketrack.policy_file import PolicyFileError
 
     try:
         summary, code = build_and_run(args)
-    except (CalibrationFileError, PolicyFileError, ConfigError, FileNotFoundError) as err:
-        # bad input found before the robot moved: say what is wrong, nothing to stop
+    except (
+        CalibrationFileError,
+        PolicyFileError,
+        ServoError,
+        CameraError,
+        can.CanError,
+        FileNotFoundError,
+    ) as err:
+        # found before the robot moved (the loop itself stops safely and reports its own faults)
         print(f"snaketrack deploy: {err}", file=sys.stderr)
         return 2
     print(format_summary(summary))
