@@ -30,15 +30,25 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
 
-# Reproduces the shipped policy snaketrack/policies/default.onnx and its evaluation report: behaviour
-# clones of the tuned gait-equation baseline with seeds 1-4, the best on validation tracks kept
-# (see reports/policy/TRAINING.md for why it is a clone and not a PPO result).
+# Reproduces the shipped policy snaketrack/policies/default.onnx and its evaluation report
+# (reports/policy/TRAINING.md says why each step is there):
+#  1. behaviour clones of the tuned gait-equation baseline, seeds 1-4; the best on validation tracks kept;
+#  2. PPO from that clone with the shaped reward and a behaviour-cloning anchor, checkpoints every 100k;
+#  3. the best of the clone and the checkpoints on the same validation tracks becomes the shipped file.
 SEEDS := 1 2 3 4
+FINETUNE_STEPS := 800000
 policy: $(STAMP)
 	for s in $(SEEDS); do \
 	  $(BIN)/python -m snaketrack.train.pretrain --run-dir runs/seed$$s --samples 300000 --epochs 15 --batch-size 1024 --seed $$s && \
 	  $(BIN)/snaketrack export runs/seed$$s/model.zip --out runs/seed$$s/policy.onnx || exit 1; \
 	done
-	$(BIN)/python -m snaketrack.train.select_policy $(foreach s,$(SEEDS),runs/seed$(s)/policy.onnx) --copy-to snaketrack/policies/default.onnx --report reports/policy/selection.json
+	$(BIN)/python -m snaketrack.train.select_policy $(foreach s,$(SEEDS),runs/seed$(s)/policy.onnx) --report reports/policy/selection_clones.json --best-to runs/best_clone.txt
+	clone=$$(dirname $$(cat runs/best_clone.txt)) && \
+	$(BIN)/snaketrack train --init-policy $$clone/model.zip --bc-demonstrations $$clone/demonstrations.npz --run-dir runs/finetune \
+	  --total-steps $(FINETUNE_STEPS) --seed 1 --learning-rate 3e-5 --log-std-init -2.5 --freeze-log-std --target-kl 0.01 \
+	  --n-epochs 5 --keep-weight 0.02 --bearing-weight 0.02 --pace authors --eval-every 40000 --checkpoint-every 100000 \
+	  --critic-warmup-steps 60000 --bc-steps 20 --no-progress-bar
+	for c in runs/finetune/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
+	$(BIN)/python -m snaketrack.train.select_policy $$(cat runs/best_clone.txt) runs/finetune/checkpoints/ppo_*_steps.onnx --copy-to snaketrack/policies/default.onnx --report reports/policy/selection.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized

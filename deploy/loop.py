@@ -65,7 +65,8 @@ class LoopConfig:
     fresh_feedback: bool = True
     """Re-send the last command at the start of each tick to read the joints as they are now. MIT servos
     answer only to commands, so without it the controller sees the state of one period ago, while the
-    training env observes the state at the moment it acts (sim-to-sim: ATE 0.037 stale vs 0.018 in the env)."""
+    training env observes the state at the moment it acts (sim-to-sim, 600 steps: deploy ATE 0.037 stale
+    vs 0.018 in the env)."""
 
     def __post_init__(self):
         if self.stop_mode not in ("hold", "limp"):

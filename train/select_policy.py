@@ -56,6 +56,8 @@ class SelectArgs:
     """Copy the best policy here (e.g. snaketrack/policies/default.onnx)."""
     report: Path | None = None
     """Write the ranking as JSON here."""
+    best_to: Path | None = None
+    """Write the best policy's path (one line) here, for scripts."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         args.report.write_text(
             json.dumps({"validation_seeds": VALIDATION_SEEDS, "steps": args.steps, "ranking": rows}, indent=2)
         )
+    if args.best_to is not None:
+        args.best_to.parent.mkdir(parents=True, exist_ok=True)
+        args.best_to.write_text(f"{best}\n")
     if args.copy_to is not None:
         args.copy_to.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(best, args.copy_to)
