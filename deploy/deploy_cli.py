@@ -263,6 +263,10 @@ def main(argv: list[str] | None = None) -> int:
         # found before the robot moved (the loop itself stops safely and reports its own faults)
         print(f"snaketrack deploy: {err}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as err:  # the robot-side install has no MuJoCo for --bus sim
+        print(f"snaketrack deploy: needs the package {err.name!r}; for --bus sim install the simulation "
+              "extra: pip install 'snaketrack[sim]'", file=sys.stderr)  # fmt: skip
+        return 2
     print(format_summary(summary))
     if os.environ.get("SNAKETRACK_SUMMARY_JSON"):
         Path(os.environ["SNAKETRACK_SUMMARY_JSON"]).write_text(json.dumps(summary, indent=1, default=str))

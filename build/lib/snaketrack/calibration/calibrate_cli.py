@@ -1,0 +1,196 @@
+"""``snaketrack calibrate``: fit the camera's colour model to frames of the red target and write the file.
+
+Frames come from image files, a video file, or a live camera (OpenCV). The target is found automatically
+(the largest strongly red blob) or searched for only inside ``--roi x,y,w,h``. Writes the calibration file
+(see ``calibration_file.py``) and an overlay PNG: green where the model sees the target, the detected
+target outlined in yellow, frames without a target framed in red. Exit code 2 on bad input.
+
+Usage::
+
+    snaketrack calibrate 'shots/*.png' --out cam0.toml
+    snaketrack calibrate --video target.mp4 --frames 40 --step 5 --out cam0.toml
+    snaketrack calibrate --camera 0 --frames 30 --timeout-s 10 --camera-name "head cam" --out cam0.toml
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import cv2
+import numpy as np
+import tyro
+
+from snaketrack.calibration.calibration_file import (
+    Calibration,
+    CameraInfo,
+    Provenance,
+    now_utc,
+    save_calibration,
+)
+from snaketrack.calibration.fit import (
+    FitError,
+    FitResult,
+    Roi,
+    contact_sheet,
+    fit_colour_model,
+    overlay_image,
+)
+from snaketrack.calibration.frame_sources import FrameSourceError, read_camera, read_images, read_video
+
+MAX_OVERLAY_TILES = 16
+
+
+@dataclass(frozen=True)
+class CalibrateConfig:
+    """Calibrate the colour model for the red target. Give exactly one source: images, --video or --camera."""
+
+    images: Annotated[tuple[str, ...], tyro.conf.Positional] = ()
+    """Image files or glob patterns (quote globs to let this command expand them)."""
+    video: str | None = None
+    """A video file to take frames from."""
+    camera: int | None = None
+    """A live camera's OpenCV index (0 for /dev/video0)."""
+    frames: int = 30
+    """Most frames to take from the video or the camera."""
+    step: int = 1
+    """Take every step-th frame of the video."""
+    timeout_s: float = 10.0
+    """Seconds to wait for the camera's frames."""
+    warmup_frames: int = 5
+    """Camera frames dropped first, while exposure settles."""
+    roi: str | None = None
+    """Region holding the target in every frame, 'x,y,w,h' in pixels from the top left."""
+    out: str = "calibration.toml"
+    """Calibration file to write."""
+    overlay: str | None = None
+    """Overlay PNG to write (default: next to --out, named <stem>_overlay.png)."""
+    overwrite: bool = False
+    """Replace existing output files (otherwise the command refuses)."""
+    camera_name: str | None = None
+    """Name of the camera to record in the file (default: from the source)."""
+    camera_device: str | None = None
+    """Device to record in the file, e.g. /dev/video0 for pictures taken with it (default: from the source)."""
+
+
+class UsageError(ValueError):
+    """The command line does not describe one usable run."""
+
+
+def parse_roi(text: str) -> Roi:
+    """'x,y,w,h' (pixels) -> (x, y, w, h)."""
+    try:
+        x, y, w, h = (int(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(
+            f"--roi {text!r}: expected four whole numbers x,y,w,h, e.g. --roi 40,20,60,50"
+        ) from None
+    if x < 0 or y < 0 or w <= 0 or h <= 0:
+        raise UsageError(f"--roi {text!r}: x and y must be >= 0, w and h > 0")
+    return (x, y, w, h)
+
+
+def overlay_path(cfg: CalibrateConfig) -> Path:
+    out = Path(cfg.out)
+    return Path(cfg.overlay) if cfg.overlay else out.with_name(f"{out.stem}_overlay.png")
+
+
+def load_frames(cfg: CalibrateConfig) -> tuple[list[np.ndarray], list[str], str, str, list[str]]:
+    """(frames, per-frame names, camera name, device, sources) from the one source in `cfg`."""
+    given = [bool(cfg.images), cfg.video is not None, cfg.camera is not None]
+    if sum(given) != 1:
+        raise UsageError("give exactly one source: image paths/globs, --video PATH or --camera INDEX")
+    if cfg.images:
+        frames, names = read_images(cfg.images)
+        return frames, names, cfg.camera_name or "images", "images", list(cfg.images)
+    if cfg.video is not None:
+        frames, names = read_video(cfg.video, cfg.frames, cfg.step)
+        return frames, names, cfg.camera_name or Path(cfg.video).name, f"video:{cfg.video}", [cfg.video]
+    frames, names = read_camera(cfg.camera, cfg.frames, cfg.timeout_s, cfg.warmup_frames)
+    return (
+        frames,
+        names,
+        cfg.camera_name or f"camera {cfg.camera}",
+        f"cv2:{cfg.camera}",
+        [f"cv2:{cfg.camera}"],
+    )
+
+
+def report(result: FitResult, names: list[str]) -> str:
+    """The separation report and warnings, as printed."""
+    m, s = result.model, result.separation
+    lines = [
+        f"colour model: threshold {m.threshold:.4f}, full_scale {m.full_scale:.4f}",
+        f"target found in {s.frames_used} of {s.frames_total} frames",
+        f"target pixels found:         {s.target_found:7.2%} of {s.target_pixels} "
+        f"(worst frame {s.worst_frame_target_found:.2%})",
+        f"background wrongly taken:    {s.background_taken:7.3%} of {s.background_pixels}",
+        f"background redness (quantile): {s.background_redness_quantile:.4f}; "
+        f"target redness (full-scale percentile): {s.target_redness_percentile:.4f}",
+    ]
+    frame_warnings = [f"  {names[r.index]}: {w}" for r in result.frames for w in r.warnings]
+    set_warnings = [f"  {w}" for w in result.warnings]
+    if frame_warnings or set_warnings:
+        lines.append("warnings:")
+        lines += frame_warnings + set_warnings
+    return "\n".join(lines)
+
+
+def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
+    """Load the frames, fit, write the calibration file and the overlay. Returns what was written."""
+    out, overlay = Path(cfg.out), overlay_path(cfg)
+    for path in (out, overlay):  # refuse before any work is done
+        if path.exists():
+            if not cfg.overwrite:
+                raise FileExistsError(
+                    f"{path} already exists; not overwriting it. Pass --overwrite to replace it"
+                )
+            print(f"--overwrite: replacing the existing {path}")
+    roi = parse_roi(cfg.roi) if cfg.roi else None
+    frames, names, camera_name, device, sources = load_frames(cfg)
+    sizes = sorted({f.shape[:2] for f in frames})
+    if len(sizes) > 1:
+        raise UsageError(
+            f"the frames have different sizes {[f'{w}x{h}' for h, w in sizes]}; a calibration belongs to one "
+            "camera at one resolution: calibrate each separately"
+        )
+    height, width = sizes[0]
+    try:
+        result = fit_colour_model(frames, None if roi is None else [roi] * len(frames))
+    except ValueError as err:
+        if isinstance(err, FitError):
+            raise
+        raise UsageError(f"--roi: {err}") from None
+    cal = Calibration(
+        colour_model=result.model,
+        camera=CameraInfo(camera_name, cfg.camera_device or device, int(width), int(height)),
+        made=Provenance(utc=now_utc(), frame_count=len(frames), sources=tuple(sources), roi=roi),
+        separation=result.separation,
+    )
+    save_calibration(cal, out, overwrite=cfg.overwrite)
+    tiles = [overlay_image(f, d, result.model) for f, d in zip(frames, result.detections, strict=True)]
+    overlay.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(overlay), contact_sheet(tiles[:MAX_OVERLAY_TILES])):
+        raise OSError(f"{overlay}: could not write the overlay image")
+    return result, cal, names
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(CalibrateConfig, args=argv, description=__doc__)
+    try:
+        result, cal, names = calibrate(cfg)
+    except (UsageError, FrameSourceError, FitError, FileExistsError) as err:
+        print(f"snaketrack calibrate: error: {err}", file=sys.stderr)
+        return 2
+    print(
+        f"calibrated camera {cal.camera.name!r} ({cal.camera.width}x{cal.camera.height}) from {len(names)} frames"
+    )
+    print(report(result, names))
+    print(f"wrote {cfg.out} and {overlay_path(cfg)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

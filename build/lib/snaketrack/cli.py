@@ -1,0 +1,58 @@
+"""The `snaketrack` command: one subcommand per job, each implemented where its layer lives.
+
+Subcommand modules are imported only when run, so the robot-side install (no torch, no MuJoCo) can run
+`deploy`, `inspect` and `calibrate` without the training stack.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "deploy": ("snaketrack.deploy.deploy_cli", "run the control loop on the robot or the simulated robot"),
+    "inspect": ("snaketrack.deploy.inspect_cli", "summarize a rerun recording, export CSV and plots"),
+    "calibrate": (
+        "snaketrack.calibration.calibrate_cli",
+        "calibrate the camera's colour model for the red target",
+    ),
+    "eval": ("snaketrack.train.eval_cli", "evaluate controllers on the test tracks with the paper's metrics"),
+    "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env"),
+    "export": ("snaketrack.train.export", "export a trained checkpoint to one ONNX file"),
+}
+
+
+def _usage() -> str:
+    lines = [
+        "usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options)",
+        "",
+        "commands:",
+    ]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"snaketrack: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module_name, _ = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        print(
+            f"snaketrack {name}: needs the package {err.name!r}, which is not installed. "
+            f"Install the extra that provides it, e.g. `pip install -e '.[train]'`.",
+            file=sys.stderr,
+        )
+        return 2
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,195 @@
+"""Controllers: given what the robot senses, return joint targets.
+
+Every controller in the project has this shape, in training evaluation and in the deploy loop alike:
+:meth:`Controller.reset` at the start of a run, then :meth:`Controller.act` once per control period with a
+:class:`Sensed` bundle, returning joint targets in radians (head to tail).
+
+- :class:`GaitEquationController`: the paper's baseline (section 4), a serpentine gait equation whose
+  steering bias C comes from a PI controller on the red pixels' horizontal moment and whose wave speed
+  comes from the red pixel count (the distance proxy).
+- The ONNX policy (``snaketrack.deploy.policy_runner.OnnxPolicyController``) builds the policy's
+  observation from the same bundle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from snaketrack.calibration.calibration_file import default_colour_model
+from snaketrack.calibration.colour_model import ColourModel, red_intensity
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """What the robot senses at one control tick.
+
+    Attributes:
+        time_s: seconds since the run started.
+        joint_pos: joint angles (rad), shape (num_joints,), head to tail.
+        joint_vel: joint angular velocities (rad/s), shape (num_joints,).
+        head_speed: head module velocity along its heading (m/s).
+        frame_bgr: the head camera's frame, uint8 BGR, shape (H, W, 3) (a (1, 32, 3) row is allowed).
+    """
+
+    time_s: float
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    head_speed: float
+    frame_bgr: np.ndarray
+
+
+class Controller(Protocol):
+    """Anything that maps what the robot senses to joint targets."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget all internal state; called before each run."""
+
+    def act(self, sensed: Sensed) -> np.ndarray:
+        """Joint targets (rad), shape (num_joints,), head to tail."""
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of the gait equation alpha(m, t) = (m/M x + y) A sin(phi(t) - lambda m) + C.
+
+    The phase phi advances at omega (rad/s), set by the speed controller; the wave travels head to tail,
+    which drives the snake forward. Angles in rad.
+
+    The defaults (rounded to 4 digits) are the result of ``python -m snaketrack.train.baseline_search``
+    (random tracks only, never the test tracks; see ``reports/baseline_search.md``). The two reference
+    coverages were measured with the snake at rest and the ball 4 m straight ahead, under the colour model
+    threshold 0.02 / full scale 0.6 that the search ran with; the shipped calibration (full scale 0.5765)
+    gives 0.00132 and 0.0215, within 3%, so they were kept.
+    """
+
+    amplitude: float = 0.5361
+    """A: serpentine amplitude (rad)."""
+    spatial_freq: float = 0.4708
+    """lambda: phase lag between neighbouring joints (rad)."""
+    omega_nominal: float = 2.993
+    """Temporal frequency (rad/s) when the target is at the desired distance."""
+    omega_max: float = 5.907
+    """Upper bound on the temporal frequency (rad/s)."""
+    shape_x: float = -0.2274
+    """x: amplitude growth along the body."""
+    shape_y: float = 1.0
+    """y: constant amplitude factor."""
+    steer_kp: float = 0.6620
+    """Proportional gain from the target's horizontal moment (in [-1, 1], + right) to C (rad)."""
+    steer_ki: float = 0.01094
+    """Integral gain (rad/s per unit moment)."""
+    steer_limit: float = 0.6385
+    """|C| bound (rad); also bounds the integral (anti-windup)."""
+    speed_kp: float = 0.5548
+    """Relative change of omega per metre of estimated distance error."""
+    speed_filter_s: float = 0.0
+    """Time constant (s) of the first-order low-pass on the distance estimate; 0 turns the filter off.
+    The search chose 0.0062 s, below the 0.05 s control period, which is the same as off: smoothing the
+    flickering red area delayed the speed loop more than it helped."""
+    reference_coverage: float = 0.0013
+    """Red coverage (mean red intensity over the frame) of a full image (e.g. 128 x 80) when the target is at
+    the desired distance. Coverage falls with the square of the distance."""
+    reference_coverage_row: float = 0.021
+    """Red coverage of a single sampled row (shape (1, W, 3), the ray-cast row) at the desired distance.
+    A row crosses the ball's disc, so its coverage falls with the distance itself."""
+    desired_distance: float = 4.0
+    """The distance to keep (m)."""
+
+
+class GaitEquationController:
+    """The paper's gait-equation baseline, with a PI steering loop and a red-area speed loop.
+
+    Works on any image size: the paper's 128 x 80 frame, or a (1, 32) row. The red "share" is the red
+    coverage, the mean red intensity over the frame (a fully red pixel counts 1, a partly covered one its
+    covered fraction), which is the paper's red pixel count made insensitive to pixel size. The distance
+    estimate is d = desired_distance * (reference / coverage) ** (1 / k), k = 2 for a full image and k = 1
+    for a single row, low-passed with ``speed_filter_s``.
+
+    Attributes:
+        camera: the env camera source this controller is meant for ("render": the paper's 128 x 80 frame).
+    """
+
+    name = "gait_equation"
+
+    def __init__(
+        self,
+        params: GaitParams = GaitParams(),
+        colour_model: ColourModel | None = None,
+        interface: PolicyInterface = POLICY_INTERFACE,
+        camera: str = "render",
+    ):
+        self.params = params
+        self.colour_model = colour_model if colour_model is not None else default_colour_model()
+        self.interface = interface
+        self.camera = camera
+        self.reset()
+
+    def reset(self) -> None:
+        self._phase = 0.0
+        self._integral = 0.0
+        self._bias = 0.0
+        self._omega = self.params.omega_nominal
+        self._distance: float | None = None
+        self._last_t: float | None = None
+
+    def perceive(self, frame_bgr: np.ndarray) -> tuple[float, float] | None:
+        """(horizontal moment in [-1, 1], + is right of centre; red coverage in [0, 1]) or None if no red.
+
+        Args:
+            frame_bgr: uint8 BGR image, shape (H, W, 3).
+        """
+        inten = red_intensity(frame_bgr, self.colour_model)
+        mask = inten > 0.0
+        if not mask.any():
+            return None
+        w = inten.shape[1]
+        cols = np.nonzero(mask)[1]
+        weights = inten[mask]
+        centroid = float((cols * weights).sum() / weights.sum())
+        moment = (centroid + 0.5 - w / 2) / (w / 2)
+        return moment, float(inten.mean())
+
+    def estimate_distance(self, coverage: float, rows: int) -> float:
+        """Distance (m) from the red coverage of a frame with `rows` rows (see the class docstring)."""
+        p = self.params
+        if rows == 1:
+            return p.desired_distance * p.reference_coverage_row / coverage
+        return p.desired_distance * math.sqrt(p.reference_coverage / coverage)
+
+    def act(self, sensed: Sensed) -> np.ndarray:
+        p = self.params
+        dt = (
+            self.interface.control_period_s
+            if self._last_t is None
+            else max(0.0, sensed.time_s - self._last_t)
+        )
+        self._last_t = sensed.time_s
+        seen = self.perceive(sensed.frame_bgr)
+        if seen is not None:
+            moment, coverage = seen
+            i_lim = p.steer_limit / max(p.steer_ki, 1e-9)
+            self._integral = float(np.clip(self._integral + moment * dt, -i_lim, i_lim))
+            self._bias = float(
+                np.clip(p.steer_kp * moment + p.steer_ki * self._integral, -p.steer_limit, p.steer_limit)
+            )
+            raw = self.estimate_distance(coverage, sensed.frame_bgr.shape[0])
+            if self._distance is None or p.speed_filter_s <= 0:
+                self._distance = raw
+            else:
+                self._distance += min(1.0, dt / p.speed_filter_s) * (raw - self._distance)
+            error = self._distance - p.desired_distance
+            self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * error), 0.0, p.omega_max))
+        self._phase += self._omega * dt
+        n = self.interface.num_joints
+        m = np.arange(n)
+        envelope = (m + 1) / n * p.shape_x + p.shape_y
+        targets = envelope * p.amplitude * np.sin(self._phase - p.spatial_freq * m) + self._bias
+        lim = self.interface.joint_limit_rad
+        return np.clip(targets, -lim, lim)

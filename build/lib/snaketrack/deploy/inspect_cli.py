@@ -1,0 +1,207 @@
+"""``snaketrack inspect RECORDING``: summary, CSV and plots of a deploy recording, read with rerun's own API.
+
+Reads with ``rerun.chunk.RrdReader(path).stream().collect()``, which also reads a recording whose process
+was killed (no footer; ``RrdReader.store()`` refuses those). Repair such a file for the viewer with
+``rerun rrd optimize -o fixed.rrd broken.rrd``. View a recording with ``rerun FILE`` (desktop) or
+``rerun --web-viewer --bind 127.0.0.1 FILE`` (browser, served from this machine only).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from snaketrack.deploy.recording import SCALAR_ENTITIES
+
+
+@dataclass(frozen=True)
+class InspectArgs:
+    """Summarize a deploy recording."""
+
+    recording: tyro.conf.Positional[Path]
+    """The .rrd file written by `snaketrack deploy`."""
+    csv: Path | None = None
+    """Write one row per tick (every scalar entity, multi-valued ones as name_0, name_1, ...) to this CSV."""
+    plot: Path | None = None
+    """Save a PNG with timing, joints and (simulated) tracking to this path (needs matplotlib)."""
+    json: bool = False
+    """Print the summary as JSON."""
+
+
+def read_recording(
+    path: str | Path,
+) -> tuple[dict, dict[str, np.ndarray], list[tuple[int, str, str]], dict | None]:
+    """(info, columns, faults, stored summary) of a recording.
+
+    columns: "tick" (N,) and one (N, k) float array per scalar entity (NaN where a tick lacks it);
+    faults: (tick, level, text) in order.
+    """
+    import rerun.chunk as rc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer" for killed runs: the stream reads them anyway
+        store = rc.RrdReader(str(path)).stream().collect()
+
+    def static_doc(entity: str) -> dict | None:
+        tab = store.reader(index=None, contents=entity).to_arrow_table()
+        col = f"{entity}:TextDocument:text"
+        if tab.num_rows == 0 or col not in tab.column_names:
+            return None
+        value = tab.column(col)[0].as_py()
+        return json.loads(value[0]) if value else None
+
+    info = static_doc("/run/info") or {}
+    summary = static_doc("/run/summary")
+    tab = store.reader(index="tick", contents=list(SCALAR_ENTITIES)).to_arrow_table()
+    ticks = (
+        np.asarray(tab.column("tick").to_numpy(zero_copy_only=False), dtype=np.int64)
+        if tab.num_rows
+        else np.zeros(0, np.int64)
+    )
+    order = np.argsort(ticks)
+    columns: dict[str, np.ndarray] = {"tick": ticks[order]}
+    for entity in SCALAR_ENTITIES:
+        name = f"{entity}:Scalars:scalars"
+        if name not in tab.column_names:
+            continue
+        rows = tab.column(name).to_pylist()
+        width = max((len(r) for r in rows if r), default=1)
+        arr = np.full((len(rows), width), np.nan)
+        for i, r in enumerate(rows):
+            if r:
+                arr[i, : len(r)] = r
+        columns[entity] = arr[order]
+    faults = []
+    try:
+        ftab = store.reader(index="fault", contents="/faults").to_arrow_table()
+    except ValueError:  # no fault was ever logged (e.g. a killed run): the timeline does not exist
+        ftab = None
+    if ftab is not None and ftab.num_rows and "/faults:TextLog:text" in ftab.column_names:
+        levels = (
+            ftab.column("/faults:TextLog:level").to_pylist()
+            if "/faults:TextLog:level" in ftab.column_names
+            else [None] * ftab.num_rows
+        )
+        for k, lv, txt in zip(
+            ftab.column("tick").to_pylist(),
+            levels,
+            ftab.column("/faults:TextLog:text").to_pylist(),
+            strict=True,
+        ):
+            for j, t in enumerate(txt or []):
+                faults.append((int(k), (lv or ["INFO"])[min(j, len(lv or ["INFO"]) - 1)], t))
+    return info, columns, faults, summary
+
+
+def summarize(info: dict, columns: dict[str, np.ndarray], faults: list, stored: dict | None) -> dict:
+    """The numbers ``inspect`` prints, computed from the per-tick data (not copied from the stored summary)."""
+    phase = columns.get("/loop/phase")
+    real = columns["tick"] >= 0  # tick -1 is the recorder's warm-up log
+    run = np.zeros(len(columns["tick"]), bool) if phase is None else (phase[:, 0] == 1) & real
+    period = float(info.get("period_s", 0.05))
+    out = {"what": info, "ticks": int(run.sum()), "ramp_ticks": int(((phase[:, 0] == 0) & real).sum()) if phase is not None else 0,
+           "duration_s": float(run.sum() * period), "rate_hz": 1.0 / period, "complete": stored is not None}  # fmt: skip
+    comp = columns.get("/loop/compute_ms")
+    if comp is not None and run.any():
+        c = comp[run, 0]
+        c = c[np.isfinite(c)]
+        out.update(latency_ms_p50=float(np.percentile(c, 50)), latency_ms_p99=float(np.percentile(c, 99)),
+                   latency_ms_max=float(c.max()))  # fmt: skip
+        for part in ("preprocess", "inference", "bus", "log"):
+            col = columns.get(f"/loop/{part}_ms")
+            if col is not None:
+                out[f"{part}_ms_p50"] = float(np.nanpercentile(col[run, 0], 50))
+    if "/loop/overrun" in columns:
+        out["overruns"] = int(np.nansum(columns["/loop/overrun"][run, 0]))
+    if "/loop/late_ms" in columns:
+        out["late_ticks"] = int((columns["/loop/late_ms"][run, 0] > 5.0).sum())
+    out["faults"] = [f"tick {k} {lv}: {t}" for k, lv, t in faults]
+    if "/sim/distance" in columns and run.any():
+        from snaketrack.train.metrics import ate
+
+        d = columns["/sim/distance"][run, 0]
+        b = np.radians(columns["/sim/bearing_deg"][run, 0])
+        ok = np.isfinite(d) & np.isfinite(b)
+        d, b = d[ok], b[ok]
+        out["tracking"] = {"ate": ate(d, b), "distance_mean": float(d.mean()), "distance_std": float(d.std()),
+                           "distance_min": float(d.min()), "distance_max": float(d.max())}  # fmt: skip
+    return out
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
+    names, data = ["tick"], [columns["tick"][:, None].astype(float)]
+    for entity, arr in columns.items():
+        if entity == "tick":
+            continue
+        base = entity.strip("/").replace("/", "_")
+        names += [base] if arr.shape[1] == 1 else [f"{base}_{i}" for i in range(arr.shape[1])]
+        data.append(arr)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(names), comments="", fmt="%.6g")
+
+
+def plot(path: Path, columns: dict[str, np.ndarray], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = columns["tick"]
+    panels = [("/loop/compute_ms", "compute (ms)"), ("/joints/measured", "measured joints (rad)"),
+              ("/joints/commanded", "commanded joints (rad)")]  # fmt: skip
+    if "/sim/distance" in columns:
+        panels += [("/sim/distance", "distance (m)"), ("/sim/ate", "running ATE")]
+    panels = [(e, lab) for e, lab in panels if e in columns]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.2 * len(panels)), sharex=True)
+    for ax, (entity, label) in zip(np.atleast_1d(axes), panels, strict=True):
+        ax.plot(t, columns[entity], lw=0.8)
+        ax.set_ylabel(label)
+    np.atleast_1d(axes)[-1].set_xlabel("tick")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def format_report(s: dict, path: Path) -> str:
+    w = s["what"]
+    lines = [
+        f"recording  {path}{'' if s['complete'] else '  (incomplete: the run was killed; repair for the viewer with rerun rrd optimize)'}",
+        f"ran        {w.get('controller')} on bus {w.get('bus')}, camera {w.get('camera')}, track {w.get('track', '-')}"
+        f" (pace {w.get('pace', '-')})",
+        f"ticks      {s['ticks']} run + {s['ramp_ticks']} ramp = {s['duration_s']:.2f} s at {s['rate_hz']:.0f} Hz",
+    ]
+    if "latency_ms_p50" in s:
+        lines.append(f"latency    p50 {s['latency_ms_p50']:.2f} ms, p99 {s['latency_ms_p99']:.2f} ms, max {s['latency_ms_max']:.2f} ms;"
+                     f" overruns {s.get('overruns', 0)}, late ticks {s.get('late_ticks', 0)}")  # fmt: skip
+    lines.append("faults     " + ("\n           ".join(s["faults"]) if s["faults"] else "none"))
+    if "tracking" in s:
+        tr = s["tracking"]
+        lines.append(f"tracking   ATE {tr['ate']:.4f}, distance {tr['distance_mean']:.2f} +- {tr['distance_std']:.2f} m "
+                     f"[{tr['distance_min']:.2f}, {tr['distance_max']:.2f}]")  # fmt: skip
+    lines.append(f"view       rerun {path}   or   rerun --web-viewer --bind 127.0.0.1 {path}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(InspectArgs, args=argv, prog="snaketrack inspect")
+    if not args.recording.is_file():
+        print(f"snaketrack inspect: no such recording {args.recording}", file=sys.stderr)
+        return 2
+    info, columns, faults, stored = read_recording(args.recording)
+    s = summarize(info, columns, faults, stored)
+    print(json.dumps(s, indent=1, default=str) if args.json else format_report(s, args.recording))
+    if args.csv:
+        write_csv(args.csv, columns)
+        print(f"csv        {args.csv}")
+    if args.plot:
+        plot(args.plot, columns, f"{info.get('controller')} {info.get('track', '')}")
+        print(f"plot       {args.plot}")
+    return 0

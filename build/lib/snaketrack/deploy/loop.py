@@ -1,0 +1,331 @@
+"""The deploy loop: camera -> controller -> CAN servos, at the policy's fixed rate, with a safe stop.
+
+Sequence (:meth:`DeployLoop.run`):
+
+1. **connect**: the camera and the servo bus are open already (the caller owns them);
+2. **enable**: torque on through :class:`~snaketrack.hardware.safety.SafetyGuard` (which installs the
+   SIGINT/SIGTERM handlers and the host watchdog);
+3. **ramp**: move from the measured pose to the straight pose (all joints 0 rad) over ``ramp_s`` seconds,
+   cosine-shaped, one command per tick;
+4. **run**: every ``period_s`` (POLICY_INTERFACE.control_period_s): read the camera, build
+   :class:`~snaketrack.controller.Sensed` from the last servo feedback and the head-speed source, ask the
+   controller, check its output is finite, send it through the safety guard, log the tick;
+5. **stop**, on every exit path (duration reached, camera lost, servo silent, stale or faulted, non-finite
+   controller output, bus error, Ctrl-C, SIGTERM, any exception): hold the measured pose for ``hold_ticks``
+   ticks (``stop_mode="hold"``, only when the bus is still healthy) or go limp at once (``"limp"``), then
+   torque off; the reason is logged to the recording's /faults and returned in the summary.
+
+Deadlines: tick k is due at ``t0 + k * period_s``; a tick that starts more than ``late_tolerance_s`` after its
+deadline is *late*; a tick whose compute (camera read excluded) exceeds the period is an *overrun*. A late
+loop does not try to catch up with a burst of ticks: the next deadline is skipped forward. With the
+simulated robot and ``realtime=False`` the clock is simulated and the loop runs as fast as the CPU allows.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from snaketrack.controller import Controller, Sensed
+from snaketrack.deploy.camera_source import CameraError, CameraSource
+from snaketrack.hardware.servo_errors import ServoError
+from snaketrack.interface import POLICY_INTERFACE
+
+log = logging.getLogger(__name__)
+
+PHASE_RAMP, PHASE_RUN, PHASE_STOP = 0, 1, 2
+
+
+class NonFiniteOutput(RuntimeError):
+    """The controller returned NaN/inf or the wrong shape."""
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the loop runs."""
+
+    duration_s: float = 60.0
+    """Run phase length (s), after the ramp. inf runs until stopped."""
+    period_s: float = POLICY_INTERFACE.control_period_s
+    """Control period (s); the policy's, 0.05 s (20 Hz)."""
+    ramp_s: float = 1.0
+    """Time (s) to move from the measured pose to the straight pose before running."""
+    stop_mode: str = "hold"
+    """"hold": hold the measured pose for hold_ticks, then torque off; "limp": torque off at once."""
+    hold_ticks: int = 1
+    """Ticks to hold before torque off (stop_mode "hold")."""
+    late_tolerance_s: float = 0.005
+    """A tick starting later than this after its deadline (s) counts as late."""
+    log_every: int = 1
+    """Log the camera image every this many ticks (scalars are logged every tick)."""
+    fresh_feedback: bool = True
+    """Re-send the last command at the start of each tick to read the joints as they are now. MIT servos
+    answer only to commands, so without it the controller sees the state of one period ago, while the
+    training env observes the state at the moment it acts (sim-to-sim, 600 steps: deploy ATE 0.037 stale
+    vs 0.018 in the env)."""
+
+    def __post_init__(self):
+        if self.stop_mode not in ("hold", "limp"):
+            raise ValueError(f"stop_mode must be 'hold' or 'limp', got {self.stop_mode!r}")
+        if not self.period_s > 0:
+            raise ValueError(f"period_s must be positive, got {self.period_s}")
+
+
+@dataclass
+class LoopStats:
+    """What happened during a run; :meth:`summary` is what the CLI prints and the recording stores."""
+
+    ticks: int = 0
+    """Run-phase ticks."""
+    ramp_ticks: int = 0
+    late_ticks: int = 0
+    overruns: int = 0
+    stop_reason: str = ""
+    fault: bool = False
+    stop_tick: int = -1
+    """Global tick index at which the stop began."""
+    torque_off_tick: int = -1
+    """Global tick index at which the torque went off."""
+    compute_s: list = field(default_factory=list)
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    tracking: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        c = np.asarray(self.compute_s) * 1e3
+        d = asdict(self)
+        del d["compute_s"]
+        if c.size:
+            d.update(compute_ms_p50=float(np.percentile(c, 50)), compute_ms_p99=float(np.percentile(c, 99)),
+                     compute_ms_max=float(c.max()))  # fmt: skip
+        d["rate_hz"] = self.ticks / self.sim_s if self.sim_s > 0 else 0.0
+        return d
+
+
+class DeployLoop:
+    """Runs `controller` on the servos behind `guard` (a SafetyGuard over a ServoBus) with frames from `camera`.
+
+    Args:
+        head_speed: a :mod:`snaketrack.deploy.head_speed` source.
+        clock: ``now() -> s`` and ``sleep_until(s)``; RealClock on the robot, SteppedClock in lockstep sim.
+        recorder: a :class:`snaketrack.deploy.recording.Recorder` or None.
+        sim: the :class:`snaketrack.deploy.sim_backend.SimBackend` when the robot is simulated (its hooks run
+            before each camera read; its world state is logged).
+        on_tick: optional ``f(loop, tick, phase)`` called at the start of each tick (tests inject faults with it).
+    """
+
+    def __init__(self, controller: Controller, camera: CameraSource, guard, head_speed, clock, config: LoopConfig,
+                 recorder=None, sim=None, on_tick=None):  # fmt: skip
+        self.controller = controller
+        self.camera = camera
+        self.guard = guard
+        self.bus = guard.bus
+        self.head_speed = head_speed
+        self.clock = clock
+        self.config = config
+        self.recorder = recorder
+        self.sim = sim
+        self.on_tick = on_tick
+        self.stats = LoopStats()
+        self._k = 0
+        self._t0 = 0.0
+        self._feedback = None
+        self._last_cmd = np.zeros(POLICY_INTERFACE.num_joints)
+
+    # -- timing ------------------------------------------------------------------------------------------
+    def _wait_tick(self) -> float:
+        """Sleep until the current tick's deadline; returns lateness (s). Skips deadlines already missed."""
+        cfg = self.config
+        deadline = self._t0 + self._k * cfg.period_s
+        self.clock.sleep_until(deadline)
+        late = self.clock.now() - deadline
+        if late > cfg.period_s:  # do not burst to catch up: move the schedule
+            missed = int(late // cfg.period_s)
+            self._t0 += missed * cfg.period_s
+            late -= missed * cfg.period_s
+        return late
+
+    def _now(self) -> float:
+        return self._k * self.config.period_s
+
+    # -- phases ------------------------------------------------------------------------------------------
+    def run(self) -> LoopStats:
+        """Enable, ramp, run, stop. Never leaves the torque on; returns the stats (stop_reason set)."""
+        cfg, st = self.config, self.stats
+        wall0 = time.perf_counter()
+        try:
+            # connect: the camera must deliver and the controller must answer before the torque goes on
+            # (this also pays their first-call costs outside the real-time loop)
+            frame = self.camera.read()
+            n = POLICY_INTERFACE.num_joints
+            self.controller.act(Sensed(0.0, np.zeros(n), np.zeros(n), 0.0, frame))
+            self._feedback = self.guard.enable()
+            self._t0 = self.clock.now()
+            self._ramp()
+            self._run()
+            self._stop("duration reached", fault=False)
+        except KeyboardInterrupt:
+            self._stop("SIGINT (Ctrl-C) received", fault=True, healthy=False)
+        except SystemExit as exc:
+            self._stop(
+                f"{self.guard.estop_reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False
+            )
+            raise
+        except CameraError as exc:
+            self._stop(f"camera: {exc}", fault=True)
+        except NonFiniteOutput as exc:
+            self._stop(f"controller: {exc}", fault=True)
+        except ServoError as exc:
+            self._stop(f"servos: {type(exc).__name__}: {exc}", fault=True, healthy=False)
+        except BaseException as exc:
+            self._stop(f"unexpected {type(exc).__name__}: {exc}", fault=True, healthy=False)
+            raise
+        finally:
+            st.wall_s = time.perf_counter() - wall0
+            st.sim_s = st.ticks * cfg.period_s
+        return st
+
+    def _ramp(self) -> None:
+        cfg = self.config
+        start = np.array(self._feedback.position_rad, dtype=float)
+        n = max(1, round(cfg.ramp_s / cfg.period_s))
+        for i in range(1, n + 1):
+            self._wait_tick()
+            if self.on_tick:
+                self.on_tick(self, self._k, PHASE_RAMP)
+            if self.sim is not None:
+                self.sim.before_tick(self.clock.now(), move_target=False)
+            s = 0.5 - 0.5 * math.cos(math.pi * i / n)
+            cmd = (1 - s) * start
+            self._feedback = self.guard.cycle(cmd)
+            self._last_cmd = self.guard.filter.previous
+            if self.recorder is not None:
+                self.recorder.tick(self._k, self._now(), {"/loop/phase": PHASE_RAMP,
+                                                          "/joints/commanded": self._last_cmd,
+                                                          "/joints/measured": self._feedback.position_rad})  # fmt: skip
+            self.stats.ramp_ticks += 1
+            self._k += 1
+        self.controller.reset()
+        self.head_speed.reset()
+
+    def _run(self) -> None:
+        cfg, st, rec = self.config, self.stats, self.recorder
+        n_ticks = math.inf if math.isinf(cfg.duration_s) else round(cfg.duration_s / cfg.period_s)
+        run_k = 0
+        log_s = 0.0
+        n = POLICY_INTERFACE.num_joints
+        while run_k < n_ticks:
+            late = self._wait_tick()
+            if late > cfg.late_tolerance_s:
+                st.late_ticks += 1
+            if self.on_tick:
+                self.on_tick(self, self._k, PHASE_RUN)
+            if self.sim is not None:
+                self.sim.before_tick(self.clock.now(), move_target=run_k > 0)
+            frame = self.camera.read()
+            t_start = time.perf_counter()
+            fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
+            v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
+            sensed = Sensed(
+                run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame
+            )
+            targets = np.asarray(self.controller.act(sensed), dtype=np.float64)
+            t_act = time.perf_counter()
+            if targets.shape != (n,) or not np.isfinite(targets).all():
+                raise NonFiniteOutput(
+                    f"{self.controller.name} returned {targets!r}; expected {n} finite joint targets (rad)"
+                )
+            self._feedback = self.guard.cycle(targets)
+            self._last_cmd = self.guard.filter.previous
+            t_bus = time.perf_counter()
+            compute = t_bus - t_start + log_s
+            st.compute_s.append(compute)
+            if compute > cfg.period_s:
+                st.overruns += 1
+            if rec is not None:
+                pre, inf = getattr(self.controller, "last_timing", (t_act - t_start, 0.0))
+                obs = getattr(self.controller, "last_obs", None)
+                row = (
+                    obs[POLICY_INTERFACE.obs_slice("red_row")]
+                    if obs is not None
+                    else _row(frame, self.controller)
+                )
+                if obs is None:
+                    obs = POLICY_INTERFACE.pack_observation({"joint_pos": fb.position_rad, "joint_vel": fb.velocity_rad_s,
+                                                             "head_speed": v, "red_row": row})  # fmt: skip
+                scalars = {
+                    "/loop/phase": PHASE_RUN, "/policy/obs": obs, "/policy/action": targets,
+                    "/joints/commanded": self._last_cmd, "/joints/measured": self._feedback.position_rad,
+                    "/joints/velocity": self._feedback.velocity_rad_s,
+                    "/loop/compute_ms": compute * 1e3, "/loop/preprocess_ms": pre * 1e3,
+                    "/loop/inference_ms": inf * 1e3, "/loop/bus_ms": (t_bus - t_act) * 1e3,
+                    "/loop/log_ms": log_s * 1e3, "/loop/late_ms": late * 1e3, "/loop/overrun": float(compute > cfg.period_s),
+                }  # fmt: skip
+                rec.set_time(self._k, self._now())
+                if run_k % cfg.log_every == 0:
+                    rec.log_image(frame, row)
+                if self.sim is not None:
+                    scalars.update(rec.log_world(self._k, self.sim.state()))
+                rec.tick(self._k, self._now(), scalars)
+                log_s = time.perf_counter() - t_bus  # charged to the next tick's compute
+            if self.sim is not None:
+                self._track(self.sim.state())
+            st.ticks += 1
+            run_k += 1
+            self._k += 1
+
+    def _track(self, s) -> None:
+        tr = self.stats.tracking
+        tr.setdefault("distance", []).append(s.distance)
+        tr.setdefault("bearing", []).append(s.bearing)
+
+    def _stop(self, reason: str, fault: bool, healthy: bool = True) -> None:
+        """Hold (if the bus is healthy and stop_mode is "hold") or go limp, then torque off. Never raises."""
+        st, cfg = self.stats, self.config
+        st.stop_reason, st.fault, st.stop_tick = reason, fault, self._k
+        level = "ERROR" if fault else "INFO"
+        log.log(logging.ERROR if fault else logging.INFO, "stopping: %s", reason)
+        if self.recorder is not None:
+            try:
+                self.recorder.fault(self._k, self._now(), f"stop: {reason}", level=level)
+            except Exception:  # noqa: BLE001 - an exit path
+                log.exception("logging the stop failed")
+        try:
+            if healthy and cfg.stop_mode == "hold" and self.bus.enabled and not self.guard.estopped:
+                hold = np.array(self._feedback.position_rad if self._feedback is not None else self._last_cmd)
+                for _ in range(cfg.hold_ticks):
+                    self._wait_tick()
+                    self._feedback = self.guard.cycle(hold)
+                    self._k += 1
+        except Exception as exc:  # noqa: BLE001 - go limp below regardless
+            log.warning("hold before torque off failed: %s", exc)
+        fb = self.guard.torque_off()
+        st.torque_off_tick = self._k
+        text = f"torque off at tick {self._k} ({self._k - st.stop_tick} ticks after the stop began)"
+        if fb is not None and fb.missing:
+            text += f"; no disable confirmation from {', '.join(fb.missing)}"
+        if self.recorder is not None:
+            try:
+                self.recorder.fault(
+                    self._k, self._now(), text, level=level if fb is None or not fb.missing else "ERROR"
+                )
+            except Exception:  # noqa: BLE001
+                log.exception("logging the torque off failed")
+        tr = st.tracking
+        if "distance" in tr:
+            from snaketrack.train.metrics import ate
+
+            d, b = np.asarray(tr.pop("distance")), np.asarray(tr.pop("bearing"))
+            st.tracking = {"ate": ate(d, b), "distance_mean": float(d.mean()), "distance_std": float(d.std()),
+                           "distance_min": float(d.min()), "distance_max": float(d.max())}  # fmt: skip
+
+
+def _row(frame: np.ndarray, controller) -> np.ndarray:
+    from snaketrack.calibration.calibration_file import default_colour_model
+    from snaketrack.calibration.colour_model import extract_red_row
+
+    return extract_red_row(frame, getattr(controller, "colour_model", None) or default_colour_model())

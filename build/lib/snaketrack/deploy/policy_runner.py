@@ -1,0 +1,132 @@
+"""The exported ONNX policy as a :class:`~snaketrack.controller.Controller`.
+
+:class:`OnnxPolicyController` checks the file's interface metadata against this code's
+(:func:`snaketrack.policy_file.check_policy_interface`), runs it with onnxruntime (CPU, one thread) and builds
+the observation with :meth:`POLICY_INTERFACE.pack_observation <snaketrack.interface.PolicyInterface.pack_observation>`
+from a :class:`~snaketrack.controller.Sensed` bundle: joint angles and velocities from servo feedback, the
+head speed, and the red row ``extract_red_row(frame_bgr, colour_model)``. The graph's output is already in
+joint radians (normalisation, clipping and scaling are inside the graph), so it is returned as is.
+The evaluation (``snaketrack eval --policy``) passes the ray-cast (1, 32, 3) row as ``frame_bgr``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from snaketrack.calibration.calibration_file import default_colour_model
+from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+from snaketrack.controller import Sensed
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.policy_file import (
+    INPUT_NAME,
+    OUTPUT_NAME,
+    PolicyFileError,
+    check_policy_interface,
+    load_policy_metadata,
+)
+
+
+class OnnxPolicyController:
+    """An exported policy file behind the Controller protocol.
+
+    Args:
+        path: the .onnx file written by ``snaketrack export``.
+        colour_model: frame -> red intensity parameters (from the calibration file).
+        interface: the interface this code speaks; a file for another one is refused.
+    Raises:
+        PolicyInterfaceMismatch: the file was exported for another observation/action interface.
+        PolicyFileError: missing, corrupt, not made by the exporter, or with the wrong input/output shape.
+
+    Attributes:
+        last_obs: the last observation, float32 (obs_size,).
+        last_timing: (preprocessing s, inference s) of the last ``act``.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        colour_model: ColourModel | None = None,
+        interface: PolicyInterface = POLICY_INTERFACE,
+    ):
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        self.interface = interface
+        self.colour_model = colour_model if colour_model is not None else default_colour_model()
+        self.metadata = load_policy_metadata(self.path)
+        check_policy_interface(self.metadata, interface)
+        self.name = f"onnx:{self.path.stem}"
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(
+                str(self.path), sess_options=opts, providers=["CPUExecutionProvider"]
+            )
+        except Exception as err:  # onnxruntime raises its own Fail/InvalidGraph/... types
+            raise PolicyFileError(
+                f"{self.path}: onnxruntime cannot load the graph ({err}); re-export it"
+            ) from err
+        self._check_signature()
+        self.last_obs = np.zeros(interface.obs_size, dtype=np.float32)
+        self.last_timing = (0.0, 0.0)
+
+    def _check_signature(self) -> None:
+        n_obs, n_act = self.interface.obs_size, self.interface.num_joints
+        inputs = {i.name: i for i in self.session.get_inputs()}
+        outputs = {o.name: o for o in self.session.get_outputs()}
+        if list(inputs) != [INPUT_NAME] or OUTPUT_NAME not in outputs:
+            raise PolicyFileError(
+                f"{self.path}: graph has inputs {list(inputs)} and outputs {list(outputs)}; the policy file "
+                f"contract is one input {INPUT_NAME!r} and an output {OUTPUT_NAME!r}"
+            )
+
+        def last_dim(arg) -> object:
+            return arg.shape[-1] if arg.shape else None
+
+        i, o = inputs[INPUT_NAME], outputs[OUTPUT_NAME]
+        if (
+            last_dim(i) != n_obs
+            or last_dim(o) != n_act
+            or i.type != "tensor(float)"
+            or o.type != "tensor(float)"
+        ):
+            raise PolicyFileError(
+                f"{self.path}: {INPUT_NAME} is {i.type} {i.shape} and {OUTPUT_NAME} is {o.type} {o.shape}; "
+                f"expected float32 (batch, {n_obs}) -> (batch, {n_act})"
+            )
+        probe = self.session.run([OUTPUT_NAME], {INPUT_NAME: np.zeros((1, n_obs), np.float32)})[0]
+        if probe.shape != (1, n_act):
+            raise PolicyFileError(
+                f"{self.path}: a (1, {n_obs}) observation gave actions of shape {probe.shape}"
+            )
+
+    def reset(self) -> None:
+        """The exported MLP has no state."""
+
+    def observation(self, sensed: Sensed) -> np.ndarray:
+        """The policy's observation from `sensed`, float32 (obs_size,)."""
+        return self.interface.pack_observation(
+            {
+                "joint_pos": sensed.joint_pos,
+                "joint_vel": sensed.joint_vel,
+                "head_speed": sensed.head_speed,
+                "red_row": extract_red_row(sensed.frame_bgr, self.colour_model, self.interface.camera),
+            }
+        )
+
+    def act(self, sensed: Sensed) -> np.ndarray:
+        """Joint targets (rad), float64 (num_joints,)."""
+        t0 = time.perf_counter()
+        obs = self.observation(sensed)
+        t1 = time.perf_counter()
+        out = self.session.run([OUTPUT_NAME], {INPUT_NAME: obs[None, :]})[0]
+        t2 = time.perf_counter()
+        self.last_obs = obs
+        self.last_timing = (t1 - t0, t2 - t1)
+        return np.asarray(out[0], dtype=np.float64)

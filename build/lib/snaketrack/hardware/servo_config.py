@@ -1,0 +1,283 @@
+"""The joint map: which CAN servo drives which joint, and how; loaded from a TOML file.
+
+``servos.toml`` next to this module describes the 8-joint snake (j1 head .. j8 tail, CAN ids 1..8, limits
++-pi/2 rad). Joint space is what the policy and the MuJoCo model use; servo space is what the servo's
+encoder reads. They are related per joint by ``servo = sign * joint + offset_rad``.
+
+File layout (every table but ``[[joints]]`` is optional; ``[defaults]`` fills fields a joint leaves out)::
+
+    [bus]       interface, channel, bitrate, host_id, reply_timeout_s
+    [safety]    max_step_rad, max_reply_age_s, host_watchdog_s, max_invalid_ticks
+    [models.NAME]  p_max, v_max, t_max, kp_max, kd_max, reply_format   (adds or overrides a preset)
+    [defaults]  model, sign, offset_rad, lower_rad, upper_rad, kp, kd
+    [[joints]]  name, can_id, and any field of [defaults]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: same API from the tomli backport
+    import tomli as tomllib
+
+from snaketrack.hardware.mit_protocol import SERVO_MODELS, ReplyFormat, ServoModel
+from snaketrack.hardware.servo_errors import ConfigError
+
+DEFAULT_CONFIG_NAME = "servos.toml"
+"""The packaged joint map of the snake, loaded when no path is given."""
+
+INTERFACES = ("virtual", "socketcan")
+"""python-can interfaces this layer is tested with."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """Which CAN bus to open and how long to wait on it."""
+
+    interface: str = "virtual"
+    """python-can interface: "virtual" (in-process, tests and demo) or "socketcan" (a real robot)."""
+    channel: str = "snaketrack"
+    """Channel name: any name for virtual (buses on the same name see each other), "can0" for socketcan."""
+    bitrate: int = 1_000_000
+    """Bit/s. SocketCAN takes it from ``ip link set can0 type can bitrate ...``, not from here."""
+    host_id: int = 0x00
+    """CAN id the servos reply on (Damiao MST_ID, CubeMars host id)."""
+    reply_timeout_s: float = 0.005
+    """How long one control tick waits for all replies (s). Must be below the control period."""
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Host-side safety limits (see :mod:`snaketrack.hardware.safety`)."""
+
+    max_step_rad: float = 0.05
+    """Largest change of a joint target from one tick to the next (rad/tick); 5 rad/s at 100 Hz."""
+    max_reply_age_s: float = 0.05
+    """A joint whose last valid reply is older than this (s) is stale: torque off, :class:`StaleFeedback`."""
+    host_watchdog_s: float = 0.2
+    """Torque off if the control loop does not call ``cycle()`` for this long (s) while enabled."""
+    max_invalid_ticks: int = 5
+    """Consecutive ticks a joint's target may be NaN/inf (the last target is held) before torque off."""
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    """One joint and the servo that drives it."""
+
+    name: str
+    """Joint name as in the MuJoCo model: "j1" (head) .. "j8" (tail)."""
+    can_id: int
+    """The servo's CAN id (commands are sent to it; replies name it)."""
+    model: ServoModel
+    """Field ranges and reply layout of the servo."""
+    sign: int = 1
+    """+1 or -1: servo direction relative to the joint's positive direction."""
+    offset_rad: float = 0.0
+    """Servo position (rad) at joint position zero."""
+    lower_rad: float = -math.pi / 2
+    """Lowest joint position the host will command (rad, joint space)."""
+    upper_rad: float = math.pi / 2
+    """Highest joint position the host will command (rad, joint space)."""
+    kp: float = 20.0
+    """Position gain sent with every command (N m/rad)."""
+    kd: float = 0.5
+    """Velocity gain sent with every command (N m s/rad)."""
+
+    def to_servo(self, joint_rad: float) -> float:
+        """Joint position (rad) -> servo position (rad)."""
+        return self.sign * joint_rad + self.offset_rad
+
+    def to_joint(self, servo_rad: float) -> float:
+        """Servo position (rad) -> joint position (rad)."""
+        return self.sign * (servo_rad - self.offset_rad)
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """The whole servo layer's configuration: bus, safety limits, joints in joint order (head to tail)."""
+
+    joints: tuple[JointConfig, ...]
+    bus: BusConfig = BusConfig()
+    safety: SafetyConfig = SafetyConfig()
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def lower_rad(self) -> np.ndarray:
+        """Lower joint limits (rad), shape (num_joints,). A fresh array on every call."""
+        return np.array([j.lower_rad for j in self.joints])
+
+    @property
+    def upper_rad(self) -> np.ndarray:
+        """Upper joint limits (rad), shape (num_joints,). A fresh array on every call."""
+        return np.array([j.upper_rad for j in self.joints])
+
+    @property
+    def signs(self) -> np.ndarray:
+        """Per-joint sign (+1/-1), shape (num_joints,)."""
+        return np.array([float(j.sign) for j in self.joints])
+
+    @property
+    def offsets_rad(self) -> np.ndarray:
+        """Per-joint servo offset (rad), shape (num_joints,)."""
+        return np.array([j.offset_rad for j in self.joints])
+
+    def joint_to_servo(self, joint_rad: np.ndarray) -> np.ndarray:
+        """Joint positions (rad, joint order) -> servo positions (rad). Shape (num_joints,)."""
+        return self.signs * np.asarray(joint_rad, dtype=float) + self.offsets_rad
+
+    def servo_to_joint(self, servo_rad: np.ndarray) -> np.ndarray:
+        """Servo positions (rad) -> joint positions (rad, joint order). Shape (num_joints,)."""
+        return self.signs * (np.asarray(servo_rad, dtype=float) - self.offsets_rad)
+
+    def replace(
+        self, *, bus: dict[str, Any] | None = None, safety: dict[str, Any] | None = None
+    ) -> ServoConfig:
+        """A validated copy with some fields of :class:`BusConfig` and :class:`SafetyConfig` changed, e.g.
+        ``replace(bus={"channel": "test-1", "reply_timeout_s": 0.1}, safety={"max_reply_age_s": 0.3})``."""
+        return dataclasses.replace(
+            self,
+            bus=dataclasses.replace(self.bus, **(bus or {})),
+            safety=dataclasses.replace(self.safety, **(safety or {})),
+        )
+
+    def replace_bus(self, **changes: Any) -> ServoConfig:
+        """A copy with some :class:`BusConfig` fields changed, e.g. ``replace_bus(channel="test-1")``."""
+        return self.replace(bus=changes)
+
+    def replace_safety(self, **changes: Any) -> ServoConfig:
+        """A copy with some :class:`SafetyConfig` fields changed."""
+        return self.replace(safety=changes)
+
+
+def _validate(cfg: ServoConfig) -> None:
+    if not cfg.joints:
+        raise ConfigError("the joint map has no joints: add [[joints]] tables")
+    names = [j.name for j in cfg.joints]
+    ids = [j.can_id for j in cfg.joints]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"joint names must be unique, got {names}")
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"CAN ids must be unique, got {ids}")
+    if cfg.bus.interface not in INTERFACES:
+        raise ConfigError(f"bus.interface must be one of {INTERFACES}, got {cfg.bus.interface!r}")
+    if not 0 <= cfg.bus.host_id <= 0x7FF:
+        raise ConfigError(f"bus.host_id must be an 11-bit CAN id, got {cfg.bus.host_id}")
+    if cfg.bus.host_id in ids:
+        raise ConfigError(f"bus.host_id 0x{cfg.bus.host_id:X} is also a servo's CAN id; pick another")
+    if not 0 < cfg.bus.reply_timeout_s < 1:
+        raise ConfigError(f"bus.reply_timeout_s must be in (0, 1) s, got {cfg.bus.reply_timeout_s}")
+    s = cfg.safety
+    if not (
+        s.max_step_rad > 0 and s.max_reply_age_s > 0 and s.host_watchdog_s > 0 and s.max_invalid_ticks >= 0
+    ):
+        raise ConfigError(f"safety limits must be positive, got {s}")
+    if s.max_reply_age_s <= cfg.bus.reply_timeout_s:
+        raise ConfigError(
+            f"safety.max_reply_age_s ({s.max_reply_age_s} s) must exceed bus.reply_timeout_s "
+            f"({cfg.bus.reply_timeout_s} s): one late reply would otherwise make every joint stale"
+        )
+    nibbles = [
+        i & 0xF for j, i in zip(cfg.joints, ids, strict=True) if j.model.reply_format is ReplyFormat.DAMIAO
+    ]
+    if len(set(nibbles)) != len(nibbles):
+        raise ConfigError(f"Damiao replies name a servo by the low 4 bits of its id; these collide: {ids}")
+    for j in cfg.joints:
+        where = f"joint {j.name!r}"
+        if not 1 <= j.can_id <= 0x7FF:
+            raise ConfigError(f"{where}: can_id must be in 1..0x7FF, got {j.can_id}")
+        if j.sign not in (1, -1):
+            raise ConfigError(f"{where}: sign must be 1 or -1, got {j.sign}")
+        values = (j.offset_rad, j.lower_rad, j.upper_rad, j.kp, j.kd)
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError(f"{where}: offset, limits and gains must be finite numbers")
+        if not j.lower_rad < j.upper_rad:
+            raise ConfigError(f"{where}: lower_rad {j.lower_rad} must be below upper_rad {j.upper_rad}")
+        for limit in (j.lower_rad, j.upper_rad):
+            if abs(j.to_servo(limit)) > j.model.p_max:
+                raise ConfigError(
+                    f"{where}: limit {limit} rad maps to servo position {j.to_servo(limit):.3f} rad, outside "
+                    f"the {j.model.name}'s +-{j.model.p_max} rad; narrow the limits or change offset_rad"
+                )
+        if not (0 <= j.kp <= j.model.kp_max and 0 <= j.kd <= j.model.kd_max):
+            raise ConfigError(f"{where}: kp/kd must be within [0, {j.model.kp_max}] / [0, {j.model.kd_max}]")
+
+
+_JOINT_FIELDS = {"model", "sign", "offset_rad", "lower_rad", "upper_rad", "kp", "kd"}
+
+
+def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
+    unknown = set(table) - allowed
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+
+
+def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
+    """Build a :class:`ServoConfig` from parsed TOML. Raises :class:`ConfigError` naming the bad field."""
+    _check_keys(data, {"bus", "safety", "models", "defaults", "joints"}, "top level")
+    bus_fields = {f.name for f in dataclasses.fields(BusConfig)}
+    safety_fields = {f.name for f in dataclasses.fields(SafetyConfig)}
+    _check_keys(data.get("bus", {}), bus_fields, "[bus]")
+    _check_keys(data.get("safety", {}), safety_fields, "[safety]")
+    models = dict(SERVO_MODELS)
+    for name, table in data.get("models", {}).items():
+        _check_keys(
+            table, {"p_max", "v_max", "t_max", "kp_max", "kd_max", "reply_format"}, f"[models.{name}]"
+        )
+        base = dataclasses.asdict(models[name]) if name in models else {}
+        base.update(table, name=name)
+        try:
+            models[name] = ServoModel(**base)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"[models.{name}]: {exc}") from exc
+    defaults = data.get("defaults", {})
+    _check_keys(defaults, _JOINT_FIELDS, "[defaults]")
+    joints = []
+    for i, table in enumerate(data.get("joints", [])):
+        _check_keys(table, _JOINT_FIELDS | {"name", "can_id"}, f"[[joints]] #{i + 1}")
+        fields = {**defaults, **table}
+        model_name = fields.pop("model", "DM4310")
+        if model_name not in models:
+            raise ConfigError(
+                f"[[joints]] #{i + 1}: unknown servo model {model_name!r}; known: {sorted(models)}"
+            )
+        try:
+            joints.append(JointConfig(model=models[model_name], **fields))
+        except TypeError as exc:
+            raise ConfigError(f"[[joints]] #{i + 1}: {exc}") from exc
+    return ServoConfig(
+        joints=tuple(joints),
+        bus=BusConfig(**data.get("bus", {})),
+        safety=SafetyConfig(**data.get("safety", {})),
+    )
+
+
+def load_servo_config(path: str | Path | None = None) -> ServoConfig:
+    """Load a joint map from ``path``, or the packaged ``servos.toml`` when ``path`` is None."""
+    if path is None:
+        text = resources.files("snaketrack.hardware").joinpath(DEFAULT_CONFIG_NAME).read_text()
+    else:
+        text = Path(path).read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path or DEFAULT_CONFIG_NAME}: {exc}") from exc
+    return parse_servo_config(data)

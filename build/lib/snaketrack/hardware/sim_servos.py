@@ -1,0 +1,487 @@
+"""Simulated MIT servos that answer on a CAN bus like real ones, with fault injection.
+
+:class:`SimServos` opens its own bus on the configured channel (normally ``virtual``) and runs one thread
+that plays every servo of the joint map: it replies to every frame addressed to a servo, follows
+enable/disable/set-zero/clear-fault, runs each servo's firmware watchdog (no command for
+``watchdog_timeout_s`` while enabled: the servo goes limp and latches ``COMMS_LOST`` until enabled again),
+reports Damiao status codes, and moves the servos with a dynamics model.
+
+The dynamics hook
+-----------------
+The servos' physics is any object with this contract (:class:`ServoDynamics`)::
+
+    dt_s: float                                   # simulated seconds one step() advances
+    def state(self) -> ServoStates: ...           # current state, without advancing
+    def step(self, commands: ServoCommands) -> ServoStates: ...   # advance dt_s seconds, return new state
+
+* Arrays have shape (num_servos,) in the joint map's order (j1..j8, head to tail).
+* Everything is in **servo space** (the servo's output shaft, after the joint map's sign and offset; see
+  ``ServoConfig.servo_to_joint``/``joint_to_servo`` for converting to MuJoCo joint space) and in the servo's
+  own zero (``set_zero`` is handled by :class:`SimServos`, not by the hook).
+* ``commands`` holds the MIT command each servo's controller is executing (position rad, velocity rad/s,
+  kp N m/rad, kd N m s/rad, feed-forward torque N m) and ``t_max_nm``, the servo's torque limit. A limp
+  servo (disabled, watchdog tripped, faulted) has kp = kd = torque = 0. The hook applies the MIT law
+  ``tau = clip(kp (p - q) + kd (v - dq) + torque, -t_max, t_max)`` itself, at whatever rate its physics runs
+  (:func:`mit_torque` does it), and returns the torque it applied.
+* :class:`SimServos` calls ``step`` from its own thread only, as often as needed to keep simulated time
+  level with the wall clock (at most ``max_catch_up_s`` of lag is made up at once; beyond that the lag is
+  dropped and counted in ``SimServos.overruns``). ``step`` must return within a few milliseconds and must
+  not touch the CAN bus. If it raises, the simulated servos stop answering (like dead servos) and
+  :meth:`SimServos.check` re-raises the error.
+
+:class:`PDInertiaDynamics` is the default: each servo a rotor inertia with viscous damping under the MIT law.
+A MuJoCo-backed hook (deploy issue) puts the returned torques into ``data.ctrl`` of torque actuators (or
+sets position actuators' gains), calls ``mj_step`` and reads ``qpos``/``qvel`` back, converting with the
+joint map's sign and offset.
+
+Fault injection
+---------------
+Methods of :class:`SimServos` (each takes the servo's CAN id): :meth:`drop_replies`,
+:meth:`delay_replies`, :meth:`send_malformed`, :meth:`silence`, :meth:`inject_fault`; and
+:class:`FlakyBus`, a wrapper around the host's bus whose ``send`` fails on demand.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import can
+import numpy as np
+
+from snaketrack.hardware import mit_protocol as mit
+from snaketrack.hardware.can_backend import open_bus
+from snaketrack.hardware.servo_config import ServoConfig
+from snaketrack.hardware.servo_errors import MalformedFrame, ServoError
+
+log = logging.getLogger(__name__)
+
+MalformedKind = Literal["short", "long", "unknown_id", "bad_status", "foreign_id"]
+"""How :meth:`SimServos.send_malformed` spoils a reply: ``short`` 3 bytes; ``long`` a wrong length for the
+layout (7 bytes for damiao, 8 for classic); ``unknown_id`` names a servo id not in the joint map;
+``bad_status`` an unused status nibble (0x5); ``foreign_id`` a frame on a CAN id other than the host's."""
+
+
+@dataclass(frozen=True)
+class ServoCommands:
+    """What each servo's controller executes during one step. Servo space; shape (num_servos,)."""
+
+    position_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    kp: np.ndarray
+    """N m/rad; 0 for a limp servo."""
+    kd: np.ndarray
+    """N m s/rad; 0 for a limp servo."""
+    torque_nm: np.ndarray
+    """Feed-forward torque (N m); 0 for a limp servo."""
+    t_max_nm: np.ndarray
+    """Torque limit of each servo (N m)."""
+
+
+@dataclass(frozen=True)
+class ServoStates:
+    """Each servo's state. Servo space; shape (num_servos,)."""
+
+    position_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    torque_nm: np.ndarray
+    """Torque applied during the last step (N m)."""
+
+
+class ServoDynamics(Protocol):
+    """The pluggable physics behind :class:`SimServos`; see the module docstring for the full contract."""
+
+    dt_s: float
+
+    def state(self) -> ServoStates: ...
+
+    def step(self, commands: ServoCommands) -> ServoStates: ...
+
+
+def mit_torque(commands: ServoCommands, position_rad: np.ndarray, velocity_rad_s: np.ndarray) -> np.ndarray:
+    """The MIT control law a servo applies (N m), clipped to its torque limit. Shapes (num_servos,)."""
+    tau = (
+        commands.kp * (commands.position_rad - position_rad)
+        + commands.kd * (commands.velocity_rad_s - velocity_rad_s)
+        + commands.torque_nm
+    )
+    return np.clip(tau, -commands.t_max_nm, commands.t_max_nm)
+
+
+class PDInertiaDynamics:
+    """Each servo a rotor of inertia ``inertia`` (kg m^2) with viscous damping ``damping`` (N m s/rad)
+    under the MIT law; semi-implicit Euler with step ``dt_s`` (s). The default load of a snake joint."""
+
+    def __init__(
+        self,
+        num_servos: int,
+        *,
+        inertia: float = 0.01,
+        damping: float = 0.05,
+        dt_s: float = 0.001,
+        initial_position_rad: np.ndarray | None = None,
+    ) -> None:
+        self.dt_s = dt_s
+        self.inertia = inertia
+        self.damping = damping
+        self._q = (
+            np.zeros(num_servos) if initial_position_rad is None else np.array(initial_position_rad, float)
+        )
+        self._dq = np.zeros(num_servos)
+        self._tau = np.zeros(num_servos)
+
+    def state(self) -> ServoStates:
+        return ServoStates(self._q.copy(), self._dq.copy(), self._tau.copy())
+
+    def step(self, commands: ServoCommands) -> ServoStates:
+        self._tau = mit_torque(commands, self._q, self._dq)
+        self._dq = self._dq + self.dt_s * (self._tau - self.damping * self._dq) / self.inertia
+        self._q = self._q + self.dt_s * self._dq
+        return self.state()
+
+
+@dataclass
+class _Node:
+    """One simulated servo's firmware state."""
+
+    can_id: int
+    model: mit.ServoModel
+    enabled: bool = False
+    comms_lost: bool = False
+    fault: mit.ServoStatus | None = None
+    fault_injected: bool = False
+    command: mit.MitCommand = field(default_factory=mit.MitCommand)
+    last_command_s: float = 0.0
+    zero_rad: float = 0.0
+    # Fault injection.
+    silent: bool = False
+    drop: int = 0
+    delay_s: float = 0.0
+    delay_count: int = 0
+    malformed: MalformedKind | None = None
+    malformed_count: int = 0
+
+    @property
+    def active(self) -> bool:
+        return self.enabled and not self.comms_lost and self.fault is None
+
+    @property
+    def status(self) -> mit.ServoStatus:
+        if self.fault is not None:
+            return self.fault
+        if self.comms_lost:
+            return mit.ServoStatus.COMMS_LOST
+        return mit.ServoStatus.ENABLED if self.enabled else mit.ServoStatus.DISABLED
+
+
+class SimServos:
+    """Every servo of ``config`` simulated on its own bus (``config.bus``), answered from one thread.
+
+    ``dynamics``: the physics hook (default :class:`PDInertiaDynamics`). ``watchdog_timeout_s``: the
+    firmware watchdog (s; None: off). ``clock``: seconds, monotonic; pass a fake one to run the physics in
+    lockstep with something else. Starts on construction; :meth:`shutdown` (or the with-block) stops it.
+    """
+
+    def __init__(
+        self,
+        config: ServoConfig,
+        *,
+        dynamics: ServoDynamics | None = None,
+        watchdog_timeout_s: float | None = 0.1,
+        poll_s: float = 0.005,
+        max_catch_up_s: float = 0.05,
+        bus: can.BusABC | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.can_ids = tuple(j.can_id for j in config.joints)
+        """The simulated servos' CAN ids, in the order of the dynamics arrays."""
+        self._nodes = [_Node(j.can_id, j.model) for j in config.joints]
+        self._index = {j.can_id: i for i, j in enumerate(config.joints)}
+        self.dynamics: ServoDynamics = dynamics or PDInertiaDynamics(len(self._nodes))
+        self._t_max = np.array([j.model.t_max for j in config.joints])
+        self.watchdog_timeout_s = watchdog_timeout_s
+        self._poll_s = poll_s
+        self._max_catch_up_s = max_catch_up_s
+        self._clock = clock
+        self._host_id = config.bus.host_id
+        self._lock = threading.Lock()
+        self._owns_bus = bus is None
+        self._bus = open_bus(config.bus) if bus is None else bus
+        self._states = self.dynamics.state()
+        self._sim_time = self._clock()
+        self._delayed: list[tuple[float, can.Message]] = []
+        self.overruns = 0
+        """How many times the physics fell more than ``max_catch_up_s`` behind the wall clock."""
+        self.frames_received = 0
+        self.replies_sent = 0
+        self.commands_log: deque[tuple[int, mit.MitCommand]] = deque(maxlen=100_000)
+        """(can_id, command as the servo decoded it, servo space) for every command frame received."""
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="sim-servos", daemon=True)
+        self._thread.start()
+
+    # ---------------------------------------------------------------- inspection
+
+    @property
+    def states(self) -> ServoStates:
+        """Latest simulated state (servo space, the physics' zero)."""
+        return self._states
+
+    def status(self, can_id: int) -> mit.ServoStatus:
+        """The status servo ``can_id`` would report now."""
+        return self._nodes[self._index[can_id]].status
+
+    def is_enabled(self, can_id: int) -> bool:
+        return self._nodes[self._index[can_id]].active
+
+    def check(self) -> None:
+        """Re-raise an error the simulation thread died of (e.g. from the dynamics hook)."""
+        if self._error is not None:
+            raise ServoError(f"simulated servos stopped: {self._error!r}") from self._error
+
+    # ---------------------------------------------------------------- fault injection
+
+    def drop_replies(self, can_id: int, count: int = 1) -> None:
+        """Servo ``can_id`` receives but does not answer its next ``count`` frames (a lost reply)."""
+        with self._lock:
+            self._nodes[self._index[can_id]].drop += count
+
+    def delay_replies(self, can_id: int, delay_s: float, count: int = 1) -> None:
+        """Servo ``can_id`` answers its next ``count`` frames ``delay_s`` seconds late."""
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            node.delay_s, node.delay_count = delay_s, count
+
+    def send_malformed(self, can_id: int, kind: MalformedKind, count: int = 1) -> None:
+        """Servo ``can_id`` answers its next ``count`` frames with a malformed reply of ``kind``."""
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            node.malformed, node.malformed_count = kind, count
+
+    def silence(self, can_id: int, silent: bool = True) -> None:
+        """Servo ``can_id`` stops answering (and stops receiving) until ``silence(can_id, False)``."""
+        with self._lock:
+            self._nodes[self._index[can_id]].silent = silent
+
+    def inject_fault(
+        self, can_id: int, status: mit.ServoStatus | None = mit.ServoStatus.OVER_CURRENT
+    ) -> None:
+        """Servo ``can_id`` latches fault ``status`` and goes limp; a clear-fault frame clears it once
+        the fault is no longer injected (``inject_fault(can_id, None)``)."""
+        if status is not None and not status.is_fault:
+            raise ValueError(f"{status!r} is not a fault status")
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            node.fault_injected = status is not None
+            if status is not None:
+                node.fault = status
+
+    # ---------------------------------------------------------------- life cycle
+
+    def shutdown(self, timeout: float = 1.0) -> None:
+        """Stop the thread (waiting at most ``timeout`` s) and close the bus. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            log.warning("sim-servos thread did not stop within %s s", timeout)
+        if self._owns_bus:
+            self._bus.shutdown()
+
+    def __enter__(self) -> SimServos:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.shutdown()
+
+    # ---------------------------------------------------------------- the servo thread
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                timeout = self._poll_s
+                if self._delayed:
+                    timeout = max(0.0, min(timeout, min(t for t, _ in self._delayed) - self._clock()))
+                msg = self._bus.recv(timeout=timeout)
+                now = self._clock()
+                with self._lock:
+                    self._advance(now)
+                    if msg is not None:
+                        self._handle(msg, now)
+                    self._watchdog(now)
+                self._send_due(now)
+        except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo
+            log.exception("simulated servos stopped")
+            self._error = exc
+
+    def _advance(self, now: float) -> None:
+        """Step the physics until simulated time reaches ``now``."""
+        dt = self.dynamics.dt_s
+        lag = now - self._sim_time
+        if lag > self._max_catch_up_s:
+            self.overruns += 1
+            self._sim_time = now - self._max_catch_up_s
+            lag = self._max_catch_up_s
+        steps = int(lag / dt)
+        if steps <= 0:
+            return
+        commands = self._servo_commands()
+        for _ in range(steps):
+            self._states = self.dynamics.step(commands)
+        self._sim_time += steps * dt
+
+    def _servo_commands(self) -> ServoCommands:
+        n = len(self._nodes)
+        p, v, kp, kd, t = (np.zeros(n) for _ in range(5))
+        for i, node in enumerate(self._nodes):
+            c = node.command
+            p[i] = c.position + node.zero_rad
+            if node.active:
+                v[i], kp[i], kd[i], t[i] = c.velocity, c.kp, c.kd, c.torque
+        return ServoCommands(p, v, kp, kd, t, self._t_max)
+
+    def _watchdog(self, now: float) -> None:
+        if self.watchdog_timeout_s is None:
+            return
+        for node in self._nodes:
+            if node.active and now - node.last_command_s > self.watchdog_timeout_s:
+                # Firmware behaviour: commands zeroed (limp), "comms lost" latched until enabled again.
+                node.comms_lost = True
+                node.command = mit.MitCommand()
+
+    def _handle(self, msg: can.Message, now: float) -> None:
+        i = self._index.get(msg.arbitration_id)
+        if i is None or msg.is_error_frame or msg.is_remote_frame:
+            return
+        node = self._nodes[i]
+        if node.silent:
+            return
+        self.frames_received += 1
+        try:
+            kind = mit.classify_frame(msg.data)
+        except MalformedFrame:
+            return  # firmware ignores frames of the wrong length
+        if kind is mit.FrameKind.ENABLE:
+            if node.fault is None:
+                node.enabled, node.comms_lost = True, False
+                node.command = mit.MitCommand(position=self._states.position_rad[i] - node.zero_rad)
+            node.last_command_s = now
+        elif kind is mit.FrameKind.DISABLE:
+            node.enabled = False
+            node.command = mit.MitCommand()
+        elif kind is mit.FrameKind.SET_ZERO:
+            if not node.enabled:
+                node.zero_rad = float(self._states.position_rad[i])
+        elif kind is mit.FrameKind.CLEAR_FAULT:
+            if not node.fault_injected:
+                node.fault = None
+            node.comms_lost = False
+            node.enabled = False
+        else:
+            command = mit.decode_command(msg.data, node.model)
+            self.commands_log.append((node.can_id, command))
+            if node.active:
+                node.command = command
+                node.last_command_s = now
+        self._reply(i, now)
+
+    def _reply(self, i: int, now: float) -> None:
+        node = self._nodes[i]
+        if node.drop > 0:
+            node.drop -= 1
+            return
+        reply = mit.MitReply(
+            servo_id=node.can_id,
+            position=float(self._states.position_rad[i]) - node.zero_rad,
+            velocity=float(self._states.velocity_rad_s[i]),
+            torque=float(self._states.torque_nm[i]),
+            status=node.status,
+            t_mos=35.0,
+            t_rotor=40.0,
+        )
+        data = mit.encode_reply(reply, node.model)
+        arbitration_id = self._host_id
+        if node.malformed is not None and node.malformed_count > 0:
+            node.malformed_count -= 1
+            data, arbitration_id = self._spoil(node, data)
+        msg = can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=data)
+        if node.delay_count > 0:
+            node.delay_count -= 1
+            self._delayed.append((now + node.delay_s, msg))
+            return
+        self._send(msg)
+
+    def _spoil(self, node: _Node, data: bytes) -> tuple[bytes, int]:
+        kind = node.malformed
+        if kind == "short":
+            return data[:3], self._host_id
+        if kind == "long":
+            return (data + b"\x00\x00")[: 7 if len(data) == 8 else 8], self._host_id
+        if kind == "unknown_id":
+            known = {i & 0xF for i in self.can_ids} | set(self.can_ids)
+            stranger = next(i for i in range(1, 16) if i not in known)
+            return bytes(
+                (data[0] & 0xF0 | stranger if len(data) == 8 else stranger, *data[1:])
+            ), self._host_id
+        if kind == "bad_status":
+            return bytes((0x50 | (data[0] & 0xF), *data[1:])), self._host_id
+        if kind == "foreign_id":
+            return data, 0x7F0
+        raise ValueError(f"unknown malformed kind {kind!r}")
+
+    def _send_due(self, now: float) -> None:
+        if not self._delayed:
+            return
+        due = [m for t, m in self._delayed if t <= now]
+        self._delayed = [(t, m) for t, m in self._delayed if t > now]
+        for msg in due:
+            self._send(msg)
+
+    def _send(self, msg: can.Message) -> None:
+        try:
+            self._bus.send(msg, timeout=0.01)
+            self.replies_sent += 1
+        except can.CanError as exc:
+            log.warning("simulated servo could not reply: %s", exc)
+
+
+class FlakyBus:
+    """Wraps the host's python-can bus; :meth:`fail_sends` makes its next ``send`` calls raise, as a real
+    interface does when bus-off or its TX queue is full. Everything else is passed through."""
+
+    def __init__(self, inner: can.BusABC) -> None:
+        self.inner = inner
+        self._failures = 0
+        self._only_ids: frozenset[int] | None = None
+        self.failed_sends = 0
+
+    def fail_sends(self, count: int, can_ids: set[int] | None = None) -> None:
+        """The next ``count`` sends (to ``can_ids`` only, if given) raise ``can.CanOperationError``."""
+        self._failures = count
+        self._only_ids = None if can_ids is None else frozenset(can_ids)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._failures > 0 and (self._only_ids is None or msg.arbitration_id in self._only_ids):
+            self._failures -= 1
+            self.failed_sends += 1
+            raise can.CanOperationError("injected send failure (simulated bus-off)")
+        self.inner.send(msg, timeout=timeout)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.inner.recv(timeout=timeout)
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)

@@ -1,0 +1,174 @@
+"""The policy's interface: observation layout, action mapping and timing, defined once.
+
+The training env builds its observation from :data:`POLICY_INTERFACE`, the exporter writes it into the
+ONNX file's metadata, and the deploy loop builds the same vector from servo feedback and the real camera,
+refusing a policy file whose interface hash differs from this one's.
+
+Observation (49 values, the paper's Table 1), in this order:
+
+==========  =====  ======  ==================================================
+field       size   unit    what
+==========  =====  ======  ==================================================
+joint_pos   8      rad     joint angles alpha_1..8, head to tail
+joint_vel   8      rad/s   joint angular velocities
+head_speed  1      m/s     head module's velocity along its heading
+red_row     32     1       red intensity of the sampled camera row, in [0, 1]
+==========  =====  ======  ==================================================
+
+Action: 8 values in [-1.5, 1.5], mapped linearly to joint targets in [-90 deg, +90 deg].
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass(frozen=True)
+class ObservationField:
+    """One named slice of the observation vector."""
+
+    name: str
+    size: int
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class CameraGrid:
+    """The low-resolution camera image the policy sees one row of."""
+
+    width: int = 32
+    """Pixels across (columns)."""
+    height: int = 20
+    """Pixels down (rows)."""
+    row: int = 9
+    """0-based index of the sampled row (the paper's 1-based row 10)."""
+    fovy_deg: float = 90.0
+    """Vertical field of view of the head camera (deg), as in the authors' model."""
+
+    @property
+    def fovx_deg(self) -> float:
+        """Horizontal field of view (deg), from fovy and the aspect ratio (square pixels)."""
+        half = math.tan(math.radians(self.fovy_deg) / 2) * self.width / self.height
+        return math.degrees(2 * math.atan(half))
+
+    @property
+    def row_elevation_deg(self) -> float:
+        """Angle (deg) of the sampled row's centre above the optical axis; positive is up."""
+        offset_px = self.height / 2 - (self.row + 0.5)
+        return math.degrees(
+            math.atan(offset_px * math.tan(math.radians(self.fovy_deg) / 2) / (self.height / 2))
+        )
+
+
+@dataclass(frozen=True)
+class PolicyInterface:
+    """Everything a policy and the code around it must agree on."""
+
+    env_id: str = "SnakeTracking-v0"
+    num_joints: int = 8
+    camera: CameraGrid = field(default_factory=CameraGrid)
+    action_low: float = -1.5
+    """Lower bound of the policy's raw action."""
+    action_high: float = 1.5
+    """Upper bound of the policy's raw action."""
+    joint_limit_rad: float = math.pi / 2
+    """Joint targets span [-joint_limit_rad, +joint_limit_rad]; action_high maps to +joint_limit_rad."""
+    control_period_s: float = 0.05
+    """Seconds between policy actions (20 Hz)."""
+    physics_timestep_s: float = 0.0125
+    """MuJoCo timestep (s) used in simulation; control_period_s must be an integer multiple."""
+
+    @property
+    def fields(self) -> tuple[ObservationField, ...]:
+        n = self.num_joints
+        return (
+            ObservationField("joint_pos", n, "rad", "joint angles, head to tail"),
+            ObservationField("joint_vel", n, "rad/s", "joint angular velocities, head to tail"),
+            ObservationField("head_speed", 1, "m/s", "head module velocity along its heading"),
+            ObservationField("red_row", self.camera.width, "1", "red intensity of the sampled camera row"),
+        )
+
+    @property
+    def obs_size(self) -> int:
+        return sum(f.size for f in self.fields)
+
+    def obs_slice(self, name: str) -> slice:
+        """The slice of the observation vector that holds field `name`."""
+        start = 0
+        for f in self.fields:
+            if f.name == name:
+                return slice(start, start + f.size)
+            start += f.size
+        raise KeyError(f"no observation field {name!r}; fields are {[f.name for f in self.fields]}")
+
+    @property
+    def action_scale(self) -> float:
+        """Radians per unit of raw action: joint target = action_scale * clip(action)."""
+        return self.joint_limit_rad / self.action_high
+
+    @property
+    def physics_substeps(self) -> int:
+        """Physics steps per control period; raises if the period is not an integer multiple."""
+        ratio = self.control_period_s / self.physics_timestep_s
+        substeps = round(ratio)
+        if substeps < 1 or abs(ratio - substeps) > 1e-9:
+            raise ValueError(
+                f"control period {self.control_period_s} s is not an integer multiple of the physics "
+                f"timestep {self.physics_timestep_s} s; choose a timestep that divides it"
+            )
+        return substeps
+
+    def action_to_joint_targets(self, action):
+        """Map raw actions (..., num_joints) to joint targets in radians, clipping to the action range."""
+        import numpy as np
+
+        return (
+            np.clip(np.asarray(action, dtype=np.float64), self.action_low, self.action_high)
+            * self.action_scale
+        )
+
+    def pack_observation(self, parts: dict):
+        """Concatenate named parts into one float32 observation of shape (obs_size,), in the layout's order.
+
+        Raises ValueError naming the field whose size is wrong or that is missing.
+        """
+        import numpy as np
+
+        out = np.empty(self.obs_size, dtype=np.float32)
+        start = 0
+        for f in self.fields:
+            if f.name not in parts:
+                raise ValueError(
+                    f"observation part {f.name!r} is missing; expected parts {[g.name for g in self.fields]}"
+                )
+            value = np.asarray(parts[f.name], dtype=np.float32).reshape(-1)
+            if value.size != f.size:
+                raise ValueError(
+                    f"observation part {f.name!r} has {value.size} values, expected {f.size} ({f.unit})"
+                )
+            out[start : start + f.size] = value
+            start += f.size
+        return out
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["fields"] = [asdict(f) for f in self.fields]
+        d["action_scale"] = self.action_scale
+        return d
+
+    def to_json(self) -> str:
+        """Canonical JSON (sorted keys, no whitespace); what the hash is taken over."""
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def hash(self) -> str:
+        """First 16 hex digits of the SHA-256 of :meth:`to_json`."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+
+POLICY_INTERFACE = PolicyInterface()
+"""The one interface this version of the code speaks."""

@@ -1,0 +1,288 @@
+"""``SnakeTracking-v0``: follow the red ball with the head camera, keeping 4 m away (Bing et al. 2020).
+
+Observation: the 49 values of :data:`snaketrack.interface.POLICY_INTERFACE` (joint angles and
+velocities, head speed, 32 red intensities of the sampled camera row). Action: 8 values in [-1.5, 1.5],
+mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s.
+
+One control step, in this order (reference.md section 6):
+
+1. the target moves along its track (its pace rule sees the head's current position);
+2. ``d_before`` is measured;
+3. the joint targets are applied (after the episode's control latency) and the physics steps;
+4. ``d_after`` is measured, the camera row is taken.
+
+So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion. Two
+optional shaping terms (:class:`RewardConfig`, off by default) pay for small distance and bearing errors.
+
+``terminated``: the target has not shown in the sampled row (no pixel with intensity > 0) for
+``lost_after_s`` seconds. ``truncated``: the step limit.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import gymnasium as gym
+import numpy as np
+
+from snaketrack.calibration.calibration_file import default_colour_model
+from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+from snaketrack.hardware.robot_description import SnakeSpec
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.train.randomization import DomainRandomization, PhysicsRandomizer, nominal_draw, sample
+from snaketrack.train.scene import SceneSpec
+from snaketrack.train.sim_robot import SimRobot
+from snaketrack.train.tracks import PaceRule, TargetPacer, make_track
+
+CAMERA_SOURCES = ("raycast", "render")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The reward: the paper's distance-change term, plus two optional shaping terms (weight 0: the paper).
+
+    The paper's term pays the robot's own motion toward d_t, so once the robot is beyond d_t every step
+    forward earns the same whatever the distance: it does not say *where* to stay. ``keep_weight`` adds a
+    per-step term that is largest at d_t and ``bearing_weight`` one that is largest with the target centred,
+    the two factors of the paper's ATE metric. Both are positive inside the 2-6 m band and the 60 deg cone,
+    so that losing the target (which ends the episode) never pays.
+    """
+
+    target_distance: float = 4.0
+    """d_t (m): the distance to keep."""
+    distance_radius: float = 2.0
+    """d_r (m): normaliser, the distance from d_t to d_min and d_max."""
+    keep_weight: float = 0.0
+    """Weight of reward_keep = 1 - |d_after - d_t| / d_r per step."""
+    bearing_weight: float = 0.0
+    """Weight of reward_bearing = 1 - |bearing error| / bearing_max per step."""
+    bearing_max_deg: float = 60.0
+    """phi_max (deg), as in the paper's ATE."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines one SnakeTracking-v0 setting."""
+
+    track: str = "random"
+    """Track name (see ``snaketrack.train.tracks.TRACKS``)."""
+    track_seed: int | None = None
+    """Seed of the track; None draws a new one every episode from the env's generator."""
+    pace: PaceRule = field(default_factory=PaceRule)
+    """How the target moves (its speed is overridden by randomization when that is on)."""
+    max_steps: int = 1000
+    """Step limit (truncation): 1000 for training, 3000 for evaluation."""
+    lost_after_s: float = 1.0
+    """Seconds without any target pixel in view after which the episode terminates."""
+    target_start_distance: float = 4.0
+    """The target starts this far (m) ahead of the head."""
+    camera: str = "raycast"
+    """"raycast" (fast) or "render" (MuJoCo offscreen render at render_size)."""
+    render_size: tuple[int, int] = (128, 80)
+    """(width, height) of the rendered head-camera frame for camera="render"."""
+    initial_joint_noise: float = 0.05
+    """Half-width (rad) of the uniform noise on the initial joint angles."""
+    randomization: DomainRandomization | None = None
+    """Domain randomization; None (off) for evaluation."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    snake: SnakeSpec = field(default_factory=SnakeSpec)
+    scene: SceneSpec = field(default_factory=SceneSpec)
+    colour_model: ColourModel = field(default_factory=default_colour_model)
+    """The red-intensity map; by default the calibration shipped for the simulated camera."""
+
+    def __post_init__(self):
+        if self.camera not in CAMERA_SOURCES:
+            raise ValueError(f"unknown camera source {self.camera!r}; choose one of {CAMERA_SOURCES}")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+
+
+def reward_terms(
+    d_before: float, d_after: float, bearing_after: float, cfg: RewardConfig
+) -> dict[str, float]:
+    """The reward's named terms (distances in m, bearing in rad); the step reward is their sum."""
+    dt, dr = cfg.target_distance, cfg.distance_radius
+    return {
+        "reward_distance": (abs(dt - d_before) - abs(dt - d_after)) / dr,
+        "reward_keep": cfg.keep_weight * (1.0 - abs(d_after - dt) / dr),
+        "reward_bearing": cfg.bearing_weight * (1.0 - abs(bearing_after) / math.radians(cfg.bearing_max_deg)),
+    }
+
+
+class SnakeTrackingEnv(gym.Env):
+    """The tracking task. See the module docstring for the step order, reward and episode ends."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        config: EnvConfig = EnvConfig(),
+        interface: PolicyInterface = POLICY_INTERFACE,
+        render_mode=None,
+        **overrides,
+    ):
+        if overrides:
+            config = replace(config, **overrides)
+        self.config = config
+        self.interface = interface
+        self.render_mode = render_mode
+        self.robot = SimRobot(config.snake, config.scene, interface)
+        self._randomizer = PhysicsRandomizer(self.robot.model, config.snake)
+        self._camera = None
+        self._viewer = None
+        self.dt = interface.control_period_s
+        n = interface.num_joints
+        self.action_space = gym.spaces.Box(
+            interface.action_low, interface.action_high, shape=(n,), dtype=np.float32
+        )
+        low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
+        high = np.full(interface.obs_size, np.inf, dtype=np.float32)
+        row = interface.obs_slice("red_row")
+        low[row], high[row] = 0.0, 1.0
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self._lost_limit = max(1, round(config.lost_after_s / self.dt))
+
+    # -- camera -------------------------------------------------------------------------------------
+    def _make_camera(self):
+        from snaketrack.train.camera import RayCastRowCamera, RenderedCamera
+
+        if self.config.camera == "raycast":
+            return RayCastRowCamera(self.robot.model, self.config.scene, self.interface.camera)
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        w, h = self.config.render_size
+        return RenderedCamera(self.robot.model, w, h)
+
+    def camera_frame(self) -> np.ndarray:
+        """The head camera's current BGR frame from the configured source."""
+        if self._camera is None:
+            self._camera = self._make_camera()
+        return self._camera.frame(self.robot.data)
+
+    # -- gym API --------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        cfg, rng = self.config, self.np_random
+        if cfg.randomization is not None:
+            draw = sample(cfg.randomization, rng, cfg.snake, cfg.scene)
+        else:
+            draw = nominal_draw(cfg.snake, cfg.scene, cfg.pace.speed)
+        self.draw = draw
+        self._randomizer.apply(draw)
+        if self._camera is None:
+            self._camera = self._make_camera()
+        if hasattr(self._camera, "set_scene"):
+            self._camera.set_scene(draw.scene)
+        options = options or {}
+        track_name = options.get("track", cfg.track)
+        track_seed = options.get("track_seed", cfg.track_seed)
+        if track_seed is None:
+            track_seed = int(rng.integers(2**31))
+        self.track = make_track(track_name, track_seed)
+        n = self.interface.num_joints
+        q0 = rng.uniform(-cfg.initial_joint_noise, cfg.initial_joint_noise, size=n)
+        self.robot.reset(joint_pos=q0)
+        origin = self.robot.head_xy() + np.array([cfg.target_start_distance, 0.0])
+        self.pacer = TargetPacer(self.track, origin, replace(cfg.pace, speed=draw.target_speed))
+        self.robot.set_target(self.pacer.pose()[0])
+        self._pending = deque([q0] * draw.latency_steps, maxlen=draw.latency_steps + 1)
+        self._last_targets = q0.copy()
+        self._steps = 0
+        self._unseen = 0
+        self._last_row = self._red_row()
+        obs = self._observation()
+        info = self._info()
+        info.update(
+            randomization=draw.to_dict(),
+            track=track_name,
+            track_seed=track_seed,
+            latency_steps=draw.latency_steps,
+        )
+        return obs, info
+
+    def step(self, action):
+        cfg = self.config
+        robot = self.robot
+        # 1. the target moves
+        self.pacer.advance(self.dt, robot.head_xy())
+        robot.set_target(self.pacer.pose()[0])
+        d_before, _ = robot.distance_and_bearing()
+        # 2. the robot acts, after the control latency
+        targets = self.interface.action_to_joint_targets(action)
+        if not np.all(np.isfinite(targets)):
+            raise ValueError(f"action has non-finite values: {action}")
+        self._pending.append(targets)
+        if len(self._pending) > self.draw.latency_steps:
+            self._last_targets = self._pending.popleft()
+        robot.set_joint_targets(self._last_targets)
+        robot.step()
+        d_after, bearing_after = robot.distance_and_bearing()
+        terms = reward_terms(d_before, d_after, bearing_after, cfg.reward)
+        reward = sum(terms.values())
+        self._steps += 1
+        self._last_row = self._red_row()
+        self._unseen = 0 if self._last_row.max() > 0.0 else self._unseen + 1
+        terminated = self._unseen >= self._lost_limit
+        truncated = self._steps >= cfg.max_steps
+        info = self._info()
+        info.update(terms)
+        info["d_before"], info["d_after"] = d_before, d_after
+        return self._observation(), reward, terminated, truncated, info
+
+    def _red_row(self) -> np.ndarray:
+        self._last_frame = self.camera_frame()
+        return extract_red_row(self._last_frame, self.config.colour_model, self.interface.camera)
+
+    @property
+    def last_frame(self) -> np.ndarray:
+        """The BGR frame the latest observation's red row was taken from (no second render)."""
+        return self._last_frame
+
+    def _observation(self) -> np.ndarray:
+        draw, rng = self.draw, self.np_random
+        n = self.interface.num_joints
+        q, qd, v = self.robot.joint_pos(), self.robot.joint_vel(), self.robot.head_speed()
+        if draw.joint_pos_noise:
+            q = q + rng.normal(0, draw.joint_pos_noise, n)
+            qd = qd + rng.normal(0, draw.joint_vel_noise, n)
+            v = v + rng.normal(0, draw.head_speed_noise)
+        return self.interface.pack_observation(
+            {"joint_pos": q, "joint_vel": qd, "head_speed": v, "red_row": self._last_row}
+        )
+
+    def _info(self) -> dict:
+        r = self.robot
+        d, bearing = r.distance_and_bearing()
+        return {
+            "head_xy": r.head_xy(),
+            "target_xy": r.target_xy(),
+            "head_heading": r.head_heading(),
+            "distance": d,
+            "bearing_error": bearing,
+            "target_visible": bool(self._last_row.max() > 0.0),
+            "steps_unseen": self._unseen,
+            "time": self._steps * self.dt,
+        }
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        if self._viewer is None:
+            self._viewer = mujoco.Renderer(self.robot.model, height=480, width=640)
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:2] = (self.robot.head_xy() + self.robot.target_xy()) / 2
+        cam.distance, cam.elevation, cam.azimuth = 9.0, -60.0, 90.0
+        self._viewer.update_scene(self.robot.data, camera=cam)
+        return self._viewer.render()
+
+    def close(self):
+        for r in (self._camera, self._viewer):
+            if r is not None:
+                r.close()
+        self._camera = self._viewer = None

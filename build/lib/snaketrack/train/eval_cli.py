@@ -1,0 +1,210 @@
+"""``snaketrack eval``: run controllers on the test tracks and write the paper's tables and figures.
+
+Examples::
+
+    snaketrack eval --controllers baseline --out reports/baseline
+    snaketrack eval --controllers baseline --policy policies/ppo.onnx --tracks line wave
+    snaketrack eval --controllers --policy a.onnx b.onnx --protocols authors
+
+Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files.
+The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pixel row it was trained on
+(:func:`snaketrack.train.evaluation.controller_camera`).
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+from snaketrack.train.tracks import PACES, TEST_TRACKS, TRACKS
+
+BASELINE = "baseline"
+"""Name of the gait-equation baseline on the command line."""
+
+
+class UsageError(ValueError):
+    """A bad command-line argument; main() prints it and returns 2."""
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What to evaluate and where to write the report."""
+
+    controllers: tuple[str, ...] = (BASELINE,)
+    """Controllers to run: "baseline" (the gait-equation controller) and/or paths to ONNX policies.
+    Pass `--controllers` with no value to run only the --policy files."""
+    policy: tuple[Path, ...] = ()
+    """ONNX policy files to run as well (each one a controller)."""
+    tracks: tuple[str, ...] = TEST_TRACKS
+    """Track names (default: the paper's four test tracks)."""
+    steps: int = 3000
+    """Steps per run (0.05 s each; the paper's evaluation: 3000 = 150 s)."""
+    seeds: tuple[int, ...] = (1,)
+    """Seeds: the random track's seed and the env's (initial joint noise). The authors used 1 and 2."""
+    protocols: tuple[Literal["authors", "constant"], ...] = ("authors", "constant")
+    """Target paces: "authors" (the paper's 2-to-6 m rule) and/or "constant" (strict)."""
+    out: Path = Path("reports/eval")
+    """Output folder for report.{txt,md,json} and the figures."""
+    baseline_camera: Literal["render", "raycast"] = "render"
+    """Camera of the baseline: "render" (the paper's 128 x 80 frame) or "raycast" (the 32-pixel row, faster)."""
+    progress: bool = True
+    """Show a progress bar."""
+    randomized_tracks: int = 0
+    """Also run each controller on this many random tracks (seeds 1001, 1002, ...) with domain randomization
+    on and the authors' pace, and report the share of runs that keep the target to the end."""
+
+
+def validate(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
+    """Check the config; return (label, policy path or None for the baseline) per controller.
+
+    Raises UsageError with what to do.
+    """
+    unknown = [t for t in cfg.tracks if t not in TRACKS]
+    if unknown:
+        raise UsageError(
+            f"unknown track(s) {', '.join(map(repr, unknown))}; known tracks: {', '.join(sorted(TRACKS))}"
+        )
+    bad_pace = [p for p in cfg.protocols if p not in PACES]
+    if bad_pace:
+        raise UsageError(f"unknown protocol(s) {bad_pace}; choose from {PACES}")
+    if cfg.steps < 1:
+        raise UsageError(f"--steps must be >= 1, got {cfg.steps}")
+    if not cfg.tracks or not cfg.seeds or not cfg.protocols:
+        raise UsageError("give at least one track, seed and protocol")
+    entries: list[tuple[str, Path | None]] = []
+    paths = []
+    for c in cfg.controllers:
+        if c == BASELINE:
+            entries.append((BASELINE, None))
+        elif c.endswith(".onnx"):
+            paths.append(Path(c))
+        else:
+            raise UsageError(f"unknown controller {c!r}; use 'baseline' or the path of an .onnx policy file")
+    for path in (*paths, *cfg.policy):
+        if not path.is_file():
+            raise UsageError(
+                f"policy file {str(path)!r} not found; export one with `snaketrack export` or fix the path"
+            )
+        entries.append((f"policy:{path.stem}", path))
+    if not entries:
+        raise UsageError("no controller to run; pass --controllers baseline and/or --policy PATH.onnx")
+    labels = [label for label, _ in entries]
+    if len(set(labels)) != len(labels):
+        raise UsageError(f"two controllers share a label {labels}; give policy files distinct names")
+    return entries
+
+
+def make_controller(label: str, path: Path | None, cfg: EvalConfig):
+    """The controller for one entry of :func:`validate`; the ONNX runner is imported only when needed."""
+    if path is None:
+        from snaketrack.controller import GaitEquationController
+
+        return GaitEquationController(camera=cfg.baseline_camera)
+    from snaketrack.deploy.policy_runner import OnnxPolicyController
+
+    return OnnxPolicyController(path)
+
+
+def run(cfg: EvalConfig, command: str = "") -> dict:
+    """Run every (controller, track, seed, protocol) and write the report; return its JSON dict."""
+    from tqdm import tqdm
+
+    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.report import terminal_report, write_report
+
+    entries = validate(cfg)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    jobs = [(e, t, s, p) for p in cfg.protocols for e in entries for t in cfg.tracks for s in cfg.seeds]
+    trajs = []
+    bar = tqdm(jobs, desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr)
+    for (label, path), track, seed, pace in bar:
+        bar.set_postfix_str(f"{label} {track} seed {seed} {pace}")
+        controller = make_controller(label, path, cfg)
+        tr = run_episode(controller, track, seed, pace, steps=cfg.steps)
+        trajs.append(replace(tr, controller="gait_equation" if path is None else label))
+    doc = write_report(trajs, cfg.out, command=command)
+    print(terminal_report(doc["runs"]))
+    if cfg.randomized_tracks:
+        robustness = run_randomized(cfg, entries)
+        doc["robustness"] = robustness
+        print(robustness_markdown(robustness, command))
+    print(
+        f"\nreport written to {cfg.out}/ (report.md, report.json, report.txt, {len(doc['figures'])} figures)"
+    )
+    return doc
+
+
+def run_randomized(cfg: EvalConfig, entries) -> dict:
+    """Each controller on `cfg.randomized_tracks` random tracks under domain randomization (authors' pace);
+    writes robustness.json and robustness.md into `cfg.out` and returns the JSON dict."""
+    import json
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.metrics import ate
+    from snaketrack.train.randomization import DomainRandomization
+
+    seeds = [1001 + i for i in range(cfg.randomized_tracks)]
+    result = {"protocol": "random tracks, DomainRandomization() defaults, pace authors", "steps": cfg.steps,
+              "seeds": seeds, "controllers": {}}  # fmt: skip
+    for label, path in entries:
+        kept, ates, means = [], [], []
+        for seed in tqdm(seeds, desc=f"randomized {label}", disable=not cfg.progress, file=sys.stderr):
+            tr = run_episode(make_controller(label, path, cfg), "random", seed, "authors", steps=cfg.steps,
+                             randomization=DomainRandomization())  # fmt: skip
+            kept.append(tr.end_reason == "steps")
+            ates.append(ate(tr.distance, tr.bearing))
+            means.append(float(tr.distance.mean()))
+        name = "gait_equation" if path is None else label
+        result["controllers"][name] = {
+            "share_kept_to_end": float(np.mean(kept)), "runs": len(seeds), "kept": int(np.sum(kept)),
+            "ate_mean": float(np.mean(ates)), "distance_mean_of_means": float(np.mean(means)),
+        }  # fmt: skip
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "robustness.json").write_text(json.dumps(result, indent=2))
+    (cfg.out / "robustness.md").write_text(robustness_markdown(result, ""))
+    return result
+
+
+def robustness_markdown(result: dict, command: str) -> str:
+    lines = [
+        "## Under domain randomization",
+        "",
+        f"{len(result['seeds'])} random tracks (seeds {result['seeds'][0]}..{result['seeds'][-1]}), "
+        f"{result['steps']} steps, {result['protocol']}.",
+        "",
+        "| controller | kept to the end | mean ATE | mean distance (m) |",
+        "|---|---|---|---|",
+    ]
+    for name, r in result["controllers"].items():
+        lines.append(f"| {name} | {r['kept']}/{r['runs']} ({r['share_kept_to_end']:.0%}) | {r['ate_mean']:.4f} | "
+                     f"{r['distance_mean_of_means']:.2f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``snaketrack eval``; returns the exit code (2 for bad arguments)."""
+    import tyro
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        cfg = tyro.cli(EvalConfig, args=argv, prog="snaketrack eval")
+    except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
+        return int(exc.code or 0)
+    try:
+        validate(cfg)
+    except UsageError as err:
+        print(f"snaketrack eval: error: {err}", file=sys.stderr)
+        return 2
+    run(cfg, command=shlex.join(["snaketrack", "eval", *argv]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,190 @@
+"""One evaluation episode: a controller on a track, recorded step by step for the paper's metrics.
+
+:func:`run_episode` drives any :class:`snaketrack.controller.Controller` in ``SnakeTracking-v0`` (no
+domain randomization unless asked) and returns a :class:`Trajectory`. Each step the controller gets a
+:class:`snaketrack.controller.Sensed` built from the env's observation (joint angles and velocities, head
+speed, as laid out in :data:`snaketrack.interface.POLICY_INTERFACE`) and the env's current camera frame.
+
+Which camera: the controller's ``camera`` attribute if it has one ("render" for the gait-equation
+baseline: the paper's 128 x 80 frame), else "raycast" (the (1, 32, 3) row the policy was trained on),
+unless ``run_episode(camera=...)`` overrides it.
+
+Runs are reproducible: the seed sets the track (random tracks) and the env's generator (initial joint
+noise), and the controllers here are deterministic.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from snaketrack.controller import Controller, Sensed
+from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.train.randomization import DomainRandomization
+from snaketrack.train.tracks import PaceRule
+
+SNAPSHOT_EVERY = 1000
+"""Steps between body snapshots (Figure 7 draws the body every 1000 steps)."""
+
+END_STEPS = "steps"
+"""End reason: the step limit was reached."""
+END_LOST = "target_lost"
+"""End reason: the env terminated because the target was out of view for ``lost_after_s``."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One recorded episode. N = steps run, K = body snapshots, J = modules (9). Units: m, rad, s.
+
+    Attributes:
+        controller: the controller's name.
+        track, seed, pace, camera: what was run (pace is "authors" or "constant").
+        steps_requested: the step limit asked for.
+        time: (N,) time (s) at the end of each step.
+        head_xy: (N, 2) head module centre (m).
+        target_xy: (N, 2) target centre (m).
+        heading: (N,) head heading (rad, 0 along +x, counter-clockwise positive).
+        distance: (N,) d(n), head to target (m).
+        bearing: (N,) signed bearing error (rad): direction to the target minus the heading.
+        visible: (N,) bool, the target showed in the sampled camera row.
+        snapshot_steps: (K,) step counts at which the body was captured (0, 1000, 2000, ...).
+        body_xy: (K, J, 2) module centres (m) at those steps, head first.
+        snapshot_target_xy: (K, 2) target position (m) at those steps.
+        end_reason: ``END_STEPS`` or ``END_LOST``.
+    """
+
+    controller: str
+    track: str
+    seed: int
+    pace: str
+    camera: str
+    steps_requested: int
+    time: np.ndarray
+    head_xy: np.ndarray
+    target_xy: np.ndarray
+    heading: np.ndarray
+    distance: np.ndarray
+    bearing: np.ndarray
+    visible: np.ndarray
+    snapshot_steps: np.ndarray
+    body_xy: np.ndarray
+    snapshot_target_xy: np.ndarray
+    end_reason: str
+
+    @property
+    def steps(self) -> int:
+        """Steps actually run (N)."""
+        return int(self.time.size)
+
+    @property
+    def phi(self) -> np.ndarray:
+        """(N,) phi(n) = |bearing error| (rad)."""
+        return np.abs(self.bearing)
+
+
+def controller_camera(controller: Controller) -> str:
+    """The env camera source a controller wants: its ``camera`` attribute, else "raycast"."""
+    return getattr(controller, "camera", "raycast")
+
+
+def _pace_rule(pace: str | PaceRule) -> PaceRule:
+    return pace if isinstance(pace, PaceRule) else PaceRule(mode=pace)
+
+
+def run_episode(
+    controller: Controller,
+    track: str,
+    seed: int,
+    pace: str | PaceRule = "authors",
+    steps: int = 3000,
+    camera: str | None = None,
+    randomization: DomainRandomization | None = None,
+) -> Trajectory:
+    """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
+
+    Args:
+        controller: anything with ``reset()`` and ``act(Sensed) -> joint targets (rad), shape (8,)``.
+        track: a name in ``snaketrack.train.tracks.TRACKS``.
+        seed: track seed and env reset seed.
+        pace: "authors" (the paper's protocol), "constant" (strict) or a PaceRule.
+        steps: step limit (3000 in the paper's evaluation: 150 s).
+        camera: "raycast" or "render"; None asks the controller (see :func:`controller_camera`).
+        randomization: domain randomization, None (off) for evaluation.
+    Returns:
+        The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
+    """
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+
+    camera = controller_camera(controller) if camera is None else camera
+    if camera == "render":
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    rule = _pace_rule(pace)
+    env = SnakeTrackingEnv(
+        EnvConfig(
+            track=track,
+            track_seed=seed,
+            pace=rule,
+            max_steps=steps,
+            camera=camera,
+            randomization=randomization,
+        )
+    )
+    iface = env.interface
+    sl_q, sl_qd, sl_v = (iface.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
+    rec = {k: [] for k in ("time", "head_xy", "target_xy", "heading", "distance", "bearing", "visible")}
+    snaps, bodies, snap_targets = [0], [env.robot.module_xy().copy()], []
+    end = END_STEPS
+    try:
+        obs, info = env.reset(seed=seed)
+        bodies = [env.robot.module_xy().copy()]
+        snap_targets = [np.asarray(info["target_xy"], float).copy()]
+        controller.reset()
+        for k in range(steps):
+            sensed = Sensed(
+                time_s=k * iface.control_period_s,
+                joint_pos=obs[sl_q].astype(np.float64),
+                joint_vel=obs[sl_qd].astype(np.float64),
+                head_speed=float(obs[sl_v][0]),
+                frame_bgr=env.last_frame,
+            )
+            targets = np.asarray(controller.act(sensed), dtype=np.float64)
+            obs, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)
+            rec["time"].append(info["time"])
+            rec["head_xy"].append(np.asarray(info["head_xy"], float).copy())
+            rec["target_xy"].append(np.asarray(info["target_xy"], float).copy())
+            rec["heading"].append(info["head_heading"])
+            rec["distance"].append(info["distance"])
+            rec["bearing"].append(info["bearing_error"])
+            rec["visible"].append(info["target_visible"])
+            if (k + 1) % SNAPSHOT_EVERY == 0:
+                snaps.append(k + 1)
+                bodies.append(env.robot.module_xy().copy())
+                snap_targets.append(rec["target_xy"][-1])
+            if terminated:
+                end = END_LOST
+                break
+            if truncated:
+                break
+    finally:
+        env.close()
+    return Trajectory(
+        controller=getattr(controller, "name", type(controller).__name__),
+        track=track,
+        seed=seed,
+        pace=rule.mode,
+        camera=camera,
+        steps_requested=steps,
+        time=np.asarray(rec["time"], float),
+        head_xy=np.asarray(rec["head_xy"], float).reshape(-1, 2),
+        target_xy=np.asarray(rec["target_xy"], float).reshape(-1, 2),
+        heading=np.asarray(rec["heading"], float),
+        distance=np.asarray(rec["distance"], float),
+        bearing=np.asarray(rec["bearing"], float),
+        visible=np.asarray(rec["visible"], bool),
+        snapshot_steps=np.asarray(snaps, int),
+        body_xy=np.asarray(bodies, float),
+        snapshot_target_xy=np.asarray(snap_targets, float).reshape(-1, 2),
+        end_reason=end,
+    )

@@ -1,0 +1,152 @@
+"""Behaviour cloning of the gait-equation baseline into a PPO policy, to start PPO from a moving gait.
+
+Why: PPO from scratch on this task explores with white Gaussian noise on 8 joint targets, which almost
+never produces the travelling wave that moves a snake; reference.md section 10 and this project's own
+plain runs show it creeping (returns no better than a near-motionless random policy after ~1M steps).
+Cloning the baseline gives PPO a policy of the paper's form (observations in, joint targets out, one MLP)
+that already slithers and steers, and PPO then improves the tracking itself.
+
+The data are collected DART-style: the executed action is the expert's plus Gaussian noise, the label is
+the expert's clean action, so the clone learns to recover from its own deviations. Domain randomization
+is on, tracks are random, the target follows the authors' pace rule, as in training.
+
+Usage::
+
+    python -m snaketrack.train.pretrain --run-dir runs/bc --samples 200000 --seed 1
+    snaketrack train --init-policy runs/bc/model.zip --run-dir runs/ppo_bc
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from snaketrack.controller import GaitEquationController, Sensed
+from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.train.train_cli import TrainConfig
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Behaviour cloning of the baseline."""
+
+    run_dir: str = "runs/bc"
+    samples: int = 200_000
+    """Expert-labelled observations to collect."""
+    action_noise: float = 0.15
+    """Std (raw action units, ~0.16 rad) of the noise added to the executed expert action (DART)."""
+    epochs: int = 30
+    batch_size: int = 512
+    learning_rate: float = 1e-3
+    seed: int = 1
+    train: TrainConfig = TrainConfig()
+    """The PPO setup the clone is written into (network size, log_std_init, ...)."""
+
+
+def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(observations (N, 49), expert raw actions (N, 8), stats) from noisy expert rollouts."""
+    from snaketrack.train.env import SnakeTrackingEnv
+    from snaketrack.train.train_cli import env_config
+
+    env = SnakeTrackingEnv(env_config(cfg.train))
+    rng = np.random.default_rng(cfg.seed)
+    scale = POLICY_INTERFACE.action_scale
+    obs_buf = np.empty((cfg.samples, POLICY_INTERFACE.obs_size), np.float32)
+    act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
+    expert = GaitEquationController()
+    n, episodes, lengths = 0, 0, []
+    while n < cfg.samples:
+        obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        expert.reset()
+        for k in range(cfg.train.max_episode_steps):
+            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame)
+            label = expert.act(sensed) / scale
+            obs_buf[n], act_buf[n] = obs, label
+            n += 1
+            executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), -1.5, 1.5)
+            obs, _, term, trunc, _ = env.step(executed)
+            if term or trunc or n >= cfg.samples:
+                break
+        episodes += 1
+        lengths.append(k + 1)
+    env.close()
+    return obs_buf, act_buf, {"episodes": episodes, "mean_episode_steps": float(np.mean(lengths))}
+
+
+def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
+    """A PPO model whose actor imitates `actions`, and the VecNormalize holding the obs statistics."""
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from snaketrack.train.env import SnakeTrackingEnv
+    from snaketrack.train.train_cli import env_config, new_ppo
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(1)  # the same result on every machine for a seed
+    tc = cfg.train
+    venv = VecNormalize(
+        DummyVecEnv([lambda: SnakeTrackingEnv(env_config(tc))]),
+        norm_obs=True,
+        norm_reward=True,
+        gamma=tc.gamma,
+        clip_obs=10.0,
+    )
+    venv.obs_rms.mean = obs.mean(axis=0).astype(np.float64)
+    venv.obs_rms.var = obs.var(axis=0).astype(np.float64)
+    venv.obs_rms.count = len(obs)
+    model = new_ppo(tc, venv)
+    x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
+    y = torch.as_tensor(actions, dtype=torch.float32)
+    policy = model.policy
+    params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    opt = torch.optim.Adam(params, lr=cfg.learning_rate)
+    n_val = len(x) // 10
+    perm = torch.randperm(len(x))
+    val, tr = perm[:n_val], perm[n_val:]
+    history = []
+    for epoch in range(cfg.epochs):
+        order = tr[torch.randperm(len(tr))]
+        for i in range(0, len(order), cfg.batch_size):
+            idx = order[i : i + cfg.batch_size]
+            pred = policy.action_net(policy.mlp_extractor.policy_net(x[idx]))
+            loss = torch.mean((pred - y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            v = torch.mean((policy.action_net(policy.mlp_extractor.policy_net(x[val])) - y[val]) ** 2).item()
+        history.append(v)
+        print(f"epoch {epoch + 1}/{cfg.epochs}: validation MSE {v:.5f} (raw action units^2)", flush=True)
+    return model, venv, history
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(PretrainConfig, args=argv, description=__doc__)
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    data_path = run_dir / "demonstrations.npz"
+    obs, actions, stats = collect(cfg)
+    np.savez_compressed(data_path, obs=obs, actions=actions)
+    t1 = time.time()
+    print(f"collected {len(obs)} samples in {t1 - t0:.0f} s: {stats}", flush=True)
+    model, venv, history = fit(cfg, obs, actions)
+    model.save(run_dir / "model.zip")
+    venv.save(str(run_dir / "vecnormalize.pkl"))
+    train_cfg = replace(cfg.train, run_dir=str(run_dir))
+    (run_dir / "config.json").write_text(json.dumps({
+        "train": asdict(train_cfg), "pretrain": asdict(cfg), "interface": POLICY_INTERFACE.to_dict(),
+        "interface_hash": POLICY_INTERFACE.hash, "collect": stats, "validation_mse": history,
+        "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1),
+    }, indent=2))  # fmt: skip
+    print(f"wrote {run_dir / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

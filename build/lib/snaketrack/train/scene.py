@@ -1,0 +1,98 @@
+"""The simulated world: floor, lights, the red target ball and the snake, compiled into a MuJoCo model.
+
+Lighting is kept simple on purpose (a headlight and one light from straight above, no specular, no
+shadows) so that the ray-cast camera (``camera.py``) can shade its pixels the way the renderer does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+
+from snaketrack.hardware.robot_description import (
+    ROBOT_GEOM_GROUP,
+    SnakeSpec,
+    snake_actuator_xml,
+    snake_body_xml,
+    snake_sensor_xml,
+)
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Colours and lights of the world. Colours are linear RGB in [0, 1]."""
+
+    target_radius: float = 0.2
+    """Radius of the red ball (m)."""
+    target_rgb: tuple[float, float, float] = (0.85, 0.05, 0.05)
+    floor_rgb: tuple[float, float, float] = (0.55, 0.55, 0.55)
+    sky_rgb: tuple[float, float, float] = (0.75, 0.75, 0.75)
+    robot_rgb: tuple[float, float, float] = (0.2, 0.3, 0.7)
+    headlight_ambient: float = 0.4
+    headlight_diffuse: float = 0.5
+    top_light_diffuse: float = 0.45
+    """Diffuse strength of the directional light shining straight down."""
+
+
+def scene_xml(
+    snake: SnakeSpec = SnakeSpec(),
+    scene: SceneSpec = SceneSpec(),
+    interface: PolicyInterface = POLICY_INTERFACE,
+) -> str:
+    """The complete MJCF document of the tracking world."""
+
+    def rgb(c):
+        return " ".join(f"{v:.4f}" for v in c)
+
+    a, d = scene.headlight_ambient, scene.headlight_diffuse
+    return f"""
+<mujoco model="snake_tracking">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{interface.physics_timestep_s}" integrator="implicitfast"/>
+  <size memory="2M"/>
+  <visual>
+    <quality shadowsize="0" offsamples="4"/>
+    <headlight ambient="{a} {a} {a}" diffuse="{d} {d} {d}" specular="0 0 0"/>
+    <global offwidth="1280" offheight="960"/>
+    <map znear="0.01" zfar="60"/>
+    <rgba haze="0 0 0 0"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="flat" rgb1="{rgb(scene.sky_rgb)}" rgb2="{rgb(scene.sky_rgb)}"
+      width="8" height="8"/>
+    <material name="target" rgba="{rgb(scene.target_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="floor" rgba="{rgb(scene.floor_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="robot" rgba="{rgb(scene.robot_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
+  </asset>
+  <default>
+    <default class="robot">
+      <geom group="{ROBOT_GEOM_GROUP}" material="robot"/>
+    </default>
+  </default>
+  <worldbody>
+    <light name="top" directional="true" castshadow="false" pos="0 0 10" dir="0 0 -1"
+      diffuse="{scene.top_light_diffuse} {scene.top_light_diffuse} {scene.top_light_diffuse}"
+      specular="0 0 0" ambient="0 0 0"/>
+    <geom name="floor" type="plane" size="0 0 1" material="floor" friction="1 0.005 0.0001"/>
+    <body name="target" mocap="true" pos="4 0 {scene.target_radius}">
+      <geom name="target" type="sphere" size="{scene.target_radius}" material="target"
+        contype="0" conaffinity="0"/>
+    </body>
+    {snake_body_xml(snake, interface)}
+  </worldbody>
+  <actuator>{snake_actuator_xml(snake)}</actuator>
+  <sensor>{snake_sensor_xml()}</sensor>
+</mujoco>
+"""
+
+
+def build_model(
+    snake: SnakeSpec = SnakeSpec(),
+    scene: SceneSpec = SceneSpec(),
+    interface: PolicyInterface = POLICY_INTERFACE,
+) -> mujoco.MjModel:
+    """Compile the tracking world. Raises ValueError if the physics timestep does not divide the period."""
+    interface.physics_substeps  # noqa: B018 - validates the control period against the timestep
+    return mujoco.MjModel.from_xml_string(scene_xml(snake, scene, interface))

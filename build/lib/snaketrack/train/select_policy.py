@@ -1,0 +1,94 @@
+"""Choose among trained policies on validation tracks that the test report never uses.
+
+Behaviour clones of the same teacher differ from seed to seed, so ``make policy`` trains several and
+keeps the best here: random tracks with seeds 2001-2004 (the test report uses the four test tracks with
+seed 1, its randomized part seeds 1001-1020), the target at constant pace (the strict protocol), 1500
+steps, each track once without and once with domain randomization; the score is the mean ATE, and a
+policy that loses the target on any validation run is ranked last.
+
+    python -m snaketrack.train.select_policy runs/seed1/policy.onnx runs/seed2/policy.onnx --copy-to best.onnx
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
+
+
+def validate(path: Path, steps: int = 1500) -> dict:
+    """Validation measures of one ONNX policy."""
+    from snaketrack.deploy.policy_runner import OnnxPolicyController
+    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.metrics import ate
+    from snaketrack.train.randomization import DomainRandomization
+
+    ates, kept, errors = [], [], []
+    for seed in VALIDATION_SEEDS:
+        for randomization in (None, DomainRandomization()):
+            tr = run_episode(OnnxPolicyController(path), "random", seed, "constant", steps=steps,
+                             randomization=randomization)  # fmt: skip
+            ates.append(ate(tr.distance, tr.bearing))
+            kept.append(tr.end_reason == "steps")
+            errors.append(float(np.abs(tr.distance - 4.0).mean()))
+    return {
+        "policy": str(path),
+        "ate": float(np.mean(ates)),
+        "kept": int(np.sum(kept)),
+        "runs": len(ates),
+        "mean_distance_error_m": float(np.mean(errors)),
+    }
+
+
+@dataclass(frozen=True)
+class SelectArgs:
+    """Rank ONNX policies on the validation tracks."""
+
+    policies: tyro.conf.Positional[tuple[Path, ...]]
+    steps: int = 1500
+    copy_to: Path | None = None
+    """Copy the best policy here (e.g. snaketrack/policies/default.onnx)."""
+    report: Path | None = None
+    """Write the ranking as JSON here."""
+    best_to: Path | None = None
+    """Write the best policy's path (one line) here, for scripts."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(SelectArgs, args=argv, description=__doc__)
+    missing = [p for p in args.policies if not p.is_file()]
+    if missing:
+        print(f"select_policy: not found: {', '.join(map(str, missing))}")
+        return 2
+    rows = sorted(
+        (validate(p, args.steps) for p in args.policies), key=lambda r: (r["kept"] < r["runs"], r["ate"])
+    )
+    for r in rows:
+        print(
+            f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  |d-4| {r['mean_distance_error_m']:.3f} m"
+        )
+    best = Path(rows[0]["policy"])
+    print(f"best: {best}")
+    if args.report is not None:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(
+            json.dumps({"validation_seeds": VALIDATION_SEEDS, "steps": args.steps, "ranking": rows}, indent=2)
+        )
+    if args.best_to is not None:
+        args.best_to.parent.mkdir(parents=True, exist_ok=True)
+        args.best_to.write_text(f"{best}\n")
+    if args.copy_to is not None:
+        args.copy_to.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(best, args.copy_to)
+        print(f"copied to {args.copy_to}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,208 @@
+"""Target tracks and the target's pace along them.
+
+A :class:`Track` is a polyline in the track frame, starting at the origin heading along +x with a straight
+segment. The env places the track's origin 4 m ahead of the robot's head. Tracks are made by name from
+:data:`TRACKS`; add your own with :func:`register_track`.
+
+The target's arc-length position along the track is advanced by a :class:`TargetPacer`:
+
+- ``constant``: the target moves at its speed whatever the robot does (the strict measure of tracking);
+- ``authors``: the authors' rule (reference.md section 6): the target advances only while the head is
+  2 to 6 m away, waits while the robot is more than 6 m behind, and is pushed ahead to stay 2 m away when
+  the robot comes closer. Training and the paper's evaluation protocol use this one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+TARGET_SPEED = 0.3
+"""The paper's target speed v_t (m/s)."""
+
+
+class Track:
+    """A polyline path. Positions in m, headings in rad (0 along +x, counter-clockwise positive)."""
+
+    def __init__(self, name: str, points: np.ndarray):
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
+            raise ValueError(f"track {name!r}: points must have shape (N >= 2, 2), got {points.shape}")
+        seg = np.diff(points, axis=0)
+        seg_len = np.linalg.norm(seg, axis=1)
+        keep = np.concatenate([[True], seg_len > 1e-9])
+        self.name = name
+        self.points = points[keep]
+        seg = np.diff(self.points, axis=0)
+        self._seg_len = np.linalg.norm(seg, axis=1)
+        self._seg_heading = np.arctan2(seg[:, 1], seg[:, 0])
+        self._cum = np.concatenate([[0.0], np.cumsum(self._seg_len)])
+
+    @property
+    def length(self) -> float:
+        """Length of the polyline (m). Beyond it the track goes on straight along its last heading."""
+        return float(self._cum[-1])
+
+    def pose(self, s: float) -> tuple[np.ndarray, float]:
+        """Position (2,) and heading (rad) at arc length `s` (m) from the start."""
+        s = max(0.0, float(s))
+        i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._seg_len) - 1))
+        heading = float(self._seg_heading[i])
+        along = s - self._cum[i]
+        return self.points[i] + along * np.array([np.cos(heading), np.sin(heading)]), heading
+
+
+def _polyline_from_headings(lengths, headings) -> np.ndarray:
+    steps = np.stack([np.cos(headings), np.sin(headings)], axis=1) * np.asarray(lengths)[:, None]
+    return np.vstack([[0.0, 0.0], np.cumsum(steps, axis=0)])
+
+
+def line_track(seed: int | None = None, length: float = 200.0) -> Track:
+    """A straight line along +x."""
+    return Track("line", np.array([[0.0, 0.0], [length, 0.0]]))
+
+
+def wave_track(
+    seed: int | None = None,
+    straight: float = 5.0,
+    amplitude: float = 5.0,
+    wavenumber: float = 0.2,
+    length: float = 200.0,
+) -> Track:
+    """Straight for `straight` m, then y = amplitude * sin(wavenumber * (x - straight)) (the authors' wave)."""
+    x = np.concatenate([[0.0], np.linspace(straight, straight + length, int(length / 0.1) + 1)])
+    y = np.where(x <= straight, 0.0, amplitude * np.sin(wavenumber * (x - straight)))
+    return Track("wave", np.stack([x, y], axis=1))
+
+
+def zigzag_track(
+    seed: int | None = None, straight: float = 5.0, turn_deg: float = 60.0, leg: float = 10.0, legs: int = 30
+) -> Track:
+    """Straight for `straight` m, then legs of `leg` m joined by alternating abrupt turns of `turn_deg`.
+
+    The legs head +-turn_deg/2 from +x, so the path zigzags about the x axis; the first leg is half as
+    long so that the zigzag is centred on the line of the straight start.
+    """
+    half = np.radians(turn_deg) / 2
+    headings = [0.0] + [half if k % 2 == 0 else -half for k in range(legs)]
+    lengths = [straight, leg / 2] + [leg] * (legs - 1)
+    return Track("zigzag", _polyline_from_headings(np.array(lengths), np.array(headings)))
+
+
+def random_track(
+    seed: int | None = None, segments: int = 15, segment_length: float = 5.0, max_turn_deg: int = 60
+) -> Track:
+    """Straight segments joined by abrupt turns of an integer number of degrees in [-max, max], seeded.
+
+    The first segment is straight ahead; each following one turns from the previous heading.
+    """
+    rng = np.random.default_rng(seed)
+    turns = np.radians(rng.integers(-max_turn_deg, max_turn_deg, endpoint=True, size=segments - 1))
+    headings = np.concatenate([[0.0], np.cumsum(turns)])
+    return Track("random", _polyline_from_headings(np.full(segments, segment_length), headings))
+
+
+def mixed_track(seed: int | None = None) -> Track:
+    """A training track of a random kind and shape, seeded: a random polyline (half of the seeds), a sine
+    wave or a zigzag whose sizes are drawn away from the test tracks' (amplitude 2-4 or 5.5-6.5 m,
+    wavenumber 0.1-0.15 or 0.24-0.28 /m; legs 6-8 or 12-16 m, turns 40-55 or 65-80 deg), so that a policy meets
+    continuous curves and regular abrupt turns in training without seeing the test tracks themselves."""
+    rng = np.random.default_rng(seed)
+    kind = rng.choice(["random", "random", "wave", "zigzag"])
+
+    def away(a, b, c, d):  # uniform on [a, b] or [c, d]
+        return float(rng.uniform(a, b) if rng.random() < 0.5 else rng.uniform(c, d))
+
+    if kind == "wave":
+        track = wave_track(amplitude=away(2, 4, 5.5, 6.5), wavenumber=away(0.1, 0.15, 0.24, 0.28))
+    elif kind == "zigzag":
+        track = zigzag_track(turn_deg=away(40, 55, 65, 80), leg=away(6, 8, 12, 16))
+    else:
+        track = random_track(int(rng.integers(2**31)))
+    track.name = f"mixed:{track.name}"
+    return track
+
+
+TrackFactory = Callable[[int | None], Track]
+TRACKS: dict[str, TrackFactory] = {}
+"""Track factories by name; each takes a seed (used by random tracks) and returns a Track."""
+
+
+def register_track(name: str, factory: TrackFactory) -> None:
+    """Make `factory(seed) -> Track` available by `name` (to the env, eval and deploy)."""
+    TRACKS[name] = factory
+
+
+for _name, _factory in (
+    ("line", line_track),
+    ("wave", wave_track),
+    ("zigzag", zigzag_track),
+    ("random", random_track),
+    ("mixed", mixed_track),
+):
+    register_track(_name, _factory)
+
+TEST_TRACKS = ("line", "wave", "zigzag", "random")
+"""The paper's four test tracks, in its order."""
+
+
+def make_track(name: str, seed: int | None = None) -> Track:
+    """The track called `name`, built with `seed`. Raises ValueError naming the known tracks."""
+    if name not in TRACKS:
+        raise ValueError(f"unknown track {name!r}; known tracks: {', '.join(sorted(TRACKS))}")
+    return TRACKS[name](seed)
+
+
+PACES = ("constant", "authors")
+
+
+@dataclass(frozen=True)
+class PaceRule:
+    """How the target moves along its track."""
+
+    mode: str = "authors"
+    """"constant" or "authors" (see the module docstring)."""
+    speed: float = TARGET_SPEED
+    """Target speed along the track (m/s)."""
+    d_min: float = 2.0
+    """authors: closer than this (m) the target is pushed ahead."""
+    d_max: float = 6.0
+    """authors: farther than this (m) the target waits."""
+
+    def __post_init__(self):
+        if self.mode not in PACES:
+            raise ValueError(f"unknown target pace {self.mode!r}; choose one of {PACES}")
+
+
+class TargetPacer:
+    """The target's arc-length position along a track, advanced once per control step."""
+
+    def __init__(self, track: Track, origin: np.ndarray, rule: PaceRule = PaceRule()):
+        self.track = track
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.rule = rule
+        self.s = 0.0
+
+    def pose(self) -> tuple[np.ndarray, float]:
+        """Target position (2,) in the world frame (m) and heading (rad)."""
+        p, h = self.track.pose(self.s)
+        return self.origin + p, h
+
+    def advance(self, dt: float, head_xy: np.ndarray) -> None:
+        """Move the target for `dt` seconds given the robot head's position (2,) in m."""
+        rule = self.rule
+        step = rule.speed * dt
+        if rule.mode == "constant":
+            self.s += step
+            return
+        d = float(np.linalg.norm(self.pose()[0] - head_xy))
+        if d > rule.d_max:
+            return
+        self.s += step
+        # pushed ahead: advance in small increments until it is d_min away again (bounded)
+        for _ in range(200):
+            if float(np.linalg.norm(self.pose()[0] - head_xy)) >= rule.d_min:
+                break
+            self.s += 0.01
