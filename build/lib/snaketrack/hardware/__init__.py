@@ -1,1 +1,0 @@
-"""The robot: its physical description and the CAN servo layer (no MuJoCo, no torch)."""
