@@ -155,11 +155,16 @@ class SnakeTrackingEnv(gym.Env):
         w, h = self.config.render_size
         return RenderedCamera(self.robot.model, w, h)
 
-    def camera_frame(self) -> np.ndarray:
-        """The head camera's current BGR frame from the configured source."""
+    @property
+    def camera(self):
+        """The head-camera source, made on first use (the renderer needs an OpenGL context)."""
         if self._camera is None:
             self._camera = self._make_camera()
-        return self._camera.frame(self.robot.data)
+        return self._camera
+
+    def camera_frame(self) -> np.ndarray:
+        """The head camera's current BGR frame from the configured source."""
+        return self.camera.frame(self.robot.data)
 
     # -- gym API --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -171,10 +176,8 @@ class SnakeTrackingEnv(gym.Env):
             draw = nominal_draw(cfg.snake, cfg.scene, cfg.pace.speed)
         self.draw = draw
         self._randomizer.apply(draw)
-        if self._camera is None:
-            self._camera = self._make_camera()
-        if hasattr(self._camera, "set_scene"):
-            self._camera.set_scene(draw.scene)
+        if hasattr(self.camera, "set_scene"):
+            self.camera.set_scene(draw.scene)
         options = options or {}
         track_name = options.get("track", cfg.track)
         track_seed = options.get("track_seed", cfg.track_seed)

@@ -88,7 +88,7 @@ def load_checkpoint(checkpoint: Path):
 
     from stable_baselines3 import PPO
 
-    from snaketrack.train.train_cli import _vecnormalize_beside
+    from snaketrack.train.train_cli import vecnormalize_beside
 
     if not checkpoint.is_file():
         raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
@@ -100,7 +100,7 @@ def load_checkpoint(checkpoint: Path):
         raise PolicyInterfaceMismatch(
             f"checkpoint takes {n_obs} observations, the interface has {POLICY_INTERFACE.obs_size}"
         )
-    with open(_vecnormalize_beside(checkpoint), "rb") as f:
+    with open(vecnormalize_beside(checkpoint), "rb") as f:
         vecnormalize = pickle.load(f)
     return model, vecnormalize, run_config
 

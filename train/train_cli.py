@@ -300,7 +300,7 @@ def train(cfg: TrainConfig) -> Path:
     venv = make_vec_env(cfg)
     start_from = cfg.resume or cfg.init_policy
     if start_from:
-        stats = _vecnormalize_beside(Path(start_from))
+        stats = vecnormalize_beside(Path(start_from))
         venv = VecNormalize.load(str(stats), venv)
         venv.training = True
         # the config's PPO settings apply to a resumed or warm-started run too (load sets them before setup)
@@ -367,7 +367,7 @@ def train(cfg: TrainConfig) -> Path:
     return run_dir
 
 
-def _vecnormalize_beside(model_zip: Path) -> Path:
+def vecnormalize_beside(model_zip: Path) -> Path:
     """The VecNormalize stats saved with a model: ppo_vecnormalize_<N>_steps.pkl or vecnormalize.pkl."""
     name = model_zip.name
     candidates = [model_zip.with_name("vecnormalize.pkl")]
