@@ -97,7 +97,7 @@ def main() -> None:
     run = (cols["/loop/phase"][:, 0] == 1) & (cols["tick"] >= 0)
     print(f"per-tick compute, {run.sum()} ticks, camera 640x400 sim render excluded (ms):")
     print(f"  {'part':<12} {'p50':>7} {'p99':>7}")
-    for part in ("preprocess", "inference", "bus", "log", "compute"):
+    for part in ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick"):
         c = cols[f"/loop/{part}_ms"][run, 0]
         print(f"  {part:<12} {np.percentile(c, 50):7.3f} {np.percentile(c, 99):7.3f}")
     c = cols["/loop/compute_ms"][run, 0]

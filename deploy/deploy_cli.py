@@ -225,7 +225,8 @@ def format_summary(s: dict) -> str:
         f"{1 / s.get('period_s', 0.05):.0f} Hz in {s.get('wall_s', 0):.2f} s wall "
         f"({'realtime' if s.get('realtime') else 'faster than real time'})",
         f"compute    p50 {s.get('compute_ms_p50', float('nan')):.2f} ms, p99 {s.get('compute_ms_p99', float('nan')):.2f} ms, "
-        f"max {s.get('compute_ms_max', float('nan')):.2f} ms; late ticks {s.get('late_ticks')}, overruns {s.get('overruns')}",
+        f"max {s.get('compute_ms_max', float('nan')):.2f} ms (frame to CAN frames out); with the reply wait p99 "
+        f"{s.get('tick_ms_p99', float('nan')):.2f} ms; late ticks {s.get('late_ticks')}, overruns {s.get('overruns')}",
     ]
     tr = s.get("tracking") or {}
     if tr:

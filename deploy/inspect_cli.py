@@ -113,10 +113,13 @@ def summarize(info: dict, columns: dict[str, np.ndarray], faults: list, stored: 
         c = c[np.isfinite(c)]
         out.update(latency_ms_p50=float(np.percentile(c, 50)), latency_ms_p99=float(np.percentile(c, 99)),
                    latency_ms_max=float(c.max()))  # fmt: skip
-        for part in ("preprocess", "inference", "bus", "log"):
+        for part in ("preprocess", "inference", "bus", "log", "reply_wait"):
             col = columns.get(f"/loop/{part}_ms")
             if col is not None:
                 out[f"{part}_ms_p50"] = float(np.nanpercentile(col[run, 0], 50))
+    tick = columns.get("/loop/tick_ms")
+    if tick is not None and run.any():
+        out["tick_ms_p99"] = float(np.nanpercentile(tick[run, 0], 99))
     if "/loop/overrun" in columns:
         out["overruns"] = int(np.nansum(columns["/loop/overrun"][run, 0]))
     if "/loop/late_ms" in columns:
@@ -179,8 +182,9 @@ def format_report(s: dict, path: Path) -> str:
         f"ticks      {s['ticks']} run + {s['ramp_ticks']} ramp = {s['duration_s']:.2f} s at {s['rate_hz']:.0f} Hz",
     ]
     if "latency_ms_p50" in s:
-        lines.append(f"latency    p50 {s['latency_ms_p50']:.2f} ms, p99 {s['latency_ms_p99']:.2f} ms, max {s['latency_ms_max']:.2f} ms;"
-                     f" overruns {s.get('overruns', 0)}, late ticks {s.get('late_ticks', 0)}")  # fmt: skip
+        with_replies = f"; with the reply wait p99 {s['tick_ms_p99']:.2f} ms" if "tick_ms_p99" in s else ""
+        lines.append(f"latency    p50 {s['latency_ms_p50']:.2f} ms, p99 {s['latency_ms_p99']:.2f} ms, max {s['latency_ms_max']:.2f} ms"
+                     f" (frame to CAN frames out){with_replies}; overruns {s.get('overruns', 0)}, late ticks {s.get('late_ticks', 0)}")  # fmt: skip
     lines.append("faults     " + ("\n           ".join(s["faults"]) if s["faults"] else "none"))
     if "tracking" in s:
         tr = s["tracking"]

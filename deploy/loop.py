@@ -16,7 +16,9 @@ Sequence (:meth:`DeployLoop.run`):
    torque off; the reason is logged to the recording's /faults and returned in the summary.
 
 Deadlines: tick k is due at ``t0 + k * period_s``; a tick that starts more than ``late_tolerance_s`` after its
-deadline is *late*; a tick whose compute (camera read excluded) exceeds the period is an *overrun*. A late
+deadline is *late*. A tick's *compute* runs from the camera frame to the command's CAN frames out (the
+fresh-feedback exchange, the controller, the send, and the previous tick's logging hand-off); its *tick*
+time adds the wait for the servos' replies, and a tick time over the period is an *overrun*. A late
 loop does not try to catch up with a burst of ticks: the next deadline is skipped forward. With the
 simulated robot and ``realtime=False`` the clock is simulated and the loop runs as fast as the CPU allows.
 """
@@ -91,17 +93,20 @@ class LoopStats:
     torque_off_tick: int = -1
     """Global tick index at which the torque went off."""
     compute_s: list = field(default_factory=list)
+    """Per run tick (s): from the camera frame to the command's CAN frames out (camera wait excluded)."""
+    tick_s: list = field(default_factory=list)
+    """Per run tick (s): compute plus the wait for the servos' replies to the command."""
     wall_s: float = 0.0
     sim_s: float = 0.0
     tracking: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        c = np.asarray(self.compute_s) * 1e3
+        c, t = np.asarray(self.compute_s) * 1e3, np.asarray(self.tick_s) * 1e3
         d = asdict(self)
-        del d["compute_s"]
+        del d["compute_s"], d["tick_s"]
         if c.size:
             d.update(compute_ms_p50=float(np.percentile(c, 50)), compute_ms_p99=float(np.percentile(c, 99)),
-                     compute_ms_max=float(c.max()))  # fmt: skip
+                     compute_ms_max=float(c.max()), tick_ms_p99=float(np.percentile(t, 99)))  # fmt: skip
         d["rate_hz"] = self.ticks / self.sim_s if self.sim_s > 0 else 0.0
         return d
 
@@ -204,9 +209,9 @@ class DeployLoop:
             self._feedback = self.guard.cycle(cmd)
             self._last_cmd = self.guard.filter.previous
             if self.recorder is not None:
-                self.recorder.tick(self._k, self._now(), {"/loop/phase": PHASE_RAMP,
-                                                          "/joints/commanded": self._last_cmd,
-                                                          "/joints/measured": self._feedback.position_rad})  # fmt: skip
+                self.recorder.log_tick(self._k, self._now(), {"/loop/phase": PHASE_RAMP,
+                                                              "/joints/commanded": self._last_cmd,
+                                                              "/joints/measured": self._feedback.position_rad})  # fmt: skip
             self.stats.ramp_ticks += 1
             self._k += 1
         self.controller.reset()
@@ -229,6 +234,7 @@ class DeployLoop:
             frame = self.camera.read()
             t_start = time.perf_counter()
             fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
+            t_fb = time.perf_counter()
             v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
             sensed = Sensed(
                 run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame
@@ -242,9 +248,12 @@ class DeployLoop:
             self._feedback = self.guard.cycle(targets)
             self._last_cmd = self.guard.filter.previous
             t_bus = time.perf_counter()
-            compute = t_bus - t_start + log_s
+            t_out = t_bus - self._feedback.reply_wait_s  # the command frames are out
+            compute = t_out - t_start + log_s  # frame to CAN frames out (what the benchmark's goal is on)
+            tick = t_bus - t_start + log_s  # ... plus the wait for the servos' replies
             st.compute_s.append(compute)
-            if compute > cfg.period_s:
+            st.tick_s.append(tick)
+            if tick > cfg.period_s:
                 st.overruns += 1
             if rec is not None:
                 pre, inf = getattr(self.controller, "last_timing", (t_act - t_start, 0.0))
@@ -262,15 +271,14 @@ class DeployLoop:
                     "/joints/commanded": self._last_cmd, "/joints/measured": self._feedback.position_rad,
                     "/joints/velocity": self._feedback.velocity_rad_s,
                     "/loop/compute_ms": compute * 1e3, "/loop/preprocess_ms": pre * 1e3,
-                    "/loop/inference_ms": inf * 1e3, "/loop/bus_ms": (t_bus - t_act) * 1e3,
-                    "/loop/log_ms": log_s * 1e3, "/loop/late_ms": late * 1e3, "/loop/overrun": float(compute > cfg.period_s),
+                    "/loop/inference_ms": inf * 1e3, "/loop/bus_ms": (t_fb - t_start + t_out - t_act) * 1e3,
+                    "/loop/reply_wait_ms": self._feedback.reply_wait_s * 1e3, "/loop/tick_ms": tick * 1e3,
+                    "/loop/log_ms": log_s * 1e3, "/loop/late_ms": late * 1e3, "/loop/overrun": float(tick > cfg.period_s),
+                    "/loop/log_queue": float(rec.pending),
                 }  # fmt: skip
-                rec.set_time(self._k, self._now())
-                if run_k % cfg.log_every == 0:
-                    rec.log_image(frame, row)
-                if self.sim is not None:
-                    scalars.update(rec.log_world(self._k, self.sim.state()))
-                rec.tick(self._k, self._now(), scalars)
+                image = run_k % cfg.log_every == 0
+                rec.log_tick(self._k, self._now(), scalars, frame if image else None, row if image else None,
+                             self.sim.state() if self.sim is not None else None)  # fmt: skip
                 log_s = time.perf_counter() - t_bus  # charged to the next tick's compute
             if self.sim is not None:
                 self._track(self.sim.state())

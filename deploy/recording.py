@@ -8,24 +8,33 @@ Entities (timelines ``tick`` (sequence) and ``time`` (duration since the loop st
 /perception/red_row               the 32 red intensities as a 1 x 32 image
 /policy/obs, /policy/action       observation (49) and controller output (8, rad)
 /joints/commanded, /joints/...    commanded (after the safety filter) vs measured angles (rad), velocity
-/loop/*                           compute, preprocessing, inference, bus, logging times (ms), lateness (ms),
-                                  overrun flag, phase (0 ramp, 1 run, 2 stop)
+/loop/*                           compute (frame to CAN frames out) and its parts: preprocessing, inference,
+                                  bus (feedback exchange and send), logging hand-off; the reply wait and the
+                                  whole tick (ms); lateness (ms),
+                                  overrun flag, items waiting for the writer thread, phase (0 ramp, 1 run,
+                                  2 stop)
 /faults                           TextLog: every fault and the stop reason
 /world/*, /sim/*                  simulated robot only: body line strip, target, paths; distance (m),
                                   bearing error (deg), running ATE
 ================================  ======================================================================
 
-Cost: scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about 1 us a row
-instead of 40 us a call); the image, row and 3D scene are logged per tick after the CAN frames are out, so
-logging never delays a command. The first log happens in :meth:`Recorder.__init__`, before the loop.
-A run that is killed keeps everything up to the last flush (every ``batch_ticks`` ticks).
+Cost: the loop only hands each tick to :meth:`Recorder.log_tick`, which copies the tick's values into a
+queue (tens of microseconds); a writer thread does the work (image resize and JPEG, the 3D scene, rerun
+calls) in the time the loop sleeps until its next deadline, so logging neither delays a command nor adds
+to a tick's compute. Scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about
+1 us a row instead of 40 us a call). The first log happens in :meth:`Recorder.__init__`, before the loop.
+A fault is written and flushed to disk in order with the ticks before it; :meth:`Recorder.close` waits
+(with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to the last flush (every ``batch_ticks`` ticks).
 """
 
 from __future__ import annotations
 
 import datetime
 import json
+import logging
+import queue
 import re
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -33,11 +42,14 @@ import numpy as np
 SCALAR_ENTITIES = (
     "/policy/obs", "/policy/action", "/joints/commanded", "/joints/measured", "/joints/velocity",
     "/loop/compute_ms", "/loop/preprocess_ms", "/loop/inference_ms", "/loop/bus_ms", "/loop/log_ms",
-    "/loop/late_ms", "/loop/overrun", "/loop/phase", "/sim/distance", "/sim/bearing_deg", "/sim/ate",
+    "/loop/reply_wait_ms", "/loop/tick_ms",
+    "/loop/late_ms", "/loop/overrun", "/loop/log_queue", "/loop/phase", "/sim/distance", "/sim/bearing_deg", "/sim/ate",
 )  # fmt: skip
 """Every per-tick scalar entity the recorder may write."""
 
 APPLICATION_ID = "snaketrack_deploy"
+
+log = logging.getLogger(__name__)
 
 
 def default_recording_path(
@@ -84,8 +96,22 @@ class Recorder:
     """Writes one run to ``path``. ``info``: JSON-able description of the run (stored as /run/info)."""
 
     def __init__(
-        self, path: str | Path, info: dict, simulated: bool, batch_ticks: int = 10, image_size=(80, 50)
+        self,
+        path: str | Path,
+        info: dict,
+        simulated: bool,
+        batch_ticks: int = 10,
+        image_size=(80, 50),
+        background: bool = True,
+        drain_timeout_s: float = 2.0,
     ):
+        """
+        Args:
+            batch_ticks: scalar rows sent per ``send_columns`` call.
+            image_size: (width, height) (px) the camera image is downscaled to.
+            background: write from a thread (the loop's default); False writes in the caller's thread.
+            drain_timeout_s: longest wait (s) in :meth:`close` for the writer to catch up.
+        """
         import rerun as rr
 
         self.rr = rr
@@ -123,6 +149,79 @@ class Recorder:
         ):
             self.rec.log("/warmup", archetype)
         self.rec.flush()
+        self.drain_timeout_s = drain_timeout_s
+        self.write_errors = 0
+        """Items the writer failed to log (each also logged as an exception)."""
+        self._queue: queue.SimpleQueue | None = None
+        self._writer: threading.Thread | None = None
+        if background:
+            self._queue = queue.SimpleQueue()
+            self._writer = threading.Thread(target=self._write_loop, name="rerun-writer", daemon=True)
+            self._writer.start()
+
+    # -- the writer thread --------------------------------------------------------------------------------
+    @property
+    def pending(self) -> int:
+        """Items queued for the writer and not yet written (0 without a writer thread)."""
+        return 0 if self._queue is None else self._queue.qsize()
+
+    def _write_loop(self) -> None:
+        while True:
+            try:
+                item = self._queue.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            if item is None:
+                return
+            fn, args = item
+            try:
+                fn(*args)
+            except Exception:  # noqa: BLE001 - a logging failure must not stop the writer or the robot
+                self.write_errors += 1
+                log.exception("recording %s: writing %s failed", self.path, getattr(fn, "__name__", fn))
+
+    def _submit(self, fn, *args) -> None:
+        if self._queue is None or self._writer is None or not self._writer.is_alive():
+            fn(*args)
+        else:
+            self._queue.put((fn, args))
+
+    def _drain(self) -> bool:
+        """Wait until the writer has done everything queued so far; False if it did not within the timeout."""
+        if self._queue is None or self._writer is None or not self._writer.is_alive():
+            return True
+        done = threading.Event()
+        self._queue.put((done.set, ()))
+        if not done.wait(self.drain_timeout_s):
+            log.error("recording %s: the writer did not catch up within %.1f s (%d items queued)",
+                      self.path, self.drain_timeout_s, self.pending)  # fmt: skip
+            return False
+        return True
+
+    def log_tick(
+        self,
+        k: int,
+        t: float,
+        scalars: dict[str, np.ndarray | float],
+        frame_bgr: np.ndarray | None = None,
+        red_row: np.ndarray | None = None,
+        world=None,
+    ) -> None:
+        """Record tick `k` at loop time `t` (s): its scalars, the camera frame and red row when given, and the
+        simulated world state (a ``SimTickState``) when given, which adds the tracking scalars. The values
+        are copied here, so the caller may reuse its arrays; the writing happens on the writer thread."""
+        copied = {name: np.array(value, dtype=np.float64).reshape(-1) for name, value in scalars.items()}
+        row = None if red_row is None else np.array(red_row, dtype=np.float32)
+        self._submit(self._write_tick, k, t, copied, frame_bgr, row, world)
+
+    def _write_tick(self, k, t, scalars, frame_bgr, red_row, world) -> None:
+        if frame_bgr is not None or world is not None:
+            self.set_time(k, t)
+        if frame_bgr is not None:
+            self.log_image(frame_bgr, red_row if red_row is not None else np.zeros(32, np.float32))
+        if world is not None:
+            scalars.update(self.log_world(k, world))
+        self.tick(k, t, scalars)
 
     # -- per tick -----------------------------------------------------------------------------------------
     def tick(self, k: int, t: float, scalars: dict[str, np.ndarray | float]) -> None:
@@ -198,7 +297,11 @@ class Recorder:
                 "/sim/ate": self._ate_sum / self._ate_n}  # fmt: skip
 
     def fault(self, k: int, t: float, text: str, level: str = "ERROR") -> None:
-        """Log a fault or the stop reason now (not buffered) and flush to disk."""
+        """Log a fault or the stop reason after everything queued before it, then flush to disk. Does not
+        wait for the writer: a stop must not wait on logging (:meth:`close` waits)."""
+        self._submit(self._write_fault, k, t, text, level)
+
+    def _write_fault(self, k: int, t: float, text: str, level: str) -> None:
         self.set_time(k, t)
         self._faults += 1  # its own timeline: two faults in one tick stay two rows when read back
         self.rec.set_time("fault", sequence=self._faults)
@@ -212,6 +315,10 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
+        if self._writer is not None and self._drain():
+            self._queue.put(None)
+            self._writer.join(timeout=self.drain_timeout_s)
+        self._queue = None  # anything after this (and a writer that hung) is written by the caller
         self.flush_scalars()
         if summary is not None:
             self.rec.log(

@@ -84,6 +84,8 @@ class Feedback:
     BusSendError. Empty on a clean exchange."""
     timestamp_s: float
     """``time.monotonic()`` when the exchange ended (s)."""
+    reply_wait_s: float = 0.0
+    """Seconds from the last command frame sent to the end of the exchange: the wait for the replies."""
 
     @property
     def ok(self) -> bool:
@@ -397,6 +399,7 @@ class ServoBus:
             expected[i] = True
             self._log_frame(msg)
         replies = malformed = 0
+        frames_out = time.perf_counter()  # a wall-clock duration, whatever clock the bus was given
         deadline = self._clock() + timeout
         while (expected & ~fresh).any():
             remaining = deadline - self._clock()
@@ -436,7 +439,9 @@ class ServoBus:
             malformed=stats.malformed + malformed,
             send_errors=stats.send_errors + send_errors,
         )
-        self._feedback = self._make_feedback(fresh, errors, now)
+        self._feedback = self._make_feedback(
+            fresh, errors, now, reply_wait_s=time.perf_counter() - frames_out
+        )
         return self._feedback
 
     def _drain(self) -> int:
@@ -498,7 +503,9 @@ class ServoBus:
         fresh[i] = True
         return i
 
-    def _make_feedback(self, fresh: np.ndarray, errors: list[ServoError], now: float) -> Feedback:
+    def _make_feedback(
+        self, fresh: np.ndarray, errors: list[ServoError], now: float, reply_wait_s: float = 0.0
+    ) -> Feedback:
         return Feedback(
             joint_names=self.joint_names,
             position_rad=_readonly(self._signs * (self._pos - self._offsets)),
@@ -509,6 +516,7 @@ class ServoBus:
             fresh=_readonly(fresh),
             errors=tuple(errors),
             timestamp_s=now,
+            reply_wait_s=reply_wait_s,
         )
 
 

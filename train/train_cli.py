@@ -316,7 +316,8 @@ def train(cfg: TrainConfig) -> Path:
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
-    _set_actor_trainable(model, cfg, trainable=cfg.critic_warmup_steps <= 0)
+    # a resumed run that is already past the warm-up trains the actor from its first update
+    _set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
     formats = ["csv", "log"]
     try:
         import tensorboard  # noqa: F401

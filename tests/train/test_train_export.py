@@ -124,3 +124,30 @@ def test_corrupt_or_foreign_onnx_files_give_clear_errors(tmp_path):
         load_policy_metadata(foreign)
     with pytest.raises(PolicyFileError, match="does not exist"):
         load_policy_metadata(tmp_path / "missing.onnx")
+
+
+def test_resuming_past_the_critic_warmup_trains_the_actor_with_the_anchor(trained, tmp_path):
+    import csv
+
+    import torch
+    from stable_baselines3 import PPO
+
+    rng = np.random.default_rng(0)
+    demos = tmp_path / "demonstrations.npz"
+    np.savez(demos, obs=rng.normal(size=(600, POLICY_INTERFACE.obs_size)).astype(np.float32),
+             actions=rng.uniform(-1, 1, (600, POLICY_INTERFACE.num_joints)).astype(np.float32))  # fmt: skip
+    cfg = TrainConfig(
+        run_dir=str(tmp_path / "resumed"), resume=str(trained / "model.zip"), total_steps=1024, n_envs=1,
+        n_steps=512, batch_size=128, n_epochs=2, hidden_sizes=(32, 32), max_episode_steps=200,
+        checkpoint_every=100_000, progress_bar=False, critic_warmup_steps=1024,
+        bc_demonstrations=str(demos), bc_steps=5, bc_batch_size=64,
+    )  # fmt: skip
+    train(cfg)  # the 2048 steps already trained are past the 1024-step warm-up
+    before = PPO.load(trained / "model.zip", device="cpu").policy.action_net.weight
+    after = PPO.load(tmp_path / "resumed" / "model.zip", device="cpu").policy.action_net.weight
+    assert not torch.allclose(before, after)
+    with open(tmp_path / "resumed" / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert int(rows[-1]["time/total_timesteps"]) == 2048 + 1024
+    assert all(float(r["train/actor_trainable"]) == 1.0 for r in rows if r["train/actor_trainable"])
+    assert any(r["train/bc_anchor_mse"] for r in rows)
