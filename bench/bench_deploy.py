@@ -3,7 +3,7 @@ inference, bus exchange and logging; onnxruntime against torch inference of the 
 achievable rate. Runs the simulated robot in lockstep behind the virtual CAN bus with a random-weight
 policy of the exported shape (2 x 64 tanh MLP, clipping and scaling inside the graph).
 
-    .venv/bin/python bench/bench_deploy.py [--ticks 400]
+    .venv/bin/python bench/bench_deploy.py [--ticks 400] [--realtime]
 """
 
 from __future__ import annotations
@@ -72,11 +72,32 @@ def inference_compare(path: Path, weights: list[np.ndarray], n: int = 2000) -> d
     return {k: np.array(v) * 1e3 for k, v in out.items()}
 
 
+PARTS = ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick")
+
+
+def parts(cols: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """(p50, p99) (ms) of each part of the run-phase ticks of a recording's columns."""
+    run = (cols["/loop/phase"][:, 0] == 1) & (cols["tick"] >= 0)
+    return {p: tuple(np.percentile(cols[f"/loop/{p}_ms"][run, 0], [50, 99])) for p in PARTS}
+
+
+def run_loop(policy: Path, ticks: int, realtime: bool, record: Path | None) -> dict:
+    """One deploy run on the simulated robot; its summary (compute_ms_*: frame to CAN frames out)."""
+    from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
+
+    args = DeployArgs(bus="sim", realtime=realtime, policy=str(policy), duration=ticks * PI.control_period_s,
+                      record=record, no_record=record is None)  # fmt: skip
+    summary, code = build_and_run(args)
+    assert code == 0, summary.get("stop_reason")
+    return summary
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--ticks", type=int, default=400)
+    ap.add_argument("--realtime", action="store_true",
+                    help="also run paced by the wall clock at 20 Hz, as on the robot (ticks x 0.05 s more)")  # fmt: skip
     a = ap.parse_args()
-    from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
     from snaketrack.deploy.inspect_cli import read_recording
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -84,26 +105,24 @@ def main() -> None:
         weights = make_policy(path)
         inf = inference_compare(path, weights)
         rec = Path(tmp) / "bench.rrd"
-        summary, _ = build_and_run(
-            DeployArgs(
-                bus="sim",
-                realtime=False,
-                policy=str(path),
-                duration=a.ticks * PI.control_period_s,
-                record=rec,
-            )
-        )
-        _, cols, _, _ = read_recording(rec)
-    run = (cols["/loop/phase"][:, 0] == 1) & (cols["tick"] >= 0)
-    print(f"per-tick compute, {run.sum()} ticks, camera 640x400 sim render excluded (ms):")
-    print(f"  {'part':<12} {'p50':>7} {'p99':>7}")
-    for part in ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick"):
-        c = cols[f"/loop/{part}_ms"][run, 0]
-        print(f"  {part:<12} {np.percentile(c, 50):7.3f} {np.percentile(c, 99):7.3f}")
-    c = cols["/loop/compute_ms"][run, 0]
-    print(
-        f"achievable rate (1 / p99 compute): {1e3 / np.percentile(c, 99):.0f} Hz; at p50: {1e3 / np.percentile(c, 50):.0f} Hz"
-    )
+        summary = run_loop(path, a.ticks, realtime=False, record=rec)
+        unlogged = run_loop(path, a.ticks, realtime=False, record=None)
+        paced = run_loop(path, a.ticks, realtime=True, record=Path(tmp) / "paced.rrd") if a.realtime else None
+        tables = {"lockstep": parts(read_recording(rec)[1])}
+        if paced is not None:
+            tables["paced 20 Hz"] = parts(read_recording(Path(tmp) / "paced.rrd")[1])
+    print(f"per-tick compute, {a.ticks} ticks, camera 640x400 sim render excluded (ms);")
+    print("compute = frame to CAN frames out (bus = feedback exchange + command send, log = hand-off to the")
+    print("rerun writer thread); tick = compute + the wait for the servos' replies:")
+    print(f"  {'part':<12}" + "".join(f" {name + ' p50':>18} {name + ' p99':>18}" for name in tables))
+    for part in PARTS:
+        print(f"  {part:<12}" + "".join(f" {t[part][0]:18.3f} {t[part][1]:18.3f}" for t in tables.values()))
+    on, off = summary["compute_ms_p99"], unlogged["compute_ms_p99"]
+    print(f"compute p99 with logging {on:.3f} ms, without {off:.3f} ms: logging on / off x{on / off:.2f}")
+    if paced is not None:
+        print(f"paced at 20 Hz: late ticks {paced['late_ticks']}, overruns {paced['overruns']}")
+    p50, p99 = tables["lockstep"]["compute"]
+    print(f"achievable rate (1 / p99 compute): {1e3 / p99:.0f} Hz; at p50: {1e3 / p50:.0f} Hz")
     print(
         f"lockstep sim run: {summary['ticks']} ticks in {summary['wall_s']:.2f} s wall ({summary['ticks'] / summary['wall_s']:.0f} ticks/s incl. physics and render)"
     )
