@@ -101,6 +101,13 @@ class GaitParams:
     A row crosses the ball's disc, so its coverage falls with the distance itself."""
     desired_distance: float = 4.0
     """The distance to keep (m)."""
+    coverage_cos_power: float = 0.0
+    """p: the red coverage is multiplied by cos(theta) ** p before the distance estimate, theta the target's
+    angle off the optical axis (from the horizontal moment). A pinhole camera images an off-axis ball wider
+    (by 1 / cos(theta) ** 2), so the uncorrected estimate reads it as nearer. 0 is the paper's baseline;
+    1 is the behaviour-cloning teacher of ``snaketrack.train.pretrain --teacher-cos-power 1``, which on
+    random tracks 11-13 and 21-25 (constant pace, 1500 steps) cut the ATE by 29-30% (p = 2 was worse than
+    0 there; the moment of a ball 1-2 pixels wide is itself noisy)."""
 
 
 class GaitEquationController:
@@ -129,6 +136,7 @@ class GaitEquationController:
         self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.interface = interface
         self.camera = camera
+        self._half_fov_tan = math.tan(math.radians(interface.camera.fovx_deg) / 2)
         self.reset()
 
     def reset(self) -> None:
@@ -174,6 +182,9 @@ class GaitEquationController:
         seen = self.perceive(sensed.frame_bgr)
         if seen is not None:
             moment, coverage = seen
+            if p.coverage_cos_power:
+                off_axis = math.atan(moment * self._half_fov_tan)
+                coverage *= math.cos(off_axis) ** p.coverage_cos_power
             i_lim = p.steer_limit / max(p.steer_ki, 1e-9)
             self._integral = float(np.clip(self._integral + moment * dt, -i_lim, i_lim))
             self._bias = float(

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from snaketrack.controller import GaitEquationController, Sensed
+from snaketrack.controller import GaitEquationController, GaitParams, Sensed
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train.train_cli import TrainConfig
 
@@ -44,6 +44,9 @@ class PretrainConfig:
     batch_size: int = 512
     learning_rate: float = 1e-3
     seed: int = 1
+    teacher_cos_power: float = 0.0
+    """The teacher's ``GaitParams.coverage_cos_power``: 0 clones the tuned baseline itself, 1 the baseline
+    with the perspective-corrected distance estimate."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
 
@@ -58,7 +61,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     scale = POLICY_INTERFACE.action_scale
     obs_buf = np.empty((cfg.samples, POLICY_INTERFACE.obs_size), np.float32)
     act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
-    expert = GaitEquationController()
+    expert = GaitEquationController(replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power))
     n, episodes, lengths = 0, 0, []
     while n < cfg.samples:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
