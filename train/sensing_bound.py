@@ -1,0 +1,140 @@
+"""How much of the ATE is the camera's fault? The gait equation driven by the true distance and bearing.
+
+The ATE (equation 2) multiplies the distance error by the bearing error. The head of a wheeled snake swings
+with its gait, which keeps the bearing error near 10 degrees whatever the controller does (holding the head
+joint still to steady it cut the forward speed from 0.45 to 0.10 m/s in this model), so the ATE falls
+mostly with the distance error. This script measures what the distance error could be with perfect sensing:
+the tuned gait equation's wave, with the speed loop fed the true distance and the steering fed the true
+bearing (low-passed), for several gains; and, beside it, the error of the baseline's own distance estimate
+from the red row (1-2 lit pixels at 4 m).
+
+    python -m snaketrack.train.sensing_bound --out reports/policy/sensing_bound.md
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from snaketrack.controller import GaitEquationController, GaitParams, Sensed
+from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.train.metrics import ate
+
+
+@dataclass(frozen=True)
+class BoundConfig:
+    """Seeds, length and gains of the perfect-sensing runs."""
+
+    seeds: tuple[int, ...] = (11, 12, 13)
+    """Random-track seeds (the baseline search's; never the test tracks)."""
+    steps: int = 1500
+    speed_gains: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
+    """Relative change of omega per metre of true distance error."""
+    steer_gain: float = 1.0
+    """Steering bias C (rad) per rad of true bearing error (low-passed, 0.2 per step)."""
+    out: Path | None = None
+    """Write the tables as Markdown here."""
+
+
+def _env(track_seed: int, steps: int):
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+    from snaketrack.train.tracks import PaceRule
+
+    return SnakeTrackingEnv(
+        EnvConfig(track="random", track_seed=track_seed, pace=PaceRule(mode="constant"), max_steps=steps, camera="raycast")
+    )  # fmt: skip
+
+
+def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: float) -> dict:
+    """One run of the gait equation fed the true distance (m) and bearing (rad); its tracking measures."""
+    p = GaitParams()
+    env = _env(seed, steps)
+    _, info = env.reset(seed=seed)
+    m = np.arange(POLICY_INTERFACE.num_joints)
+    envelope = (m + 1) / m.size * p.shape_x + p.shape_y
+    phase, bearing_lp = 0.0, 0.0
+    d, b = [], []
+    for _ in range(steps):
+        omega = float(
+            np.clip(p.omega_nominal * (1 + speed_gain * (info["distance"] - 4.0)), 0.0, p.omega_max)
+        )
+        bearing_lp += 0.2 * (info["bearing_error"] - bearing_lp)
+        bias = float(np.clip(-steer_gain * bearing_lp, -p.steer_limit, p.steer_limit))
+        phase += omega * POLICY_INTERFACE.control_period_s
+        targets = envelope * p.amplitude * np.sin(phase - p.spatial_freq * m) + bias
+        _, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)
+        d.append(info["distance"])
+        b.append(info["bearing_error"])
+        if terminated or truncated:
+            break
+    env.close()
+    d, b = np.asarray(d), np.asarray(b)
+    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
+            "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size)}  # fmt: skip
+
+
+def baseline_estimate_error(seed: int, steps: int) -> dict:
+    """The tuned baseline on one run: its measures, and the relative error of its row-based distance estimate."""
+    env = _env(seed, steps)
+    ctrl = GaitEquationController(camera="raycast")
+    obs, info = env.reset(seed=seed)
+    ctrl.reset()
+    iface = POLICY_INTERFACE
+    sl_q, sl_qd, sl_v = (iface.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
+    rel, d, b = [], [], []
+    for k in range(steps):
+        seen = ctrl.perceive(env.last_frame)
+        if seen is not None:
+            rel.append(ctrl.estimate_distance(seen[1], env.last_frame.shape[0]) / info["distance"] - 1.0)
+        sensed = Sensed(
+            k * iface.control_period_s, obs[sl_q], obs[sl_qd], float(obs[sl_v][0]), env.last_frame
+        )
+        obs, _, terminated, truncated, info = env.step(ctrl.act(sensed) / iface.action_scale)
+        d.append(info["distance"])
+        b.append(info["bearing_error"])
+        if terminated or truncated:
+            break
+    env.close()
+    d, b, rel = np.asarray(d), np.asarray(b), np.asarray(rel)
+    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
+            "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size),
+            "estimate_bias": float(rel.mean()), "estimate_std": float(rel.std())}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(BoundConfig, args=argv, description=__doc__)
+    lines = [f"Random tracks {list(cfg.seeds)}, constant pace, {cfg.steps} steps; means over the seeds.", "",
+             "| controller | ATE | mean \\|d - 4\\| (m) | mean bearing error (deg) |", "|---|---|---|---|"]  # fmt: skip
+    base = [baseline_estimate_error(s, cfg.steps) for s in cfg.seeds]
+
+    def row(name: str, runs: list[dict]) -> str:
+        mean = {
+            k: float(np.mean([r[k] for r in runs])) for k in ("ate", "distance_error_m", "bearing_error_deg")
+        }
+        return f"| {name} | {mean['ate']:.4f} | {mean['distance_error_m']:.3f} | {mean['bearing_error_deg']:.1f} |"
+
+    lines.append(row("tuned baseline (red-row distance estimate)", base))
+    for gain in cfg.speed_gains:
+        runs = [perfect_sensing_run(s, cfg.steps, gain, cfg.steer_gain) for s in cfg.seeds]
+        lines.append(row(f"same gait, true distance and bearing, speed gain {gain}", runs))
+    bias = np.mean([r["estimate_bias"] for r in base])
+    std = np.mean([r["estimate_std"] for r in base])
+    lines += [
+        "",
+        f"The baseline's distance estimate from the red row: relative error {bias:+.3f} mean, {std:.3f} std.",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if cfg.out is not None:
+        cfg.out.parent.mkdir(parents=True, exist_ok=True)
+        cfg.out.write_text(
+            "# The ATE with perfect sensing\n\n" + __doc__.split("\n\n")[1] + "\n\n" + text + "\n"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
