@@ -76,6 +76,31 @@ def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: fl
             "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size)}  # fmt: skip
 
 
+def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, float]:
+    """The tuned gait at its nominal frequency, steering off, from rest on the line track: (mean head speed
+    over the ground (m/s), std of the head's heading (deg)); with `hold_head_joint` joint 0 is held at 0."""
+    p = GaitParams()
+    env = _env(1, steps)
+    _, info = env.reset(seed=1)
+    start = np.asarray(info["head_xy"], float)
+    m = np.arange(POLICY_INTERFACE.num_joints)
+    envelope = (m + 1) / m.size * p.shape_x + p.shape_y
+    headings = []
+    for k in range(steps):
+        targets = (
+            envelope
+            * p.amplitude
+            * np.sin(p.omega_nominal * (k + 1) * POLICY_INTERFACE.control_period_s - p.spatial_freq * m)
+        )
+        if hold_head_joint:
+            targets[0] = 0.0
+        _, _, _, _, info = env.step(targets / POLICY_INTERFACE.action_scale)
+        headings.append(info["head_heading"])
+    env.close()
+    travelled = float(np.linalg.norm(np.asarray(info["head_xy"], float) - start))
+    return travelled / (steps * POLICY_INTERFACE.control_period_s), float(np.degrees(np.std(headings)))
+
+
 def baseline_estimate_error(seed: int, steps: int) -> dict:
     """The tuned baseline on one run: its measures, and the relative error of its row-based distance estimate."""
     env = _env(seed, steps)
@@ -126,6 +151,10 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"The baseline's distance estimate from the red row: relative error {bias:+.3f} mean, {std:.3f} std.",
     ]
+    (v_free, swing_free), (v_held, swing_held) = open_loop_speed(False), open_loop_speed(True)
+    lines += ["", "Steadying the head instead (open-loop wave at the nominal frequency, 200 steps on the line track):",
+              f"head joint free: {v_free:.2f} m/s, heading std {swing_free:.1f} deg; "
+              f"head joint held at 0: {v_held:.2f} m/s, heading std {swing_held:.1f} deg."]  # fmt: skip
     text = "\n".join(lines)
     print(text)
     if cfg.out is not None:
