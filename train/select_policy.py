@@ -25,6 +25,12 @@ VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
 def validate(path: Path, steps: int = 1500) -> dict:
     """Validation measures of one ONNX policy."""
     from snaketrack.deploy.policy_runner import OnnxPolicyController
+
+    return validate_controller(lambda: OnnxPolicyController(path), str(path), steps)
+
+
+def validate_controller(make_controller, name: str, steps: int = 1500) -> dict:
+    """Validation measures of the controller `make_controller()` builds (a fresh one per run)."""
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.metrics import ate
     from snaketrack.train.randomization import DomainRandomization
@@ -32,13 +38,13 @@ def validate(path: Path, steps: int = 1500) -> dict:
     ates, kept, errors = [], [], []
     for seed in VALIDATION_SEEDS:
         for randomization in (None, DomainRandomization()):
-            tr = run_episode(OnnxPolicyController(path), "random", seed, "constant", steps=steps,
+            tr = run_episode(make_controller(), "random", seed, "constant", steps=steps,
                              randomization=randomization)  # fmt: skip
             ates.append(ate(tr.distance, tr.bearing))
             kept.append(tr.end_reason == "steps")
             errors.append(float(np.abs(tr.distance - 4.0).mean()))
     return {
-        "policy": str(path),
+        "policy": name,
         "ate": float(np.mean(ates)),
         "kept": int(np.sum(kept)),
         "runs": len(ates),
@@ -58,6 +64,8 @@ class SelectArgs:
     """Write the ranking as JSON here."""
     best_to: Path | None = None
     """Write the best policy's path (one line) here, for scripts."""
+    with_baseline: bool = False
+    """Also score the tuned gait-equation baseline (on the same 32-pixel row), for reference; never chosen."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,7 +77,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = sorted(
         (validate(p, args.steps) for p in args.policies), key=lambda r: (r["kept"] < r["runs"], r["ate"])
     )
-    for r in rows:
+    reference = []
+    if args.with_baseline:
+        from snaketrack.controller import GaitEquationController
+
+        reference.append(
+            validate_controller(lambda: GaitEquationController(camera="raycast"), "baseline", args.steps)
+        )
+    for r in rows + reference:
         print(
             f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  |d-4| {r['mean_distance_error_m']:.3f} m"
         )
@@ -78,7 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.report is not None:
         args.report.parent.mkdir(parents=True, exist_ok=True)
         args.report.write_text(
-            json.dumps({"validation_seeds": VALIDATION_SEEDS, "steps": args.steps, "ranking": rows}, indent=2)
+            json.dumps(
+                {
+                    "validation_seeds": VALIDATION_SEEDS,
+                    "steps": args.steps,
+                    "ranking": rows,
+                    "reference": reference,
+                },
+                indent=2,
+            )  # fmt: skip
         )
     if args.best_to is not None:
         args.best_to.parent.mkdir(parents=True, exist_ok=True)

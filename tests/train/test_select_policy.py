@@ -36,3 +36,18 @@ def test_the_shipped_policy_ranks_above_random_weights_and_is_copied(tmp_path, c
 
 def test_a_missing_policy_file_exits_2(tmp_path):
     assert select_policy.main([str(tmp_path / "nope.onnx")]) == 2
+
+
+def test_the_baseline_is_scored_for_reference_and_never_chosen(tmp_path):
+    report = tmp_path / "selection.json"
+    assert (
+        select_policy.main(
+            [str(DEFAULT_POLICY), "--steps", "200", "--with-baseline", "--report", str(report)]
+        )
+        == 0
+    )
+    data = json.loads(report.read_text())
+    assert [r["policy"] for r in data["ranking"]] == [str(DEFAULT_POLICY)]
+    (baseline,) = data["reference"]
+    assert baseline["policy"] == "baseline" and baseline["runs"] == 8 and baseline["kept"] == 8
+    assert 0 < baseline["ate"] < 0.2
