@@ -33,10 +33,11 @@ bench: $(STAMP)
 # Reproduces the shipped policy snaketrack/policies/default.onnx and its evaluation report
 # (reports/policy/TRAINING.md says why each step is there):
 #  1. behaviour clones of the tuned gait-equation baseline, seeds 1-4; the best on validation tracks kept;
-#  2. PPO from that clone with the shaped reward and a behaviour-cloning anchor, checkpoints every 100k;
+#  2. PPO from that clone with the shaped reward and a behaviour-cloning anchor, checkpoints every 100k
+#     (4M steps: about 70 minutes on a 2-core machine);
 #  3. the best of the clone and the checkpoints on the same validation tracks becomes the shipped file.
 SEEDS := 1 2 3 4
-FINETUNE_STEPS := 800000
+FINETUNE_STEPS := 4000000
 policy: $(STAMP)
 	for s in $(SEEDS); do \
 	  $(BIN)/python -m snaketrack.train.pretrain --run-dir runs/seed$$s --samples 300000 --epochs 15 --batch-size 1024 --seed $$s && \
@@ -49,6 +50,7 @@ policy: $(STAMP)
 	  --n-epochs 5 --keep-weight 0.02 --bearing-weight 0.02 --pace authors --eval-every 40000 --checkpoint-every 100000 \
 	  --critic-warmup-steps 60000 --bc-steps 20 --no-progress-bar
 	for c in runs/finetune/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
-	$(BIN)/python -m snaketrack.train.select_policy $$(cat runs/best_clone.txt) runs/finetune/checkpoints/ppo_*_steps.onnx --copy-to snaketrack/policies/default.onnx --report reports/policy/selection.json
+	$(BIN)/python -m snaketrack.train.select_policy $$(cat runs/best_clone.txt) runs/finetune/checkpoints/ppo_*_steps.onnx --with-baseline --copy-to snaketrack/policies/default.onnx --report reports/policy/selection.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized
+	$(BIN)/python -m snaketrack.train.sensing_bound --out reports/policy/sensing_bound.md

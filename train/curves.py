@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     rnd = random_policy_measures(args.random_episodes) if args.random_episodes else None
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 12), sharex=True)
     for index, run in enumerate(args.runs):
-        colour = f"C{index % 10}"  # one colour per run in every panel
+        colour = plt.cm.tab20(index % 20) if len(args.runs) > 10 else f"C{index}"  # one colour per run
         df = pd.read_csv(Path(run) / "progress.csv")
         steps = df["time/total_timesteps"].to_numpy() / 1e6
         for ax, (col, _, _) in zip(axes, panels, strict=True):
