@@ -20,6 +20,8 @@ def test_gait_params_defaults_are_the_committed_search_winner():
     for f in fields(GaitParams):
         if f.name == "speed_filter_s":  # below one control period the filter is off: same controller
             assert chosen[f.name] < POLICY_INTERFACE.control_period_s and p.speed_filter_s == 0.0
+        elif f.name == "coverage_cos_power":  # not searched: the baseline runs without the correction
+            assert f.name not in chosen and p.coverage_cos_power == 0.0
         else:
             assert getattr(p, f.name) == pytest.approx(chosen[f.name], rel=1e-3), f.name
 
