@@ -110,6 +110,14 @@ class GaitParams:
     0 there; the moment of a ball 1-2 pixels wide is itself noisy)."""
 
 
+def serpentine_wave(params: GaitParams, phase: float, num_joints: int) -> np.ndarray:
+    """The gait equation's travelling wave at `phase` (rad), without the steering bias C: joint angles (rad),
+    shape (num_joints,), head to tail."""
+    m = np.arange(num_joints)
+    envelope = (m + 1) / num_joints * params.shape_x + params.shape_y
+    return envelope * params.amplitude * np.sin(phase - params.spatial_freq * m)
+
+
 class GaitEquationController:
     """The paper's gait-equation baseline, with a PI steering loop and a red-area speed loop.
 
@@ -198,9 +206,6 @@ class GaitEquationController:
             error = self._distance - p.desired_distance
             self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * error), 0.0, p.omega_max))
         self._phase += self._omega * dt
-        n = self.interface.num_joints
-        m = np.arange(n)
-        envelope = (m + 1) / n * p.shape_x + p.shape_y
-        targets = envelope * p.amplitude * np.sin(self._phase - p.spatial_freq * m) + self._bias
+        targets = serpentine_wave(p, self._phase, self.interface.num_joints) + self._bias
         lim = self.interface.joint_limit_rad
         return np.clip(targets, -lim, lim)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from snaketrack.controller import GaitEquationController, GaitParams, Sensed
+from snaketrack.controller import GaitEquationController, GaitParams, Sensed, serpentine_wave
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train.metrics import ate
 
@@ -48,13 +48,18 @@ def _env(track_seed: int, steps: int):
     )  # fmt: skip
 
 
+def _measures(distance: list[float], bearing: list[float]) -> dict:
+    """ATE, mean |d - 4| (m), mean |bearing error| (deg) and steps of one run's (N,) distances and bearings."""
+    d, b = np.asarray(distance), np.asarray(bearing)
+    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
+            "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size)}  # fmt: skip
+
+
 def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: float) -> dict:
     """One run of the gait equation fed the true distance (m) and bearing (rad); its tracking measures."""
     p = GaitParams()
     env = _env(seed, steps)
     _, info = env.reset(seed=seed)
-    m = np.arange(POLICY_INTERFACE.num_joints)
-    envelope = (m + 1) / m.size * p.shape_x + p.shape_y
     phase, bearing_lp = 0.0, 0.0
     d, b = [], []
     for _ in range(steps):
@@ -64,16 +69,14 @@ def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: fl
         bearing_lp += 0.2 * (info["bearing_error"] - bearing_lp)
         bias = float(np.clip(-steer_gain * bearing_lp, -p.steer_limit, p.steer_limit))
         phase += omega * POLICY_INTERFACE.control_period_s
-        targets = envelope * p.amplitude * np.sin(phase - p.spatial_freq * m) + bias
+        targets = serpentine_wave(p, phase, POLICY_INTERFACE.num_joints) + bias
         _, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)
         d.append(info["distance"])
         b.append(info["bearing_error"])
         if terminated or truncated:
             break
     env.close()
-    d, b = np.asarray(d), np.asarray(b)
-    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
-            "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size)}  # fmt: skip
+    return _measures(d, b)
 
 
 def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, float]:
@@ -83,15 +86,10 @@ def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, flo
     env = _env(1, steps)
     _, info = env.reset(seed=1)
     start = np.asarray(info["head_xy"], float)
-    m = np.arange(POLICY_INTERFACE.num_joints)
-    envelope = (m + 1) / m.size * p.shape_x + p.shape_y
     headings = []
     for k in range(steps):
-        targets = (
-            envelope
-            * p.amplitude
-            * np.sin(p.omega_nominal * (k + 1) * POLICY_INTERFACE.control_period_s - p.spatial_freq * m)
-        )
+        phase = p.omega_nominal * (k + 1) * POLICY_INTERFACE.control_period_s
+        targets = serpentine_wave(p, phase, POLICY_INTERFACE.num_joints)
         if hold_head_joint:
             targets[0] = 0.0
         _, _, _, _, info = env.step(targets / POLICY_INTERFACE.action_scale)
@@ -123,10 +121,8 @@ def baseline_estimate_error(seed: int, steps: int) -> dict:
         if terminated or truncated:
             break
     env.close()
-    d, b, rel = np.asarray(d), np.asarray(b), np.asarray(rel)
-    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
-            "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size),
-            "estimate_bias": float(rel.mean()), "estimate_std": float(rel.std())}  # fmt: skip
+    rel = np.asarray(rel)
+    return {**_measures(d, b), "estimate_bias": float(rel.mean()), "estimate_std": float(rel.std())}
 
 
 def main(argv: list[str] | None = None) -> int:
