@@ -24,7 +24,8 @@ calls) in the time the loop sleeps until its next deadline, so logging neither d
 to a tick's compute. Scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about
 1 us a row instead of 40 us a call). The first log happens in :meth:`Recorder.__init__`, before the loop.
 A fault is written and flushed to disk in order with the ticks before it; :meth:`Recorder.close` waits
-(with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to the last flush (every ``batch_ticks`` ticks).
+(with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to
+the last flush (every ``batch_ticks`` ticks).
 """
 
 from __future__ import annotations
@@ -208,8 +209,10 @@ class Recorder:
         world=None,
     ) -> None:
         """Record tick `k` at loop time `t` (s): its scalars, the camera frame and red row when given, and the
-        simulated world state (a ``SimTickState``) when given, which adds the tracking scalars. The values
-        are copied here, so the caller may reuse its arrays; the writing happens on the writer thread."""
+        simulated world state (a ``SimTickState``) when given, which adds the tracking scalars. The scalars
+        and the row are copied here, so the caller may reuse those arrays; the frame is not (every camera
+        source returns a new array per read) and must not be written to afterwards. The writing happens on
+        the writer thread."""
         copied = {name: np.array(value, dtype=np.float64).reshape(-1) for name, value in scalars.items()}
         row = None if red_row is None else np.array(red_row, dtype=np.float32)
         self._submit(self._write_tick, k, t, copied, frame_bgr, row, world)
