@@ -99,30 +99,34 @@ def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, flo
     return travelled / (steps * POLICY_INTERFACE.control_period_s), float(np.degrees(np.std(headings)))
 
 
+class _EstimateRecordingBaseline(GaitEquationController):
+    """The tuned baseline on the ray-cast row, keeping the distance estimate (m, NaN without red) of each act."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.estimates: list[float] = []
+
+    def act(self, sensed: Sensed) -> np.ndarray:
+        seen = self.perceive(sensed.frame_bgr)
+        rows = sensed.frame_bgr.shape[0]
+        self.estimates.append(np.nan if seen is None else self.estimate_distance(seen[1], rows))
+        return super().act(sensed)
+
+
 def baseline_estimate_error(seed: int, steps: int) -> dict:
     """The tuned baseline on one run: its measures, and the relative error of its row-based distance estimate."""
-    env = _env(seed, steps)
-    ctrl = GaitEquationController(camera="raycast")
-    obs, info = env.reset(seed=seed)
-    ctrl.reset()
-    iface = POLICY_INTERFACE
-    sl_q, sl_qd, sl_v = (iface.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
-    rel, d, b = [], [], []
-    for k in range(steps):
-        seen = ctrl.perceive(env.last_frame)
-        if seen is not None:
-            rel.append(ctrl.estimate_distance(seen[1], env.last_frame.shape[0]) / info["distance"] - 1.0)
-        sensed = Sensed(
-            k * iface.control_period_s, obs[sl_q], obs[sl_qd], float(obs[sl_v][0]), env.last_frame
-        )
-        obs, _, terminated, truncated, info = env.step(ctrl.act(sensed) / iface.action_scale)
-        d.append(info["distance"])
-        b.append(info["bearing_error"])
-        if terminated or truncated:
-            break
-    env.close()
-    rel = np.asarray(rel)
-    return {**_measures(d, b), "estimate_bias": float(rel.mean()), "estimate_std": float(rel.std())}
+    from snaketrack.train.evaluation import run_episode
+
+    ctrl = _EstimateRecordingBaseline(camera="raycast")
+    tr = run_episode(ctrl, "random", seed, "constant", steps=steps, camera="raycast")
+    # the estimate of act k sees the frame taken before step k, i.e. after step k - 1
+    rel = np.asarray(ctrl.estimates[1 : tr.steps]) / tr.distance[:-1] - 1.0
+    rel = rel[np.isfinite(rel)]
+    return {
+        **_measures(tr.distance, tr.bearing),
+        "estimate_bias": float(rel.mean()),
+        "estimate_std": float(rel.std()),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
