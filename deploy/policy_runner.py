@@ -125,8 +125,13 @@ class OnnxPolicyController:
         t0 = time.perf_counter()
         obs = self.observation(sensed)
         t1 = time.perf_counter()
-        out = self.session.run([OUTPUT_NAME], {INPUT_NAME: obs[None, :]})[0]
+        targets = self.act_on_observation(obs)
         t2 = time.perf_counter()
         self.last_obs = obs
         self.last_timing = (t1 - t0, t2 - t1)
+        return targets
+
+    def act_on_observation(self, obs: np.ndarray) -> np.ndarray:
+        """Joint targets (rad), float64 (num_joints,), for an already packed observation (obs_size,)."""
+        out = self.session.run([OUTPUT_NAME], {INPUT_NAME: np.asarray(obs, np.float32)[None, :]})[0]
         return np.asarray(out[0], dtype=np.float64)

@@ -120,10 +120,12 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
         dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}}, opset_version=17, dynamo=False,
     )  # fmt: skip
     proto = onnx.load(str(out))
-    # a behaviour-cloned run also records how it was cloned (demonstration samples, teacher, noise)
+    # a behaviour-cloned run also records how it was cloned (demonstration samples, teacher, noise), and
+    # an averaged one which checkpoints it averaged
     train_config = dict(run_config.get("train", {}))
-    if "pretrain" in run_config:
-        train_config["pretrain"] = run_config["pretrain"]
+    for extra in ("pretrain", "average"):
+        if extra in run_config:
+            train_config[extra] = run_config[extra]
     attach_metadata(proto, policy_metadata(POLICY_INTERFACE, train_config, model.num_timesteps))
     onnx.checker.check_model(proto)
     onnx.save(proto, str(out))

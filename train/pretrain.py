@@ -47,8 +47,36 @@ class PretrainConfig:
     teacher_cos_power: float = 0.0
     """The teacher's ``GaitParams.coverage_cos_power``: 0 clones the tuned baseline itself, 1 the baseline
     with the perspective-corrected distance estimate."""
+    teacher_policy: str | None = None
+    """An exported policy (.onnx) to demonstrate instead of the baseline: its demonstrations can anchor a
+    fine-tune to a trained policy rather than to the baseline (``snaketrack train --bc-demonstrations``)."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
+
+
+class _Expert:
+    """The demonstrator: the baseline gait (stateful: ``reset`` each episode), or a trained policy file."""
+
+    def __init__(self, cfg: PretrainConfig):
+        self.policy = None
+        if cfg.teacher_policy is not None:
+            from snaketrack.deploy.policy_runner import OnnxPolicyController
+
+            self.policy = OnnxPolicyController(cfg.teacher_policy)
+        else:
+            self.baseline = GaitEquationController(
+                replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power)
+            )
+
+    def reset(self) -> None:
+        if self.policy is None:
+            self.baseline.reset()
+
+    def act(self, obs: np.ndarray, sensed: Sensed) -> np.ndarray:
+        """Joint targets (rad, (8,)) for the env's observation `obs` (49,) and the same step's `sensed`."""
+        if self.policy is not None:
+            return self.policy.act_on_observation(obs)
+        return self.baseline.act(sensed)
 
 
 def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -61,14 +89,14 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     scale = POLICY_INTERFACE.action_scale
     obs_buf = np.empty((cfg.samples, POLICY_INTERFACE.obs_size), np.float32)
     act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
-    expert = GaitEquationController(replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power))
+    expert = _Expert(cfg)
     n, episodes, lengths = 0, 0, []
     while n < cfg.samples:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         expert.reset()
         for k in range(cfg.train.max_episode_steps):
             sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame)
-            label = expert.act(sensed) / scale
+            label = expert.act(obs, sensed) / scale
             obs_buf[n], act_buf[n] = obs, label
             n += 1
             executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), -1.5, 1.5)

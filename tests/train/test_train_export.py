@@ -151,3 +151,81 @@ def test_resuming_past_the_critic_warmup_trains_the_actor_with_the_anchor(traine
     assert int(rows[-1]["time/total_timesteps"]) == 2048 + 1024
     assert all(float(r["train/actor_trainable"]) == 1.0 for r in rows if r["train/actor_trainable"])
     assert any(r["train/bc_anchor_mse"] for r in rows)
+
+
+def _first_layer_and_action(model_zip, vecnormalize_pkl, obs):
+    """(actor first-layer pre-activation (B, H) at raw `obs`, deterministic raw action (B, 8))."""
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(model_zip), device="cpu")
+    with open(vecnormalize_pkl, "rb") as f:
+        norm = pickle.load(f)
+    x = torch.as_tensor(norm.normalize_obs(obs), dtype=torch.float32)
+    with torch.no_grad():
+        pre = model.policy.mlp_extractor.policy_net[0](x).numpy()
+    action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    return pre, action
+
+
+def test_normalization_folds_into_the_first_layer_and_back():
+    from snaketrack.train.average_checkpoints import fold_normalization, unfold_normalization
+
+    rng = np.random.default_rng(1)
+    w, b = rng.normal(size=(6, 4)), rng.normal(size=6)
+    mean, inv_std = rng.normal(size=4), rng.uniform(0.2, 5.0, size=4)
+    x = rng.normal(size=(10, 4)) * 3
+    folded_w, folded_b = fold_normalization(w, b, mean, inv_std)
+    np.testing.assert_allclose(x @ folded_w.T + folded_b, ((x - mean) * inv_std) @ w.T + b, atol=1e-12)
+    back_w, back_b = unfold_normalization(folded_w, folded_b, mean, inv_std)
+    np.testing.assert_allclose(back_w, w, atol=1e-12)
+    np.testing.assert_allclose(back_b, b, atol=1e-12)
+
+
+def test_averaged_checkpoints_mean_their_layers_in_raw_observation_units(trained, tmp_path):
+    from snaketrack.train.average_checkpoints import main as average_main
+
+    first, second = (
+        trained / "checkpoints" / "ppo_1024_steps.zip",
+        trained / "checkpoints" / "ppo_2048_steps.zip",
+    )
+    out = tmp_path / "avg"
+    assert average_main([str(first), str(second), "--out-dir", str(out)]) == 0
+    norms = [trained / "checkpoints" / f"ppo_vecnormalize_{n}_steps.pkl" for n in (1024, 2048)]
+    # the two checkpoints normalize differently, so averaging their raw weights would be wrong
+    with open(norms[0], "rb") as f0, open(norms[1], "rb") as f1:
+        rms = [pickle.load(f0).obs_rms, pickle.load(f1).obs_rms]
+    assert np.abs(rms[0].mean - rms[1].mean).max() > 1e-3
+    # observations inside both checkpoints' data, where VecNormalize's clip at 10 sigma does not bind
+    std = np.sqrt(np.minimum(rms[0].var, rms[1].var))
+    rng = np.random.default_rng(2)
+    obs = ((rms[0].mean + rms[1].mean) / 2 + rng.normal(size=(32, POLICY_INTERFACE.obs_size)) * std).astype(
+        np.float32
+    )
+    for r in rms:
+        assert np.abs((obs - r.mean) / np.sqrt(r.var + 1e-8)).max() < 10
+    pre_first, act_first = _first_layer_and_action(first, norms[0], obs)
+    pre_second, act_second = _first_layer_and_action(second, norms[1], obs)
+    pre_avg, act_avg = _first_layer_and_action(out / "model.zip", out / "vecnormalize.pkl", obs)
+    np.testing.assert_allclose(pre_avg, (pre_first + pre_second) / 2, atol=1e-4)
+    assert not np.allclose(act_avg, act_first, atol=1e-4) and not np.allclose(act_avg, act_second, atol=1e-4)
+    # the folder exports like a run, and the file says what it averaged
+    meta = load_policy_metadata(export_onnx(out / "model.zip", tmp_path / "avg.onnx"))
+    assert json.loads(meta["train_config"])["average"]["checkpoints"] == [str(first), str(second)]
+    assert meta["steps_trained"] == "2048"
+
+
+def test_averaging_one_checkpoint_with_itself_changes_nothing(trained, tmp_path):
+    from snaketrack.train.average_checkpoints import average_checkpoints
+
+    ckpt = trained / "checkpoints" / "ppo_2048_steps.zip"
+    model, normalization = average_checkpoints([ckpt, ckpt])
+    model.save(tmp_path / "model.zip")
+    obs = np.random.default_rng(3).normal(size=(16, POLICY_INTERFACE.obs_size)).astype(np.float32)
+    _, want = _first_layer_and_action(ckpt, normalization, obs)
+    _, got = _first_layer_and_action(tmp_path / "model.zip", normalization, obs)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    with pytest.raises(ValueError, match="at least two"):
+        average_checkpoints([ckpt])
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        average_checkpoints([ckpt, tmp_path / "missing.zip"])
