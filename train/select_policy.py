@@ -20,23 +20,28 @@ import numpy as np
 import tyro
 
 VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
+REPORT_SEEDS = frozenset({1, *range(1001, 1021)})
+"""Random-track seeds the evaluation report uses: never validated on, so that selection cannot see them."""
 
 
-def validate(path: Path, steps: int = 1500) -> dict:
+def validate(path: Path, steps: int = 1500, seeds: tuple[int, ...] = VALIDATION_SEEDS) -> dict:
     """Validation measures of one ONNX policy."""
     from snaketrack.deploy.policy_runner import OnnxPolicyController
 
-    return validate_controller(lambda: OnnxPolicyController(path), str(path), steps)
+    return validate_controller(lambda: OnnxPolicyController(path), str(path), steps, seeds)
 
 
-def validate_controller(make_controller, name: str, steps: int = 1500) -> dict:
-    """Validation measures of the controller `make_controller()` builds (a fresh one per run)."""
+def validate_controller(
+    make_controller, name: str, steps: int = 1500, seeds: tuple[int, ...] = VALIDATION_SEEDS
+) -> dict:
+    """Validation measures of the controller `make_controller()` builds (a fresh one per run) on random
+    tracks `seeds`, each without and with domain randomization."""
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.metrics import ate
     from snaketrack.train.randomization import DomainRandomization
 
     ates, kept, errors = [], [], []
-    for seed in VALIDATION_SEEDS:
+    for seed in seeds:
         for randomization in (None, DomainRandomization()):
             tr = run_episode(make_controller(), "random", seed, "constant", steps=steps,
                              randomization=randomization)  # fmt: skip
@@ -58,6 +63,9 @@ class SelectArgs:
 
     policies: tyro.conf.Positional[tuple[Path, ...]]
     steps: int = 1500
+    seeds: tuple[int, ...] = VALIDATION_SEEDS
+    """Random-track seeds to validate on (more seeds: a less noisy ranking); the report's (1 and 1001-1020)
+    are refused."""
     copy_to: Path | None = None
     """Copy the best policy here (e.g. snaketrack/policies/default.onnx)."""
     report: Path | None = None
@@ -74,15 +82,24 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"select_policy: not found: {', '.join(map(str, missing))}")
         return 2
+    leaked = sorted(REPORT_SEEDS.intersection(args.seeds))
+    if leaked:
+        print(
+            f"select_policy: seeds {leaked} are the evaluation report's; choose validation seeds outside them"
+        )
+        return 2
     rows = sorted(
-        (validate(p, args.steps) for p in args.policies), key=lambda r: (r["kept"] < r["runs"], r["ate"])
+        (validate(p, args.steps, args.seeds) for p in args.policies),
+        key=lambda r: (r["kept"] < r["runs"], r["ate"]),
     )
     reference = []
     if args.with_baseline:
         from snaketrack.controller import GaitEquationController
 
         reference.append(
-            validate_controller(lambda: GaitEquationController(camera="raycast"), "baseline", args.steps)
+            validate_controller(
+                lambda: GaitEquationController(camera="raycast"), "baseline", args.steps, args.seeds
+            )
         )
     for r in rows + reference:
         print(
@@ -95,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         args.report.write_text(
             json.dumps(
                 {
-                    "validation_seeds": VALIDATION_SEEDS,
+                    "validation_seeds": args.seeds,
                     "steps": args.steps,
                     "ranking": rows,
                     "reference": reference,

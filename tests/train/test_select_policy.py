@@ -51,3 +51,17 @@ def test_the_baseline_is_scored_for_reference_and_never_chosen(tmp_path):
     (baseline,) = data["reference"]
     assert baseline["policy"] == "baseline" and baseline["runs"] == 8 and baseline["kept"] == 8
     assert 0 < baseline["ate"] < 0.2
+
+
+def test_validation_seeds_are_settable_and_the_reports_are_refused(tmp_path, capsys):
+    report = tmp_path / "selection.json"
+    assert (
+        select_policy.main(
+            [str(DEFAULT_POLICY), "--steps", "100", "--seeds", "2005", "--report", str(report)]
+        )
+        == 0
+    )
+    data = json.loads(report.read_text())
+    assert data["validation_seeds"] == [2005] and data["ranking"][0]["runs"] == 2
+    assert select_policy.main([str(DEFAULT_POLICY), "--seeds", "2005", "1003"]) == 2
+    assert "seeds [1003] are the evaluation report's" in capsys.readouterr().out
