@@ -2,6 +2,11 @@
 
 Lighting is kept simple on purpose (a headlight and one light from straight above, no specular, no
 shadows) so that the ray-cast camera (``camera.py``) can shade its pixels the way the renderer does.
+The renderer draws spheres as polygons (MuJoCo's default 28 slices x 16 stacks); at that default the
+rendered ball gave 3-4% less red in the policy's row than the exact sphere the ray-cast camera sees (row
+sum 0.617-0.625 against 0.644 over a tracking run), enough for the policy to drive 0.1 m nearer through
+the deploy loop than in training. 128 x 64 halves that gap (0.623-0.633); with the CPU renderer a
+128 x 80 frame then takes 7.4 ms instead of 3.9 ms and a 640 x 400 one 18.9 ms instead of 13.8 ms.
 """
 
 from __future__ import annotations
@@ -53,7 +58,7 @@ def scene_xml(
   <option timestep="{interface.physics_timestep_s}" integrator="implicitfast"/>
   <size memory="2M"/>
   <visual>
-    <quality shadowsize="0" offsamples="4"/>
+    <quality shadowsize="0" offsamples="4" numslices="128" numstacks="64"/>
     <headlight ambient="{a} {a} {a}" diffuse="{d} {d} {d}" specular="0 0 0"/>
     <global offwidth="1280" offheight="960"/>
     <map znear="0.01" zfar="60"/>

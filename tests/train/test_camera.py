@@ -60,3 +60,27 @@ def test_intensity_falls_with_distance(scene):
 def test_no_target_gives_a_dark_row(scene):
     rendered, cast = _rows(scene, 40.0, 170.0)  # behind the camera
     assert rendered.max() == 0.0 and cast.max() == 0.0
+
+
+def test_the_rendered_ball_gives_as_much_red_as_the_exact_sphere_at_the_tracking_distance():
+    """At 3.5-4.5 m and bearings within 8 deg the policy reads the distance from 1-2 lit pixels, so a few %
+    less red in the deploy loop's 640 x 400 render than in the training row moves where it stops. With
+    MuJoCo's default tessellation (28 x 16) the rendered ball gave 2.9% less (0.971); the scene's 128 x 64
+    gives 0.984."""
+    model = build_model()
+    assert (model.vis.quality.numslices, model.vis.quality.numstacks) == (128, 64)
+    data = mujoco.MjData(model)
+    render, ray, cm = RenderedCamera(model, 640, 400), RayCastRowCamera(model), ColourModel()
+    rendered = cast = 0.0
+    for distance in (3.5, 4.0, 4.5):
+        for bearing in np.radians([-8, -4, 0, 4, 8]):
+            data.mocap_pos[model.body("target").mocapid[0]] = (
+                distance * np.cos(bearing),
+                distance * np.sin(bearing),
+                0.2,
+            )
+            mujoco.mj_forward(model, data)
+            rendered += extract_red_row(render.frame(data), cm).sum()
+            cast += extract_red_row(ray.frame(data), cm).sum()
+    render.close()
+    assert rendered / cast == pytest.approx(1.0, abs=0.022)
