@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         ("eval_deterministic/mean_distance_error_m", None, "deterministic policy:\nmean |d - 4 m| (m)"),
     ]
     rnd = random_policy_measures(args.random_episodes) if args.random_episodes else None
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 12), sharex=True)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 12), sharex=True)
     for index, run in enumerate(args.runs):
         colour = plt.cm.tab20(index % 20) if len(args.runs) > 10 else f"C{index}"  # one colour per run
         df = pd.read_csv(Path(run) / "progress.csv")
@@ -105,13 +105,15 @@ def main(argv: list[str] | None = None) -> int:
             ax.axhline(rnd[key], color="grey", linestyle="--", label="random policy (std 0.2)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    # one legend for all panels, beside them, so that many runs do not cover the curves
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8)
     axes[-1].set_xlabel("environment steps (millions)")
     fig.suptitle(
         "Training on random tracks, domain randomization on (10-update trailing mean)\n"
         "returns include each run's own reward terms: compare tracking measures, not returns"
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.82, 1))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
