@@ -4,11 +4,14 @@ The deploy path adds everything the training env leaves out: a 640 x 400 render 
 policy's row instead of the ray-cast row, the MIT frames on the (virtual) CAN bus, the simulated servos'
 command/reply timing, the safety layer and the start-up ramp.
 
-The issue's bound: ATE within 20% of the training env's. Measured with the shipped policy (3.0M steps):
-random track 0.0072 (env) vs 0.0084 (deploy) over 1200 steps, line 0.0062 vs 0.0072 over 1500 steps
-(+17% both); mean distances 4.09 vs 3.95 m and 4.06 vs 3.94 m. (The previous 800k-step file: random
-0.0114 vs 0.0129, line 0.0101 vs 0.0120.) (With one-period-old joint feedback, before the loop re-read
-the joints each tick, an earlier policy's deploy ATE was twice its env ATE.)
+The issue's bound: ATE within 20% of the training env's. Measured with the shipped policy (4.3M steps),
+1200 steps, authors' pace: random seed 1 0.00435 (env) vs 0.00502 (deploy, +15%; this test), seed 2
+0.00742 vs 0.00661 (-11%), seed 3 0.00560 vs 0.00590 (+5%), line 0.00459 vs 0.00523 (+14%); the loop
+keeps the head about 0.08 m nearer (4.03 vs 3.96 m here). With MuJoCo's default sphere tessellation the
+rendered ball gave 3-4% less red than the ray-cast one, and this test measured 0.00578 (+33%): see
+``snaketrack.train.scene``. (The previous 3.0M file: random 0.0072 vs 0.0084, line 0.0062 vs 0.0072.)
+(With one-period-old joint feedback, before the loop re-read the joints each tick, an earlier policy's
+deploy ATE was twice its env ATE.)
 """
 
 import pytest
