@@ -1,8 +1,8 @@
 """Choose among trained policies on validation tracks that the test report never uses.
 
 Behaviour clones of the same teacher differ from seed to seed, so ``make policy`` trains several and
-keeps the best here: random tracks with seeds 2001-2004 (the test report uses the four test tracks with
-seed 1, its randomized part seeds 1001-1020), the target at constant pace (the strict protocol), 1500
+keeps the best here: random tracks with seeds 2001-2004 (the test reports use the four test tracks with
+seeds 1 and 2, the randomized part seeds 1001-1020), the target at constant pace (the strict protocol), 1500
 steps, each track once without and once with domain randomization; the score is the mean ATE, and a
 policy that loses the target on any validation run is ranked last.
 
@@ -20,7 +20,7 @@ import numpy as np
 import tyro
 
 VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
-REPORT_SEEDS = frozenset({1, *range(1001, 1021)})
+REPORT_SEEDS = frozenset({1, 2, *range(1001, 1021)})
 """Random-track seeds the evaluation report uses: never validated on, so that selection cannot see them."""
 
 
@@ -64,8 +64,8 @@ class SelectArgs:
     policies: tyro.conf.Positional[tuple[Path, ...]]
     steps: int = 1500
     seeds: tuple[int, ...] = VALIDATION_SEEDS
-    """Random-track seeds to validate on (more seeds: a less noisy ranking); the report's (1 and 1001-1020)
-    are refused."""
+    """Random-track seeds to validate on (more seeds: a less noisy ranking); the reports' (1, 2 and
+    1001-1020) are refused."""
     copy_to: Path | None = None
     """Copy the best policy here (e.g. snaketrack/policies/default.onnx)."""
     report: Path | None = None
