@@ -1,6 +1,6 @@
 """Average the weights of several checkpoints of one run (stochastic weight averaging, Izmailov et al. 2018).
 
-A PPO run with a small constant learning rate wanders around a good region: in the shipped run the
+A PPO run with a small constant learning rate wanders around a good region: in `runs/ft_long2` the
 validation ATE of consecutive 100k checkpoints spread from 0.0142 to 0.0248. The mean of their weights
 usually sits nearer the middle of that region than any one checkpoint does.
 
@@ -20,7 +20,6 @@ under ``average``), which ``snaketrack export`` reads like any run folder.
 from __future__ import annotations
 
 import json
-import pickle
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,30 +43,21 @@ def unfold_normalization(folded, folded_bias, mean, inv_std):
     return weight, folded_bias + folded @ mean
 
 
-def _inv_std(vecnormalize) -> np.ndarray:
-    return 1.0 / np.sqrt(vecnormalize.obs_rms.var + vecnormalize.epsilon)
-
-
 def average_checkpoints(checkpoints: list[Path]):
     """(PPO model, path of the VecNormalize .pkl it reads with): the model's weights are the mean of
     `checkpoints`' (all from one run); the normalization is the last checkpoint's."""
     import torch
-    from stable_baselines3 import PPO
 
+    from snaketrack.train.export import load_checkpoint, normalization_inv_std
     from snaketrack.train.train_cli import vecnormalize_beside
 
     if len(checkpoints) < 2:
         raise ValueError("averaging needs at least two checkpoints")
-    models, norms = [], []
-    for path in checkpoints:
-        if not path.is_file():
-            raise FileNotFoundError(f"checkpoint {path} does not exist")
-        models.append(PPO.load(str(path), device="cpu"))
-        with open(vecnormalize_beside(path), "rb") as f:
-            norms.append(pickle.load(f))
+    loaded = [load_checkpoint(path) for path in checkpoints]
+    models, norms = [m for m, _, _ in loaded], [n for _, n, _ in loaded]
     reference_norm, reference_path = norms[-1], vecnormalize_beside(checkpoints[-1])
     ref_mean = reference_norm.obs_rms.mean.astype(np.float64)
-    ref_inv_std = _inv_std(reference_norm)
+    ref_inv_std = normalization_inv_std(reference_norm)
     states = [{k: v.double().numpy() for k, v in m.policy.state_dict().items()} for m in models]
     averaged = {}
     for key in states[0]:
@@ -78,7 +68,10 @@ def average_checkpoints(checkpoints: list[Path]):
     for layer in FIRST_LAYERS:
         folded = [
             fold_normalization(
-                s[f"{layer}.weight"], s[f"{layer}.bias"], n.obs_rms.mean.astype(np.float64), _inv_std(n)
+                s[f"{layer}.weight"],
+                s[f"{layer}.bias"],
+                n.obs_rms.mean.astype(np.float64),
+                normalization_inv_std(n),
             )
             for s, n in zip(states, norms, strict=True)
         ]
@@ -108,13 +101,14 @@ class AverageArgs:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from snaketrack.policy_file import PolicyInterfaceMismatch
     from snaketrack.train.export import run_config_for
 
     args = tyro.cli(AverageArgs, args=argv, description=__doc__)
     try:
         run_config = run_config_for(args.checkpoints[-1])
         model, normalization = average_checkpoints(list(args.checkpoints))
-    except (FileNotFoundError, ValueError) as err:
+    except (FileNotFoundError, ValueError, PolicyInterfaceMismatch) as err:
         print(f"average_checkpoints: {err}")
         return 2
     args.out_dir.mkdir(parents=True, exist_ok=True)

@@ -52,6 +52,11 @@ def check_run_interface(run_config: dict, interface: PolicyInterface = POLICY_IN
         )
 
 
+def normalization_inv_std(vecnormalize) -> np.ndarray:
+    """1 / sigma (N,) of VecNormalize's observation statistics, as its normalize_obs divides by."""
+    return 1.0 / np.sqrt(vecnormalize.obs_rms.var + vecnormalize.epsilon)
+
+
 def policy_module(model, vecnormalize, interface: PolicyInterface = POLICY_INTERFACE):
     """A torch module obs (B, 49) -> joint targets (B, 8) in rad: normalize, mean action, clip, scale."""
     import torch
@@ -65,7 +70,7 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = POLICY_INTER
             rms = vecnormalize.obs_rms
             self.register_buffer("mean", torch.as_tensor(rms.mean, dtype=torch.float32))
             self.register_buffer(
-                "inv_std", torch.as_tensor(1.0 / np.sqrt(rms.var + vecnormalize.epsilon), dtype=torch.float32)
+                "inv_std", torch.as_tensor(normalization_inv_std(vecnormalize), dtype=torch.float32)
             )
             self.clip_obs = float(vecnormalize.clip_obs)
             self.low, self.high, self.scale = (

@@ -58,18 +58,17 @@ class _Expert:
     """The demonstrator: the baseline gait (stateful: ``reset`` each episode), or a trained policy file."""
 
     def __init__(self, cfg: PretrainConfig):
-        self.policy = None
-        if cfg.teacher_policy is not None:
-            from snaketrack.deploy.policy_runner import OnnxPolicyController
+        from snaketrack.deploy.policy_runner import OnnxPolicyController
 
-            self.policy = OnnxPolicyController(cfg.teacher_policy)
-        else:
-            self.baseline = GaitEquationController(
-                replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power)
-            )
+        self.policy = None if cfg.teacher_policy is None else OnnxPolicyController(cfg.teacher_policy)
+        self.baseline = (
+            GaitEquationController(replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power))
+            if self.policy is None
+            else None
+        )
 
     def reset(self) -> None:
-        if self.policy is None:
+        if self.baseline is not None:
             self.baseline.reset()
 
     def act(self, obs: np.ndarray, sensed: Sensed) -> np.ndarray:
