@@ -3,8 +3,11 @@
 Behaviour clones of the same teacher differ from seed to seed, so ``make policy`` trains several and
 keeps the best here: random tracks with seeds 2001-2004 (the test reports use the four test tracks with
 seeds 1 and 2, the randomized part seeds 1001-1020), the target at constant pace (the strict protocol), 1500
-steps, each track once without and once with domain randomization; the score is the mean ATE, and a
-policy that loses the target on any validation run is ranked last.
+steps, each track once without and once with domain randomization; the score is the mean ATE. A policy
+that loses the target on any validation run is ranked last, and one that keeps the wrong distance (its
+mean distance after the start, on the runs without randomization, more than ``max_distance_bias_m`` from
+4 m) after every policy that keeps the right one: the ATE alone let a policy through that sat 0.11 m back
+on these tracks and 0.12-0.18 m back on the test tracks, outside issue 4's 4.0 +- 0.15 m on wave.
 
     python -m snaketrack.train.select_policy runs/seed1/policy.onnx runs/seed2/policy.onnx --copy-to best.onnx
 """
@@ -20,6 +23,10 @@ import numpy as np
 import tyro
 
 VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
+SETTLE_STEPS = 300
+"""Steps of the start from rest left out of the distance bias (the snake needs about 15 s to catch up)."""
+MAX_DISTANCE_BIAS_M = 0.075
+"""Default bound (m) on |mean distance - 4 m| after the start: half the issue's 0.15 m."""
 REPORT_SEEDS = frozenset({1, 2, *range(1001, 1021)})
 """Random-track seeds the evaluation report uses: never validated on, so that selection cannot see them."""
 
@@ -40,7 +47,7 @@ def validate_controller(
     from snaketrack.train.metrics import ate
     from snaketrack.train.randomization import DomainRandomization
 
-    ates, kept, errors = [], [], []
+    ates, kept, errors, settled = [], [], [], []
     for seed in seeds:
         for randomization in (None, DomainRandomization()):
             tr = run_episode(make_controller(), "random", seed, "constant", steps=steps,
@@ -48,13 +55,25 @@ def validate_controller(
             ates.append(ate(tr.distance, tr.bearing))
             kept.append(tr.end_reason == "steps")
             errors.append(float(np.abs(tr.distance - 4.0).mean()))
+            if randomization is None:
+                settled.append(float(tr.distance[SETTLE_STEPS if tr.steps > SETTLE_STEPS else 0 :].mean()))
     return {
         "policy": name,
         "ate": float(np.mean(ates)),
         "kept": int(np.sum(kept)),
         "runs": len(ates),
         "mean_distance_error_m": float(np.mean(errors)),
+        "distance_bias_m": float(np.mean(settled)) - 4.0,
     }
+
+
+def rank(rows: list[dict], max_distance_bias_m: float = MAX_DISTANCE_BIAS_M) -> list[dict]:
+    """`rows` (from :func:`validate`) best first: every run kept, then |distance_bias_m| within bound,
+    then the lowest mean ATE."""
+    return sorted(
+        rows,
+        key=lambda r: (r["kept"] < r["runs"], abs(r["distance_bias_m"]) > max_distance_bias_m, r["ate"]),
+    )
 
 
 @dataclass(frozen=True)
@@ -72,6 +91,9 @@ class SelectArgs:
     """Write the ranking as JSON here."""
     best_to: Path | None = None
     """Write the best policy's path (one line) here, for scripts."""
+    max_distance_bias_m: float = MAX_DISTANCE_BIAS_M
+    """Rank a policy whose mean distance after the start (runs without randomization) is off 4 m by more
+    than this (m) after every policy within it."""
     with_baseline: bool = False
     """Also score the tuned gait-equation baseline (on the same 32-pixel row), for reference; never chosen."""
 
@@ -88,10 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             f"select_policy: seeds {leaked} are the evaluation report's; choose validation seeds outside them"
         )
         return 2
-    rows = sorted(
-        (validate(p, args.steps, args.seeds) for p in args.policies),
-        key=lambda r: (r["kept"] < r["runs"], r["ate"]),
-    )
+    rows = rank([validate(p, args.steps, args.seeds) for p in args.policies], args.max_distance_bias_m)
     reference = []
     if args.with_baseline:
         from snaketrack.controller import GaitEquationController
@@ -103,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     for r in rows + reference:
         print(
-            f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  |d-4| {r['mean_distance_error_m']:.3f} m"
+            f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  "
+            f"|d-4| {r['mean_distance_error_m']:.3f} m  bias {r['distance_bias_m']:+.3f} m"
         )
     best = Path(rows[0]["policy"])
     print(f"best: {best}")
@@ -114,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                 {
                     "validation_seeds": args.seeds,
                     "steps": args.steps,
+                    "max_distance_bias_m": args.max_distance_bias_m,
                     "ranking": rows,
                     "reference": reference,
                 },

@@ -57,11 +57,34 @@ def test_validation_seeds_are_settable_and_the_reports_are_refused(tmp_path, cap
     report = tmp_path / "selection.json"
     assert (
         select_policy.main(
-            [str(DEFAULT_POLICY), "--steps", "100", "--seeds", "2005", "--report", str(report)]
+            [str(DEFAULT_POLICY), "--steps", "400", "--seeds", "2005", "--report", str(report)]
         )
         == 0
     )
     data = json.loads(report.read_text())
-    assert data["validation_seeds"] == [2005] and data["ranking"][0]["runs"] == 2
+    (row,) = data["ranking"]
+    assert data["validation_seeds"] == [2005] and row["runs"] == 2
+    # The distance bias: 100 settled steps of the run without randomization (3.5-4.5 m for this policy).
+    assert data["max_distance_bias_m"] == select_policy.MAX_DISTANCE_BIAS_M
+    assert abs(row["distance_bias_m"]) < 0.5
     assert select_policy.main([str(DEFAULT_POLICY), "--seeds", "2005", "1003"]) == 2
     assert "seeds [1003] are the evaluation report's" in capsys.readouterr().out
+
+
+def _row(name: str, ate: float, bias: float, kept: int = 8) -> dict:
+    return {"policy": name, "ate": ate, "kept": kept, "runs": 8, "distance_bias_m": bias}
+
+
+def test_rank_puts_lost_runs_last_and_a_distance_bias_after_every_unbiased_policy():
+    rows = [
+        _row("biased_best_ate", 0.0102, +0.110),
+        _row("lost", 0.0050, 0.0, kept=7),
+        _row("unbiased", 0.0106, +0.030),
+        _row("unbiased_worse", 0.0121, -0.020),
+        _row("biased_back", 0.0110, -0.080),
+    ]
+    order = [r["policy"] for r in select_policy.rank(rows)]
+    assert order == ["unbiased", "unbiased_worse", "biased_best_ate", "biased_back", "lost"]
+    # A wider bound ranks on the ATE alone (lost runs still last).
+    order = [r["policy"] for r in select_policy.rank(rows, max_distance_bias_m=0.2)]
+    assert order == ["biased_best_ate", "unbiased", "biased_back", "unbiased_worse", "lost"]
