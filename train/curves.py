@@ -1,8 +1,8 @@
 """Learning curves of tracking measures, set against the random policy's (reference.md section 10).
 
 A return proves little on this task: a near-motionless random policy can score the paper's ~2.4. So the
-figure shows, per training run, the episode return, the episode length (time with the target in view,
-out of 1000 steps), the mean |d - 4 m| over each episode, and that of the deterministic policy (what
+figure shows, per training run, the episode return, the episode length as a share of the run's episode
+limit (time with the target in view), the mean |d - 4 m| over each episode, and that of the deterministic policy (what
 export ships) on a fixed track at constant pace, next to the same measures for a random policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
 
 Usage::
@@ -19,11 +19,13 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from snaketrack.train.train_cli import TrainConfig
+
 
 def random_policy_measures(episodes: int = 6, std: float = 0.2, seed: int = 0) -> dict[str, float]:
     """Mean return, episode steps and mean |d - 4| of Gaussian random actions in the training env."""
     from snaketrack.train.env import SnakeTrackingEnv
-    from snaketrack.train.train_cli import TrainConfig, env_config
+    from snaketrack.train.train_cli import env_config
 
     env = SnakeTrackingEnv(env_config(TrainConfig()))
     rng = np.random.default_rng(seed)
@@ -59,6 +61,16 @@ def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
     return out
 
 
+def episode_limit(run_dir: Path) -> int:
+    """The run's episode step limit (``max_episode_steps`` in its config.json; the default if absent)."""
+    path = run_dir / "config.json"
+    if path.is_file():
+        return int(
+            json.loads(path.read_text())["train"].get("max_episode_steps", TrainConfig().max_episode_steps)
+        )
+    return TrainConfig().max_episode_steps
+
+
 @dataclass(frozen=True)
 class CurvesArgs:
     """Plot learning curves of training runs."""
@@ -80,24 +92,31 @@ def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(CurvesArgs, args=argv, description=__doc__)
     panels = [
         ("rollout/ep_rew_mean", "return", "episode return"),
-        ("rollout/ep_len_mean", "episode_steps", "episode steps (target in view)"),
+        ("rollout/ep_len_mean", "episode_share", "episode length / limit\n(target in view)"),
         ("tracking/mean_distance_error_m", "distance_error_m", "mean |d - 4 m| per episode (m)"),
         ("eval_deterministic/mean_distance_error_m", None, "deterministic policy:\nmean |d - 4 m| (m)"),
     ]
     rnd = random_policy_measures(args.random_episodes) if args.random_episodes else None
+    if rnd is not None:
+        rnd["episode_share"] = rnd["episode_steps"] / TrainConfig().max_episode_steps
     fig, axes = plt.subplots(len(panels), 1, figsize=(12, 12), sharex=True)
     for index, run in enumerate(args.runs):
         colour = plt.cm.tab20(index % 20) if len(args.runs) > 10 else f"C{index}"  # one colour per run
+        style = "-" if index < 20 else "--"  # past 20 runs the colours repeat: dashed
         df = pd.read_csv(Path(run) / "progress.csv")
+        limit = episode_limit(Path(run))
         steps = df["time/total_timesteps"].to_numpy() / 1e6
         for ax, (col, _, _) in zip(axes, panels, strict=True):
             if col in df:
                 values = df[col].to_numpy(dtype=float)
+                if col == "rollout/ep_len_mean":
+                    values = values / limit
                 keep = np.isfinite(values)  # the deterministic evaluation is logged every few updates
                 ax.plot(
                     steps[keep],
                     smooth(values[keep], 10 if keep.all() else 1),
                     color=colour,
+                    linestyle=style,
                     label=Path(run).name,
                 )
     for ax, (_, key, label) in zip(axes, panels, strict=True):

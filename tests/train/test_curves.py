@@ -1,0 +1,40 @@
+"""Learning-curve figure: episode lengths are read against each run's own episode limit."""
+
+import json
+
+import numpy as np
+import pandas as pd
+
+from snaketrack.train import curves
+from snaketrack.train.train_cli import TrainConfig
+
+
+def _fake_run(path, limit: int | None) -> None:
+    path.mkdir()
+    if limit is not None:
+        (path / "config.json").write_text(json.dumps({"train": {"max_episode_steps": limit}}))
+    steps = np.arange(1, 21) * 2048
+    pd.DataFrame(
+        {
+            "time/total_timesteps": steps,
+            "rollout/ep_rew_mean": np.linspace(20, 30, 20),
+            "rollout/ep_len_mean": np.full(20, float(limit or 1000)),
+            "tracking/mean_distance_error_m": np.linspace(1.0, 0.6, 20),
+        }
+    ).to_csv(path / "progress.csv", index=False)
+
+
+def test_episode_limit_comes_from_the_runs_config(tmp_path):
+    _fake_run(tmp_path / "short", 600)
+    _fake_run(tmp_path / "old", None)
+    assert curves.episode_limit(tmp_path / "short") == 600
+    assert curves.episode_limit(tmp_path / "old") == TrainConfig().max_episode_steps == 1000
+
+
+def test_the_figure_is_written_for_runs_with_different_episode_limits(tmp_path):
+    _fake_run(tmp_path / "short", 600)
+    _fake_run(tmp_path / "long", 1000)
+    out = tmp_path / "curves.png"
+    argv = [str(tmp_path / "short"), str(tmp_path / "long"), "--out", str(out), "--random-episodes", "0"]
+    assert curves.main(argv) == 0
+    assert out.stat().st_size > 10_000
