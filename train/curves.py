@@ -2,8 +2,9 @@
 
 A return proves little on this task: a near-motionless random policy can score the paper's ~2.4. So the
 figure shows, per training run, the episode return, the episode length as a share of the run's episode
-limit (time with the target in view), the mean |d - 4 m| over each episode, and that of the deterministic policy (what
-export ships) on a fixed track at constant pace, next to the same measures for a random policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
+limit (time with the target in view), the mean |d - 4 m| over each episode, and that of the deterministic
+policy (what export ships) on a fixed track at constant pace, next to the same measures for a random
+policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
 
 Usage::
 
@@ -63,12 +64,11 @@ def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
 
 def episode_limit(run_dir: Path) -> int:
     """The run's episode step limit (``max_episode_steps`` in its config.json; the default if absent)."""
+    default = TrainConfig().max_episode_steps
     path = run_dir / "config.json"
-    if path.is_file():
-        return int(
-            json.loads(path.read_text())["train"].get("max_episode_steps", TrainConfig().max_episode_steps)
-        )
-    return TrainConfig().max_episode_steps
+    if not path.is_file():
+        return default
+    return int(json.loads(path.read_text())["train"].get("max_episode_steps", default))
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,7 @@ def validate_controller(
     """Validation measures of the controller `make_controller()` builds (a fresh one per run) on random
     tracks `seeds`, each without and with domain randomization."""
     from snaketrack.train.evaluation import run_episode
-    from snaketrack.train.metrics import ate
+    from snaketrack.train.metrics import DESIRED_DISTANCE, ate
     from snaketrack.train.randomization import DomainRandomization
 
     ates, kept, errors, settled = [], [], [], []
@@ -54,7 +54,7 @@ def validate_controller(
                              randomization=randomization)  # fmt: skip
             ates.append(ate(tr.distance, tr.bearing))
             kept.append(tr.end_reason == "steps")
-            errors.append(float(np.abs(tr.distance - 4.0).mean()))
+            errors.append(float(np.abs(tr.distance - DESIRED_DISTANCE).mean()))
             if randomization is None:
                 settled.append(float(tr.distance[SETTLE_STEPS if tr.steps > SETTLE_STEPS else 0 :].mean()))
     return {
@@ -63,7 +63,7 @@ def validate_controller(
         "kept": int(np.sum(kept)),
         "runs": len(ates),
         "mean_distance_error_m": float(np.mean(errors)),
-        "distance_bias_m": float(np.mean(settled)) - 4.0,
+        "distance_bias_m": float(np.mean(settled)) - DESIRED_DISTANCE,
     }
 
 
