@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/snaketrack deploy --bus sim --track random --duration 60 --no-realtime
 
 test: $(STAMP)
-	MUJOCO_GL=egl $(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

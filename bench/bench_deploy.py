@@ -48,7 +48,7 @@ def make_policy(path: Path, hidden: int = 64, seed: int = 0) -> list[np.ndarray]
 def inference_compare(path: Path, weights: list[np.ndarray], n: int = 2000) -> dict[str, np.ndarray]:
     import torch
 
-    from snaketrack.deploy.policy_runner import OnnxPolicyController
+    from snaketrack.onnx_policy import OnnxPolicyController
 
     torch.set_num_threads(1)
     sess = OnnxPolicyController(path).session

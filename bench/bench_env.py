@@ -10,21 +10,18 @@ Swimmer-v5 as a familiar yardstick. Single process, single thread.
 from __future__ import annotations
 
 import argparse
-import os
 import time
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-import snaketrack.train  # noqa: F401
+import snaketrack.train  # noqa: F401, I001 - registers the env; sets MUJOCO_GL before MuJoCo loads
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.train.camera import RayCastRowCamera
+from snaketrack.sim.cameras import RayCastRowCamera
+from snaketrack.sim.scene import build_model
 from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 from snaketrack.train.randomization import DomainRandomization
-from snaketrack.train.scene import build_model
 
 
 def env_rate(config: EnvConfig, steps: int) -> float:

@@ -23,22 +23,17 @@ import cv2
 import numpy as np
 import tyro
 
-from snaketrack.calibration.calibration_file import (
+from snaketrack.calibration.fit import FitError, FitResult, Roi, fit_colour_model
+from snaketrack.calibration.frame_sources import FrameSourceError, read_camera, read_images, read_video
+from snaketrack.calibration.overlay import contact_sheet, overlay_image
+from snaketrack.calibration_file import (
     Calibration,
     CameraInfo,
     Provenance,
     now_utc,
     save_calibration,
 )
-from snaketrack.calibration.fit import (
-    FitError,
-    FitResult,
-    Roi,
-    contact_sheet,
-    fit_colour_model,
-    overlay_image,
-)
-from snaketrack.calibration.frame_sources import FrameSourceError, read_camera, read_images, read_video
+from snaketrack.cli import UsageError
 
 MAX_OVERLAY_TILES = 16
 
@@ -73,10 +68,6 @@ class CalibrateConfig:
     """Name of the camera to record in the file (default: from the source)."""
     camera_device: str | None = None
     """Device to record in the file, e.g. /dev/video0 for pictures taken with it (default: from the source)."""
-
-
-class UsageError(ValueError):
-    """The command line does not describe one usable run."""
 
 
 def parse_roi(text: str) -> Roi:

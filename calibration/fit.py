@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from snaketrack.calibration.colour_model import ColourModel, redness
+from snaketrack.calibration_file import Separation
+from snaketrack.colour_model import ColourModel, redness
 
 Roi = tuple[int, int, int, int]
 """A region of a frame in pixels: (x, y, width, height), x to the right and y down from the top left."""
@@ -94,27 +95,6 @@ class FrameReport:
     mean_brightness: float
     """Mean grey level of the frame, in [0, 1]."""
     warnings: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class Separation:
-    """How well a colour model separates target from background, over all frames that showed a target."""
-
-    target_found: float
-    """Share of target pixels the model gives intensity > 0, in [0, 1]."""
-    background_taken: float
-    """Share of background pixels the model gives intensity > 0 (wrongly), in [0, 1]."""
-    worst_frame_target_found: float
-    """The lowest per-frame share of target pixels found."""
-    target_pixels: int
-    background_pixels: int
-    frames_used: int
-    """Frames in which a target was found and which went into the fit."""
-    frames_total: int
-    background_redness_quantile: float
-    """Background redness at quantile 1 - background_budget (what the threshold sits above)."""
-    target_redness_percentile: float
-    """Redness of fully covered target pixels at the full-scale percentile (what the full scale is)."""
 
 
 @dataclass(frozen=True)
@@ -334,37 +314,3 @@ def fit_colour_model(
         target_redness_percentile=float(np.percentile(interior_r, settings.full_scale_percentile)),
     )
     return FitResult(model, sep, tuple(detections), tuple(reports), tuple(warnings))
-
-
-def overlay_image(frame_bgr: np.ndarray, detection: TargetDetection | None, model: ColourModel) -> np.ndarray:
-    """What the calibration took for the target, drawn on a copy of the frame. uint8 BGR, same shape.
-
-    Pixels the model gives intensity > 0 are tinted green; the detected target's outline is drawn in
-    yellow; a frame without a target gets a red border.
-    """
-    out = frame_bgr.copy()
-    taken = redness(frame_bgr) > model.threshold
-    out[taken] = (0.4 * out[taken] + 0.6 * np.array([0, 255, 0])).astype(np.uint8)
-    if detection is None:
-        cv2.rectangle(out, (0, 0), (out.shape[1] - 1, out.shape[0] - 1), (0, 0, 255), 2)
-    else:
-        contours, _ = cv2.findContours(
-            detection.target.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
-        )
-        cv2.drawContours(out, contours, -1, (0, 255, 255), 1)
-    return out
-
-
-def contact_sheet(images_bgr: Sequence[np.ndarray], columns: int = 4, tile_width: int = 320) -> np.ndarray:
-    """Tile images (each resized to tile_width, aspect kept) into one uint8 BGR image, row by row."""
-    tiles = []
-    for img in images_bgr:
-        h, w = img.shape[:2]
-        th = max(1, round(h * tile_width / w))
-        tiles.append(cv2.resize(img, (tile_width, th), interpolation=cv2.INTER_NEAREST))
-    tile_h = max(t.shape[0] for t in tiles)
-    tiles = [np.pad(t, ((0, tile_h - t.shape[0]), (0, 0), (0, 0))) for t in tiles]
-    columns = min(columns, len(tiles))
-    tiles += [np.zeros_like(tiles[0])] * (-len(tiles) % columns)
-    rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
-    return np.vstack(rows)

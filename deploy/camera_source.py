@@ -1,9 +1,8 @@
 """Camera sources behind one interface: BGR uint8 frames of shape (H, W, 3), as OpenCV delivers them.
 
 - :class:`OpenCVCamera`: ``cv2.VideoCapture`` on a device index, a video file or a stream URL.
-- :class:`SimCamera`: the MuJoCo head camera of the simulated robot, rendered at a real camera's resolution
-  (default 640 x 400, 16:10 like the policy's 32 x 20 grid) so that the deploy path runs the same area
-  resize and colour extraction as on the robot.
+- The simulated robot's head camera is :class:`snaketrack.sim.backend.SimCamera`, behind the same
+  :class:`~snaketrack.camera.CameraSource` interface.
 
 Every read has a timeout and raises :class:`CameraError` (or its subclass :class:`CameraLost`) with what
 to check; the control loop turns that into a safe stop.
@@ -13,42 +12,12 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Protocol
 
 import numpy as np
 
+from snaketrack.camera import CameraError, CameraLost, CameraSource, check_frame
 
-class CameraError(RuntimeError):
-    """The camera cannot be opened, or delivered a malformed frame."""
-
-
-class CameraLost(CameraError):
-    """No frame arrived within the read timeout, or the stream ended."""
-
-
-class CameraSource(Protocol):
-    """Anything that delivers the head camera's frames."""
-
-    name: str
-    """What the source is, for logs and recordings (e.g. "sim 640x400", "opencv /dev/video0")."""
-
-    def read(self) -> np.ndarray:
-        """The newest frame, uint8 BGR, shape (H, W, 3). Raises CameraLost / CameraError."""
-
-    def close(self) -> None:
-        """Release the device; safe to call twice."""
-
-
-def check_frame(frame: object, source: str) -> np.ndarray:
-    """Return `frame` if it is a uint8 (H, W, 3) array, else raise CameraError naming what is wrong."""
-    if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.size == 0:
-        shape = getattr(frame, "shape", None)
-        raise CameraError(
-            f"{source}: malformed frame {type(frame).__name__} of shape {shape}; expected (H, W, 3) BGR"
-        )
-    if frame.dtype != np.uint8:
-        raise CameraError(f"{source}: frame dtype {frame.dtype}, expected uint8 (8-bit BGR)")
-    return frame
+__all__ = ["CameraError", "CameraLost", "CameraSource", "OpenCVCamera", "check_frame", "parse_camera_spec"]
 
 
 def parse_camera_spec(spec: str) -> int | str:
@@ -164,33 +133,3 @@ class OpenCVCamera:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-class SimCamera:
-    """The simulated robot's head camera, rendered offscreen by MuJoCo.
-
-    Args:
-        backend: a :class:`snaketrack.deploy.sim_backend.SimBackend` (its model, data and lock).
-        width, height: frame size (px); keep 16:10 so square pixels map onto the 32 x 20 grid.
-    """
-
-    def __init__(self, backend, width: int = 640, height: int = 400):
-        from snaketrack.train.camera import RenderedCamera
-
-        self.backend = backend
-        self.name = f"sim {width}x{height}"
-        with backend.lock:
-            self._camera = RenderedCamera(backend.robot.model, width, height)
-        self._closed = False
-
-    def read(self) -> np.ndarray:
-        if self._closed:
-            raise CameraError(f"{self.name}: read after close()")
-        with self.backend.lock:
-            frame = self._camera.frame(self.backend.robot.data)
-        return check_frame(frame, self.name)
-
-    def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self._camera.close()

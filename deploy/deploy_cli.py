@@ -85,25 +85,25 @@ def resolve_policy(spec: str, colour_model):
         spec = str(DEFAULT_POLICY) if DEFAULT_POLICY.is_file() else "baseline"
     if spec == "baseline":
         return GaitEquationController(colour_model=colour_model)
-    from snaketrack.deploy.policy_runner import OnnxPolicyController
+    from snaketrack.onnx_policy import OnnxPolicyController
 
     return OnnxPolicyController(spec, colour_model=colour_model)
 
 
 def load_colour_model(path: Path | None):
     """The colour model from a calibration file, or the packaged default for the simulated camera."""
-    from snaketrack.calibration.calibration_file import default_colour_model, load_calibration
+    from snaketrack.calibration_file import default_colour_model, load_calibration
 
     return default_colour_model() if path is None else load_calibration(path).colour_model
 
 
 def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     """Open everything, run the loop, close everything. Returns (summary, exit code)."""
-    from snaketrack.deploy.camera_source import OpenCVCamera, SimCamera, parse_camera_spec
-    from snaketrack.deploy.head_speed import KinematicHeadSpeed, SimHeadSpeed
+    from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
+    from snaketrack.deploy.clocks import RealClock, SteppedClock
+    from snaketrack.deploy.head_speed import KinematicHeadSpeed
     from snaketrack.deploy.loop import DeployLoop, LoopConfig
     from snaketrack.deploy.recording import Recorder, default_recording_path
-    from snaketrack.deploy.sim_backend import RealClock
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
     from snaketrack.hardware.servo_config import load_servo_config
@@ -140,11 +140,14 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     recorder = None
     try:
         if args.bus == "sim":
-            from snaketrack.deploy.sim_backend import SimBackend
+            # The one path from deploy into the simulation: the robot, its camera and its velocimeter.
+            from snaketrack.sim.backend import SimBackend, SimCamera, SimHeadSpeed
 
-            sim = SimBackend(config, args.track, args.track_seed, args.pace, realtime=args.realtime)
+            clock = RealClock() if args.realtime else SteppedClock()
+            sim = SimBackend(
+                config, args.track, args.track_seed, args.pace, realtime=args.realtime, clock=clock
+            )
             closers.append(sim.close)
-            clock = sim.clock
         elif args.bus == "virtual":
             from snaketrack.hardware.sim_servos import SimServos
 
@@ -246,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     import can
 
-    from snaketrack.calibration.calibration_file import CalibrationFileError
+    from snaketrack.calibration_file import CalibrationFileError
     from snaketrack.deploy.camera_source import CameraError
     from snaketrack.hardware.servo_errors import ServoError
     from snaketrack.policy_file import PolicyFileError

@@ -10,7 +10,8 @@ slip (pushing hard, or a stalled, straight body: then the system is ill-conditio
 low-passed towards 0). An IMU, where fitted, can replace it behind the same ``update()``; integrating
 accelerometers alone drifts within seconds and is not offered.
 
-:class:`SimHeadSpeed` reads the simulated robot's velocimeter (what the training env observes).
+:class:`snaketrack.sim.backend.SimHeadSpeed` reads the simulated robot's velocimeter (what the training
+env observes) behind the same ``update()``.
 """
 
 from __future__ import annotations
@@ -94,19 +95,3 @@ class KinematicHeadSpeed:
         else:
             self._v = self.smoothing * self._v + (1 - self.smoothing) * v
         return self._v
-
-
-class SimHeadSpeed:
-    """The simulated robot's head velocimeter (m/s), the value the training env observes."""
-
-    name = "sim_velocimeter"
-
-    def __init__(self, backend):
-        self.backend = backend
-
-    def reset(self) -> None:
-        pass
-
-    def update(self, joint_pos: np.ndarray, joint_vel: np.ndarray) -> float:
-        with self.backend.lock:
-            return self.backend.robot.head_speed()

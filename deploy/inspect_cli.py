@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from snaketrack.deploy.loop import LATE_TOLERANCE_S
 from snaketrack.deploy.recording import SCALAR_ENTITIES
+from snaketrack.metrics import tracking_summary
 
 
 @dataclass(frozen=True)
@@ -99,7 +101,9 @@ def read_recording(
     return info, columns, faults, summary
 
 
-def summarize(info: dict, columns: dict[str, np.ndarray], faults: list, stored: dict | None) -> dict:
+def summarize_recording(
+    info: dict, columns: dict[str, np.ndarray], faults: list, stored: dict | None
+) -> dict:
     """The numbers ``inspect`` prints, computed from the per-tick data (not copied from the stored summary)."""
     phase = columns.get("/loop/phase")
     real = columns["tick"] >= 0  # tick -1 is the recorder's warm-up log
@@ -123,17 +127,12 @@ def summarize(info: dict, columns: dict[str, np.ndarray], faults: list, stored: 
     if "/loop/overrun" in columns:
         out["overruns"] = int(np.nansum(columns["/loop/overrun"][run, 0]))
     if "/loop/late_ms" in columns:
-        out["late_ticks"] = int((columns["/loop/late_ms"][run, 0] > 5.0).sum())
+        out["late_ticks"] = int((columns["/loop/late_ms"][run, 0] > 1000 * LATE_TOLERANCE_S).sum())
     out["faults"] = [f"tick {k} {lv}: {t}" for k, lv, t in faults]
     if "/sim/distance" in columns and run.any():
-        from snaketrack.train.metrics import ate
-
         d = columns["/sim/distance"][run, 0]
         b = np.radians(columns["/sim/bearing_deg"][run, 0])
-        ok = np.isfinite(d) & np.isfinite(b)
-        d, b = d[ok], b[ok]
-        out["tracking"] = {"ate": ate(d, b), "distance_mean": float(d.mean()), "distance_std": float(d.std()),
-                           "distance_min": float(d.min()), "distance_max": float(d.max())}  # fmt: skip
+        out["tracking"] = tracking_summary(d, b)
     return out
 
 
@@ -200,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"snaketrack inspect: no such recording {args.recording}", file=sys.stderr)
         return 2
     info, columns, faults, stored = read_recording(args.recording)
-    s = summarize(info, columns, faults, stored)
+    s = summarize_recording(info, columns, faults, stored)
     print(json.dumps(s, indent=1, default=str) if args.json else format_report(s, args.recording))
     if args.csv:
         write_csv(args.csv, columns)

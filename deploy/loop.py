@@ -36,10 +36,13 @@ from snaketrack.controller import Controller, Sensed
 from snaketrack.deploy.camera_source import CameraError, CameraSource
 from snaketrack.hardware.servo_errors import ServoError
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.metrics import tracking_summary
 
 log = logging.getLogger(__name__)
 
 PHASE_RAMP, PHASE_RUN, PHASE_STOP = 0, 1, 2
+LATE_TOLERANCE_S = 0.005
+"""A tick that starts more than this after its deadline counts as late (the summary's and inspect's)."""
 
 
 class NonFiniteOutput(RuntimeError):
@@ -60,7 +63,7 @@ class LoopConfig:
     """"hold": hold the measured pose for hold_ticks, then torque off; "limp": torque off at once."""
     hold_ticks: int = 1
     """Ticks to hold before torque off (stop_mode "hold")."""
-    late_tolerance_s: float = 0.005
+    late_tolerance_s: float = LATE_TOLERANCE_S
     """A tick starting later than this after its deadline (s) counts as late."""
     log_every: int = 1
     """Log the camera image every this many ticks (scalars are logged every tick)."""
@@ -118,7 +121,7 @@ class DeployLoop:
         head_speed: a :mod:`snaketrack.deploy.head_speed` source.
         clock: ``now() -> s`` and ``sleep_until(s)``; RealClock on the robot, SteppedClock in lockstep sim.
         recorder: a :class:`snaketrack.deploy.recording.Recorder` or None.
-        sim: the :class:`snaketrack.deploy.sim_backend.SimBackend` when the robot is simulated (its hooks run
+        sim: the :class:`snaketrack.sim.backend.SimBackend` when the robot is simulated (its hooks run
             before each camera read; its world state is logged).
         on_tick: optional ``f(loop, tick, phase)`` called at the start of each tick (tests inject faults with it).
     """
@@ -325,15 +328,11 @@ class DeployLoop:
                 log.exception("logging the torque off failed")
         tr = st.tracking
         if "distance" in tr:
-            from snaketrack.train.metrics import ate
-
-            d, b = np.asarray(tr.pop("distance")), np.asarray(tr.pop("bearing"))
-            st.tracking = {"ate": ate(d, b), "distance_mean": float(d.mean()), "distance_std": float(d.std()),
-                           "distance_min": float(d.min()), "distance_max": float(d.max())}  # fmt: skip
+            st.tracking = tracking_summary(np.asarray(tr.pop("distance")), np.asarray(tr.pop("bearing")))
 
 
 def _row(frame: np.ndarray, controller) -> np.ndarray:
-    from snaketrack.calibration.calibration_file import default_colour_model
-    from snaketrack.calibration.colour_model import extract_red_row
+    from snaketrack.calibration_file import default_colour_model
+    from snaketrack.colour_model import extract_red_row
 
     return extract_red_row(frame, getattr(controller, "colour_model", None) or default_colour_model())

@@ -224,10 +224,10 @@ class Recorder:
             self.log_image(frame_bgr, red_row if red_row is not None else np.zeros(32, np.float32))
         if world is not None:
             scalars.update(self.log_world(k, world))
-        self.tick(k, t, scalars)
+        self.buffer_scalars(k, t, scalars)
 
     # -- per tick -----------------------------------------------------------------------------------------
-    def tick(self, k: int, t: float, scalars: dict[str, np.ndarray | float]) -> None:
+    def buffer_scalars(self, k: int, t: float, scalars: dict[str, np.ndarray | float]) -> None:
         """Buffer this tick's scalars (entity -> value or (n,) array); sends every ``batch_ticks`` ticks."""
         self._ticks.append(k)
         self._times.append(t)
@@ -273,7 +273,7 @@ class Recorder:
         """The simulated scene at this tick; returns the tracking scalars (distance, bearing, running ATE)."""
         import math
 
-        from snaketrack.train.metrics import step_errors  # the paper's equation 2 (sim path only)
+        from snaketrack.metrics import step_errors  # the paper's equation 2 (sim path only)
 
         rr = self.rr
         z = 0.05

@@ -9,6 +9,11 @@ from __future__ import annotations
 import importlib
 import sys
 
+
+class UsageError(ValueError):
+    """A command's arguments are wrong; the message says what to do. Each verb exits 2 on it."""
+
+
 COMMANDS: dict[str, tuple[str, str]] = {
     "deploy": ("snaketrack.deploy.deploy_cli", "run the control loop on the robot or the simulated robot"),
     "inspect": ("snaketrack.deploy.inspect_cli", "summarize a rerun recording, export CSV and plots"),

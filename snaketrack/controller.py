@@ -7,7 +7,7 @@ Every controller in the project has this shape, in training evaluation and in th
 - :class:`GaitEquationController`: the paper's baseline (section 4), a serpentine gait equation whose
   steering bias C comes from a PI controller on the red pixels' horizontal moment and whose wave speed
   comes from the red pixel count (the distance proxy).
-- The ONNX policy (``snaketrack.deploy.policy_runner.OnnxPolicyController``) builds the policy's
+- The ONNX policy (``snaketrack.onnx_policy.OnnxPolicyController``) builds the policy's
   observation from the same bundle.
 """
 
@@ -19,9 +19,10 @@ from typing import Protocol
 
 import numpy as np
 
-from snaketrack.calibration.calibration_file import default_colour_model
-from snaketrack.calibration.colour_model import ColourModel, red_intensity
+from snaketrack.calibration_file import default_colour_model
+from snaketrack.colour_model import ColourModel, red_intensity
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.task import TASK
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ class GaitParams:
     reference_coverage_row: float = 0.021
     """Red coverage of a single sampled row (shape (1, W, 3), the ray-cast row) at the desired distance.
     A row crosses the ball's disc, so its coverage falls with the distance itself."""
-    desired_distance: float = 4.0
+    desired_distance: float = TASK.desired_distance_m
     """The distance to keep (m)."""
     coverage_cos_power: float = 0.0
     """p: the red coverage is multiplied by cos(theta) ** p before the distance estimate, theta the target's

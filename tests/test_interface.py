@@ -55,6 +55,6 @@ def test_hash_changes_with_the_interface():
 
 
 def test_sampled_row_looks_2_9_degrees_up_on_a_level_camera():
-    # reference.md section 10: fovy 90 on 20 rows, row 10 (index 9) is half a pixel above the axis
+    # docs/reference.md section 10: fovy 90 on 20 rows, row 10 (index 9) is half a pixel above the axis
     assert POLICY_INTERFACE.camera.row_elevation_deg == pytest.approx(math.degrees(math.atan(0.05)), abs=1e-9)
     assert POLICY_INTERFACE.camera.row_elevation_deg == pytest.approx(2.862, abs=1e-3)

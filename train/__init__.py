@@ -1,13 +1,11 @@
-"""Simulation and training: the MuJoCo snake, tracks, camera, env, evaluation and export.
+"""Training: the Gymnasium env, domain randomization, PPO, evaluation with the paper's metrics, export.
 
 Importing this package registers ``SnakeTracking-v0`` with Gymnasium when Gymnasium is installed.
-Submodules import MuJoCo, torch and stable-baselines3 only where they need them.
+Submodules import torch and stable-baselines3 only where they need them; MuJoCo comes through
+:mod:`snaketrack.sim`, imported first here so that its OpenGL platform is chosen before MuJoCo loads.
 """
 
-import os
-
-# MuJoCo picks its OpenGL platform when it is first imported: headless EGL unless the user chose one.
-os.environ.setdefault("MUJOCO_GL", "egl")
+import snaketrack.sim  # noqa: F401 - sets MUJOCO_GL before any submodule imports MuJoCo
 
 try:
     import gymnasium as _gym

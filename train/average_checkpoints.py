@@ -49,7 +49,7 @@ def average_checkpoints(checkpoints: list[Path]):
     import torch
 
     from snaketrack.train.export import load_checkpoint, normalization_inv_std
-    from snaketrack.train.train_cli import vecnormalize_beside
+    from snaketrack.train.run_folder import vecnormalize_beside
 
     if len(checkpoints) < 2:
         raise ValueError("averaging needs at least two checkpoints")

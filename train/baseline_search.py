@@ -25,15 +25,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
+from snaketrack import metrics
 from snaketrack.controller import GaitEquationController, GaitParams
-from snaketrack.train import metrics
 from snaketrack.train.evaluation import run_episode
 
 SPACE: dict[str, tuple[float, float, bool]] = {
@@ -233,7 +232,6 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else list(argv)
     cfg = tyro.cli(SearchConfig, args=argv)
-    os.environ.setdefault("MUJOCO_GL", "egl")
     result = search(cfg, command=" ".join(["python -m snaketrack.train.baseline_search", *argv]))
     print(json.dumps(result["chosen"], indent=2))
     return 0

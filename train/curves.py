@@ -1,4 +1,4 @@
-"""Learning curves of tracking measures, set against the random policy's (reference.md section 10).
+"""Learning curves of tracking measures, set against the random policy's (docs/reference.md section 10).
 
 A return proves little on this task: a near-motionless random policy can score the paper's ~2.4. So the
 figure shows, per training run, the episode return, the episode length as a share of the run's episode
@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from snaketrack.task import TASK
 from snaketrack.train.train_cli import TrainConfig
 
 
@@ -37,7 +38,7 @@ def random_policy_measures(episodes: int = 6, std: float = 0.2, seed: int = 0) -
         while True:
             _, r, term, trunc, info = env.step(np.clip(rng.normal(0, std, 8), -1.5, 1.5).astype(np.float32))
             total += r
-            err.append(abs(info["distance"] - 4.0))
+            err.append(abs(info["distance"] - TASK.desired_distance_m))
             n += 1
             if term or trunc:
                 break

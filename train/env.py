@@ -4,7 +4,7 @@ Observation: the 49 values of :data:`snaketrack.interface.POLICY_INTERFACE` (joi
 velocities, head speed, 32 red intensities of the sampled camera row). Action: 8 values in [-1.5, 1.5],
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s.
 
-One control step, in this order (reference.md section 6):
+One control step, in this order (docs/reference.md section 6):
 
 1. the target moves along its track (its pace rule sees the head's current position);
 2. ``d_before`` is measured;
@@ -21,21 +21,21 @@ optional shaping terms (:class:`RewardConfig`, off by default) pay for small dis
 from __future__ import annotations
 
 import math
-import os
 from collections import deque
 from dataclasses import dataclass, field, replace
 
 import gymnasium as gym
 import numpy as np
 
-from snaketrack.calibration.calibration_file import default_colour_model
-from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+from snaketrack.calibration_file import default_colour_model
+from snaketrack.colour_model import ColourModel, extract_red_row
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.sim.robot import SimRobot
+from snaketrack.sim.scene import SceneSpec
+from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track
+from snaketrack.task import TASK
 from snaketrack.train.randomization import DomainRandomization, PhysicsRandomizer, nominal_draw, sample
-from snaketrack.train.scene import SceneSpec
-from snaketrack.train.sim_robot import SimRobot
-from snaketrack.train.tracks import PaceRule, TargetPacer, make_track
 
 CAMERA_SOURCES = ("raycast", "render")
 
@@ -51,7 +51,7 @@ class RewardConfig:
     so that losing the target (which ends the episode) never pays.
     """
 
-    target_distance: float = 4.0
+    target_distance: float = TASK.desired_distance_m
     """d_t (m): the distance to keep."""
     distance_radius: float = 2.0
     """d_r (m): normaliser, the distance from d_t to d_min and d_max."""
@@ -68,16 +68,16 @@ class EnvConfig:
     """Everything that defines one SnakeTracking-v0 setting."""
 
     track: str = "random"
-    """Track name (see ``snaketrack.train.tracks.TRACKS``)."""
+    """Track name (see ``snaketrack.sim.tracks.TRACKS``)."""
     track_seed: int | None = None
     """Seed of the track; None draws a new one every episode from the env's generator."""
     pace: PaceRule = field(default_factory=PaceRule)
     """How the target moves (its speed is overridden by randomization when that is on)."""
     max_steps: int = 1000
     """Step limit (truncation): 1000 for training, 3000 for evaluation."""
-    lost_after_s: float = 1.0
+    lost_after_s: float = TASK.lost_after_s
     """Seconds without any target pixel in view after which the episode terminates."""
-    target_start_distance: float = 4.0
+    target_start_distance: float = TASK.desired_distance_m
     """The target starts this far (m) ahead of the head."""
     camera: str = "raycast"
     """"raycast" (fast) or "render" (MuJoCo offscreen render at render_size)."""
@@ -147,11 +147,10 @@ class SnakeTrackingEnv(gym.Env):
 
     # -- camera -------------------------------------------------------------------------------------
     def _make_camera(self):
-        from snaketrack.train.camera import RayCastRowCamera, RenderedCamera
+        from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera
 
         if self.config.camera == "raycast":
             return RayCastRowCamera(self.robot.model, self.config.scene, self.interface.camera)
-        os.environ.setdefault("MUJOCO_GL", "egl")
         w, h = self.config.render_size
         return RenderedCamera(self.robot.model, w, h)
 
@@ -274,7 +273,6 @@ class SnakeTrackingEnv(gym.Env):
             return None
         import mujoco
 
-        os.environ.setdefault("MUJOCO_GL", "egl")
         if self._viewer is None:
             self._viewer = mujoco.Renderer(self.robot.model, height=480, width=640)
         cam = mujoco.MjvCamera()

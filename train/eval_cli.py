@@ -13,28 +13,24 @@ The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pi
 
 from __future__ import annotations
 
-import os
 import shlex
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-from snaketrack.train.tracks import PACES, TEST_TRACKS, TRACKS
+from snaketrack.cli import UsageError
+from snaketrack.sim.tracks import PACES, TEST_TRACKS, TRACKS
 
-BASELINE = "baseline"
+BASELINE_CHOICE = "baseline"
 """Name of the gait-equation baseline on the command line."""
-
-
-class UsageError(ValueError):
-    """A bad command-line argument; main() prints it and returns 2."""
 
 
 @dataclass(frozen=True)
 class EvalConfig:
     """What to evaluate and where to write the report."""
 
-    controllers: tuple[str, ...] = (BASELINE,)
+    controllers: tuple[str, ...] = (BASELINE_CHOICE,)
     """Controllers to run: "baseline" (the gait-equation controller) and/or paths to ONNX policies.
     Pass `--controllers` with no value to run only the --policy files."""
     policy: tuple[Path, ...] = ()
@@ -58,7 +54,7 @@ class EvalConfig:
     on and the authors' pace, and report the share of runs that keep the target to the end."""
 
 
-def validate(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
+def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
     """Check the config; return (label, policy path or None for the baseline) per controller.
 
     Raises UsageError with what to do.
@@ -78,8 +74,8 @@ def validate(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
     entries: list[tuple[str, Path | None]] = []
     paths = []
     for c in cfg.controllers:
-        if c == BASELINE:
-            entries.append((BASELINE, None))
+        if c == BASELINE_CHOICE:
+            entries.append((BASELINE_CHOICE, None))
         elif c.endswith(".onnx"):
             paths.append(Path(c))
         else:
@@ -104,7 +100,7 @@ def make_controller(label: str, path: Path | None, cfg: EvalConfig):
         from snaketrack.controller import GaitEquationController
 
         return GaitEquationController(camera=cfg.baseline_camera)
-    from snaketrack.deploy.policy_runner import OnnxPolicyController
+    from snaketrack.onnx_policy import OnnxPolicyController
 
     return OnnxPolicyController(path)
 
@@ -116,8 +112,7 @@ def run(cfg: EvalConfig, command: str = "") -> dict:
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.report import terminal_report, write_report
 
-    entries = validate(cfg)
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    entries = check_config(cfg)
     jobs = [(e, t, s, p) for p in cfg.protocols for e in entries for t in cfg.tracks for s in cfg.seeds]
     trajs = []
     bar = tqdm(jobs, desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr)
@@ -146,8 +141,8 @@ def run_randomized(cfg: EvalConfig, entries) -> dict:
     import numpy as np
     from tqdm import tqdm
 
+    from snaketrack.metrics import ate
     from snaketrack.train.evaluation import run_episode
-    from snaketrack.train.metrics import ate
     from snaketrack.train.randomization import DomainRandomization
 
     seeds = [1001 + i for i in range(cfg.randomized_tracks)]
@@ -198,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
         return int(exc.code or 0)
     try:
-        validate(cfg)
+        check_config(cfg)
     except UsageError as err:
         print(f"snaketrack eval: error: {err}", file=sys.stderr)
         return 2

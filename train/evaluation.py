@@ -15,15 +15,14 @@ noise), and the controllers here are deterministic.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from snaketrack.controller import Controller, Sensed
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.sim.tracks import PaceRule
 from snaketrack.train.randomization import DomainRandomization
-from snaketrack.train.tracks import PaceRule
 
 SNAPSHOT_EVERY = 1000
 """Steps between body snapshots (Figure 7 draws the body every 1000 steps)."""
@@ -106,7 +105,7 @@ def run_episode(
 
     Args:
         controller: anything with ``reset()`` and ``act(Sensed) -> joint targets (rad), shape (8,)``.
-        track: a name in ``snaketrack.train.tracks.TRACKS``.
+        track: a name in ``snaketrack.sim.tracks.TRACKS``.
         seed: track seed and env reset seed.
         pace: "authors" (the paper's protocol), "constant" (strict) or a PaceRule.
         steps: step limit (3000 in the paper's evaluation: 150 s).
@@ -118,8 +117,6 @@ def run_episode(
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
     camera = controller_camera(controller) if camera is None else camera
-    if camera == "render":
-        os.environ.setdefault("MUJOCO_GL", "egl")
     rule = _pace_rule(pace)
     env = SnakeTrackingEnv(
         EnvConfig(

@@ -93,7 +93,7 @@ def load_checkpoint(checkpoint: Path):
 
     from stable_baselines3 import PPO
 
-    from snaketrack.train.train_cli import vecnormalize_beside
+    from snaketrack.train.run_folder import vecnormalize_beside
 
     if not checkpoint.is_file():
         raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")

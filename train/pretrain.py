@@ -1,7 +1,7 @@
 """Behaviour cloning of the gait-equation baseline into a PPO policy, to start PPO from a moving gait.
 
 Why: PPO from scratch on this task explores with white Gaussian noise on 8 joint targets, which almost
-never produces the travelling wave that moves a snake; reference.md section 10 and this project's own
+never produces the travelling wave that moves a snake; docs/reference.md section 10 and this project's own
 plain runs show it creeping (returns no better than a near-motionless random policy after ~1M steps).
 Cloning the baseline gives PPO a policy of the paper's form (observations in, joint targets out, one MLP)
 that already slithers and steers, and PPO then improves the tracking itself.
@@ -58,7 +58,7 @@ class _Expert:
     """The demonstrator: the baseline gait (stateful: ``reset`` each episode), or a trained policy file."""
 
     def __init__(self, cfg: PretrainConfig):
-        from snaketrack.deploy.policy_runner import OnnxPolicyController
+        from snaketrack.onnx_policy import OnnxPolicyController
 
         self.policy = None if cfg.teacher_policy is None else OnnxPolicyController(cfg.teacher_policy)
         self.baseline = (

@@ -13,7 +13,8 @@ import mujoco
 import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
-from snaketrack.train.scene import SceneSpec
+from snaketrack.sim.scene import SceneSpec
+from snaketrack.task import TASK
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Draw:
     joint_vel_noise: float = 0.0
     head_speed_noise: float = 0.0
     scene: SceneSpec = SceneSpec()
-    target_speed: float = 0.3
+    target_speed: float = TASK.target_speed_m_s
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,4 +1,5 @@
-"""The evaluation report: the paper's Table 2 and an ATE table beside the paper's numbers, and Figures 7-9.
+"""The evaluation report: the paper's Table 2 and an ATE table beside the paper's numbers (this module),
+and Figures 7-9 (drawn by :mod:`snaketrack.train.report_figures`).
 
 :func:`write_report` takes recorded :class:`snaketrack.train.evaluation.Trajectory` runs and writes, into
 one folder:
@@ -21,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.train import metrics
+from snaketrack import metrics
+from snaketrack.controller import GaitEquationController
+from snaketrack.task import TASK
 from snaketrack.train.evaluation import END_LOST, Trajectory
 
 PAPER_TABLE2: dict[str, dict[str, float]] = {
@@ -44,17 +47,17 @@ PROTOCOLS: dict[str, str] = {
 }
 """What each target pace means, as the report states it."""
 
-LOST_AFTER_STEPS = 20
+LOST_AFTER_STEPS = TASK.lost_after_steps
 """Steps out of view after which the target counts as lost: the env's ``lost_after_s`` (1 s) at 20 Hz."""
 
-PACE_BAND_M = (2.0, 6.0)
+PACE_BAND_M = TASK.pace_band_m
 """The authors' pace rule acts only when the distance leaves this band (m)."""
 
-BASELINE = "gait_equation"
-"""Controller name of the gait-equation baseline (``GaitEquationController.name``)."""
+BASELINE_CONTROLLER = GaitEquationController.name
+"""Controller name of the gait-equation baseline in recorded runs."""
 
 
-def summarize(tr: Trajectory) -> dict:
+def summarize_run(tr: Trajectory) -> dict:
     """Every number the report prints for one run (distances in m, angles in deg, ATE dimensionless)."""
     lost = metrics.first_lost_step(tr.visible, lost_after_steps=LOST_AFTER_STEPS)
     stats = metrics.distance_stats(tr.distance) if tr.steps else None
@@ -112,9 +115,9 @@ def _table2_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
 
 def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
     controllers = list(dict.fromkeys(s["controller"] for s in summaries))
-    others = [c for c in controllers if c != BASELINE]
+    others = [c for c in controllers if c != BASELINE_CONTROLLER]
     head = ["protocol", "track", "seed"] + [f"ATE {c}" for c in controllers]
-    if BASELINE in controllers:
+    if BASELINE_CONTROLLER in controllers:
         head += [f"reduction {c} vs baseline" for c in others]
     head += ["paper: RL vs baseline"]
     by_key: dict[tuple, dict[str, dict]] = {}
@@ -126,8 +129,8 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
         for c in controllers:
             r = runs.get(c)
             row.append("-" if r is None else _fmt(r["ate"], 4) + (" (lost)" if r["target_lost"] else ""))
-        if BASELINE in controllers:
-            base = runs.get(BASELINE)
+        if BASELINE_CONTROLLER in controllers:
+            base = runs.get(BASELINE_CONTROLLER)
             for c in others:
                 r = runs.get(c)
                 ok = r is not None and base is not None and base["ate"] > 0
@@ -226,123 +229,17 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
     return "\n".join(lines)
 
 
-def _grid(n: int):
-    import matplotlib.pyplot as plt
-
-    cols = 2 if n > 1 else 1
-    rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 4.5 * rows), squeeze=False)
-    for ax in axes.flat[n:]:
-        ax.set_visible(False)
-    return fig, axes.flat
-
-
-def _colours(controllers: list[str]) -> dict[str, str]:
-    palette = ["tab:red", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive"]
-    return {c: palette[i % len(palette)] for i, c in enumerate(controllers)}
-
-
-def figure7(trajs: list[Trajectory], path: Path) -> None:
-    """Head (solid) and target (blue dashed) paths; body (green) and target (dot) every 1000 steps."""
-    import matplotlib.pyplot as plt
-
-    tracks = list(dict.fromkeys(t.track for t in trajs))
-    colours = _colours(list(dict.fromkeys(t.controller for t in trajs)))
-    fig, axes = _grid(len(tracks))
-    for ax, track in zip(axes, tracks, strict=False):
-        runs = [t for t in trajs if t.track == track]
-        longest = max(runs, key=lambda t: t.steps)
-        ax.plot(*longest.target_xy.T, "--", color="tab:blue", lw=1.2, label="target")
-        ax.plot(*longest.snapshot_target_xy[0], "ko", ms=5, label="target start")
-        for t in runs:
-            ax.plot(*t.head_xy.T, "-", color=colours[t.controller], lw=0.8, label=f"head: {t.controller}")
-            for i, (body, target) in enumerate(zip(t.body_xy, t.snapshot_target_xy, strict=True)):
-                label = f"body, target at steps {', '.join(map(str, t.snapshot_steps))}" if i == 0 else None
-                ax.plot(*body.T, "-o", color="tab:green", lw=2.0, ms=2.5, label=label)
-                ax.plot(*target, "o", color="tab:green", ms=7, mfc="none")
-        ax.set_title(f"{track} ({longest.pace} pace)")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    fig.suptitle("Figure 7: trajectories; body and target every 1000 steps (green)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def figure8(trajs: list[Trajectory], path: Path) -> None:
-    """d(n) over time per track, with the 2, 4, 6 m lines, and a histogram of d on the right."""
-    import matplotlib.pyplot as plt
-
-    tracks = list(dict.fromkeys(t.track for t in trajs))
-    colours = _colours(list(dict.fromkeys(t.controller for t in trajs)))
-    fig, axes = plt.subplots(
-        len(tracks), 2, figsize=(10, 2.6 * len(tracks)), squeeze=False, gridspec_kw={"width_ratios": [4, 1]}
-    )
-    for (ax, hx), track in zip(axes, tracks, strict=True):
-        for t in (t for t in trajs if t.track == track):
-            ax.plot(t.time, t.distance, color=colours[t.controller], lw=0.8, label=t.controller)
-            hx.hist(
-                t.distance,
-                bins=np.arange(0.0, 10.05, 0.1),
-                orientation="horizontal",
-                color=colours[t.controller],
-                alpha=0.5,
-            )
-        for y, style in ((2.0, ":"), (4.0, "--"), (6.0, ":")):
-            ax.axhline(y, color="k", ls=style, lw=0.8)
-            hx.axhline(y, color="k", ls=style, lw=0.8)
-        ax.set_ylim(0, 10)
-        hx.set_ylim(0, 10)
-        ax.set_title(track, fontsize=9)
-        ax.set_ylabel("distance (m)")
-        hx.set_xlabel("steps")
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1][0].set_xlabel("time (s)")
-    fig.suptitle(f"Figure 8: head-to-target distance ({trajs[0].pace} pace); target 4 m, limits 2 and 6 m")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def figure9(trajs: list[Trajectory], path: Path) -> None:
-    """Running ATE (equation 2 over steps 0..n) of each controller, one panel per track."""
-    import matplotlib.pyplot as plt
-
-    tracks = list(dict.fromkeys(t.track for t in trajs))
-    colours = _colours(list(dict.fromkeys(t.controller for t in trajs)))
-    fig, axes = _grid(len(tracks))
-    for ax, track in zip(axes, tracks, strict=False):
-        for t in (t for t in trajs if t.track == track):
-            steps = np.arange(1, t.steps + 1)
-            ax.plot(
-                steps, metrics.ate_curve(t.distance, t.phi), color=colours[t.controller], label=t.controller
-            )
-        ax.set_title(track)
-        ax.set_xlabel("time step")
-        ax.set_ylabel("ATE")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"Figure 9: tracking metric over time ({trajs[0].pace} pace)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") -> dict:
     """Write the tables (txt, md, json) and Figures 7-9 per protocol into `out_dir`; return the JSON dict.
 
     Figures use the first seed of each (controller, track, pace).
     """
-    import matplotlib
+    from snaketrack.train.report_figures import figure7, figure8, figure9
 
-    matplotlib.use("Agg")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     trajs = list(trajs)
-    summaries = [summarize(t) for t in trajs]
+    summaries = [summarize_run(t) for t in trajs]
     figures = []
     for pace in dict.fromkeys(t.pace for t in trajs):
         first_seed: dict[tuple, Trajectory] = {}

@@ -31,20 +31,20 @@ REPORT_SEEDS = frozenset({1, 2, *range(1001, 1021)})
 """Random-track seeds the evaluation report uses: never validated on, so that selection cannot see them."""
 
 
-def validate(path: Path, steps: int = 1500, seeds: tuple[int, ...] = VALIDATION_SEEDS) -> dict:
+def score_policy(path: Path, steps: int = 1500, seeds: tuple[int, ...] = VALIDATION_SEEDS) -> dict:
     """Validation measures of one ONNX policy."""
-    from snaketrack.deploy.policy_runner import OnnxPolicyController
+    from snaketrack.onnx_policy import OnnxPolicyController
 
-    return validate_controller(lambda: OnnxPolicyController(path), str(path), steps, seeds)
+    return score_controller(lambda: OnnxPolicyController(path), str(path), steps, seeds)
 
 
-def validate_controller(
+def score_controller(
     make_controller, name: str, steps: int = 1500, seeds: tuple[int, ...] = VALIDATION_SEEDS
 ) -> dict:
     """Validation measures of the controller `make_controller()` builds (a fresh one per run) on random
     tracks `seeds`, each without and with domain randomization."""
+    from snaketrack.metrics import DESIRED_DISTANCE, ate
     from snaketrack.train.evaluation import run_episode
-    from snaketrack.train.metrics import DESIRED_DISTANCE, ate
     from snaketrack.train.randomization import DomainRandomization
 
     ates, kept, errors, settled = [], [], [], []
@@ -68,7 +68,7 @@ def validate_controller(
 
 
 def rank(rows: list[dict], max_distance_bias_m: float = MAX_DISTANCE_BIAS_M) -> list[dict]:
-    """`rows` (from :func:`validate`) best first: every run kept, then |distance_bias_m| within bound,
+    """`rows` (from :func:`score_policy`) best first: every run kept, then |distance_bias_m| within bound,
     then the lowest mean ATE."""
     return sorted(
         rows,
@@ -110,13 +110,13 @@ def main(argv: list[str] | None = None) -> int:
             f"select_policy: seeds {leaked} are the evaluation report's; choose validation seeds outside them"
         )
         return 2
-    rows = rank([validate(p, args.steps, args.seeds) for p in args.policies], args.max_distance_bias_m)
+    rows = rank([score_policy(p, args.steps, args.seeds) for p in args.policies], args.max_distance_bias_m)
     reference = []
     if args.with_baseline:
         from snaketrack.controller import GaitEquationController
 
         reference.append(
-            validate_controller(
+            score_controller(
                 lambda: GaitEquationController(camera="raycast"), "baseline", args.steps, args.seeds
             )
         )

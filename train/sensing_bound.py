@@ -21,7 +21,8 @@ import tyro
 
 from snaketrack.controller import GaitEquationController, GaitParams, Sensed, serpentine_wave
 from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.train.metrics import ate
+from snaketrack.metrics import ate
+from snaketrack.task import TASK
 
 
 @dataclass(frozen=True)
@@ -40,8 +41,8 @@ class BoundConfig:
 
 
 def _env(track_seed: int, steps: int):
+    from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
-    from snaketrack.train.tracks import PaceRule
 
     return SnakeTrackingEnv(
         EnvConfig(track="random", track_seed=track_seed, pace=PaceRule(mode="constant"), max_steps=steps, camera="raycast")
@@ -51,7 +52,7 @@ def _env(track_seed: int, steps: int):
 def _measures(distance: list[float], bearing: list[float]) -> dict:
     """ATE, mean |d - 4| (m), mean |bearing error| (deg) and steps of one run's (N,) distances and bearings."""
     d, b = np.asarray(distance), np.asarray(bearing)
-    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - 4.0).mean()),
+    return {"ate": ate(d, b), "distance_error_m": float(np.abs(d - TASK.desired_distance_m).mean()),
             "bearing_error_deg": float(np.degrees(np.abs(b).mean())), "steps": int(d.size)}  # fmt: skip
 
 
@@ -64,7 +65,11 @@ def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: fl
     d, b = [], []
     for _ in range(steps):
         omega = float(
-            np.clip(p.omega_nominal * (1 + speed_gain * (info["distance"] - 4.0)), 0.0, p.omega_max)
+            np.clip(
+                p.omega_nominal * (1 + speed_gain * (info["distance"] - TASK.desired_distance_m)),
+                0.0,
+                p.omega_max,
+            )
         )
         bearing_lp += 0.2 * (info["bearing_error"] - bearing_lp)
         bias = float(np.clip(-steer_gain * bearing_lp, -p.steer_limit, p.steer_limit))

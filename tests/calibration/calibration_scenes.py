@@ -10,8 +10,8 @@ import functools
 import cv2
 import numpy as np
 
-from snaketrack.calibration.sim_frames import SimFrame, render_frames, target_positions
-from snaketrack.train.scene import SceneSpec
+from snaketrack.sim.calibration_frames import SimFrame, render_frames, target_positions
+from snaketrack.sim.scene import SceneSpec
 
 WIDTH, HEIGHT = 160, 100
 

@@ -11,8 +11,8 @@ from calibration_scenes import scene_frames
 
 from snaketrack import cli
 from snaketrack.calibration.calibrate_cli import main
-from snaketrack.calibration.calibration_file import load_calibration
 from snaketrack.calibration.frame_sources import FrameSourceError, read_camera
+from snaketrack.calibration_file import load_calibration
 
 
 @pytest.fixture

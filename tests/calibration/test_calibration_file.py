@@ -7,20 +7,20 @@ from datetime import datetime, timezone
 import pytest
 import tomli_w
 
-from snaketrack.calibration.calibration_file import (
+from snaketrack.calibration_file import (
     Calibration,
     CalibrationFileError,
     CalibrationFileNotFound,
     CameraInfo,
     Provenance,
+    Separation,
     default_calibration,
     default_colour_model,
     load_calibration,
     save_calibration,
     to_toml_dict,
 )
-from snaketrack.calibration.colour_model import ColourModel
-from snaketrack.calibration.fit import Separation
+from snaketrack.colour_model import ColourModel
 
 
 def make_calibration(**model) -> Calibration:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from calibration_scenes import SCENES, grow, row_column, scene_frames, shrink
 
-from snaketrack.calibration.colour_model import ColourModel, extract_red_row, redness
 from snaketrack.calibration.fit import (
     FitError,
     FitSettings,
@@ -15,8 +14,9 @@ from snaketrack.calibration.fit import (
     detect_target,
     fit_colour_model,
     frame_warnings,
-    overlay_image,
 )
+from snaketrack.calibration.overlay import overlay_image
+from snaketrack.colour_model import ColourModel, extract_red_row, redness
 
 
 @pytest.fixture(scope="module", params=sorted(SCENES))
@@ -139,8 +139,8 @@ def test_overlay_marks_what_was_taken():
 
 
 def test_rendered_frame_with_the_target_out_of_view():
-    from snaketrack.calibration.sim_frames import render_frames
-    from snaketrack.train.scene import SceneSpec
+    from snaketrack.sim.calibration_frames import render_frames
+    from snaketrack.sim.scene import SceneSpec
 
     (behind,) = render_frames(SceneSpec(), [(-3.0, 0.0, 0.2)], 160, 100)
     assert not behind.target_mask.any()
@@ -150,7 +150,7 @@ def test_rendered_frame_with_the_target_out_of_view():
 
 
 def test_shipped_default_gives_the_column_on_nominal_frames():
-    from snaketrack.calibration.calibration_file import default_colour_model
+    from snaketrack.calibration_file import default_colour_model
 
     model = default_colour_model()
     for f in scene_frames("nominal", held_out=True):

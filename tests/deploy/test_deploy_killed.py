@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from snaketrack.deploy.inspect_cli import read_recording, summarize
+from snaketrack.deploy.inspect_cli import read_recording, summarize_recording
 from snaketrack.hardware import mit_protocol as mit
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,7 +56,7 @@ def test_killed_recording_is_inspectable(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=30)
     info, cols, faults, stored = read_recording(rec)
-    s = summarize(info, cols, faults, stored)
+    s = summarize_recording(info, cols, faults, stored)
     assert stored is None and not s["complete"]
     assert s["what"]["controller"] == "gait_equation" and s["ticks"] > 20
     assert s["latency_ms_p50"] > 0 and "tracking" in s

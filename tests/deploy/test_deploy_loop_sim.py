@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
-from snaketrack.deploy.inspect_cli import read_recording, summarize
+from snaketrack.deploy.inspect_cli import read_recording, summarize_recording
 from snaketrack.hardware import mit_protocol as mit
 
 FAST = dict(bus="sim", realtime=False, camera_size=(320, 200), ramp_s=0.5, track="random", track_seed=1)
@@ -37,7 +37,7 @@ def test_runs_hundreds_of_ticks_and_recording_matches(tmp_path, policy_file, pol
     assert summary["torque_off_tick"] - summary["stop_tick"] <= 2
     assert _disable_ids(args.can_log) == set(range(1, 9))
     info, cols, faults, stored = read_recording(args.record)
-    s = summarize(info, cols, faults, stored)
+    s = summarize_recording(info, cols, faults, stored)
     assert stored is not None and s["ticks"] == 240 and s["ramp_ticks"] == 10
     assert s["latency_ms_p50"] == pytest.approx(summary["compute_ms_p50"], rel=1e-6)
     assert s["tracking"]["ate"] == pytest.approx(summary["tracking"]["ate"], rel=1e-6)

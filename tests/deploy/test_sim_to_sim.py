@@ -12,7 +12,7 @@ ratio says little). Measured with the shipped policy (6.1M steps), env vs deploy
 0.00400 (+33%), seed 2 0.00605 vs 0.00507 (-16%), seed 3 0.00555 vs 0.00531 (-4%), pooled 0.01459 vs
 0.01439 (-1.4%); the loop keeps the head 0.06-0.12 m nearer. The previous file (4.3M): +15%, -11%, +5%,
 pooled +1%. With MuJoCo's default sphere tessellation the rendered ball gave 3-4% less red than the
-ray-cast one and random seed 1 measured +33% with the 4.3M file: see ``snaketrack.train.scene``. (With
+ray-cast one and random seed 1 measured +33% with the 4.3M file: see ``snaketrack.sim.scene``. (With
 one-period-old joint feedback, before the loop re-read the joints each tick, an earlier policy's deploy
 ATE was twice its env ATE.)
 """
@@ -20,9 +20,9 @@ ATE was twice its env ATE.)
 import pytest
 
 from snaketrack.deploy.deploy_cli import DEFAULT_POLICY, DeployArgs, build_and_run
-from snaketrack.deploy.policy_runner import OnnxPolicyController
+from snaketrack.metrics import ate
+from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.train.evaluation import run_episode
-from snaketrack.train.metrics import ate
 
 STEPS = 1200
 SEEDS = (1, 2, 3)

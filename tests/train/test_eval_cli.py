@@ -53,10 +53,10 @@ def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
     ],
 )
 def test_bad_arguments_exit_2_with_a_clear_error(argv, message, tmp_path, capsys):
-    sys.modules.pop("snaketrack.deploy.policy_runner", None)
+    sys.modules.pop("snaketrack.onnx_policy", None)
     assert eval_cli.main([*argv, "--out", str(tmp_path)]) == 2
     assert message in capsys.readouterr().err
-    assert "snaketrack.deploy.policy_runner" not in sys.modules
+    assert "snaketrack.onnx_policy" not in sys.modules
     assert not any(tmp_path.iterdir())
 
 

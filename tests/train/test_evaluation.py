@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from snaketrack import metrics
 from snaketrack.controller import GaitEquationController
-from snaketrack.train import metrics
 from snaketrack.train.evaluation import END_STEPS, controller_camera, run_episode
 from snaketrack.train.report import LOST_AFTER_STEPS
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from snaketrack.deploy.policy_runner import OnnxPolicyController
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.train.pretrain import PretrainConfig, collect
 from snaketrack.train.train_cli import TrainConfig
 

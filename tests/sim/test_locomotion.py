@@ -1,4 +1,4 @@
-"""The model's locomotion, checked before anything trains on it (reference.md section 10).
+"""The model's locomotion, checked before anything trains on it (docs/reference.md section 10).
 
 An open-loop serpentine gait alpha_m(t) = A sin(2 pi f t - lag * m) + C, m = 0 (head) .. 7 (tail), sends
 a wave from head to tail, which must drive the snake forward (head first) at a plausible speed; the
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from snaketrack.hardware.robot_description import module_names
-from snaketrack.train.sim_robot import SimRobot, wrap_angle
+from snaketrack.sim.robot import SimRobot, wrap_angle
 
 
 def run_gait(amplitude, freq, lag, bias=0.0, direction=+1, seconds=20.0, settle=5.0):

@@ -2,7 +2,7 @@
 
 - d(n): distance (m) from the head to the target at step n;
 - phi(n): absolute bearing error (rad), the angle between the head's heading and the direction from the
-  head to the target (reference.md section 4: what the paper's phi_t is meant to measure);
+  head to the target (docs/reference.md section 4: what the paper's phi_t is meant to measure);
 - ATE = (1/N) sum_n (|d(n) - d_t| / d_t) * (phi(n) / phi_max), d_t = 4 m, phi_max = 60 deg (equation 2);
 - Table 2: mean, std, min and max of d(n).
 
@@ -16,9 +16,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-DESIRED_DISTANCE = 4.0
+from snaketrack.task import TASK
+
+DESIRED_DISTANCE = TASK.desired_distance_m
 """d_t (m)."""
-PHI_MAX = math.radians(60.0)
+PHI_MAX = TASK.phi_max_rad
 """phi_max (rad) of equation 2."""
 
 
@@ -111,3 +113,19 @@ def time_in_view(visible: np.ndarray) -> float:
     """Share of steps (in [0, 1]) with the target in view; NaN for an empty run."""
     v = np.asarray(visible, bool)
     return float(v.mean()) if v.size else math.nan
+
+
+def tracking_summary(distance: np.ndarray, phi: np.ndarray) -> dict:
+    """The run's tracking figures: ATE, and mean, std, min and max of d(n) (m). Shapes (N,), (N,).
+
+    One function for every reader of a run (the deploy loop's summary and ``snaketrack inspect``), so
+    that they cannot disagree. Non-finite entries (ticks without a simulated world) are dropped.
+    """
+    d, p = np.asarray(distance, float), np.asarray(phi, float)
+    ok = np.isfinite(d) & np.isfinite(p)
+    d, p = d[ok], p[ok]
+    if not d.size:
+        return {"ate": math.nan, "distance_mean": math.nan, "distance_std": math.nan,
+                "distance_min": math.nan, "distance_max": math.nan}  # fmt: skip
+    return {"ate": ate(d, p), "distance_mean": float(d.mean()), "distance_std": float(d.std()),
+            "distance_min": float(d.min()), "distance_max": float(d.max())}  # fmt: skip

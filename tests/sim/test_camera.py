@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from snaketrack.calibration.colour_model import ColourModel, extract_red_row
-from snaketrack.train.camera import RayCastRowCamera, RenderedCamera
-from snaketrack.train.scene import build_model
+from snaketrack.colour_model import ColourModel, extract_red_row
+from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera
+from snaketrack.sim.scene import build_model
 
 POSES = [(d, b) for d in (1.0, 2.0, 4.0, 6.0, 8.0) for b in (-50.0, -30.0, -10.0, 0.0, 15.0, 40.0)]
 

@@ -7,7 +7,7 @@ segment. The env places the track's origin 4 m ahead of the robot's head. Tracks
 The target's arc-length position along the track is advanced by a :class:`TargetPacer`:
 
 - ``constant``: the target moves at its speed whatever the robot does (the strict measure of tracking);
-- ``authors``: the authors' rule (reference.md section 6): the target advances only while the head is
+- ``authors``: the authors' rule (docs/reference.md section 6): the target advances only while the head is
   2 to 6 m away, waits while the robot is more than 6 m behind, and is pushed ahead to stay 2 m away when
   the robot comes closer. Training and the paper's evaluation protocol use this one.
 """
@@ -19,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TARGET_SPEED = 0.3
+from snaketrack.task import TASK
+
+TARGET_SPEED = TASK.target_speed_m_s
 """The paper's target speed v_t (m/s)."""
 
 
@@ -166,9 +168,9 @@ class PaceRule:
     """"constant" or "authors" (see the module docstring)."""
     speed: float = TARGET_SPEED
     """Target speed along the track (m/s)."""
-    d_min: float = 2.0
+    d_min: float = TASK.pace_band_m[0]
     """authors: closer than this (m) the target is pushed ahead."""
-    d_max: float = 6.0
+    d_max: float = TASK.pace_band_m[1]
     """authors: farther than this (m) the target waits."""
 
     def __post_init__(self):

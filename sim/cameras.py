@@ -8,7 +8,7 @@
   averaging, at a fraction of the cost. Training uses this one.
 
 Both return BGR uint8 images, as OpenCV does, which go through the one red-intensity function
-:func:`snaketrack.calibration.colour_model.extract_red_row`. The robot's own geoms are hidden from the
+:func:`snaketrack.colour_model.extract_red_row`. The robot's own geoms are hidden from the
 head camera in both sources.
 """
 
@@ -21,12 +21,13 @@ import numpy as np
 
 from snaketrack.hardware.robot_description import ROBOT_GEOM_GROUP
 from snaketrack.interface import POLICY_INTERFACE, CameraGrid
-from snaketrack.train.scene import SceneSpec
+from snaketrack.sim.scene import SceneSpec
 
 HEAD_CAMERA = "head_cam"
 
 
-def _head_camera_geomgroup() -> np.ndarray:
+def head_camera_geomgroup() -> np.ndarray:
+    """MuJoCo geom-group visibility for the head camera: every group but the robot's own, shape (6,)."""
     groups = np.ones(6, dtype=np.uint8)
     groups[ROBOT_GEOM_GROUP] = 0
     return groups
@@ -39,7 +40,7 @@ class RenderedCamera:
         self.renderer = mujoco.Renderer(model, height=height, width=width)
         self.camera = camera
         self.option = mujoco.MjvOption()
-        self.option.geomgroup[:] = _head_camera_geomgroup()
+        self.option.geomgroup[:] = head_camera_geomgroup()
 
     def frame(self, data: mujoco.MjData) -> np.ndarray:
         self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
@@ -70,7 +71,7 @@ class RayCastRowCamera:
         self.cam_id = model.camera(camera).id
         self.target_geom = model.geom("target").id
         self.floor_geom = model.geom("floor").id
-        self.geomgroup = _head_camera_geomgroup()
+        self.geomgroup = head_camera_geomgroup()
         nx, ny = subsamples
         self.per_pixel = nx * ny
         # ray directions in the camera frame (x right, y up, looking along -z), row-major per pixel

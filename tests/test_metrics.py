@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from snaketrack.train import metrics
+from snaketrack import metrics
 
 
 def test_ate_is_zero_at_the_desired_distance_whatever_the_bearing():

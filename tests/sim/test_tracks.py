@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from snaketrack.train.tracks import (
+from snaketrack.sim.tracks import (
     TEST_TRACKS,
     TRACKS,
     PaceRule,

@@ -1,10 +1,12 @@
-"""Fixtures of the deploy tests: a random-weight ONNX policy file with the exporter's metadata."""
+"""Helpers shared by tests in more than one folder (``tests/`` is on sys.path through its conftest).
+
+- :func:`make_policy_file`: a random-weight ONNX policy file with the exporter's metadata.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import onnx
-import pytest
 from onnx import TensorProto, helper, numpy_helper
 
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
@@ -44,8 +46,3 @@ def make_policy_file(
     attach_metadata(model, policy_metadata(interface))
     onnx.save(model, str(path))
     return path
-
-
-@pytest.fixture
-def policy_file(tmp_path):
-    return make_policy_file(tmp_path / "policy.onnx")

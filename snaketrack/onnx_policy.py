@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.calibration.calibration_file import default_colour_model
-from snaketrack.calibration.colour_model import ColourModel, extract_red_row
+from snaketrack.calibration_file import default_colour_model
+from snaketrack.colour_model import ColourModel, extract_red_row
 from snaketrack.controller import Sensed
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.policy_file import (

@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import make_policy_file
+from testkit import make_policy_file
 
 from snaketrack.controller import Sensed
-from snaketrack.deploy.policy_runner import OnnxPolicyController
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.policy_file import PolicyFileError, PolicyInterfaceMismatch
 
 

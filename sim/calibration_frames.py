@@ -1,25 +1,22 @@
 """Rendered head-camera frames of the simulated scene with the truth about the target (needs MuJoCo).
 
-Used to make the shipped simulated-camera calibration (``make_default.py``) and by the calibration
-tests. Not imported by the rest of the package, so the robot-side install does not need MuJoCo.
+Used to make the shipped simulated-camera calibration (:mod:`snaketrack.sim.make_default_calibration`)
+and by the calibration tests.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from snaketrack.hardware.robot_description import SnakeSpec  # noqa: E402
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid  # noqa: E402
-from snaketrack.train.camera import HEAD_CAMERA, RenderedCamera, _head_camera_geomgroup  # noqa: E402
-from snaketrack.train.scene import SceneSpec, build_model  # noqa: E402
+from snaketrack.hardware.robot_description import SnakeSpec
+from snaketrack.interface import POLICY_INTERFACE, CameraGrid
+from snaketrack.sim.cameras import HEAD_CAMERA, RenderedCamera, head_camera_geomgroup
+from snaketrack.sim.scene import SceneSpec, build_model
 
 
 @dataclass(frozen=True)
@@ -61,7 +58,7 @@ def render_frames(
     seg = mujoco.Renderer(model, height=height, width=width)
     seg.enable_segmentation_rendering()
     option = mujoco.MjvOption()
-    option.geomgroup[:] = _head_camera_geomgroup()
+    option.geomgroup[:] = head_camera_geomgroup()
     target_geom = model.geom("target").id
     mocap = model.body("target").mocapid[0]
     cam_id = model.camera(HEAD_CAMERA).id

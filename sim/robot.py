@@ -13,7 +13,8 @@ import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
-from snaketrack.train.scene import SceneSpec, build_model
+from snaketrack.sim.scene import SceneSpec, build_model
+from snaketrack.task import TASK
 
 
 def wrap_angle(a):
@@ -57,7 +58,7 @@ class SimRobot:
         """Indices of the yaw joints in ``data.qvel`` / ``qfrc_applied``, shape (num_joints,)."""
         return self._dof_adr.copy()
 
-    def reset(self, joint_pos: np.ndarray | None = None, target_xy=(4.0, 0.0)) -> None:
+    def reset(self, joint_pos: np.ndarray | None = None, target_xy=(TASK.desired_distance_m, 0.0)) -> None:
         """Put the snake straight (or at `joint_pos`, rad) at the origin heading +x, at rest."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
@@ -92,10 +93,6 @@ class SimRobot:
     def joint_vel(self) -> np.ndarray:
         """Joint angular velocities (rad/s), shape (num_joints,)."""
         return self.data.qvel[self._dof_adr].copy()
-
-    def joint_torque(self) -> np.ndarray:
-        """Actuator torques (N m), shape (num_joints,)."""
-        return self.data.actuator_force[self._act_ids].copy()
 
     def head_speed(self) -> float:
         """Head module velocity along its own heading (m/s)."""

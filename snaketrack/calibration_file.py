@@ -5,7 +5,7 @@ Format version 1::
     format = "snaketrack-colour-calibration"
     version = 1
 
-    [colour_model]            # snaketrack.calibration.colour_model.ColourModel
+    [colour_model]            # snaketrack.colour_model.ColourModel
     threshold = 0.02          # redness (in [0, 1]) at and below which a pixel is background
     full_scale = 0.6          # redness at and above which a pixel is fully covered by the target
 
@@ -22,7 +22,7 @@ Format version 1::
     sources = ["frames/*.png"]  # paths, globs or device the frames came from
     roi = [10, 20, 40, 30]    # optional: hand-given target region (x, y, w, h), pixels
 
-    [separation]              # snaketrack.calibration.fit.Separation, all shares in [0, 1]
+    [separation]              # Separation (made by snaketrack.calibration.fit), shares in [0, 1]
     target_found = 0.99
     background_taken = 0.0
     ...
@@ -38,7 +38,6 @@ import functools
 import math
 from dataclasses import dataclass
 from datetime import datetime, timezone
-from importlib import resources
 from pathlib import Path
 
 import tomli_w
@@ -48,13 +47,13 @@ try:
 except ModuleNotFoundError:  # Python 3.10: same API from the tomli backport
     import tomli as tomllib
 
-from snaketrack.calibration.colour_model import ColourModel
-from snaketrack.calibration.fit import Separation
+from snaketrack.colour_model import ColourModel
 
 FORMAT = "snaketrack-colour-calibration"
 VERSION = 1
-DEFAULT_SIM_FILE = "default_sim.toml"
-"""The shipped calibration of the simulated head camera, in this package's folder."""
+DEFAULT_SIM_PATH = Path(__file__).resolve().parent / "calibrations" / "default_sim.toml"
+"""The shipped calibration of the simulated head camera (made by
+:mod:`snaketrack.sim.make_default_calibration`)."""
 
 
 class CalibrationFileError(ValueError):
@@ -93,6 +92,27 @@ class Provenance:
     """Tool (and command) that made it."""
     roi: tuple[int, int, int, int] | None = None
     """Hand-given target region (x, y, w, h) in pixels, if any."""
+
+
+@dataclass(frozen=True)
+class Separation:
+    """How well a colour model separates target from background, over all frames that showed a target."""
+
+    target_found: float
+    """Share of target pixels the model gives intensity > 0, in [0, 1]."""
+    background_taken: float
+    """Share of background pixels the model gives intensity > 0 (wrongly), in [0, 1]."""
+    worst_frame_target_found: float
+    """The lowest per-frame share of target pixels found."""
+    target_pixels: int
+    background_pixels: int
+    frames_used: int
+    """Frames in which a target was found and which went into the fit."""
+    frames_total: int
+    background_redness_quantile: float
+    """Background redness at quantile 1 - background_budget (what the threshold sits above)."""
+    target_redness_percentile: float
+    """Redness of fully covered target pixels at the full-scale percentile (what the full scale is)."""
 
 
 @dataclass(frozen=True)
@@ -309,9 +329,8 @@ def load_calibration(path: str | Path) -> Calibration:
 
 
 def default_calibration() -> Calibration:
-    """The shipped calibration of the simulated head camera (``default_sim.toml``)."""
-    with resources.as_file(resources.files("snaketrack.calibration") / DEFAULT_SIM_FILE) as path:
-        return load_calibration(path)
+    """The shipped calibration of the simulated head camera (:data:`DEFAULT_SIM_PATH`)."""
+    return load_calibration(DEFAULT_SIM_PATH)
 
 
 @functools.cache

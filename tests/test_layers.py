@@ -1,0 +1,158 @@
+"""The package's layers import one way: every import of ours, at module level or inside a function, is an
+edge of the allowed graph below (the README's layout section shows the same table).
+
+    core (snaketrack/)   -> nothing of ours
+    hardware             -> core
+    calibration          -> core
+    sim                  -> core, hardware, calibration
+    train                -> core, sim, calibration, hardware
+    deploy               -> core, hardware, calibration; sim only on the ``--bus sim`` path
+
+The ``--bus sim`` path is an import nested in an ``if`` whose condition is ``<something>.bus == "sim"``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYER_FOLDERS = {"core": "snaketrack", "hardware": "hardware", "calibration": "calibration", "sim": "sim",
+                 "train": "train", "deploy": "deploy"}  # fmt: skip
+ALLOWED: dict[str, set[str]] = {
+    "core": set(),
+    "hardware": {"core"},
+    "calibration": {"core"},
+    "sim": {"core", "hardware", "calibration"},
+    "train": {"core", "sim", "calibration", "hardware"},
+    "deploy": {"core", "hardware", "calibration"},
+}
+"""Layer -> the layers of ours it may import (besides itself)."""
+SIM_BUS_ONLY = {"deploy": "sim"}
+"""Edges allowed only inside an ``if ... .bus == "sim":`` block."""
+
+
+def layer_of_module(name: str) -> str | None:
+    """The layer of an imported module name, or None when it is not ours."""
+    parts = name.split(".")
+    if parts[0] != "snaketrack":
+        return None
+    if len(parts) > 1 and parts[1] in LAYER_FOLDERS.values() and parts[1] != "snaketrack":
+        return parts[1]
+    return "core"
+
+
+def _is_sim_bus_test(node: ast.AST) -> bool:
+    return (
+        isinstance(node, ast.Compare)
+        and isinstance(node.left, ast.Attribute)
+        and node.left.attr == "bus"
+        and len(node.ops) == 1
+        and isinstance(node.ops[0], ast.Eq)
+        and isinstance(node.comparators[0], ast.Constant)
+        and node.comparators[0].value == "sim"
+    )
+
+
+def imports_of(source: str) -> list[tuple[str, int, bool]]:
+    """(imported module, line, inside an ``if .bus == "sim"`` block) for every import in `source`,
+    module level and nested alike; ``from snaketrack import x`` counts as ``snaketrack.x``."""
+    found: list[tuple[str, int, bool]] = []
+
+    def visit(node: ast.AST, in_sim_bus: bool) -> None:
+        if isinstance(node, ast.Import):
+            found.extend((alias.name, node.lineno, in_sim_bus) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module == "snaketrack":
+                found.extend((f"snaketrack.{a.name}", node.lineno, in_sim_bus) for a in node.names)
+            else:
+                found.append((node.module, node.lineno, in_sim_bus))
+        for child in ast.iter_child_nodes(node):
+            nested = in_sim_bus or (
+                isinstance(node, ast.If) and _is_sim_bus_test(node.test) and child in node.body
+            )
+            visit(child, nested)
+
+    visit(ast.parse(source), False)
+    return found
+
+
+def violations(layer: str, source: str, where: str) -> list[str]:
+    """Every import in `source` (a module of `layer`) that leaves the allowed graph, as readable lines."""
+    out = []
+    for module, line, in_sim_bus in imports_of(source):
+        target = layer_of_module(module)
+        if target is None or target == layer or target in ALLOWED[layer]:
+            continue
+        if SIM_BUS_ONLY.get(layer) == target and in_sim_bus:
+            continue
+        out.append(f"{where}:{line}: {layer} imports {module} ({target})")
+    return out
+
+
+def package_modules() -> list[tuple[str, Path]]:
+    return [
+        (layer, path)
+        for layer, folder in LAYER_FOLDERS.items()
+        for path in sorted((ROOT / folder).rglob("*.py"))
+    ]
+
+
+def test_every_layer_folder_has_modules():
+    counts = {layer: sum(1 for lay, _ in package_modules() if lay == layer) for layer in LAYER_FOLDERS}
+    assert all(n > 0 for n in counts.values()), counts
+
+
+def test_imports_follow_the_layer_graph():
+    found = []
+    for layer, path in package_modules():
+        found += violations(layer, path.read_text(encoding="utf-8"), str(path.relative_to(ROOT)))
+    assert not found, "imports outside the layer graph:\n" + "\n".join(found)
+
+
+SYNTHETIC = {
+    "deploy into train, inside a function": (
+        "deploy",
+        "def f():\n    from snaketrack.train.metrics import ate\n",
+        ["snaketrack.train.metrics"],
+    ),
+    "train into deploy, at module level": (
+        "train",
+        "import snaketrack.deploy.loop\n",
+        ["snaketrack.deploy.loop"],
+    ),
+    "core into calibration, as from-import": (
+        "core",
+        "from snaketrack import calibration\n",
+        ["snaketrack.calibration"],
+    ),
+    "hardware into sim": (
+        "hardware",
+        "from snaketrack.sim.robot import SimRobot\n",
+        ["snaketrack.sim.robot"],
+    ),
+    "deploy into sim outside the --bus sim path": (
+        "deploy",
+        "def f(args):\n    if args.bus == 'virtual':\n        from snaketrack.sim.backend import SimBackend\n",
+        ["snaketrack.sim.backend"],
+    ),
+    "deploy into sim on the --bus sim path": (
+        "deploy",
+        "def f(args):\n    if args.bus == 'sim':\n        from snaketrack.sim.backend import SimBackend\n",
+        [],
+    ),
+    "sim into calibration and hardware": (
+        "sim",
+        "from snaketrack.calibration import fit\nimport snaketrack.hardware.servo_bus\nimport numpy\n",
+        [],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SYNTHETIC))
+def test_the_check_catches_edges_outside_the_graph(case):
+    layer, source, expected = SYNTHETIC[case]
+    found = violations(layer, source, "<synthetic>")
+    assert [line.split(" imports ")[1].split(" ")[0] for line in found] == expected
