@@ -1,21 +1,15 @@
 """select_policy ranks ONNX policies on the validation tracks and copies the best."""
 
-import importlib.util
 import json
-from pathlib import Path
+
+from testkit import make_policy_file
 
 from snaketrack.deploy.deploy_cli import DEFAULT_POLICY
 from snaketrack.train import select_policy
 
-_spec = importlib.util.spec_from_file_location(
-    "deploy_fixtures", Path(__file__).parents[1] / "deploy" / "conftest.py"
-)
-_fixtures = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_fixtures)
-
 
 def test_the_shipped_policy_ranks_above_random_weights_and_is_copied(tmp_path, capsys):
-    random_weights = _fixtures.make_policy_file(tmp_path / "random.onnx", seed=3)
+    random_weights = make_policy_file(tmp_path / "random.onnx", seed=3)
     out, report = tmp_path / "best.onnx", tmp_path / "selection.json"
     argv = [
         str(random_weights),
