@@ -30,57 +30,31 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
 
-# Reproduces the shipped policy snaketrack/policies/default.onnx and its evaluation report
-# (reports/policy/TRAINING.md says why each step is there):
-#  1. behaviour clones of the tuned gait-equation baseline, seeds 1-4; the best on validation tracks kept;
-#  2. PPO from that clone with the shaped reward and a behaviour-cloning anchor toward the baseline's
-#     demonstrations, checkpoints every 100k (4M steps: about 70 minutes on a 2-core machine); the best
-#     checkpoint on the four validation tracks is kept;
-#  3. three self-anchored rounds: the last round's pick demonstrates (300k DART samples, ~4 min) and PPO
-#     resumes from it anchored to its own demonstrations instead of the baseline's (1.5M, 1.2M and 1.0M
-#     steps, ~35, 30 and 25 min; the last two with 600-step episodes, so that 2.5 times as many starts
-#     from rest are trained); each round keeps the best of its teacher and its checkpoints on 20
-#     validation tracks (seeds 2001-2020: the 4-track ranking alone over-fits at this level), and the
-#     last round's pick becomes the shipped file.
-SEEDS := 1 2 3 4
-FINETUNE_STEPS := 4000000
+# Reproduces the shipped policy snaketrack/policies/default.onnx and its reports (reports/policy/TRAINING.md
+# says why each step is there). The row became target coverage (issue 14), so the policy is the previous
+# red-intensity policy (commit 00360de, 6.1M steps: how it was made is in TRAINING.md) fine-tuned on it:
+#  1. 150k DART demonstrations of that policy acting on the coverage row (~4 min), for the anchor;
+#  2. PPO started from its weights (train --init-onnx: actor and normalisation; fresh critic, warmed up
+#     for 60k steps), anchored to those demonstrations, 1M steps with perception randomization (~25 min);
+#  3. the best checkpoint on 20 validation tracks (seeds 2001-2020, never the report's) is shipped;
+#  4. the reports: test tracks, randomized tracks, the lights, the perception terms.
+PREVIOUS_POLICY_COMMIT := 00360de
 FINAL_SEEDS := $(shell seq 2001 2020)
 FINETUNE_FLAGS := --learning-rate 3e-5 --log-std-init -2.5 --freeze-log-std --target-kl 0.01 --n-epochs 5 \
   --keep-weight 0.02 --bearing-weight 0.02 --pace authors --eval-every 40000 --checkpoint-every 100000 \
-  --critic-warmup-steps 60000 --bc-steps 20 --no-progress-bar
-
-# One self-anchored round (step 3). $(1): run name; $(2): file holding the teacher's .onnx path (its .zip
-# checkpoint lies beside it); $(3): demonstration seed; $(4): PPO seed; $(5): PPO steps; $(6): more flags.
-# Writes the round's pick to runs/best_$(1).txt.
-define self_anchor_round
-	teacher=$$(cat $(2)) && \
-	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/$(1)_demo --samples 300000 --epochs 15 \
-	  --batch-size 1024 --seed $(3) --teacher-policy $$teacher && \
-	$(BIN)/snaketrack train --resume $${teacher%.onnx}.zip --bc-demonstrations runs/$(1)_demo/demonstrations.npz \
-	  --run-dir runs/$(1) --total-steps $(5) --seed $(4) $(FINETUNE_FLAGS) $(6)
-	for c in runs/$(1)/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
-	$(BIN)/python -m snaketrack.train.select_policy $$(cat $(2)) runs/$(1)/checkpoints/ppo_*_steps.onnx \
-	  --seeds $(FINAL_SEEDS) --best-to runs/best_$(1).txt --report runs/$(1)/selection.json
-endef
+  --critic-warmup-steps 60000 --max-episode-steps 600 --no-progress-bar
 
 policy: $(STAMP)
-	for s in $(SEEDS); do \
-	  $(BIN)/python -m snaketrack.train.pretrain --run-dir runs/seed$$s --samples 300000 --epochs 15 --batch-size 1024 --seed $$s && \
-	  $(BIN)/snaketrack export runs/seed$$s/model.zip --out runs/seed$$s/policy.onnx || exit 1; \
-	done
-	$(BIN)/python -m snaketrack.train.select_policy $(foreach s,$(SEEDS),runs/seed$(s)/policy.onnx) --report reports/policy/selection_clones.json --best-to runs/best_clone.txt
-	clone=$$(dirname $$(cat runs/best_clone.txt)) && \
-	$(BIN)/snaketrack train --init-policy $$clone/model.zip --bc-demonstrations $$clone/demonstrations.npz --run-dir runs/finetune \
-	  --total-steps $(FINETUNE_STEPS) --seed 1 $(FINETUNE_FLAGS)
-	for c in runs/finetune/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
-	$(BIN)/python -m snaketrack.train.select_policy runs/finetune/checkpoints/ppo_*_steps.onnx --best-to runs/best_finetune.txt
-	$(call self_anchor_round,self_anchor,runs/best_finetune.txt,7,8,1500000,)
-	$(call self_anchor_round,self_anchor2,runs/best_self_anchor.txt,12,13,1200000,--max-episode-steps 600)
-	$(call self_anchor_round,self_anchor3,runs/best_self_anchor2.txt,17,18,1000000,--max-episode-steps 600)
-	cp $$(cat runs/best_self_anchor3.txt) snaketrack/policies/default.onnx
-	cp runs/self_anchor3/selection.json reports/policy/selection_check.json
-	$(BIN)/python -m snaketrack.train.select_policy $$(cat runs/best_clone.txt) runs/finetune/checkpoints/ppo_*_steps.onnx \
-	  runs/self_anchor*/checkpoints/ppo_*_steps.onnx --with-baseline --report reports/policy/selection.json
+	mkdir -p runs
+	git show $(PREVIOUS_POLICY_COMMIT):snaketrack/policies/default.onnx > runs/red_intensity_policy.onnx
+	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/cov_demo --samples 150000 --epochs 10 --batch-size 1024 \
+	  --seed 7 --teacher-policy runs/red_intensity_policy.onnx --teacher-retired-interface --train.max-episode-steps 600
+	$(BIN)/snaketrack train --init-onnx runs/red_intensity_policy.onnx --bc-demonstrations runs/cov_demo/demonstrations.npz \
+	  --run-dir runs/coverage_s8 --total-steps 1000000 --seed 8 $(FINETUNE_FLAGS)
+	for c in runs/coverage_s8/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
+	$(BIN)/python -m snaketrack.train.select_policy runs/coverage_s8/checkpoints/ppo_*_steps.onnx --seeds $(FINAL_SEEDS) \
+	  --copy-to snaketrack/policies/default.onnx --with-baseline --report reports/policy/selection.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 2 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized
-	$(BIN)/python -m snaketrack.train.sensing_bound --out reports/policy/sensing_bound.md
+	$(BIN)/python -m snaketrack.train.lighting --out reports/policy/lighting.md
+	$(BIN)/python -m snaketrack.train.perception_terms --out reports/policy/perception_terms.md

@@ -12,11 +12,14 @@ from __future__ import annotations
 import argparse
 import time
 
+import snaketrack.sim  # noqa: F401 - chooses MuJoCo's OpenGL platform (EGL) before mujoco is imported
+
+# isort: split
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-import snaketrack.train  # noqa: F401, I001 - registers the env; sets MUJOCO_GL before MuJoCo loads
+import snaketrack.train  # noqa: F401 - registers SnakeTracking-v0
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.sim.cameras import RayCastRowCamera
 from snaketrack.sim.scene import build_model
@@ -89,7 +92,7 @@ def main() -> None:
     rows = [
         ("raw physics, sphere wheels (4 x mj_step)", raw),
         ("raw physics, cylinder wheels (4 x mj_step)", raw_cyl),
-        ("ray-cast row alone (768 rays + shading)", ray_only),
+        ("ray-cast coverage row alone (32 x 96 analytic rays)", ray_only),
         ("SnakeTracking-v0, ray-cast row", ray_env),
         ("SnakeTracking-v0, ray-cast row, randomization on", ray_env_dr),
         ("SnakeTracking-v0, rendered 128x80 frame", render_env),

@@ -1,4 +1,4 @@
-"""Camera colour calibration: the colour model that turns a frame into the policy's red-intensity row."""
+"""Camera colour calibration: the per-pixel target classifier (HSV bounds) fitted to frames of the target."""
 
 from snaketrack.calibration_file import (
     Calibration,
@@ -6,15 +6,14 @@ from snaketrack.calibration_file import (
     load_calibration,
     save_calibration,
 )
-from snaketrack.colour_model import ColourModel, extract_red_row, red_intensity, sample_row_pixels
+from snaketrack.colour_model import ColourModel, extract_target_row, target_mask
 
 __all__ = [
     "Calibration",
     "ColourModel",
     "default_colour_model",
-    "extract_red_row",
+    "extract_target_row",
     "load_calibration",
-    "red_intensity",
-    "sample_row_pixels",
     "save_calibration",
+    "target_mask",
 ]

@@ -1,9 +1,14 @@
-"""``snaketrack calibrate``: fit the camera's colour model to frames of the red target and write the file.
+"""``snaketrack calibrate``: fit the camera's colour classifier to frames of the red target, write the file.
 
 Frames come from image files, a video file, or a live camera (OpenCV). The target is found automatically
-(the largest strongly red blob) or searched for only inside ``--roi x,y,w,h``. Writes the calibration file
-(see ``calibration_file.py``) and an overlay PNG: green where the model sees the target, the detected
-target outlined in yellow, frames without a target framed in red. Exit code 2 on bad input.
+(the largest blob of clearly red pixels) or searched for only inside ``--roi x,y,w,h``; everything beyond
+a thin ring around it is background. The command chooses the hue window, minimum saturation and minimum
+value that find at least 95% of the target's inner pixels while taking at most 0.1% of the background
+(pooled over the frames), with margin on every side; prints what it reached on each frame and warns on
+frames that miss the bar; and refuses (exit code 2) when no bounds separate the target, naming the
+colours in the way. Writes the calibration file (see ``calibration_file.py``) and an overlay PNG: green
+where the classifier sees the target, magenta where it wrongly takes background, the detected target
+outlined in yellow, frames without a target framed in red. Exit code 2 on bad input.
 
 Usage::
 
@@ -14,6 +19,7 @@ Usage::
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +42,20 @@ from snaketrack.calibration_file import (
 from snaketrack.cli import UsageError
 
 MAX_OVERLAY_TILES = 16
+"""Most frames drawn in the overlay: those that miss the bar or show no target first, then evenly spread."""
+
+
+def overlay_picks(result: FitResult, most: int = MAX_OVERLAY_TILES) -> list[int]:
+    """Indices of the frames to draw, in input order: every troubled frame (no target, a bar missed) up
+    to `most`, the rest of the places taken by frames spread evenly over the set."""
+    count = len(result.frames)
+    troubled = [r.index for r in result.frames if not r.target_found or r.missed_bar]
+    picks = set(troubled[:most])
+    others = [i for i in range(count) if i not in picks]
+    room = min(most - len(picks), len(others))
+    if room > 0:
+        picks |= {others[round(k * (len(others) - 1) / max(room - 1, 1))] for k in range(room)}
+    return sorted(picks)
 
 
 @dataclass(frozen=True)
@@ -109,17 +129,37 @@ def load_frames(cfg: CalibrateConfig) -> tuple[list[np.ndarray], list[str], str,
     )
 
 
+def describe_model(m) -> str:
+    """The classifier's bounds in OpenCV units and in degrees / shares."""
+    return (
+        f"hue {m.hue_low}-{m.hue_high} ({m.hue_low * 2}-{m.hue_high * 2} deg), saturation >= "
+        f"{m.min_saturation} ({m.min_saturation / 255:.2f}), value >= {m.min_value} ({m.min_value / 255:.2f})"
+    )
+
+
 def report(result: FitResult, names: list[str]) -> str:
-    """The separation report and warnings, as printed."""
+    """The separation report, frame by frame, and the warnings, as printed."""
     m, s = result.model, result.separation
+    width = max(len(n) for n in names)
     lines = [
-        f"colour model: threshold {m.threshold:.4f}, full_scale {m.full_scale:.4f}",
+        f"colour model: {describe_model(m)}",
+        "per frame (target: its inner pixels found; background: taken):",
+    ]
+    for r in result.frames:
+        if not r.target_found:
+            lines.append(f"  {names[r.index]:<{width}}  no target")
+            continue
+        found = "   n/a" if r.found != r.found else f"{r.found:6.1%}"
+        lines.append(
+            f"  {names[r.index]:<{width}}  target {found} of {r.inner_pixels:5d}   "
+            f"background {r.taken:6.3%} of {r.background_pixels}"
+        )
+    lines += [
         f"target found in {s.frames_used} of {s.frames_total} frames",
         f"target pixels found:         {s.target_found:7.2%} of {s.target_pixels} "
         f"(worst frame {s.worst_frame_target_found:.2%})",
-        f"background wrongly taken:    {s.background_taken:7.3%} of {s.background_pixels}",
-        f"background redness (quantile): {s.background_redness_quantile:.4f}; "
-        f"target redness (full-scale percentile): {s.target_redness_percentile:.4f}",
+        f"background wrongly taken:    {s.background_taken:7.3%} of {s.background_pixels} "
+        f"(worst frame {s.worst_frame_background_taken:.3%})",
     ]
     frame_warnings = [f"  {names[r.index]}: {w}" for r in result.frames for w in r.warnings]
     set_warnings = [f"  {w}" for w in result.warnings]
@@ -129,10 +169,22 @@ def report(result: FitResult, names: list[str]) -> str:
     return "\n".join(lines)
 
 
+def check_writable(path: Path, flag: str) -> None:
+    """Raise UsageError unless `path` could be created: its nearest existing folder must be a writable one."""
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if path.is_dir() or not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise UsageError(
+            f"{flag} {path}: cannot write there ({parent} is not a writable folder); choose another path"
+        )
+
+
 def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
     """Load the frames, fit, write the calibration file and the overlay. Returns what was written."""
     out, overlay = Path(cfg.out), overlay_path(cfg)
-    for path in (out, overlay):  # refuse before any work is done
+    for path, flag in ((out, "--out"), (overlay, "--overlay")):  # refuse before any work is done
+        check_writable(path, flag)
         if path.exists():
             if not cfg.overwrite:
                 raise FileExistsError(
@@ -149,7 +201,7 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
         )
     height, width = sizes[0]
     try:
-        result = fit_colour_model(frames, None if roi is None else [roi] * len(frames))
+        result = fit_colour_model(frames, None if roi is None else [roi] * len(frames), names=names)
     except ValueError as err:
         if isinstance(err, FitError):
             raise
@@ -161,9 +213,9 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
         separation=result.separation,
     )
     save_calibration(cal, out, overwrite=cfg.overwrite)
-    tiles = [overlay_image(f, d, result.model) for f, d in zip(frames, result.detections, strict=True)]
+    tiles = [overlay_image(frames[i], result.detections[i], result.model) for i in overlay_picks(result)]
     overlay.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(overlay), contact_sheet(tiles[:MAX_OVERLAY_TILES])):
+    if not cv2.imwrite(str(overlay), contact_sheet(tiles)):
         raise OSError(f"{overlay}: could not write the overlay image")
     return result, cal, names
 
@@ -174,6 +226,10 @@ def main(argv: list[str] | None = None) -> int:
         result, cal, names = calibrate(cfg)
     except (UsageError, FrameSourceError, FitError, FileExistsError) as err:
         print(f"snaketrack calibrate: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a write that failed after the checks (disk full, permissions changed)
+        print(f"snaketrack calibrate: error: cannot write {err.filename or cfg.out}: {err.strerror or err}",
+              file=sys.stderr)  # fmt: skip
         return 2
     print(
         f"calibrated camera {cal.camera.name!r} ({cal.camera.width}x{cal.camera.height}) from {len(names)} frames"

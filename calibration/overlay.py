@@ -1,7 +1,7 @@
 """What the calibration took for the target, drawn for a person to check (uint8 BGR images, no I/O).
 
-- :func:`overlay_image`: one frame with the pixels the model takes tinted green and the detected target
-  outlined;
+- :func:`overlay_image`: one frame with the pixels the classifier takes tinted (green on the target,
+  magenta where it wrongly takes background) and the detected target outlined;
 - :func:`contact_sheet`: several overlays tiled into one image (what ``snaketrack calibrate --overlay``
   writes).
 """
@@ -14,18 +14,21 @@ import cv2
 import numpy as np
 
 from snaketrack.calibration.fit import TargetDetection
-from snaketrack.colour_model import ColourModel, redness
+from snaketrack.colour_model import ColourModel, target_mask
 
 
 def overlay_image(frame_bgr: np.ndarray, detection: TargetDetection | None, model: ColourModel) -> np.ndarray:
     """What the calibration took for the target, drawn on a copy of the frame. uint8 BGR, same shape.
 
-    Pixels the model gives intensity > 0 are tinted green; the detected target's outline is drawn in
-    yellow; a frame without a target gets a red border.
+    Pixels the classifier takes are tinted green, or magenta where they are background (beyond the
+    target's edge ring) and so wrongly taken; the detected target's outline is drawn in yellow; a frame
+    without a target gets a red border.
     """
     out = frame_bgr.copy()
-    taken = redness(frame_bgr) > model.threshold
-    out[taken] = (0.4 * out[taken] + 0.6 * np.array([0, 255, 0])).astype(np.uint8)
+    taken = target_mask(frame_bgr, model).astype(bool)
+    wrong = taken & detection.background if detection is not None else taken
+    for where, colour in ((taken & ~wrong, (0, 255, 0)), (wrong, (255, 0, 255))):
+        out[where] = (0.4 * out[where] + 0.6 * np.array(colour)).astype(np.uint8)
     if detection is None:
         cv2.rectangle(out, (0, 0), (out.shape[1] - 1, out.shape[0] - 1), (0, 0, 255), 2)
     else:

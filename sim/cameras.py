@@ -1,15 +1,13 @@
-"""The simulated head camera: two interchangeable sources of its BGR image.
+"""The simulated head camera: two sources of what the policy sees.
 
 - :class:`RenderedCamera` renders the head camera offscreen with MuJoCo (``MUJOCO_GL=egl``, shadows off)
-  at any resolution: what the deploy path's simulated camera uses, and the reference.
-- :class:`RayCastRowCamera` casts rays (``mj_multiRay``) through sub-pixel points of the sampled row only,
-  shades the hits the way MuJoCo's renderer lights this scene (a headlight plus one light from straight
-  above, no specular, no shadows) and averages them per pixel: the row a render would give after area
-  averaging, at a fraction of the cost. Training uses this one.
+  at any resolution, as BGR uint8 like OpenCV: what the deploy path's simulated camera uses. Its frames go
+  through the same classifier and coverage row as a real camera's
+  (:func:`snaketrack.colour_model.extract_target_row`).
+- :class:`RayCastRowCamera` computes the row's target coverage directly: the share of each cell's
+  sub-rays that hit the ball. Training uses this one.
 
-Both return BGR uint8 images, as OpenCV does, which go through the one red-intensity function
-:func:`snaketrack.colour_model.extract_red_row`. The robot's own geoms are hidden from the
-head camera in both sources.
+The robot's own geoms are hidden from the head camera in both sources.
 """
 
 from __future__ import annotations
@@ -21,7 +19,6 @@ import numpy as np
 
 from snaketrack.hardware.robot_description import ROBOT_GEOM_GROUP
 from snaketrack.interface import POLICY_INTERFACE, CameraGrid
-from snaketrack.sim.scene import SceneSpec
 
 HEAD_CAMERA = "head_cam"
 
@@ -52,75 +49,76 @@ class RenderedCamera:
 
 
 class RayCastRowCamera:
-    """Ray-cast image of the sampled row only. Returns (1, grid.width, 3) uint8 BGR.
+    """Target coverage of the sampled row's cells, from rays cast against the ball. Returns (1, grid.width)
+    float32 in [0, 1]: the mask :func:`snaketrack.colour_model.coverage_row` takes as the row itself.
 
-    Each pixel of the row is sampled at `subsamples` = (across, down) points spread evenly over the pixel
-    and the shaded colours are averaged, as the renderer's multisampling and the area resize do.
+    Each cell is sampled at `subsamples` = (across, down) ray directions spread evenly over the cell (a
+    pinhole camera, square pixels, the grid's field of view). A ray hits the ball of radius r whose centre
+    lies at distance D along direction c exactly when its angle to c is at most asin(r / D), so the rays are
+    cast analytically: one 3-vector product per ray, no scene query. Nothing else in the scene can hide
+    the ball from the head camera: the robot's geoms are invisible to it and the floor lies below the ball.
+    ``tests/sim/test_camera.py`` checks the result against ``mujoco.mj_multiRay`` on the same rays and
+    against the rendered camera through the colour classifier.
     """
 
     def __init__(
         self,
         model: mujoco.MjModel,
-        scene: SceneSpec = SceneSpec(),
         grid: CameraGrid = POLICY_INTERFACE.camera,
-        subsamples: tuple[int, int] = (6, 4),
+        subsamples: tuple[int, int] = (12, 8),
         camera: str = HEAD_CAMERA,
     ):
         self.model = model
         self.grid = grid
         self.cam_id = model.camera(camera).id
         self.target_geom = model.geom("target").id
-        self.floor_geom = model.geom("floor").id
-        self.geomgroup = head_camera_geomgroup()
+        self.target_radius = float(model.geom_size[self.target_geom, 0])
         nx, ny = subsamples
-        self.per_pixel = nx * ny
-        # ray directions in the camera frame (x right, y up, looking along -z), row-major per pixel
-        tan_half_y = math.tan(math.radians(grid.fovy_deg) / 2)
-        px = tan_half_y * 2 / grid.height  # pixel size on the z = -1 image plane
-        cols = (np.arange(grid.width)[:, None] + (np.arange(nx) + 0.5)[None, :] / nx).reshape(-1)
-        rows = grid.row + (np.arange(ny) + 0.5) / ny
-        u = (cols - grid.width / 2) * px
-        v = (grid.height / 2 - rows) * px
-        uu = np.repeat(u.reshape(grid.width, nx), ny, axis=1).reshape(-1)
-        vv = np.tile(np.repeat(v[None, :], nx, axis=0).reshape(-1), grid.width)
-        dirs = np.stack([uu, vv, -np.ones_like(uu)], axis=1)
-        self._dirs_cam = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-        self.nray = len(self._dirs_cam)
-        self._geomid = np.zeros(self.nray, dtype=np.int32)
-        self._dist = np.zeros(self.nray)
-        self._normal = np.zeros((self.nray, 3))
-        self.set_scene(scene)
-
-    def set_scene(self, scene: SceneSpec) -> None:
-        """Colours and light strengths to shade with (domain randomization changes them)."""
-        self.scene = scene
-        self._target_rgb = np.array(scene.target_rgb)
-        self._floor_rgb = np.array(scene.floor_rgb)
-        self._sky_rgb = np.array(scene.sky_rgb)
+        self.per_cell = nx * ny
+        self.directions = row_ray_directions(grid, subsamples)
+        """Unit ray directions in the camera frame (x right, y up, looking along -z), shape
+        (grid.width * nx * ny, 3), cell by cell from the left."""
+        cells = self.directions.reshape(grid.width, self.per_cell, 3)
+        centres = cells.mean(axis=1)
+        self._cell_axes = centres / np.linalg.norm(centres, axis=1, keepdims=True)
+        """Each cell's mean ray direction, (grid.width, 3)."""
+        self._cell_spread = np.arccos(np.clip(np.einsum("crk,ck->cr", cells, self._cell_axes), -1, 1)).max(
+            axis=1
+        )
+        """Largest angle (rad) between a cell's rays and its axis, (grid.width,): a ball whose cone is
+        farther than this from the axis cannot be hit by any of the cell's rays."""
 
     def frame(self, data: mujoco.MjData) -> np.ndarray:
-        m, s = self.model, self.scene
         rot = data.cam_xmat[self.cam_id].reshape(3, 3)
-        world_dirs = self._dirs_cam @ rot.T
-        mujoco.mj_multiRay(
-            m, data, data.cam_xpos[self.cam_id], world_dirs.reshape(-1), self.geomgroup, 1, -1,
-            self._geomid, self._dist, self._normal.reshape(-1), self.nray, 100.0,
-        )  # fmt: skip
-        forward = -rot[:, 2]
-        normal = self._normal
-        light = (
-            s.headlight_ambient
-            + s.headlight_diffuse * np.maximum(0.0, -(normal @ forward))
-            + s.top_light_diffuse * np.maximum(0.0, normal[:, 2])
-        )
-        colour = np.empty((self.nray, 3))
-        colour[:] = self._sky_rgb
-        hit_target = self._geomid == self.target_geom
-        hit_other = (self._geomid >= 0) & ~hit_target
-        colour[hit_target] = self._target_rgb * light[hit_target, None]
-        colour[hit_other] = self._floor_rgb * light[hit_other, None]
-        row = np.clip(colour, 0.0, 1.0).reshape(self.grid.width, self.per_pixel, 3).mean(axis=1)
-        return np.round(row[None, :, ::-1] * 255.0).astype(np.uint8)
+        centre = rot.T @ (data.geom_xpos[self.target_geom] - data.cam_xpos[self.cam_id])  # camera frame
+        dist = float(np.linalg.norm(centre))
+        if dist <= self.target_radius:
+            return np.ones((1, self.grid.width), dtype=np.float32)
+        unit = centre / dist
+        cone = math.asin(self.target_radius / dist)
+        out = np.zeros((1, self.grid.width), dtype=np.float32)
+        near = np.flatnonzero(self._cell_axes @ unit >= np.cos(np.minimum(cone + self._cell_spread, math.pi)))
+        if near.size:  # only cells the ball's cone can reach are cast
+            rays = self.directions.reshape(self.grid.width, self.per_cell, 3)[near]
+            out[0, near] = (rays @ unit >= math.cos(cone)).mean(axis=1)
+        return out
 
     def close(self) -> None:
         pass
+
+
+def row_ray_directions(grid: CameraGrid, subsamples: tuple[int, int]) -> np.ndarray:
+    """Unit ray directions through `subsamples` = (across, down) points of each cell of the sampled row, in
+    the camera frame (x right, y up, looking along -z): shape (grid.width * across * down, 3), cell by cell
+    from the left."""
+    nx, ny = subsamples
+    tan_half_y = math.tan(math.radians(grid.fovy_deg) / 2)
+    px = tan_half_y * 2 / grid.height  # cell size on the z = -1 image plane
+    cols = (np.arange(grid.width)[:, None] + (np.arange(nx) + 0.5)[None, :] / nx).reshape(-1)
+    rows = grid.row + (np.arange(ny) + 0.5) / ny
+    u = (cols - grid.width / 2) * px
+    v = (grid.height / 2 - rows) * px
+    uu = np.repeat(u.reshape(grid.width, nx), ny, axis=1).reshape(-1)
+    vv = np.tile(np.repeat(v[None, :], nx, axis=0).reshape(-1), grid.width)
+    dirs = np.stack([uu, vv, -np.ones_like(uu)], axis=1)
+    return dirs / np.linalg.norm(dirs, axis=1, keepdims=True)

@@ -118,4 +118,4 @@ class SimRobot:
         """Head-to-target distance (m) and signed bearing error (rad; + means the target is to the left)."""
         delta = self.target_xy() - self.head_xy()
         bearing = float(wrap_angle(math.atan2(delta[1], delta[0]) - self.head_heading()))
-        return float(np.hypot(*delta)), bearing
+        return math.hypot(delta[0], delta[1]), bearing

@@ -24,6 +24,28 @@ from snaketrack.hardware.robot_description import (
 )
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 
+DISTRACTOR_SHAPES = ("box", "cylinder", "sphere")
+
+
+@dataclass(frozen=True)
+class Distractor:
+    """A static object in view that is not the target (a box, a cylinder or a ball), with no collisions."""
+
+    name: str
+    """Geom name suffix: the geom is ``distractor_<name>``, its material the same."""
+    shape: str
+    """One of DISTRACTOR_SHAPES."""
+    pos: tuple[float, float, float]
+    """Centre in the world (m)."""
+    size: tuple[float, ...]
+    """MuJoCo geom size (m): box half-extents (3), cylinder (radius, half-height), sphere (radius,)."""
+    rgb: tuple[float, float, float]
+    """Colour, linear RGB in [0, 1]."""
+
+    def __post_init__(self):
+        if self.shape not in DISTRACTOR_SHAPES:
+            raise ValueError(f"distractor shape must be one of {DISTRACTOR_SHAPES}, got {self.shape!r}")
+
 
 @dataclass(frozen=True)
 class SceneSpec:
@@ -39,6 +61,9 @@ class SceneSpec:
     headlight_diffuse: float = 0.5
     top_light_diffuse: float = 0.45
     """Diffuse strength of the directional light shining straight down."""
+    distractors: tuple[Distractor, ...] = ()
+    """Other objects in view (calibration scenes: an orange box, a pink cylinder, skin, wood); none in
+    training. With none the MJCF is exactly the scene without the field."""
 
 
 def scene_xml(
@@ -52,6 +77,17 @@ def scene_xml(
         return " ".join(f"{v:.4f}" for v in c)
 
     a, d = scene.headlight_ambient, scene.headlight_diffuse
+    # appended to existing lines, so that a scene without distractors gives the same bytes as before
+    distractor_materials = "".join(
+        f'\n    <material name="distractor_{o.name}" rgba="{rgb(o.rgb)} 1" specular="0" shininess="0" '
+        'reflectance="0"/>'
+        for o in scene.distractors
+    )
+    distractor_geoms = "".join(
+        f'\n    <geom name="distractor_{o.name}" type="{o.shape}" pos="{rgb(o.pos)}" size="{rgb(o.size)}" '
+        f'material="distractor_{o.name}" contype="0" conaffinity="0"/>'
+        for o in scene.distractors
+    )
     return f"""
 <mujoco model="snake_tracking">
   <compiler angle="radian" autolimits="true"/>
@@ -69,7 +105,7 @@ def scene_xml(
       width="8" height="8"/>
     <material name="target" rgba="{rgb(scene.target_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
     <material name="floor" rgba="{rgb(scene.floor_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
-    <material name="robot" rgba="{rgb(scene.robot_rgb)} 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="robot" rgba="{rgb(scene.robot_rgb)} 1" specular="0" shininess="0" reflectance="0"/>{distractor_materials}
   </asset>
   <default>
     <default class="robot">
@@ -84,7 +120,7 @@ def scene_xml(
     <body name="target" mocap="true" pos="4 0 {scene.target_radius}">
       <geom name="target" type="sphere" size="{scene.target_radius}" material="target"
         contype="0" conaffinity="0"/>
-    </body>
+    </body>{distractor_geoms}
     {snake_body_xml(snake, interface)}
   </worldbody>
   <actuator>{snake_actuator_xml(snake)}</actuator>

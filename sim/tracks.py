@@ -14,6 +14,7 @@ The target's arc-length position along the track is advanced by a :class:`Target
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -50,10 +51,10 @@ class Track:
     def pose(self, s: float) -> tuple[np.ndarray, float]:
         """Position (2,) and heading (rad) at arc length `s` (m) from the start."""
         s = max(0.0, float(s))
-        i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._seg_len) - 1))
+        i = min(max(int(np.searchsorted(self._cum, s, side="right")) - 1, 0), len(self._seg_len) - 1)
         heading = float(self._seg_heading[i])
-        along = s - self._cum[i]
-        return self.points[i] + along * np.array([np.cos(heading), np.sin(heading)]), heading
+        along = s - float(self._cum[i])
+        return self.points[i] + along * np.array([math.cos(heading), math.sin(heading)]), heading
 
 
 def _polyline_from_headings(lengths, headings) -> np.ndarray:

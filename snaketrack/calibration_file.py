@@ -1,13 +1,15 @@
 """The calibration file: a camera's colour model with where, when and from what it was made (TOML).
 
-Format version 1::
+Format version 2::
 
     format = "snaketrack-colour-calibration"
-    version = 1
+    version = 2
 
-    [colour_model]            # snaketrack.colour_model.ColourModel
-    threshold = 0.02          # redness (in [0, 1]) at and below which a pixel is background
-    full_scale = 0.6          # redness at and above which a pixel is fully covered by the target
+    [colour_model]            # snaketrack.colour_model.ColourModel: the per-pixel target classifier (HSV)
+    hue_low = 172             # hue window [hue_low, hue_high] in OpenCV units (0-179, 2 deg each);
+    hue_high = 8              #   hue_low > hue_high wraps through 0 (red)
+    min_saturation = 120      # 0-255
+    min_value = 25            # 0-255
 
     [camera]
     name = "sim head_cam"     # free text: which camera this is
@@ -23,12 +25,16 @@ Format version 1::
     roi = [10, 20, 40, 30]    # optional: hand-given target region (x, y, w, h), pixels
 
     [separation]              # Separation (made by snaketrack.calibration.fit), shares in [0, 1]
-    target_found = 0.99
-    background_taken = 0.0
+    target_found = 0.99       # of the target's inner pixels, pooled over frames
+    background_taken = 0.0    # of the background pixels, pooled
+    worst_frame_target_found = 0.97
+    worst_frame_background_taken = 0.0004
     ...
 
-A reader of version 1 refuses any other version and any unknown field, since a field it does not know
-could change what the colour model means.
+A reader of version 2 refuses any other version and any unknown field, since a field it does not know
+could change what the colour model means. Version 1 files held a redness threshold and full scale (the row
+was red intensity, which confounds light with distance); they are refused with a message that says how
+to recalibrate.
 """
 
 from __future__ import annotations
@@ -50,7 +56,7 @@ except ModuleNotFoundError:  # Python 3.10: same API from the tomli backport
 from snaketrack.colour_model import ColourModel
 
 FORMAT = "snaketrack-colour-calibration"
-VERSION = 1
+VERSION = 2
 DEFAULT_SIM_PATH = Path(__file__).resolve().parent / "calibrations" / "default_sim.toml"
 """The shipped calibration of the simulated head camera (made by
 :mod:`snaketrack.sim.make_default_calibration`)."""
@@ -96,23 +102,28 @@ class Provenance:
 
 @dataclass(frozen=True)
 class Separation:
-    """How well a colour model separates target from background, over all frames that showed a target."""
+    """How well the classifier separates target from background on the frames it was fitted to.
+
+    Target pixels are the detected target's inner pixels (fully covered: the ball's edge, which it only
+    partly covers, is left out); background is everything beyond a ring around the target.
+    """
 
     target_found: float
-    """Share of target pixels the model gives intensity > 0, in [0, 1]."""
+    """Share of target pixels the classifier takes as target, pooled over frames, in [0, 1]."""
     background_taken: float
-    """Share of background pixels the model gives intensity > 0 (wrongly), in [0, 1]."""
+    """Share of background pixels the classifier takes as target (wrongly), pooled, in [0, 1]."""
     worst_frame_target_found: float
-    """The lowest per-frame share of target pixels found."""
+    """The lowest per-frame share of target pixels found (over frames with inner pixels)."""
+    worst_frame_background_taken: float
+    """The highest per-frame share of background pixels taken."""
     target_pixels: int
     background_pixels: int
     frames_used: int
     """Frames in which a target was found and which went into the fit."""
     frames_total: int
-    background_redness_quantile: float
-    """Background redness at quantile 1 - background_budget (what the threshold sits above)."""
-    target_redness_percentile: float
-    """Redness of fully covered target pixels at the full-scale percentile (what the full scale is)."""
+    frames_below_bar: int
+    """Frames used that on their own find less of the target or take more of the background than the bar
+    (95% and 0.1% by default)."""
 
 
 @dataclass(frozen=True)
@@ -240,6 +251,14 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
             f"{path}: calibration format version {version} is newer than this snaketrack reads ({VERSION}); "
             "upgrade snaketrack or recalibrate with this one"
         )
+    if version == 1:
+        raise CalibrationFileError(
+            f"{path}: calibration format version 1 (a redness threshold and full scale) is no longer read: the "
+            "policy's row is now the share of each cell the target covers, decided per pixel by a hue, "
+            "saturation and value classifier, so light no longer passes for distance. Recalibrate this camera "
+            "from pictures of the red ball: `snaketrack calibrate 'shots/*.png' --out "
+            f"{path.name} --overwrite`"
+        )
     if version != VERSION:
         raise CalibrationFileError(
             f"{path}: calibration format version {version} is not supported (this snaketrack reads version "
@@ -250,11 +269,7 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
         raise CalibrationFileError(f"{path}: unknown top-level fields {unknown} for format version {VERSION}")
 
     cm = root.sub("colour_model", {f.name for f in dataclasses.fields(ColourModel)})
-    values = {
-        f.name: cm.number(f.name, 0.0, 1.0) for f in dataclasses.fields(ColourModel) if f.name in cm.table
-    }
-    if "threshold" not in values or "full_scale" not in values:
-        raise cm.fail("threshold" if "threshold" not in values else "full_scale", "is missing")
+    values = {f.name: cm.count(f.name) for f in dataclasses.fields(ColourModel)}
     try:
         model = ColourModel(**values)
     except ValueError as err:
@@ -291,14 +306,10 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
     )
 
     sep = root.sub("separation", _SEPARATION_FIELDS)
-    sep_values = {}
-    for f in dataclasses.fields(Separation):
-        if f.type in ("int", int):
-            sep_values[f.name] = sep.count(f.name)
-        elif f.name in ("target_found", "background_taken", "worst_frame_target_found"):
-            sep_values[f.name] = sep.number(f.name, 0.0, 1.0)
-        else:
-            sep_values[f.name] = sep.number(f.name, -1.0, 1.0)
+    sep_values = {
+        f.name: sep.count(f.name) if f.type in ("int", int) else sep.number(f.name, 0.0, 1.0)
+        for f in dataclasses.fields(Separation)
+    }
     return Calibration(model, camera, provenance, Separation(**sep_values), version)
 
 

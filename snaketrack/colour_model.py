@@ -1,10 +1,19 @@
-"""Frame to red intensities: the one function the simulated and the real camera both go through.
+"""Frame to the policy's target row: the one path the simulated and the real camera both go through.
 
-A pixel's red intensity is its *redness* ``(R - max(G, B)) / 255`` mapped through a threshold and a
-full-scale value and clipped to [0, 1]. Redness is linear in how much of the pixel the target covers
-(a red ball over a grey background mixes linearly), so, as in the paper, the intensity grows as the target
-comes closer and covers more of each pixel. Calibration (``snaketrack calibrate``) chooses the threshold
-and full scale for a camera.
+1. :func:`target_mask` classifies every pixel: is this the target? The :class:`ColourModel` decides in
+   HSV, which separates hue from brightness: a hue window around red (wrapping through 0/180), a minimum
+   saturation and a minimum value. A dim red ball keeps its hue and saturation, so it stays the target
+   however the scene is lit; an orange box, a wooden floor or skin differ in hue or saturation.
+   Calibration (``snaketrack calibrate``) chooses the bounds for a camera.
+2. :func:`coverage_row` area-averages the mask onto the policy's grid and returns the sampled row: each of
+   its cells holds the share of the cell's area that the target covers, in [0, 1]. Light does not enter;
+   a nearer target covers more of each cell, so distance stays observable.
+
+:func:`extract_target_row` is the two in one (a BGR frame in, the row out). The simulator's ray-cast
+camera (:class:`snaketrack.sim.cameras.RayCastRowCamera`) computes the coverage of the row's cells
+directly, as a (1, grid.width) mask that :func:`coverage_row` passes through.
+
+OpenCV's HSV for 8-bit images: hue in [0, 180) (2 degrees a unit), saturation and value in [0, 255].
 """
 
 from __future__ import annotations
@@ -16,46 +25,58 @@ import numpy as np
 
 from snaketrack.interface import POLICY_INTERFACE, CameraGrid
 
+HUE_UNITS = 180
+"""OpenCV's 8-bit hue range: [0, 180), 2 degrees a unit."""
+
 
 @dataclass(frozen=True)
 class ColourModel:
-    """Parameters of the redness-to-intensity map."""
+    """The per-pixel target classifier: hue window, minimum saturation, minimum value (OpenCV HSV units).
 
-    threshold: float = 0.02
-    """Redness (in [0, 1]) at and below which a pixel counts as background (intensity 0)."""
-    full_scale: float = 0.6
-    """Redness at and above which a pixel counts as fully covered by the target (intensity 1)."""
+    A pixel is the target when its hue h is inside [hue_low, hue_high] (when hue_low > hue_high the window
+    wraps through 0, e.g. [170, 8] is red), its saturation is at least min_saturation and its value at
+    least min_value.
+    """
+
+    hue_low: int = 170
+    """First hue of the window, in [0, 180)."""
+    hue_high: int = 10
+    """Last hue of the window, in [0, 180); below hue_low when the window wraps through 0."""
+    min_saturation: int = 110
+    """Saturation (0-255) below which a pixel is not the target: greys, whites, pale skin, a grey floor."""
+    min_value: int = 20
+    """Value (0-255) below which a pixel is not the target: black, where hue means nothing."""
 
     def __post_init__(self):
-        if not (0.0 <= self.threshold < self.full_scale <= 1.0):
-            raise ValueError(
-                f"colour model needs 0 <= threshold < full_scale <= 1, got threshold={self.threshold}, "
-                f"full_scale={self.full_scale}; recalibrate with `snaketrack calibrate`"
-            )
+        for name in ("hue_low", "hue_high"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v < HUE_UNITS:
+                raise ValueError(
+                    f"colour model {name} must be a whole number in [0, {HUE_UNITS}), got {v!r}; "
+                    "recalibrate with `snaketrack calibrate`"
+                )
+        for name in ("min_saturation", "min_value"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v <= 255:
+                raise ValueError(
+                    f"colour model {name} must be a whole number in [0, 255], got {v!r}; "
+                    "recalibrate with `snaketrack calibrate`"
+                )
+
+    @property
+    def hue_width(self) -> int:
+        """Number of hue units inside the window."""
+        return (self.hue_high - self.hue_low) % HUE_UNITS + 1
+
+    def hue_ranges(self) -> list[tuple[int, int]]:
+        """The window as one or two inclusive [lo, hi] hue ranges without wrap."""
+        if self.hue_low <= self.hue_high:
+            return [(self.hue_low, self.hue_high)]
+        return [(self.hue_low, HUE_UNITS - 1), (0, self.hue_high)]
 
 
-def redness(pixels_bgr: np.ndarray) -> np.ndarray:
-    """Redness ``(R - max(G, B)) / 255`` of BGR uint8 pixels. Shape (..., 3) -> (...), in [-1, 1]."""
-    p = pixels_bgr.astype(np.float32)
-    return (p[..., 2] - np.maximum(p[..., 0], p[..., 1])) / 255.0
-
-
-def red_intensity(pixels_bgr: np.ndarray, model: ColourModel) -> np.ndarray:
-    """Red intensity in [0, 1] of BGR uint8 pixels. Shape (..., 3) -> (...), float32."""
-    r = redness(pixels_bgr)
-    return np.clip((r - model.threshold) / (model.full_scale - model.threshold), 0.0, 1.0).astype(np.float32)
-
-
-def sample_row_pixels(frame_bgr: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -> np.ndarray:
-    """The sampled row of `frame_bgr` at the policy's grid resolution, by area averaging.
-
-    Args:
-        frame_bgr: uint8 image, shape (H, W, 3), BGR as OpenCV delivers it. Either a full frame of any
-            size (area-resized to grid.height x grid.width) or, shape (1, grid.width, 3), the already
-            averaged sampled row (what the ray-cast camera produces).
-    Returns:
-        uint8 array, shape (grid.width, 3).
-    """
+def check_frame_bgr(frame_bgr: np.ndarray) -> None:
+    """Raise ValueError unless `frame_bgr` is a uint8 (H, W, 3) array with H, W >= 1."""
     if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
         shape = getattr(frame_bgr, "shape", None)
         raise ValueError(
@@ -65,18 +86,56 @@ def sample_row_pixels(frame_bgr: np.ndarray, grid: CameraGrid = POLICY_INTERFACE
         raise ValueError(
             f"expected a uint8 frame, got dtype {frame_bgr.dtype}; convert with frame.astype(np.uint8)"
         )
-    h, w = frame_bgr.shape[:2]
+    if frame_bgr.shape[0] == 0 or frame_bgr.shape[1] == 0:
+        raise ValueError(f"expected a non-empty frame, got shape {frame_bgr.shape}")
+
+
+def hsv_of(frame_bgr: np.ndarray) -> np.ndarray:
+    """OpenCV HSV of a uint8 BGR frame, shape (H, W, 3) uint8."""
+    check_frame_bgr(frame_bgr)
+    return cv2.cvtColor(np.ascontiguousarray(frame_bgr), cv2.COLOR_BGR2HSV)
+
+
+def mask_of_hsv(hsv: np.ndarray, model: ColourModel) -> np.ndarray:
+    """The classifier on an HSV image (H, W, 3) uint8: 1 where the target is, else 0, shape (H, W) uint8."""
+    out = None
+    for lo, hi in model.hue_ranges():
+        part = cv2.inRange(hsv, (lo, model.min_saturation, model.min_value), (hi, 255, 255))
+        out = part if out is None else cv2.bitwise_or(out, part)
+    return (out > 0).astype(np.uint8)
+
+
+def target_mask(frame_bgr: np.ndarray, model: ColourModel) -> np.ndarray:
+    """Which pixels of a BGR uint8 frame (H, W, 3) are the target: shape (H, W) uint8, 1 = target."""
+    return mask_of_hsv(hsv_of(frame_bgr), model)
+
+
+def coverage_row(mask: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -> np.ndarray:
+    """The sampled row of a target mask on the policy's grid: the share of each cell the target covers.
+
+    Args:
+        mask: target coverage per pixel in [0, 1], shape (H, W) (a classifier's 0/1 mask, any frame size at
+            least grid.width x grid.height, area-averaged to the grid with ``cv2.INTER_AREA``), or shape
+            (1, grid.width): the row's cells already (what the ray-cast camera computes), passed through.
+    Returns:
+        float32, shape (grid.width,), in [0, 1].
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise ValueError(f"expected a 2-D target mask (H, W), got shape {m.shape}")
+    h, w = m.shape
     if (h, w) == (1, grid.width):
-        return frame_bgr[0]
+        return m[0].astype(np.float32, copy=False)
     if h < grid.height or w < grid.width:
         raise ValueError(f"frame {w}x{h} is smaller than the policy's {grid.width}x{grid.height} grid")
+    m = m.astype(np.float32)
     if (h, w) != (grid.height, grid.width):
-        frame_bgr = cv2.resize(frame_bgr, (grid.width, grid.height), interpolation=cv2.INTER_AREA)
-    return frame_bgr[grid.row]
+        m = cv2.resize(m, (grid.width, grid.height), interpolation=cv2.INTER_AREA)
+    return np.clip(m[grid.row], 0.0, 1.0)
 
 
-def extract_red_row(
+def extract_target_row(
     frame_bgr: np.ndarray, model: ColourModel, grid: CameraGrid = POLICY_INTERFACE.camera
 ) -> np.ndarray:
-    """Frame to the policy's red-intensity row: shape (H, W, 3) uint8 BGR -> (grid.width,) float32 in [0, 1]."""
-    return red_intensity(sample_row_pixels(frame_bgr, grid), model)
+    """Frame to the policy's target row: (H, W, 3) uint8 BGR -> (grid.width,) float32 coverage in [0, 1]."""
+    return coverage_row(target_mask(frame_bgr, model), grid)

@@ -5,8 +5,8 @@ Every controller in the project has this shape, in training evaluation and in th
 :class:`Sensed` bundle, returning joint targets in radians (head to tail).
 
 - :class:`GaitEquationController`: the paper's baseline (section 4), a serpentine gait equation whose
-  steering bias C comes from a PI controller on the red pixels' horizontal moment and whose wave speed
-  comes from the red pixel count (the distance proxy).
+  steering bias C comes from a PI controller on the target pixels' horizontal moment and whose wave speed
+  comes from the target's pixel count (the distance proxy).
 - The ONNX policy (``snaketrack.onnx_policy.OnnxPolicyController``) builds the policy's
   observation from the same bundle.
 """
@@ -20,7 +20,7 @@ from typing import Protocol
 import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
-from snaketrack.colour_model import ColourModel, red_intensity
+from snaketrack.colour_model import ColourModel, target_mask
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.task import TASK
 
@@ -34,14 +34,27 @@ class Sensed:
         joint_pos: joint angles (rad), shape (num_joints,), head to tail.
         joint_vel: joint angular velocities (rad/s), shape (num_joints,).
         head_speed: head module velocity along its heading (m/s).
-        frame_bgr: the head camera's frame, uint8 BGR, shape (H, W, 3) (a (1, 32, 3) row is allowed).
+        frame_bgr: the head camera's frame, uint8 BGR, shape (H, W, 3); None when the camera delivers only
+            `target_mask` (the simulator's ray-cast row).
+        target_mask: the frame already classified: per-pixel target coverage in [0, 1], shape (H, W), or the
+            sampled row's cells, shape (1, 32); None: the controller classifies `frame_bgr` with its colour
+            model.
     """
 
     time_s: float
     joint_pos: np.ndarray
     joint_vel: np.ndarray
     head_speed: float
-    frame_bgr: np.ndarray
+    frame_bgr: np.ndarray | None
+    target_mask: np.ndarray | None = None
+
+    def mask(self, colour_model: ColourModel) -> np.ndarray:
+        """The target mask: `target_mask` when given, else `frame_bgr` through `colour_model`."""
+        if self.target_mask is not None:
+            return np.asarray(self.target_mask, dtype=np.float32)
+        if self.frame_bgr is None:
+            raise ValueError("Sensed has neither a frame nor a target mask; the camera gave nothing")
+        return target_mask(self.frame_bgr, colour_model)
 
 
 class Controller(Protocol):
@@ -65,9 +78,9 @@ class GaitParams:
 
     The defaults (rounded to 4 digits) are the result of ``python -m snaketrack.train.baseline_search``
     (random tracks only, never the test tracks; see ``reports/baseline_search.md``). The two reference
-    coverages were measured with the snake at rest and the ball 4 m straight ahead, under the colour model
-    threshold 0.02 / full scale 0.6 that the search ran with; the shipped calibration (full scale 0.5765)
-    gives 0.00132 and 0.0215, within 3%, so they were kept.
+    coverages were measured with the snake at rest and the ball 4 m straight ahead, with the red-intensity
+    row the search ran on; the target-coverage row gives 0.00137 (128 x 80 frame through the shipped
+    classifier) and 0.0208 (ray-cast row), within 5%, so they were kept.
     """
 
     amplitude: float = 0.5361
@@ -93,17 +106,17 @@ class GaitParams:
     speed_filter_s: float = 0.0
     """Time constant (s) of the first-order low-pass on the distance estimate; 0 turns the filter off.
     The search chose 0.0062 s, below the 0.05 s control period, which is the same as off: smoothing the
-    flickering red area delayed the speed loop more than it helped."""
+    flickering target area delayed the speed loop more than it helped."""
     reference_coverage: float = 0.0013
-    """Red coverage (mean red intensity over the frame) of a full image (e.g. 128 x 80) when the target is at
-    the desired distance. Coverage falls with the square of the distance."""
+    """Target coverage (mean of the target mask over the frame) of a full image (e.g. 128 x 80) when the
+    target is at the desired distance. Coverage falls with the square of the distance."""
     reference_coverage_row: float = 0.021
-    """Red coverage of a single sampled row (shape (1, W, 3), the ray-cast row) at the desired distance.
-    A row crosses the ball's disc, so its coverage falls with the distance itself."""
+    """Target coverage of the sampled row alone (shape (1, W), the ray-cast row) at the desired distance.
+    While the ball is taller than the row, its coverage falls with the distance itself."""
     desired_distance: float = TASK.desired_distance_m
     """The distance to keep (m)."""
     coverage_cos_power: float = 0.0
-    """p: the red coverage is multiplied by cos(theta) ** p before the distance estimate, theta the target's
+    """p: the target coverage is multiplied by cos(theta) ** p before the distance estimate, theta the target's
     angle off the optical axis (from the horizontal moment). A pinhole camera images an off-axis ball wider
     (by 1 / cos(theta) ** 2), so the uncorrected estimate reads it as nearer. 0 is the paper's baseline;
     1 is the behaviour-cloning teacher of ``snaketrack.train.pretrain --teacher-cos-power 1``, which on
@@ -120,11 +133,12 @@ def serpentine_wave(params: GaitParams, phase: float, num_joints: int) -> np.nda
 
 
 class GaitEquationController:
-    """The paper's gait-equation baseline, with a PI steering loop and a red-area speed loop.
+    """The paper's gait-equation baseline, with a PI steering loop and a target-area speed loop.
 
-    Works on any image size: the paper's 128 x 80 frame, or a (1, 32) row. The red "share" is the red
-    coverage, the mean red intensity over the frame (a fully red pixel counts 1, a partly covered one its
-    covered fraction), which is the paper's red pixel count made insensitive to pixel size. The distance
+    Works on any image size: the paper's 128 x 80 frame, or a (1, 32) row. The target's "share" is its
+    coverage, the mean of the target mask over the frame (a pixel the classifier marks counts 1; a cell of
+    the ray-cast row its covered fraction), which is the paper's red pixel count made insensitive to pixel
+    size. The distance
     estimate is d = desired_distance * (reference / coverage) ** (1 / k), k = 2 for a full image and k = 1
     for a single row, low-passed with ``speed_filter_s``.
 
@@ -156,25 +170,25 @@ class GaitEquationController:
         self._distance: float | None = None
         self._last_t: float | None = None
 
-    def perceive(self, frame_bgr: np.ndarray) -> tuple[float, float] | None:
-        """(horizontal moment in [-1, 1], + is right of centre; red coverage in [0, 1]) or None if no red.
+    def perceive(self, mask: np.ndarray) -> tuple[float, float] | None:
+        """(horizontal moment in [-1, 1], + is right of centre; coverage in [0, 1]) or None if no target.
 
         Args:
-            frame_bgr: uint8 BGR image, shape (H, W, 3).
+            mask: per-pixel target coverage in [0, 1], shape (H, W) (see :meth:`Sensed.mask`).
         """
-        inten = red_intensity(frame_bgr, self.colour_model)
-        mask = inten > 0.0
-        if not mask.any():
+        inten = np.asarray(mask, dtype=np.float32)
+        seen = inten > 0.0
+        if not seen.any():
             return None
         w = inten.shape[1]
-        cols = np.nonzero(mask)[1]
-        weights = inten[mask]
+        cols = np.nonzero(seen)[1]
+        weights = inten[seen]
         centroid = float((cols * weights).sum() / weights.sum())
         moment = (centroid + 0.5 - w / 2) / (w / 2)
         return moment, float(inten.mean())
 
     def estimate_distance(self, coverage: float, rows: int) -> float:
-        """Distance (m) from the red coverage of a frame with `rows` rows (see the class docstring)."""
+        """Distance (m) from the target coverage of a frame with `rows` rows (see the class docstring)."""
         p = self.params
         if rows == 1:
             return p.desired_distance * p.reference_coverage_row / coverage
@@ -188,7 +202,8 @@ class GaitEquationController:
             else max(0.0, sensed.time_s - self._last_t)
         )
         self._last_t = sensed.time_s
-        seen = self.perceive(sensed.frame_bgr)
+        mask = sensed.mask(self.colour_model)
+        seen = self.perceive(mask)
         if seen is not None:
             moment, coverage = seen
             if p.coverage_cos_power:
@@ -199,7 +214,7 @@ class GaitEquationController:
             self._bias = float(
                 np.clip(p.steer_kp * moment + p.steer_ki * self._integral, -p.steer_limit, p.steer_limit)
             )
-            raw = self.estimate_distance(coverage, sensed.frame_bgr.shape[0])
+            raw = self.estimate_distance(coverage, mask.shape[0])
             if self._distance is None or p.speed_filter_s <= 0:
                 self._distance = raw
             else:

@@ -12,14 +12,19 @@ field       size   unit    what
 joint_pos   8      rad     joint angles alpha_1..8, head to tail
 joint_vel   8      rad/s   joint angular velocities
 head_speed  1      m/s     head module's velocity along its heading
-red_row     32     1       red intensity of the sampled camera row, in [0, 1]
+target_row  32     1       share of each cell of the sampled camera row covered by the target, [0, 1]
 ==========  =====  ======  ==================================================
 
 Action: 8 values in [-1.5, 1.5], mapped linearly to joint targets in [-90 deg, +90 deg].
+
+The row was red intensity (redness times light) until interface ``9b51e9948cc61453``; it is now target
+coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`), so policies
+made for the old row are refused (:data:`RETIRED_INTERFACES` says why).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -82,17 +87,19 @@ class PolicyInterface:
     physics_timestep_s: float = 0.0125
     """MuJoCo timestep (s) used in simulation; control_period_s must be an integer multiple."""
 
-    @property
+    @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
         n = self.num_joints
         return (
             ObservationField("joint_pos", n, "rad", "joint angles, head to tail"),
             ObservationField("joint_vel", n, "rad/s", "joint angular velocities, head to tail"),
             ObservationField("head_speed", 1, "m/s", "head module velocity along its heading"),
-            ObservationField("red_row", self.camera.width, "1", "red intensity of the sampled camera row"),
+            ObservationField(
+                "target_row", self.camera.width, "1", "share of each sampled-row cell the target covers"
+            ),
         )
 
-    @property
+    @functools.cached_property
     def obs_size(self) -> int:
         return sum(f.size for f in self.fields)
 
@@ -172,3 +179,13 @@ class PolicyInterface:
 
 POLICY_INTERFACE = PolicyInterface()
 """The one interface this version of the code speaks."""
+
+RETIRED_INTERFACES: dict[str, str] = {
+    "9b51e9948cc61453": (
+        "its camera row is red intensity (redness times light), which this version replaced with target "
+        "coverage (the share of each cell the calibrated colour classifier marks as the target), so the same "
+        "49 numbers now mean something else; retrain or fine-tune it on the coverage row "
+        "(`make policy`)"
+    ),
+}
+"""Interface hashes of earlier versions, and why a policy made for one cannot run on this one."""

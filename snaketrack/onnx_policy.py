@@ -4,9 +4,10 @@
 (:func:`snaketrack.policy_file.check_policy_interface`), runs it with onnxruntime (CPU, one thread) and builds
 the observation with :meth:`POLICY_INTERFACE.pack_observation <snaketrack.interface.PolicyInterface.pack_observation>`
 from a :class:`~snaketrack.controller.Sensed` bundle: joint angles and velocities from servo feedback, the
-head speed, and the red row ``extract_red_row(frame_bgr, colour_model)``. The graph's output is already in
-joint radians (normalisation, clipping and scaling are inside the graph), so it is returned as is.
-The evaluation (``snaketrack eval --policy``) passes the ray-cast (1, 32, 3) row as ``frame_bgr``.
+head speed, and the target row ``coverage_row(sensed.mask(colour_model))`` (the camera frame through the
+calibrated classifier). The graph's output is already in joint radians (normalisation, clipping and
+scaling are inside the graph), so it is returned as is. The evaluation (``snaketrack eval --policy``)
+passes the ray-cast row's coverage as ``target_mask``.
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
-from snaketrack.colour_model import ColourModel, extract_red_row
+from snaketrack.colour_model import ColourModel, coverage_row
 from snaketrack.controller import Sensed
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
     OUTPUT_NAME,
@@ -34,8 +35,10 @@ class OnnxPolicyController:
 
     Args:
         path: the .onnx file written by ``snaketrack export``.
-        colour_model: frame -> red intensity parameters (from the calibration file).
+        colour_model: the per-pixel target classifier (from the calibration file).
         interface: the interface this code speaks; a file for another one is refused.
+        allow_retired_interface: run a file of a retired interface (same sizes, other meaning) anyway: only
+            for a demonstrator in training whose actions start a fine-tune, never on a robot.
     Raises:
         PolicyInterfaceMismatch: the file was exported for another observation/action interface.
         PolicyFileError: missing, corrupt, not made by the exporter, or with the wrong input/output shape.
@@ -50,6 +53,7 @@ class OnnxPolicyController:
         path: str | Path,
         colour_model: ColourModel | None = None,
         interface: PolicyInterface = POLICY_INTERFACE,
+        allow_retired_interface: bool = False,
     ):
         import onnxruntime as ort
 
@@ -57,7 +61,8 @@ class OnnxPolicyController:
         self.interface = interface
         self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.metadata = load_policy_metadata(self.path)
-        check_policy_interface(self.metadata, interface)
+        if not (allow_retired_interface and self.metadata.get("interface_hash") in RETIRED_INTERFACES):
+            check_policy_interface(self.metadata, interface)
         self.name = f"onnx:{self.path.stem}"
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
@@ -116,7 +121,7 @@ class OnnxPolicyController:
                 "joint_pos": sensed.joint_pos,
                 "joint_vel": sensed.joint_vel,
                 "head_speed": sensed.head_speed,
-                "red_row": extract_red_row(sensed.frame_bgr, self.colour_model, self.interface.camera),
+                "target_row": coverage_row(sensed.mask(self.colour_model), self.interface.camera),
             }
         )
 

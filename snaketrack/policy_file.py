@@ -29,11 +29,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 
 FORMAT_VERSION = "1"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "actions"
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "default.onnx"
+"""The policy this package ships (``make policy`` makes it)."""
+
 REQUIRED_KEYS = ("snaketrack.format", "interface", "interface_hash", "env_id", "control_period_s")
 
 
@@ -83,6 +86,12 @@ def check_policy_interface(meta: dict[str, str], interface: PolicyInterface = PO
     except json.JSONDecodeError:
         theirs = {}
     ours = interface.to_dict()
+    retired = RETIRED_INTERFACES.get(meta.get("interface_hash", ""))
+    if retired is not None:
+        raise PolicyInterfaceMismatch(
+            f"policy made for the retired interface {meta.get('interface_hash')} (this code speaks "
+            f"{interface.hash}): {retired}"
+        )
     diffs = [f"{k}: file {theirs.get(k)!r} vs code {ours[k]!r}" for k in ours if theirs.get(k) != ours[k]]
     raise PolicyInterfaceMismatch(
         f"policy interface mismatch (file hash {meta.get('interface_hash')}, code hash {interface.hash}): "

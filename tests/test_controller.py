@@ -1,4 +1,4 @@
-"""The gait-equation controller's perception: steering moment, red coverage, and the distance estimate."""
+"""The gait-equation controller's perception: steering moment, target coverage, and the distance estimate."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from snaketrack.calibration_file import default_colour_model
+from snaketrack.colour_model import target_mask
 from snaketrack.controller import GaitEquationController, GaitParams, Sensed
 from snaketrack.interface import POLICY_INTERFACE
 
@@ -36,7 +38,7 @@ def test_a_centred_ball_reads_the_same_with_and_without_the_perspective_correcti
 @pytest.mark.parametrize("power", [1.0, 2.0])
 def test_an_off_axis_ball_is_read_farther_by_cos_theta_to_the_power(power):
     frame = _row_with_ball(26)  # columns 26-27, centroid 26.5: moment (26.5 + 0.5 - 16) / 16
-    moment, _ = GaitEquationController(camera="raycast").perceive(frame)
+    moment, _ = GaitEquationController(camera="raycast").perceive(target_mask(frame, default_colour_model()))
     assert moment == pytest.approx(11 / 16)
     theta = math.atan(moment * math.tan(math.radians(POLICY_INTERFACE.camera.fovx_deg) / 2))
     plain = _estimated_distance(GaitParams(), frame)

@@ -9,11 +9,11 @@ from snaketrack.interface import POLICY_INTERFACE, CameraGrid, PolicyInterface
 def test_layout_is_the_papers_table_1():
     i = POLICY_INTERFACE
     assert i.obs_size == 49
-    assert [f.name for f in i.fields] == ["joint_pos", "joint_vel", "head_speed", "red_row"]
+    assert [f.name for f in i.fields] == ["joint_pos", "joint_vel", "head_speed", "target_row"]
     assert i.obs_slice("joint_pos") == slice(0, 8)
     assert i.obs_slice("joint_vel") == slice(8, 16)
     assert i.obs_slice("head_speed") == slice(16, 17)
-    assert i.obs_slice("red_row") == slice(17, 49)
+    assert i.obs_slice("target_row") == slice(17, 49)
     with pytest.raises(KeyError, match="no observation field"):
         i.obs_slice("pixels")
 
@@ -37,13 +37,13 @@ def test_pack_observation_orders_parts_and_checks_sizes():
         "joint_pos": np.arange(8),
         "joint_vel": np.arange(8) + 10,
         "head_speed": 0.5,
-        "red_row": np.ones(32),
+        "target_row": np.ones(32),
     }
     obs = i.pack_observation(parts)
     assert obs.dtype == np.float32 and obs.shape == (49,)
     assert obs[i.obs_slice("joint_vel")][0] == 10 and obs[16] == 0.5 and obs[48] == 1.0
-    with pytest.raises(ValueError, match="red_row.*31 values"):
-        i.pack_observation({**parts, "red_row": np.ones(31)})
+    with pytest.raises(ValueError, match="target_row.*31 values"):
+        i.pack_observation({**parts, "target_row": np.ones(31)})
     with pytest.raises(ValueError, match="missing"):
         i.pack_observation({k: v for k, v in parts.items() if k != "head_speed"})
 

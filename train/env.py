@@ -1,7 +1,9 @@
 """``SnakeTracking-v0``: follow the red ball with the head camera, keeping 4 m away (Bing et al. 2020).
 
 Observation: the 49 values of :data:`snaketrack.interface.POLICY_INTERFACE` (joint angles and
-velocities, head speed, 32 red intensities of the sampled camera row). Action: 8 values in [-1.5, 1.5],
+velocities, head speed, and the sampled camera row's 32 cells, each the share of it the target covers:
+exact from the ray-cast camera, or the rendered frame through the calibrated colour classifier; under
+domain randomization the row is corrupted by :mod:`snaketrack.train.perception_noise`). Action: 8 values in [-1.5, 1.5],
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s.
 
 One control step, in this order (docs/reference.md section 6):
@@ -14,7 +16,7 @@ One control step, in this order (docs/reference.md section 6):
 So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion. Two
 optional shaping terms (:class:`RewardConfig`, off by default) pay for small distance and bearing errors.
 
-``terminated``: the target has not shown in the sampled row (no pixel with intensity > 0) for
+``terminated``: the target has not covered any cell of the sampled row (before perception noise) for
 ``lost_after_s`` seconds. ``truncated``: the step limit.
 """
 
@@ -28,13 +30,14 @@ import gymnasium as gym
 import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
-from snaketrack.colour_model import ColourModel, extract_red_row
+from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track
 from snaketrack.task import TASK
+from snaketrack.train.perception_noise import RowCorruptor
 from snaketrack.train.randomization import DomainRandomization, PhysicsRandomizer, nominal_draw, sample
 
 CAMERA_SOURCES = ("raycast", "render")
@@ -91,7 +94,8 @@ class EnvConfig:
     snake: SnakeSpec = field(default_factory=SnakeSpec)
     scene: SceneSpec = field(default_factory=SceneSpec)
     colour_model: ColourModel = field(default_factory=default_colour_model)
-    """The red-intensity map; by default the calibration shipped for the simulated camera."""
+    """The per-pixel target classifier of the rendered camera; by default the calibration shipped for the
+    simulated camera."""
 
     def __post_init__(self):
         if self.camera not in CAMERA_SOURCES:
@@ -140,7 +144,7 @@ class SnakeTrackingEnv(gym.Env):
         )
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
         high = np.full(interface.obs_size, np.inf, dtype=np.float32)
-        row = interface.obs_slice("red_row")
+        row = interface.obs_slice("target_row")
         low[row], high[row] = 0.0, 1.0
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._lost_limit = max(1, round(config.lost_after_s / self.dt))
@@ -150,7 +154,7 @@ class SnakeTrackingEnv(gym.Env):
         from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera
 
         if self.config.camera == "raycast":
-            return RayCastRowCamera(self.robot.model, self.config.scene, self.interface.camera)
+            return RayCastRowCamera(self.robot.model, self.interface.camera)
         w, h = self.config.render_size
         return RenderedCamera(self.robot.model, w, h)
 
@@ -162,7 +166,7 @@ class SnakeTrackingEnv(gym.Env):
         return self._camera
 
     def camera_frame(self) -> np.ndarray:
-        """The head camera's current BGR frame from the configured source."""
+        """The head camera's current output: the BGR frame (render) or the row's coverage (1, 32) (raycast)."""
         return self.camera.frame(self.robot.data)
 
     # -- gym API --------------------------------------------------------------------------------------
@@ -175,8 +179,7 @@ class SnakeTrackingEnv(gym.Env):
             draw = nominal_draw(cfg.snake, cfg.scene, cfg.pace.speed)
         self.draw = draw
         self._randomizer.apply(draw)
-        if hasattr(self.camera, "set_scene"):
-            self.camera.set_scene(draw.scene)
+        self._corrupt_row = RowCorruptor(draw.perception, rng)
         options = options or {}
         track_name = options.get("track", cfg.track)
         track_seed = options.get("track_seed", cfg.track_seed)
@@ -193,7 +196,7 @@ class SnakeTrackingEnv(gym.Env):
         self._last_targets = q0.copy()
         self._steps = 0
         self._unseen = 0
-        self._last_row = self._red_row()
+        self._last_row = self._target_row()
         obs = self._observation()
         info = self._info()
         info.update(
@@ -224,8 +227,8 @@ class SnakeTrackingEnv(gym.Env):
         terms = reward_terms(d_before, d_after, bearing_after, cfg.reward)
         reward = sum(terms.values())
         self._steps += 1
-        self._last_row = self._red_row()
-        self._unseen = 0 if self._last_row.max() > 0.0 else self._unseen + 1
+        self._last_row = self._target_row()
+        self._unseen = 0 if self._visible else self._unseen + 1
         terminated = self._unseen >= self._lost_limit
         truncated = self._steps >= cfg.max_steps
         info = self._info()
@@ -233,14 +236,29 @@ class SnakeTrackingEnv(gym.Env):
         info["d_before"], info["d_after"] = d_before, d_after
         return self._observation(), reward, terminated, truncated, info
 
-    def _red_row(self) -> np.ndarray:
-        self._last_frame = self.camera_frame()
-        return extract_red_row(self._last_frame, self.config.colour_model, self.interface.camera)
+    def _target_row(self) -> np.ndarray:
+        """This step's observed row; records the frame, the mask and whether the target was truly in view."""
+        out = self.camera_frame()
+        if self.config.camera == "raycast":
+            self._last_frame, mask = None, out
+        else:
+            self._last_frame, mask = out, target_mask(out, self.config.colour_model)
+        exact = coverage_row(mask, self.interface.camera)
+        self._visible = bool(exact.max() > 0.0)
+        row = self._corrupt_row(exact)
+        self._last_mask = row[None, :] if self._corrupt_row.active or mask.shape[0] == 1 else mask
+        return row
 
     @property
-    def last_frame(self) -> np.ndarray:
-        """The BGR frame the latest observation's red row was taken from (no second render)."""
+    def last_frame(self) -> np.ndarray | None:
+        """The BGR frame the latest observation's row was taken from (render), None for the ray-cast row."""
         return self._last_frame
+
+    @property
+    def last_mask(self) -> np.ndarray:
+        """The target mask the latest observation's row was taken from: (H, W) in [0, 1] from the rendered
+        frame's classifier, or the row itself, (1, 32), from the ray-cast camera or after perception noise."""
+        return self._last_mask
 
     def _observation(self) -> np.ndarray:
         draw, rng = self.draw, self.np_random
@@ -251,7 +269,7 @@ class SnakeTrackingEnv(gym.Env):
             qd = qd + rng.normal(0, draw.joint_vel_noise, n)
             v = v + rng.normal(0, draw.head_speed_noise)
         return self.interface.pack_observation(
-            {"joint_pos": q, "joint_vel": qd, "head_speed": v, "red_row": self._last_row}
+            {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
         )
 
     def _info(self) -> dict:
@@ -263,7 +281,7 @@ class SnakeTrackingEnv(gym.Env):
             "head_heading": r.head_heading(),
             "distance": d,
             "bearing_error": bearing,
-            "target_visible": bool(self._last_row.max() > 0.0),
+            "target_visible": self._visible,
             "steps_unseen": self._unseen,
             "time": self._steps * self.dt,
         }

@@ -21,6 +21,7 @@ import numpy as np
 
 from snaketrack.controller import Controller, Sensed
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule
 from snaketrack.train.randomization import DomainRandomization
 
@@ -100,6 +101,8 @@ def run_episode(
     steps: int = 3000,
     camera: str | None = None,
     randomization: DomainRandomization | None = None,
+    scene: SceneSpec | None = None,
+    render_size: tuple[int, int] | None = None,
 ) -> Trajectory:
     """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
 
@@ -111,6 +114,8 @@ def run_episode(
         steps: step limit (3000 in the paper's evaluation: 150 s).
         camera: "raycast" or "render"; None asks the controller (see :func:`controller_camera`).
         randomization: domain randomization, None (off) for evaluation.
+        scene: the world's colours and lights (None: the nominal SceneSpec()).
+        render_size: (width, height) of the rendered camera's frame (None: the env's default, 128 x 80).
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """
@@ -126,6 +131,8 @@ def run_episode(
             max_steps=steps,
             camera=camera,
             randomization=randomization,
+            **({} if scene is None else {"scene": scene}),
+            **({} if render_size is None else {"render_size": render_size}),
         )
     )
     iface = env.interface
@@ -145,6 +152,7 @@ def run_episode(
                 joint_vel=obs[sl_qd].astype(np.float64),
                 head_speed=float(obs[sl_v][0]),
                 frame_bgr=env.last_frame,
+                target_mask=env.last_mask,
             )
             targets = np.asarray(controller.act(sensed), dtype=np.float64)
             obs, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)

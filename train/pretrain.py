@@ -50,6 +50,9 @@ class PretrainConfig:
     teacher_policy: str | None = None
     """An exported policy (.onnx) to demonstrate instead of the baseline: its demonstrations can anchor a
     fine-tune to a trained policy rather than to the baseline (``snaketrack train --bc-demonstrations``)."""
+    teacher_retired_interface: bool = False
+    """Let `teacher_policy` be a file of a retired interface (its weights on this interface's inputs): how
+    the coverage-row policy was fine-tuned from the red-intensity one (reports/policy/TRAINING.md)."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
 
@@ -60,7 +63,13 @@ class _Expert:
     def __init__(self, cfg: PretrainConfig):
         from snaketrack.onnx_policy import OnnxPolicyController
 
-        self.policy = None if cfg.teacher_policy is None else OnnxPolicyController(cfg.teacher_policy)
+        self.policy = (
+            None
+            if cfg.teacher_policy is None
+            else OnnxPolicyController(
+                cfg.teacher_policy, allow_retired_interface=cfg.teacher_retired_interface
+            )
+        )
         self.baseline = (
             GaitEquationController(replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power))
             if self.policy is None
@@ -94,7 +103,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         expert.reset()
         for k in range(cfg.train.max_episode_steps):
-            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame)
+            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame, env.last_mask)
             label = expert.act(obs, sensed) / scale
             obs_buf[n], act_buf[n] = obs, label
             n += 1

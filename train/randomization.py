@@ -7,7 +7,7 @@ values. The env records every draw in ``info["randomization"]`` at reset. Evalua
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -15,6 +15,7 @@ import numpy as np
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.task import TASK
+from snaketrack.train.perception_noise import PerceptionDraw, PerceptionRandomization, sample_perception
 
 
 @dataclass(frozen=True)
@@ -38,12 +39,14 @@ class DomainRandomization:
     """Std of the joint velocity noise (rad/s)."""
     head_speed_noise: float = 0.02
     """Std of the head speed noise (m/s)."""
-    brightness_scale: tuple[float, float] = (0.8, 1.2)
-    """Factor on all light strengths."""
+    brightness_scale: tuple[float, float] = (0.3, 2.0)
+    """Factor on all light strengths (the rendered camera's; the ray-cast coverage row does not see light)."""
     colour_jitter: float = 0.05
     """Each colour channel of the target, floor and sky is shifted by U(-jitter, jitter)."""
     target_speed: tuple[float, float] = (0.25, 0.35)
     """Target speed along the track (m/s)."""
+    perception: PerceptionRandomization = field(default_factory=PerceptionRandomization)
+    """What a real camera and classifier do to the row (:mod:`snaketrack.train.perception_noise`)."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,7 @@ class Draw:
     head_speed_noise: float = 0.0
     scene: SceneSpec = SceneSpec()
     target_speed: float = TASK.target_speed_m_s
+    perception: PerceptionDraw = PerceptionDraw()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,6 +107,7 @@ def sample(cfg: DomainRandomization, rng: np.random.Generator, snake: SnakeSpec,
         head_speed_noise=cfg.head_speed_noise,
         scene=drawn_scene,
         target_speed=u(cfg.target_speed),
+        perception=sample_perception(cfg.perception, rng),
     )
 
 

@@ -1,28 +1,58 @@
-"""`snaketrack calibrate` end to end on rendered frames written to disk, and each bad input (exit code 2)."""
+"""`snaketrack calibrate` end to end on the committed calibration set and on frames written to disk, and
+each bad input (exit code 2)."""
 
 from __future__ import annotations
 
 import re
+import shutil
+import time
 
 import cv2
 import numpy as np
 import pytest
-from calibration_scenes import scene_frames
+from calibration_scenes import DATA, committed_set, scores_on_truth
 
 from snaketrack import cli
 from snaketrack.calibration.calibrate_cli import main
 from snaketrack.calibration.frame_sources import FrameSourceError, read_camera
 from snaketrack.calibration_file import load_calibration
+from snaketrack.colour_model import target_mask
 
 
 @pytest.fixture
 def shots(tmp_path):
-    """Eight rendered frames of the nominal scene as PNG files; returns their folder."""
+    """Eight frames of the committed set as PNG files; returns their folder."""
     folder = tmp_path / "shots"
     folder.mkdir()
-    for i, f in enumerate(scene_frames("nominal")[:8]):
-        cv2.imwrite(str(folder / f"shot_{i}.png"), f.bgr)
+    for i, s in enumerate(committed_set()[:8]):
+        cv2.imwrite(str(folder / f"shot_{i}.png"), s.bgr)
     return folder
+
+
+def test_calibrates_the_committed_set(tmp_path, capsys, monkeypatch):
+    """The must-show through the command: the set's 36 frames (lights 0.3x-2x, four floors, four skies,
+    orange, pink, skin-coloured and wooden things), scored against the true masks."""
+    folder = tmp_path / "set"
+    shutil.copytree(DATA, folder, ignore=shutil.ignore_patterns("*_mask.png"))
+    monkeypatch.chdir(folder)
+    start = time.perf_counter()
+    assert main(["s*.png", "--out", "cam.toml"]) == 0
+    seconds = time.perf_counter() - start
+    printed = capsys.readouterr().out
+    assert "colour model: hue 163-5 (326-10 deg), saturation >= 184 (0.72), value >= 16 (0.06)" in printed
+    assert re.search(
+        r"s03_beige_pink_l1_d\S+\.png +target 100\.0% of +\d+ +background 0\.000% of 15\d\d\d", printed
+    )
+    assert "target pixels found:         100.00%" in printed and "do not meet the bar" not in printed
+    cal = load_calibration(folder / "cam.toml")
+    assert cal.made.frame_count == cal.separation.frames_used == 36
+    assert cal.separation.target_found == 1.0 and cal.separation.background_taken == 0.0
+    shots = committed_set()
+    masks = [target_mask(s.bgr, cal.colour_model) for s in shots]
+    assert scores_on_truth(masks, shots) == (1.0, 0.0, 1.0, 0.0)  # on the truth: all found, none taken
+    assert seconds < 10.0  # measured about 0.6 s, reading the 36 files included
+    overlay = cv2.imread(str(folder / "cam_overlay.png"))
+    assert overlay is not None and overlay.shape == (200 * 4, 320 * 4, 3)  # 16 tiles of 320 x 200
 
 
 def test_calibrates_from_images(shots, tmp_path, capsys):
@@ -33,10 +63,37 @@ def test_calibrates_from_images(shots, tmp_path, capsys):
     cal = load_calibration(out)
     assert cal.camera.name == "test cam" and (cal.camera.width, cal.camera.height) == (160, 100)
     assert cal.made.frame_count == 8 and cal.made.sources == (str(shots / "*.png"),)
-    assert cal.separation.target_found >= 0.98 and cal.separation.background_taken <= 0.001
-    assert cal.colour_model.threshold == pytest.approx(0.02)
+    assert cal.separation.target_found >= 0.95 and cal.separation.background_taken <= 0.001
     overlay = cv2.imread(str(tmp_path / "cam_overlay.png"))
     assert overlay is not None and overlay.ndim == 3
+
+
+def test_refuses_exit_2_naming_the_colours_in_the_way(shots, tmp_path, capsys):
+    """A box of the ball's own red beside it in every frame: no bounds separate them."""
+    for i, s in enumerate(committed_set()[:8]):
+        frame = s.bgr.copy()
+        ys, xs = np.nonzero(s.target_mask)
+        x0 = 4 if xs.mean() > 80 else 150
+        frame[88:94, x0 : x0 + 5] = s.bgr[s.inner].mean(axis=0).round() if s.inner.any() else (12, 12, 200)
+        cv2.imwrite(str(shots / f"shot_{i}.png"), frame)
+    out = tmp_path / "cam.toml"
+    assert main([str(shots / "*.png"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("snaketrack calibrate: error: cannot separate the target from the background")
+    assert re.search(r"In the way: red \(hue \d+ deg, saturation 0\.\d\d, value 0\.\d\d; \d+ pixels\) in \d frames: "
+                     r"\S+shot_\d\.png, ", err), err  # fmt: skip
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_unwritable_out_gives_a_message(shots, tmp_path, capsys):
+    (tmp_path / "a_file").write_text("not a folder")
+    for out in (tmp_path / "a_file" / "cam.toml", tmp_path):
+        assert main([str(shots / "*.png"), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"snaketrack calibrate: error: --out {out}: cannot write there"), err
+    bad_overlay = ["--out", str(tmp_path / "ok.toml"), "--overlay", str(tmp_path / "a_file" / "o.png")]
+    assert main([str(shots / "*.png"), *bad_overlay]) == 2
+    assert "--overlay" in capsys.readouterr().err and not (tmp_path / "ok.toml").exists()
 
 
 def test_refuses_to_overwrite_without_the_flag(shots, tmp_path, capsys):
@@ -60,8 +117,8 @@ def test_calibrates_from_a_video(tmp_path):
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 100))
     if not writer.isOpened():
         pytest.skip("this OpenCV build cannot write MJPG video")
-    for f in scene_frames("nominal"):
-        writer.write(f.bgr)
+    for s in committed_set()[8:20]:
+        writer.write(s.bgr)
     writer.release()
     out = tmp_path / "video.toml"
     assert main(["--video", str(path), "--frames", "5", "--step", "2", "--out", str(out)]) == 0

@@ -25,7 +25,7 @@ from snaketrack.colour_model import ColourModel
 
 def make_calibration(**model) -> Calibration:
     return Calibration(
-        colour_model=ColourModel(**model) if model else ColourModel(0.031, 0.587),
+        colour_model=ColourModel(**model) if model else ColourModel(172, 8, 120, 25),
         camera=CameraInfo("head cam", "cv2:0", 640, 480),
         made=Provenance(
             utc=datetime(2025, 3, 4, 5, 6, 7, tzinfo=timezone.utc),
@@ -33,7 +33,7 @@ def make_calibration(**model) -> Calibration:
             sources=("shots/*.png", "more.png"),
             roi=(10, 20, 30, 40),
         ),
-        separation=Separation(0.995, 0.0002, 0.97, 1234, 567890, 11, 12, 0.011, 0.587),
+        separation=Separation(0.995, 0.0002, 0.97, 0.0008, 1234, 567890, 11, 12, 1),
     )
 
 
@@ -42,7 +42,8 @@ def test_round_trip(tmp_path):
     path = save_calibration(cal, tmp_path / "cam.toml")
     assert load_calibration(path) == cal
     text = path.read_text()
-    assert 'format = "snaketrack-colour-calibration"' in text and "version = 1" in text
+    assert 'format = "snaketrack-colour-calibration"' in text and "version = 2" in text
+    assert "[colour_model]\nhue_low = 172\nhue_high = 8\nmin_saturation = 120\nmin_value = 25\n" in text
     no_roi = Calibration(
         cal.colour_model, cal.camera, Provenance(cal.made.utc, 1, ("a.png",)), cal.separation
     )
@@ -53,21 +54,23 @@ def test_never_overwrites_silently(tmp_path):
     path = save_calibration(make_calibration(), tmp_path / "cam.toml")
     before = path.read_text()
     with pytest.raises(FileExistsError, match="overwrite"):
-        save_calibration(make_calibration(threshold=0.05, full_scale=0.5), path)
+        save_calibration(make_calibration(hue_low=0, hue_high=9), path)
     assert path.read_text() == before
-    save_calibration(make_calibration(threshold=0.05, full_scale=0.5), path, overwrite=True)
-    assert load_calibration(path).colour_model == ColourModel(0.05, 0.5)
+    save_calibration(make_calibration(hue_low=0, hue_high=9), path, overwrite=True)
+    assert load_calibration(path).colour_model == ColourModel(0, 9)
 
 
 def test_shipped_default_for_the_simulated_camera():
     cal = default_calibration()
     assert default_colour_model() == cal.colour_model
-    # close to the ColourModel() defaults training uses (0.02, 0.6)
-    assert cal.colour_model.threshold == pytest.approx(ColourModel().threshold, abs=0.01)
-    assert cal.colour_model.full_scale == pytest.approx(ColourModel().full_scale, abs=0.05)
+    m = cal.colour_model
+    # made by snaketrack.sim.make_default_calibration from 72 frames spanning lights 0.3x-2x and the
+    # training env's colour jitter: hue 162-16 (324-32 deg), saturation >= 128 (0.50), value >= 12 (0.05)
+    assert (m.hue_low, m.hue_high, m.min_saturation, m.min_value) == (162, 16, 128, 12)
     assert (cal.camera.width, cal.camera.height) == (160, 100)
-    assert cal.separation.target_found >= 0.99 and cal.separation.background_taken <= 0.001
-    assert cal.made.frame_count == cal.separation.frames_used == 30
+    assert cal.separation.target_found == 1.0 and cal.separation.background_taken == 0.0
+    assert cal.separation.frames_below_bar == 0
+    assert cal.made.frame_count == cal.separation.frames_used == 72
 
 
 def write_doc(tmp_path, doc: dict, name="bad.toml"):
@@ -101,20 +104,30 @@ def test_malformed_toml(tmp_path):
     ("change", "message"),
     [
         (lambda d: d.update(format="something-else"), "not a snaketrack colour calibration file"),
-        (lambda d: d.update(version=2), "version 2 is newer"),
+        (lambda d: d.update(version=3), "version 3 is newer"),
         (lambda d: d.update(version=0), "version 0 is not supported"),
         (lambda d: d.pop("version"), "'version' should be a whole number"),
         (lambda d: d.update(extra={"a": 1}), r"unknown top-level fields \['extra'\]"),
         (lambda d: d.pop("colour_model"), "'colour_model' is missing"),
-        (lambda d: d["colour_model"].pop("full_scale"), "'colour_model.full_scale' is missing"),
-        (lambda d: d["colour_model"].update(threshold="low"), "'colour_model.threshold' should be a number"),
-        (lambda d: d["colour_model"].update(threshold=True), "'colour_model.threshold' should be a number"),
+        (lambda d: d["colour_model"].pop("min_value"), "'colour_model.min_value' is missing"),
         (
-            lambda d: d["colour_model"].update(full_scale=1.5),
-            r"'colour_model.full_scale' should be in \[0, 1\]",
+            lambda d: d["colour_model"].update(hue_low="red"),
+            "'colour_model.hue_low' should be a whole number",
         ),
-        (lambda d: d["colour_model"].update(threshold=0.7), "threshold < full_scale"),
-        (lambda d: d["colour_model"].update(gain=2.0), r"'colour_model' has unknown fields \['gain'\]"),
+        (lambda d: d["colour_model"].update(hue_low=True), "'colour_model.hue_low' should be a whole number"),
+        (
+            lambda d: d["colour_model"].update(hue_high=4.5),
+            "'colour_model.hue_high' should be a whole number",
+        ),
+        (lambda d: d["colour_model"].update(hue_high=180), r"hue_high must be a whole number in \[0, 180\)"),
+        (
+            lambda d: d["colour_model"].update(min_saturation=300),
+            r"min_saturation must be a whole number in \[0, 255\]",
+        ),
+        (
+            lambda d: d["colour_model"].update(threshold=0.02),
+            r"'colour_model' has unknown fields \['threshold'\]",
+        ),
         (lambda d: d["camera"].update(width=0), "'camera.width' should be at least 1"),
         (lambda d: d["camera"].update(height=4.5), "'camera.height' should be a whole number"),
         (lambda d: d["made"].update(utc="yesterday"), "'made.utc' should be an ISO date-time"),
@@ -126,6 +139,10 @@ def test_malformed_toml(tmp_path):
             r"'separation.target_found' should be in \[0, 1\]",
         ),
         (lambda d: d["separation"].pop("frames_used"), "'separation.frames_used' is missing"),
+        (
+            lambda d: d["separation"].update(background_redness_quantile=0.2),
+            r"'separation' has unknown fields \['background_redness_quantile'\]",
+        ),
     ],
 )
 def test_bad_values_name_the_file_and_field(tmp_path, change, message):
@@ -141,3 +158,18 @@ def test_utc_as_iso_string_is_accepted(tmp_path):
     doc = good_doc()
     doc["made"]["utc"] = "2025-03-04T05:06:07Z"
     assert load_calibration(write_doc(tmp_path, doc)) == make_calibration()
+
+
+def test_version_1_files_are_refused_with_how_to_recalibrate(tmp_path):
+    """A file of the old redness model (format version 1) says why it is no longer read and what to run."""
+    path = tmp_path / "head_cam.toml"
+    path.write_text(
+        'format = "snaketrack-colour-calibration"\nversion = 1\n\n[colour_model]\nthreshold = 0.03\n'
+        "full_scale = 0.59\n"
+    )
+    with pytest.raises(CalibrationFileError) as err:
+        load_calibration(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: calibration format version 1")
+    assert "no longer read" in message and "share of each cell the target covers" in message
+    assert "snaketrack calibrate 'shots/*.png' --out head_cam.toml --overwrite" in message

@@ -1,86 +1,134 @@
-"""The two camera sources agree, and the ball shows in the sampled row at every distance and bearing."""
+"""The two camera sources agree on the target row, under any light, and the row measures the target only.
+
+- The ray-cast camera casts its rays against the ball analytically; on the same rays MuJoCo's own ray
+  caster (``mj_multiRay``) gives the same hits.
+- The rendered camera goes render -> classify -> coverage, as a real camera does; at 30 poses from 1 to
+  8 m and -50 to +40 deg bearing, with the lights anywhere from 0.3x to 2x nominal and the target, floor
+  and sky colours jittered, it agrees with the ray-cast row within 0.05 per cell and 1 cell in the centroid.
+"""
+
+import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 import pytest
 
-from snaketrack.colour_model import ColourModel, extract_red_row
-from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera
-from snaketrack.sim.scene import build_model
+from snaketrack.calibration_file import default_colour_model
+from snaketrack.colour_model import extract_target_row
+from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera, head_camera_geomgroup
+from snaketrack.sim.scene import SceneSpec, build_model
 
-POSES = [(d, b) for d in (1.0, 2.0, 4.0, 6.0, 8.0) for b in (-50.0, -30.0, -10.0, 0.0, 15.0, 40.0)]
+RNG = np.random.default_rng(14)
+AGREEMENT_POSES = [
+    (float(d), float(b), float(light))
+    for d, b, light in zip(
+        RNG.uniform(1.0, 8.0, 30), RNG.uniform(-50.0, 40.0, 30), np.exp(RNG.uniform(np.log(0.3), np.log(2.0), 30)),
+        strict=True,
+    )
+]
+"""(distance m, bearing deg, light scale) of the agreement test, drawn once with a fixed seed."""
 
 
-@pytest.fixture(scope="module")
-def scene():
-    model = build_model()
-    data = mujoco.MjData(model)
+def jittered_scene(light: float, rng: np.random.Generator, jitter: float = 0.05) -> SceneSpec:
+    nominal = SceneSpec()
+
+    def j(rgb):
+        return tuple(float(np.clip(c + rng.uniform(-jitter, jitter), 0, 1)) for c in rgb)
+
+    return replace(
+        nominal,
+        target_rgb=j(nominal.target_rgb),
+        floor_rgb=j(nominal.floor_rgb),
+        sky_rgb=j(nominal.sky_rgb),
+        headlight_ambient=nominal.headlight_ambient * light,
+        headlight_diffuse=nominal.headlight_diffuse * light,
+        top_light_diffuse=nominal.top_light_diffuse * light,
+    )
+
+
+def place_target(model, data, distance, bearing_deg):
+    b = math.radians(bearing_deg)
+    data.mocap_pos[model.body("target").mocapid[0]] = (distance * math.cos(b), distance * math.sin(b), 0.2)
     mujoco.mj_forward(model, data)
-    render = RenderedCamera(model, 320, 200)
-    ray = RayCastRowCamera(model)
-    yield model, data, render, ray
-    render.close()
 
 
-def _rows(scene, distance, bearing_deg):
-    model, data, render, ray = scene
-    b = np.radians(bearing_deg)
-    data.mocap_pos[model.body("target").mocapid[0]] = (distance * np.cos(b), distance * np.sin(b), 0.2)
-    mujoco.mj_forward(model, data)
-    cm = ColourModel()
-    return extract_red_row(render.frame(data), cm), extract_red_row(ray.frame(data), cm)
-
-
-def _centroid(row):
+def centroid(row):
     return float((np.arange(len(row)) * row).sum() / row.sum())
 
 
-@pytest.mark.parametrize("distance,bearing", POSES)
-def test_target_shows_in_the_sampled_row_and_both_sources_agree(scene, distance, bearing):
-    rendered, cast = _rows(scene, distance, bearing)
-    assert rendered.max() > 0 and cast.max() > 0, "the ball must show in the sampled row"
-    assert abs(_centroid(rendered) - _centroid(cast)) <= 1.0
-    assert abs(int(rendered.argmax()) - int(cast.argmax())) <= 1
-    # brightness: the peak intensity and the summed intensity agree
-    assert cast.max() == pytest.approx(rendered.max(), abs=0.12)
-    assert cast.sum() == pytest.approx(rendered.sum(), abs=0.12, rel=0.2)
+@pytest.fixture(scope="module")
+def nominal():
+    model = build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data, RayCastRowCamera(model)
 
 
-def test_target_moves_across_the_row_with_its_bearing(scene):
-    columns = [_centroid(_rows(scene, 4.0, b)[1]) for b in (40.0, 20.0, 0.0, -20.0, -40.0)]
+def multiray_coverage(model, data, camera: RayCastRowCamera) -> np.ndarray:
+    """The same rays as `camera`, cast by MuJoCo against the whole scene: share of each cell's rays whose
+    first hit is the ball."""
+    rot = data.cam_xmat[camera.cam_id].reshape(3, 3)
+    dirs = camera.directions @ rot.T
+    n = len(dirs)
+    geom, dist = np.zeros(n, np.int32), np.zeros(n)
+    mujoco.mj_multiRay(model, data, data.cam_xpos[camera.cam_id], dirs.reshape(-1), head_camera_geomgroup(),
+                       1, -1, geom, dist, None, n, 100.0)  # fmt: skip
+    return (geom == camera.target_geom).reshape(camera.grid.width, camera.per_cell).mean(axis=1)
+
+
+@pytest.mark.parametrize("distance,bearing", [(d, b) for d in (1.0, 2.5, 4.0, 6.0, 8.0) for b in (-50, -12, 0, 7, 40)])
+def test_the_analytic_rays_hit_what_mujocos_ray_caster_hits(nominal, distance, bearing):
+    model, data, camera = nominal
+    place_target(model, data, distance, bearing)
+    exact = camera.frame(data)[0]
+    cast = multiray_coverage(model, data, camera)
+    assert exact.max() > 0, "the ball must show in the sampled row"
+    # a ray grazing the sphere may go either way: at most one ray of a cell
+    np.testing.assert_allclose(exact, cast, atol=1.0 / camera.per_cell + 1e-6)
+
+
+@pytest.mark.parametrize("pose", range(len(AGREEMENT_POSES)))
+def test_the_rendered_camera_through_the_classifier_agrees_with_the_ray_cast_row(pose):
+    distance, bearing, light = AGREEMENT_POSES[pose]
+    rng = np.random.default_rng(pose)
+    model = build_model(scene=jittered_scene(light, rng))
+    data = mujoco.MjData(model)
+    place_target(model, data, distance, bearing)
+    render = RenderedCamera(model, 640, 400)
+    try:
+        rendered = extract_target_row(render.frame(data), default_colour_model())
+    finally:
+        render.close()
+    cast = RayCastRowCamera(model).frame(data)[0]
+    assert rendered.max() > 0 and cast.max() > 0
+    assert np.abs(rendered - cast).max() <= 0.05, (rendered.round(3), cast.round(3))
+    assert abs(centroid(rendered) - centroid(cast)) <= 1.0
+
+
+def test_the_target_moves_across_the_row_with_its_bearing(nominal):
+    model, data, camera = nominal
+    columns = []
+    for b in (40.0, 20.0, 0.0, -20.0, -40.0):
+        place_target(model, data, 4.0, b)
+        columns.append(centroid(camera.frame(data)[0]))
     assert np.all(np.diff(columns) > 1.5)  # left of centre (positive bearing) is the low columns
     assert columns[2] == pytest.approx(15.5, abs=0.5)
 
 
-def test_intensity_falls_with_distance(scene):
-    sums = [_rows(scene, d, 10.0)[1].sum() for d in (1.0, 2.0, 4.0, 8.0)]
+def test_coverage_falls_with_distance_as_the_ball_shrinks(nominal):
+    """A ball of radius r at distance D spans about 2 r / D rad; a cell of the row is 0.1 rad on a side, so
+    at 4 m the ball's disc (about a cell across) covers about pi / 4 of a cell, split between two cells."""
+    model, data, camera = nominal
+    sums = []
+    for d in (1.0, 2.0, 4.0, 8.0):
+        place_target(model, data, d, 10.0)
+        sums.append(float(camera.frame(data).sum()))
     assert np.all(np.diff(sums) < 0)
+    assert sums[2] == pytest.approx(math.pi / 4, rel=0.2)
 
 
-def test_no_target_gives_a_dark_row(scene):
-    rendered, cast = _rows(scene, 40.0, 170.0)  # behind the camera
-    assert rendered.max() == 0.0 and cast.max() == 0.0
-
-
-def test_the_rendered_ball_gives_as_much_red_as_the_exact_sphere_at_the_tracking_distance():
-    """At 3.5-4.5 m and bearings within 8 deg the policy reads the distance from 1-2 lit pixels, so a few %
-    less red in the deploy loop's 640 x 400 render than in the training row moves where it stops. With
-    MuJoCo's default tessellation (28 x 16) the rendered ball gave 2.9% less (0.971); the scene's 128 x 64
-    gives 0.984."""
-    model = build_model()
-    assert (model.vis.quality.numslices, model.vis.quality.numstacks) == (128, 64)
-    data = mujoco.MjData(model)
-    render, ray, cm = RenderedCamera(model, 640, 400), RayCastRowCamera(model), ColourModel()
-    rendered = cast = 0.0
-    for distance in (3.5, 4.0, 4.5):
-        for bearing in np.radians([-8, -4, 0, 4, 8]):
-            data.mocap_pos[model.body("target").mocapid[0]] = (
-                distance * np.cos(bearing),
-                distance * np.sin(bearing),
-                0.2,
-            )
-            mujoco.mj_forward(model, data)
-            rendered += extract_red_row(render.frame(data), cm).sum()
-            cast += extract_red_row(ray.frame(data), cm).sum()
-    render.close()
-    assert rendered / cast == pytest.approx(1.0, abs=0.022)
+def test_no_target_gives_an_empty_row(nominal):
+    model, data, camera = nominal
+    place_target(model, data, 40.0, 170.0)  # behind the camera
+    assert camera.frame(data).max() == 0.0

@@ -52,7 +52,7 @@ def test_observations_are_finite_not_constant_and_not_shared():
     assert np.all(np.isfinite(obs))
     varying = obs[:, :17].std(axis=0) > 0
     assert varying.all(), f"constant entries: {np.nonzero(~varying)[0]}"
-    row = obs[:, POLICY_INTERFACE.obs_slice("red_row")]
+    row = obs[:, POLICY_INTERFACE.obs_slice("target_row")]
     assert row.max() > 0 and row.min() >= 0 and row.max() <= 1
     o1, _ = env.reset(seed=1)
     o2, *_ = env.step(np.zeros(8, np.float32))
@@ -159,7 +159,7 @@ def test_latency_delays_the_action_by_whole_steps():
 def test_rendered_camera_source_gives_the_same_kind_of_observation():
     env = SnakeTrackingEnv(EnvConfig(camera="render", track="line"))
     obs, _ = env.reset(seed=0)
-    row = obs[POLICY_INTERFACE.obs_slice("red_row")]
+    row = obs[POLICY_INTERFACE.obs_slice("target_row")]
     assert row.max() > 0 and abs(int(row.argmax()) - 15.5) <= 1.5
     env.close()
 
