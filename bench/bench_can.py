@@ -6,8 +6,9 @@ Compares, in the same run and on the same frames:
 * ``bare-1thread``: python-can only, one thread plays host and servos: 8 send, 8 recv, 8 send, 8 recv;
 * ``bare-responder``: python-can only, a responder thread answers each frame with a fixed reply, as the
   simulated servos do, so the thread hand-offs are included;
-* ``ServoBus.cycle``: the layer against :class:`SimServos` (clamp, encode, send, collect, decode, feedback);
-* ``SafetyGuard.cycle``: the same plus the target filter and feedback checks.
+* ``ServoBus.cycle``: the layer against :class:`SimServos` (clamp, encode, send, collect, route by reply id
+  and servo id, decode, feedback);
+* ``SafetyGuard.cycle``: the same plus the target filter, the command limits and the feedback checks.
 
 Ticks run back to back (no sleep): ticks/s is the rate the layer sustains; p50/p99/max are per tick.
 The virtual bus runs in-process and shares the GIL with the servo thread: on a real SocketCAN bus at
@@ -33,10 +34,13 @@ from snaketrack.hardware.servo_config import load_servo_config
 from snaketrack.hardware.sim_servos import SimServos
 
 N = 8
-DM4310 = mit.SERVO_MODELS["DM4310"]
-COMMAND = mit.encode_command(mit.MitCommand(0.3, 0.0, 20.0, 0.5, 0.0), DM4310)
+DM8009 = mit.SERVO_MODELS["DM8009"]
+"""The shipped joint map's servo (hardware/servos.toml)."""
+REPLY_IDS = tuple(range(0x11, 0x19))
+"""The shipped joint map's reply ids (one MST_ID per servo)."""
+COMMAND = mit.encode_command(mit.MitCommand(0.3, 0.0, 20.0, 0.5, 0.0), DM8009)
 REPLIES = [
-    mit.encode_reply(mit.MitReply(i, 0.3, 0.0, 0.1, status=mit.ServoStatus.ENABLED), DM4310)
+    mit.encode_reply(mit.MitReply(i, 0.3, 0.0, 0.1, status=mit.ServoStatus.ENABLED), DM8009)
     for i in range(1, 9)
 ]
 
@@ -61,9 +65,9 @@ def bench_codec(ticks: int) -> np.ndarray:
 
     def tick() -> None:
         for _ in range(N):
-            mit.encode_command(cmd, DM4310)
+            mit.encode_command(cmd, DM8009)
         for data in REPLIES:
-            mit.decode_reply(data, DM4310)
+            mit.decode_reply(data, DM8009)
 
     return _measure(tick, ticks)
 
@@ -71,7 +75,10 @@ def bench_codec(ticks: int) -> np.ndarray:
 def bench_bare_one_thread(ticks: int) -> np.ndarray:
     host, servo = _virtual("bench-bare-1"), _virtual("bench-bare-1")
     commands = [can.Message(arbitration_id=i, data=COMMAND, is_extended_id=False) for i in range(1, 9)]
-    replies = [can.Message(arbitration_id=0, data=d, is_extended_id=False) for d in REPLIES]
+    replies = [
+        can.Message(arbitration_id=r, data=d, is_extended_id=False)
+        for r, d in zip(REPLY_IDS, REPLIES, strict=True)
+    ]
 
     def tick() -> None:
         for m in commands:
@@ -94,7 +101,8 @@ def bench_bare_responder(ticks: int) -> np.ndarray:
     host, servo = _virtual("bench-bare-2"), _virtual("bench-bare-2")
     commands = [can.Message(arbitration_id=i, data=COMMAND, is_extended_id=False) for i in range(1, 9)]
     replies = {
-        i: can.Message(arbitration_id=0, data=REPLIES[i - 1], is_extended_id=False) for i in range(1, 9)
+        i: can.Message(arbitration_id=REPLY_IDS[i - 1], data=REPLIES[i - 1], is_extended_id=False)
+        for i in range(1, 9)
     }
     stop = threading.Event()
 
@@ -126,8 +134,11 @@ def bench_bare_responder(ticks: int) -> np.ndarray:
 
 
 def bench_layer(ticks: int, guarded: bool) -> tuple[np.ndarray, int]:
+    # The start-up handshake (enable) runs before the measured ticks; the servo-side and host watchdogs are
+    # set wide so that a loaded machine's pauses cannot trip them mid-benchmark.
     config = load_servo_config().replace(
-        bus={"channel": f"bench-layer-{guarded}", "reply_timeout_s": 0.05}, safety={"max_reply_age_s": 1.0}
+        bus={"channel": f"bench-layer-{guarded}", "reply_timeout_s": 0.05},
+        safety={"max_reply_age_s": 1.0, "servo_timeout_s": 1.0, "host_watchdog_s": 5.0},
     )
     targets = np.zeros(N)
     with SimServos(config) as sim, ServoBus(config) as bus:
@@ -164,6 +175,7 @@ def main() -> None:
             f"{name:<20}{p50:9.3f}{p99:9.3f}{worst:9.3f}{len(t) / t.sum():10.0f}{np.median(t) / base:23.2f}"
         )
     print(f"missing replies: ServoBus {missing_bus}, SafetyGuard {missing_guard}")
+    print("goal: an 8-servo exchange (ServoBus.cycle) at p50 around 0.5 ms on the virtual bus")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The MIT ("mini cheetah") servo protocol as a pure codec: values to CAN payload bytes and back. No I/O.
 
-Used by CubeMars AK, Damiao DM and other servos. Frames (reference.md section 8; ``mit_servo.dbc``):
+Used by CubeMars AK, Damiao DM and other servos. Frames (docs/reference.md section 8; ``mit_servo.dbc``):
 
 Command, host -> servo, CAN id = the servo's id, 8 bytes, big-endian bit-packed::
 
@@ -10,10 +10,17 @@ Command, host -> servo, CAN id = the servo's id, 8 bytes, big-endian bit-packed:
     bits 23..12  kd        12 bit   [0, kd_max]       N m s/rad
     bits 11..0   torque    12 bit   [-t_max, t_max]   N m (feed-forward)
 
-Reply, servo -> host, CAN id = the host id, in one of two layouts (:class:`ReplyFormat`):
+Reply, servo -> host, in one of three layouts (:class:`ReplyFormat`), on the servo's reply id (see
+``JointConfig.reply_id``):
 
-* ``damiao``, 8 bytes: ``[status << 4 | id & 0xF, pos 16, vel 12, torque 12, T_mos degC, T_rotor degC]``
-* ``classic`` (CubeMars / original mini cheetah), 6 bytes: ``[id, pos 16, vel 12, torque 12]``, no status
+* ``damiao``, 8 bytes: ``[status << 4 | id & 0xF, pos 16, vel 12, torque 12, T_mos degC, T_rotor degC]``,
+  on the servo's MST_ID register (Damiao's own samples warn against one master id 0 for all servos)
+* ``cubemars``, 8 bytes (AK series driver manual V1.0.8, "MIT power mode driver board sending data"):
+  ``[id, pos 16, vel 12, current 12, temperature degC, error code]`` on identifier 0x00 + drive id; the
+  "current" field is the torque in N m over the torque range (TMotorCANControl decodes it the same way);
+  error codes are :class:`AkFault`
+* ``classic`` (original mini cheetah, bgkatz/motorcontrol), 6 bytes: ``[id, pos 16, vel 12, torque 12]``,
+  no status, on the host id (CAN_MASTER)
 
 Special frames (8 bytes, to the servo's id): ``FF*7 FC`` enable, ``FF*7 FD`` disable, ``FF*7 FE`` set the
 current position as zero, ``FF*7 FB`` clear a latched fault (Damiao).
@@ -52,12 +59,40 @@ class ReplyFormat(str, enum.Enum):
 
     DAMIAO = "damiao"
     """8 bytes: status nibble and id nibble, position, velocity, torque, MOSFET and rotor temperatures."""
+    CUBEMARS = "cubemars"
+    """8 bytes: id, position, velocity, current (torque), temperature, error code (CubeMars AK series)."""
     CLASSIC = "classic"
-    """6 bytes: id, position, velocity, torque (CubeMars AK in MIT mode, original mini cheetah)."""
+    """6 bytes: id, position, velocity, torque (original mini cheetah firmware)."""
+
+    @property
+    def reply_length(self) -> int:
+        """Bytes in a reply of this layout."""
+        return 6 if self is ReplyFormat.CLASSIC else 8
+
+
+class AkFault(enum.IntEnum):
+    """Error code, byte 7 of a CubeMars AK reply (AK series manual V1.0.8; TMotorCANControl's list)."""
+
+    NONE = 0
+    OVER_TEMPERATURE = 1
+    OVER_CURRENT = 2
+    OVER_VOLTAGE = 3
+    UNDER_VOLTAGE = 4
+    ENCODER = 5
+    PHASE_CURRENT_UNBALANCE = 6
+    """The manual adds: the hardware may be damaged."""
+
+    @classmethod
+    def describe(cls, code: int) -> str:
+        """The code's name, or ``UNKNOWN_0xNN`` for a code the manual does not list."""
+        try:
+            return cls(code).name
+        except ValueError:
+            return f"UNKNOWN_0x{code:02X}"
 
 
 class ServoStatus(enum.IntEnum):
-    """Status nibble of a Damiao reply (reference.md section 8). ``UNKNOWN``: the layout carries none."""
+    """Status nibble of a Damiao reply (docs/reference.md section 8). ``UNKNOWN``: the layout carries none."""
 
     UNKNOWN = -1
     DISABLED = 0x0
@@ -165,13 +200,50 @@ class ServoModel:
     """kd range is [0, kd_max] N m s/rad."""
     reply_format: ReplyFormat = ReplyFormat.DAMIAO
     """Layout of this servo's replies."""
+    kp_limit: float | None = None
+    """Default largest kp the host sends (N m/rad); None: kp_max / 5. A joint may set its own."""
+    kd_limit: float | None = None
+    """Default largest kd the host sends (N m s/rad); None: kd_max / 2."""
+    v_limit: float | None = None
+    """Default largest velocity feed-forward the host sends (rad/s); None: v_max / 3."""
+    t_limit: float | None = None
+    """Default largest torque (feed-forward sent, and measured before a saturation stop) (N m); None: t_max."""
 
     def __post_init__(self) -> None:
-        for name in ("p_max", "v_max", "t_max", "kp_max", "kd_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ServoModel {self.name!r}: {name} must be a positive number, got {value!r}")
         object.__setattr__(self, "reply_format", ReplyFormat(self.reply_format))
+        for name, fallback in (
+            ("kp_limit", self.kp_max / 5),
+            ("kd_limit", self.kd_max / 2),
+            ("v_limit", self.v_max / 3),
+            ("t_limit", self.t_max),
+        ):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, float(fallback))
+        for name in (
+            "p_max",
+            "v_max",
+            "t_max",
+            "kp_max",
+            "kd_max",
+            "kp_limit",
+            "kd_limit",
+            "v_limit",
+            "t_limit",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"ServoModel {self.name!r}: {name} must be a positive number, got {value!r}")
+        for limit, rng in (
+            ("kp_limit", "kp_max"),
+            ("kd_limit", "kd_max"),
+            ("v_limit", "v_max"),
+            ("t_limit", "t_max"),
+        ):
+            if getattr(self, limit) > getattr(self, rng):
+                raise ValueError(
+                    f"ServoModel {self.name!r}: {limit} {getattr(self, limit)} exceeds the field range {rng} "
+                    f"{getattr(self, rng)}"
+                )
 
     @property
     def position(self) -> FieldRange:
@@ -196,16 +268,59 @@ class ServoModel:
     @property
     def reply_length(self) -> int:
         """Bytes in this servo's reply frame."""
-        return 8 if self.reply_format is ReplyFormat.DAMIAO else 6
+        return self.reply_format.reply_length
 
 
 SERVO_MODELS: dict[str, ServoModel] = {
-    # Damiao's default PMAX/VMAX/TMAX for the DM-J4310-2EC (stored in the servo, settable with its tool).
-    "DM4310": ServoModel("DM4310", p_max=12.5, v_max=30.0, t_max=10.0, reply_format=ReplyFormat.DAMIAO),
+    # Damiao's default PMAX/VMAX/TMAX for the DM-J4310-2EC (stored in the servo, settable with its tool);
+    # limits: 7 N m peak torque, 200 rpm (21 rad/s) no-load.
+    "DM4310": ServoModel(
+        "DM4310",
+        p_max=12.5,
+        v_max=30.0,
+        t_max=10.0,
+        reply_format=ReplyFormat.DAMIAO,
+        kp_limit=100.0,
+        kd_limit=2.5,
+        v_limit=10.0,
+        t_limit=7.0,
+    ),
     # Damiao DM-J8009P-2EC (default PMAX/VMAX/TMAX): 40 N m peak, enough for the simulated snake's 20 N m servos.
-    "DM8009": ServoModel("DM8009", p_max=12.5, v_max=45.0, t_max=54.0, reply_format=ReplyFormat.DAMIAO),
-    # CubeMars AK80-6 in MIT mode (AK series manual; older T-Motor firmware used other ranges).
-    "AK80-6": ServoModel("AK80-6", p_max=12.5, v_max=76.0, t_max=12.0, reply_format=ReplyFormat.CLASSIC),
+    "DM8009": ServoModel(
+        "DM8009",
+        p_max=12.5,
+        v_max=45.0,
+        t_max=54.0,
+        reply_format=ReplyFormat.DAMIAO,
+        kp_limit=100.0,
+        kd_limit=2.5,
+        v_limit=10.0,
+        t_limit=40.0,
+    ),
+    # CubeMars AK80-6 in MIT mode (AK series manual V1.0.8 and TMotorCANControl: P 12.5, V 76, T 12).
+    "AK80-6": ServoModel(
+        "AK80-6",
+        p_max=12.5,
+        v_max=76.0,
+        t_max=12.0,
+        reply_format=ReplyFormat.CUBEMARS,
+        kp_limit=100.0,
+        kd_limit=2.5,
+        v_limit=10.0,
+        t_limit=12.0,
+    ),
+    # CubeMars AK80-9 (TMotorCANControl: P 12.5, V 50, T 18).
+    "AK80-9": ServoModel(
+        "AK80-9",
+        p_max=12.5,
+        v_max=50.0,
+        t_max=18.0,
+        reply_format=ReplyFormat.CUBEMARS,
+        kp_limit=100.0,
+        kd_limit=2.5,
+        v_limit=10.0,
+        t_limit=18.0,
+    ),
 }
 """Field-range presets by model name, as used in ``servos.toml``."""
 
@@ -239,21 +354,9 @@ class MitReply:
     t_mos: float | None = None
     """MOSFET temperature (degC), damiao layout only."""
     t_rotor: float | None = None
-    """Rotor temperature (degC), damiao layout only."""
-
-
-def clamp_command(cmd: MitCommand, model: ServoModel) -> MitCommand:
-    """``cmd`` with every field limited to the model's range. Raises :class:`InvalidCommand` on NaN/inf."""
-    values = (cmd.position, cmd.velocity, cmd.kp, cmd.kd, cmd.torque)
-    if not all(math.isfinite(v) for v in values):
-        raise InvalidCommand(f"command has a non-finite field: {cmd}")
-    return MitCommand(
-        position=model.position.clamp(cmd.position),
-        velocity=model.velocity.clamp(cmd.velocity),
-        kp=model.kp.clamp(cmd.kp),
-        kd=model.kd.clamp(cmd.kd),
-        torque=model.torque.clamp(cmd.torque),
-    )
+    """Rotor (motor winding) temperature (degC): damiao and cubemars layouts."""
+    error_code: int | None = None
+    """Error code (:class:`AkFault`), cubemars layout only."""
 
 
 def encode_command(cmd: MitCommand, model: ServoModel) -> bytes:
@@ -314,10 +417,15 @@ def encode_reply(reply: MitReply, model: ServoModel) -> bytes:
     v = float_to_uint(reply.velocity, model.velocity)
     t = float_to_uint(reply.torque, model.torque)
     body = (p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (t >> 8), t & 0xFF)
-    if model.reply_format is ReplyFormat.CLASSIC:
+    if model.reply_format is not ReplyFormat.DAMIAO:
         if not 0 <= reply.servo_id <= 0xFF:
             raise ValueError(f"servo id {reply.servo_id} does not fit a byte")
-        return bytes((reply.servo_id, *body))
+        if model.reply_format is ReplyFormat.CLASSIC:
+            return bytes((reply.servo_id, *body))
+        code = reply.error_code or 0
+        if not 0 <= code <= 0xFF:
+            raise ValueError(f"error code {code} does not fit a byte")
+        return bytes((reply.servo_id, *body, _clamp_temperature(reply.t_rotor), code))
     status = 0 if reply.status is ServoStatus.UNKNOWN else int(reply.status)
     head = (status << 4) | (reply.servo_id & 0xF)
     return bytes((head, *body, _clamp_temperature(reply.t_mos), _clamp_temperature(reply.t_rotor)))
@@ -338,6 +446,8 @@ def decode_reply(data: bytes | bytearray, model: ServoModel) -> MitReply:
     torque = uint_to_float(t, model.torque)
     if model.reply_format is ReplyFormat.CLASSIC:
         return MitReply(data[0], position, velocity, torque)
+    if model.reply_format is ReplyFormat.CUBEMARS:
+        return MitReply(data[0], position, velocity, torque, t_rotor=float(data[6]), error_code=data[7])
     return MitReply(
         servo_id=data[0] & 0xF,
         position=position,
@@ -349,8 +459,11 @@ def decode_reply(data: bytes | bytearray, model: ServoModel) -> MitReply:
     )
 
 
-def reply_servo_id(data: bytes | bytearray, model: ServoModel) -> int:
-    """The servo id a reply names, without decoding the rest. Raises :class:`MalformedFrame` if empty."""
-    if not data:
-        raise MalformedFrame("empty reply frame")
-    return data[0] if model.reply_format is ReplyFormat.CLASSIC else data[0] & 0xF
+def names_servo(data: bytes | bytearray, model: ServoModel, can_id: int) -> bool:
+    """True if a reply payload of ``model``'s layout has the right length and names servo ``can_id``: the
+    id byte for the cubemars and classic layouts, its low nibble (all the layout holds) for damiao."""
+    if len(data) != model.reply_length:
+        return False
+    if model.reply_format is ReplyFormat.DAMIAO:
+        return data[0] & 0xF == can_id & 0xF
+    return data[0] == can_id

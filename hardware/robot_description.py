@@ -3,14 +3,14 @@
 Nine identical modules in a chain, head first along +x, joined by eight yaw joints *between* the modules;
 each module rides on two passive wheels at its centre, which roll freely along the module and resist
 sliding sideways (the anisotropic friction that lets a snake push itself forward). Sizes follow the
-authors' model (reference.md section 6): modules 0.35 m apart, a 0.25 x 0.10 x 0.10 m body.
+authors' model (docs/reference.md section 6): modules 0.35 m apart, a 0.25 x 0.10 x 0.10 m body.
 
 Why the joints sit between the modules: with the joints at the module centres, on the wheel axles, the
 chain has a long head link and no tail link, and a prototype of that layout moved backwards for some
-forward gaits (reference.md section 10). The locomotion tests in ``tests/train/test_locomotion.py`` pin
+forward gaits (docs/reference.md section 10). The locomotion tests in ``tests/sim/test_locomotion.py`` pin
 the behaviour that this layout gives.
 
-Wheel shape: spheres, one contact point each. reference.md reports cylinders at about twice the solver
+Wheel shape: spheres, one contact point each. docs/reference.md (section 6) reports cylinders at about twice the solver
 cost; ``bench/bench_env.py`` measures both side by side, and with MuJoCo 4.0 on this project's machines the
 cylinder model stepped *faster* (about 0.6x the sphere model's time per step). The locomotion tests, the
 training and the shipped policy use spheres; moving to cylinders means re-running the locomotion tests

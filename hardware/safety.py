@@ -2,8 +2,11 @@
 
 * :class:`TargetFilter` (pure, no I/O): NaN/inf targets hold the last target (and trip after
   ``max_invalid_ticks`` ticks in a row), joint-range clamp, per-tick rate limit.
-* :class:`SafetyGuard`: runs every tick through the filter, checks the feedback (fault status, a servo that
-  dropped out of motor mode, stale replies, send errors), keeps a host watchdog thread that turns the
+* :class:`SafetyGuard`: runs every tick through the filter and the command limits
+  (:mod:`~snaketrack.hardware.command_limits`: kp, kd, velocity and torque feed-forward clamped per joint,
+  each clamp counted and logged), checks the feedback (fault status or error code, a servo that dropped out
+  of motor mode, stale replies, send errors, and :mod:`~snaketrack.hardware.feedback_checks`: position
+  beyond the limits, torque held at its limit, temperature), keeps a host watchdog thread that turns the
   torque off when the control loop stops calling ``cycle()``, latches an emergency stop, and turns the
   torque off on every exit path: leaving the with-block normally or by exception, Ctrl-C (SIGINT), SIGTERM,
   and interpreter exit (``ServoBus`` registers its shutdown with ``atexit``).
@@ -12,6 +15,10 @@ Signals: the guard's handlers only latch the stop and raise (``KeyboardInterrupt
 ``SystemExit(128 + signum)`` for SIGTERM); the torque goes off while that exception unwinds through
 ``__exit__``. Doing CAN I/O inside a signal handler could deadlock on a lock the interrupted code holds.
 A second signal while the torque is being turned off is ignored so that it cannot cut the shutdown short.
+
+Torque-off goes out once per stop: :meth:`SafetyGuard.torque_off`, :meth:`SafetyGuard.shutdown` and
+``ServoBus.shutdown`` skip the disable frames when every servo already confirmed a torque-off since the
+last enable or tick (``ServoBus.torque_off_confirmed``); one that did not confirm gets them again.
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ from types import FrameType
 import numpy as np
 
 from snaketrack.hardware import mit_protocol as mit
+from snaketrack.hardware.command_limits import CommandLimits
+from snaketrack.hardware.feedback_checks import FeedbackMonitor
 from snaketrack.hardware.servo_bus import Feedback, ServoBus
 from snaketrack.hardware.servo_config import SafetyConfig
 from snaketrack.hardware.servo_errors import (
@@ -136,6 +145,12 @@ class SafetyGuard:
             self.config.max_invalid_ticks,
             bus.joint_names,
         )
+        self.limits = CommandLimits.from_config(bus.config)
+        """The per-joint limits on kp, kd and the feed-forwards; ``limits.counts`` counts the clamps."""
+        self.monitor = FeedbackMonitor(
+            self.config, bus.config.lower_rad, bus.config.upper_rad, bus.config.limit_array("torque_limit_nm")
+        )
+        """The position / torque-saturation / temperature checks on every feedback."""
         self._clock = clock
         self._lock = threading.Lock()
         self._estop_reason: str | None = None
@@ -162,27 +177,47 @@ class SafetyGuard:
     def estop_reason(self) -> str | None:
         return self._estop_reason
 
-    def enable(self, timeout: float = 0.1) -> Feedback:
-        """Turn the torque on; the rate limiter starts from the measured positions. Raises
-        :class:`EmergencyStop` while the stop is latched (see :meth:`reset_estop`)."""
+    @property
+    def clamp_counts(self) -> dict[str, int]:
+        """How many command values were clamped to their limit, per field (kp, kd, velocity_rad_s,
+        torque_nm), since the guard was made."""
+        return dict(self.limits.counts)
+
+    def enable(self, timeout: float | None = None) -> Feedback:
+        """Turn the torque on (after the bus's start-up handshake, the first time); the rate limiter starts
+        from the measured positions. Raises :class:`EmergencyStop` while the stop is latched (see
+        :meth:`reset_estop`)."""
         self._check_estop()
         fb = self.bus.enable(timeout=timeout)
         self.filter.reset(fb.position_rad)
+        self.monitor.reset()
         self._last_cycle = self._clock()
         return fb
 
-    def cycle(self, targets_rad: np.ndarray, **kwargs) -> Feedback:
-        """One safe control tick: filter ``targets_rad`` (shape (num_joints,), rad, joint order), exchange,
-        check. ``kwargs`` go to :meth:`ServoBus.cycle`. On a fault, stale feedback, a send error or
-        persistent NaN targets the torque goes off, the stop latches, and the error is raised."""
+    def cycle(
+        self,
+        targets_rad: np.ndarray,
+        *,
+        kp: np.ndarray | None = None,
+        kd: np.ndarray | None = None,
+        velocity_rad_s: np.ndarray | None = None,
+        torque_nm: np.ndarray | None = None,
+        timeout: float | None = None,
+    ) -> Feedback:
+        """One safe control tick: filter ``targets_rad`` (shape (num_joints,), rad, joint order), limit the
+        gains and feed-forwards (kp N m/rad, kd N m s/rad, velocity rad/s, torque N m; shape (num_joints,);
+        None: the config's gains, no feed-forward) to each joint's limits, exchange, check. On a fault, stale
+        feedback, a send error, a failed feedback check or persistent NaN targets the torque goes off, the
+        stop latches, and the error is raised."""
         self._check_estop()
         self._last_cycle = self._clock()
         try:
             safe = self.filter.apply(targets_rad)
         except InvalidCommand as exc:
             self._trip(exc)
+        limited = self.limits.apply(kp=kp, kd=kd, velocity_rad_s=velocity_rad_s, torque_nm=torque_nm)
         try:
-            fb = self.bus.cycle(safe, **kwargs)
+            fb = self.bus.cycle(safe, timeout=timeout, **limited)
         except NotEnabled:
             self._check_estop()  # disabled by the watchdog thread since the check above: say so
             raise
@@ -204,10 +239,14 @@ class SafetyGuard:
         with self._lock:
             self._estop_reason = None
 
-    def torque_off(self) -> Feedback | None:
-        """Disable every servo, best effort (logs, never raises). None if the bus is already closed."""
+    def torque_off(self, *, force: bool = False) -> Feedback | None:
+        """Disable every servo, best effort (logs, never raises). None if the bus is already closed. When
+        every servo already confirmed a torque-off since the last enable or tick, nothing is sent again
+        (unless ``force``) and the feedback of that confirmed torque-off is returned."""
         if self.bus.closed:
             return None
+        if self.bus.torque_off_confirmed and not force:
+            return self.bus.feedback
         try:
             return self.bus.disable()
         except Exception:  # noqa: BLE001 - an exit path: keep going
@@ -224,7 +263,7 @@ class SafetyGuard:
             self._stop.set()
             if self._watchdog is not None and self._watchdog is not threading.current_thread():
                 self._watchdog.join(timeout=1.0)
-            self.torque_off()
+            self.torque_off()  # nothing is sent if every servo already confirmed a torque-off
         finally:
             self._closed = True
             self._restore_signal_handlers()
@@ -252,6 +291,9 @@ class SafetyGuard:
         for err in fb.errors:
             if isinstance(err, ServoFault | BusSendError):
                 self._trip(err)
+        problem = self.monitor.check(fb)
+        if problem is not None:
+            self._trip(problem)
         for name, status, fresh in zip(fb.joint_names, fb.status, fb.fresh, strict=True):
             if fresh and status is mit.ServoStatus.DISABLED:
                 self._trip(

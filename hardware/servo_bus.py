@@ -17,11 +17,26 @@ Usage (the deploy loop; on the robot set ``[bus] interface = "socketcan"``, ``ch
 
 :class:`ServoBus` alone maps joint space to servo space, clamps to the joint limits and reports per-joint
 problems in :attr:`Feedback.errors`; :class:`~snaketrack.hardware.safety.SafetyGuard` adds the rate limit,
-NaN handling, stale-feedback checks, the host watchdog and the emergency stop, and raises.
+the command limits, NaN handling, the feedback checks, the host watchdog and the emergency stop, and raises.
+
+Routing: a reply is credited to a joint only if it arrives on the joint's reply id (``servos.toml``:
+``reply_id``, Damiao MST_ID; CubeMars: 0x00 + drive id) *and* names the joint's servo id (the id byte;
+Damiao: its low nibble). Anything else is reported (UnknownServoId / MalformedFrame) and never credited.
+
+Late replies: the MIT protocol has no sequence number. Frames waiting before an exchange are dropped; a
+frame read after the deadline is dropped; and after a joint missed its reply, none of its replies is
+trusted until ``BusConfig.late_reply_s`` after that deadline (each dropped one counts in
+``BusStats.late_replies``), so a reply to an earlier command is not taken as fresh.
+
+Start-up: the first :meth:`ServoBus.enable` runs :meth:`ServoBus.start_up`
+(:mod:`~snaketrack.hardware.startup_check`): the servo-side watchdog is written (Damiao TIMEOUT) and the
+servos' settings read back; a mismatch refuses to enable, naming the register.
 
 Every wait has a timeout: one tick waits at most ``reply_timeout_s`` for replies; enable/disable/set_zero
-take a ``timeout`` (s). ``shutdown()`` turns the torque off, may be called any number of times, and runs at
-interpreter exit if it was not called.
+and register access take a ``timeout`` (s; default the larger of 0.1 s and ``reply_timeout_s``).
+``shutdown()`` turns the torque off unless every servo already confirmed it off, may be called any number
+of times, and runs at interpreter exit if it was not called. The ``log_path`` CAN log is written in time
+order (:mod:`~snaketrack.hardware.can_log`).
 """
 
 from __future__ import annotations
@@ -39,8 +54,10 @@ from pathlib import Path
 import can
 import numpy as np
 
+from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.can_backend import open_bus
+from snaketrack.hardware.can_log import FrameLog
 from snaketrack.hardware.servo_config import JointConfig, ServoConfig
 from snaketrack.hardware.servo_errors import (
     BusClosed,
@@ -59,12 +76,19 @@ log = logging.getLogger(__name__)
 _MAX_DRAIN = 1024
 """Most stale frames read (and dropped) before one exchange, so a flooded bus cannot stall a tick."""
 
+MIN_COMMAND_TIMEOUT_S = 0.1
+"""Shortest default wait (s) of enable/disable/set_zero/clear_faults and register access."""
+
+JointSelection = Sequence[str | int] | None
+"""Joints by name ("j3") or index, or None for all."""
+
 
 @dataclass(frozen=True)
 class Feedback:
     """All joints' state after one exchange, in joint order (head to tail). Arrays: shape (num_joints,),
-    read-only. Position, velocity and torque are in joint space (sign and offset removed) and hold the last
-    valid reply's values for a joint that did not answer this time (see ``fresh`` and ``age_s``)."""
+    read-only. Position, velocity, torque and temperatures are in joint space (sign and offset removed) and
+    hold the last valid reply's values for a joint that did not answer this time (see ``fresh`` and
+    ``age_s``)."""
 
     joint_names: tuple[str, ...]
     position_rad: np.ndarray
@@ -78,14 +102,21 @@ class Feedback:
     age_s: np.ndarray
     """Seconds since each joint's last valid reply (inf if it never answered)."""
     fresh: np.ndarray
-    """True where the joint answered during this exchange (bool)."""
+    """True where the joint answered the command of this exchange (bool). A reply presumed to answer an
+    earlier command (see ``BusConfig.late_reply_s``) does not count."""
     errors: tuple[ServoError, ...]
     """What went wrong during this exchange: ServoTimeout, MalformedFrame, UnknownServoId, ServoFault,
     BusSendError. Empty on a clean exchange."""
     timestamp_s: float
-    """``time.monotonic()`` when the exchange ended (s)."""
+    """``time.monotonic()`` (or the bus's clock) when the exchange ended (s)."""
     reply_wait_s: float = 0.0
     """Seconds from the last command frame sent to the end of the exchange: the wait for the replies."""
+    t_mos_c: np.ndarray | None = None
+    """MOSFET temperature (degC), NaN where the layout has none (CubeMars, classic) or before any reply."""
+    t_rotor_c: np.ndarray | None = None
+    """Rotor / motor temperature (degC), NaN where the layout has none (classic) or before any reply."""
+    error_code: tuple[int | None, ...] = ()
+    """Each CubeMars servo's last error code (``mit_protocol.AkFault``; 0 = none); None for other layouts."""
 
     @property
     def ok(self) -> bool:
@@ -97,23 +128,44 @@ class Feedback:
         """Names of the joints that did not answer during this exchange."""
         return tuple(n for n, f in zip(self.joint_names, self.fresh, strict=True) if not f)
 
+    @property
+    def temperature_c(self) -> np.ndarray:
+        """The hotter of each servo's MOSFET and rotor temperatures (degC), NaN where neither is known."""
+        n = len(self.joint_names)
+        mos = np.full(n, np.nan) if self.t_mos_c is None else self.t_mos_c
+        rotor = np.full(n, np.nan) if self.t_rotor_c is None else self.t_rotor_c
+        return np.fmax(mos, rotor)
+
 
 @dataclass(frozen=True)
 class BusStats:
     """Counters since the bus was opened."""
 
     exchanges: int = 0
-    """Exchanges (ticks, enable/disable/set_zero) run."""
+    """Exchanges (ticks, enable/disable/set_zero, register batches) run."""
     frames_sent: int = 0
     replies: int = 0
-    """Valid replies received in time."""
+    """Valid replies received in time and credited to their command."""
     missing_replies: int = 0
     """Expected replies that did not arrive before the timeout."""
     late_frames: int = 0
     """Frames found waiting at the start of an exchange (late replies of an earlier one); dropped."""
+    late_replies: int = 0
+    """Replies dropped because they answered an earlier command: found waiting before a send, read after
+    the exchange's deadline, or the first reply of a joint that still owed one (``BusConfig.late_reply_s``)."""
     malformed: int = 0
     """Frames that could not be decoded or named an unknown servo."""
     send_errors: int = 0
+
+
+@dataclass(frozen=True)
+class _Exchange:
+    """What one exchange saw, before it becomes a :class:`Feedback`."""
+
+    fresh: np.ndarray
+    errors: list[ServoError]
+    reply_wait_s: float
+    registers: dict[int, regs.RegisterFrame]
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -127,8 +179,8 @@ class ServoBus:
 
     ``bus``: an already-open python-can bus to use instead of opening ``config.bus`` (tests pass wrappers
     with injected faults); the ServoBus then does not shut it down. ``log_path``: write every frame sent and
-    received to this file, in the format of its suffix (``.log`` candump, ``.asc``, ``.blf``, ...; see
-    ``can.Logger``).
+    received to this file, in time order, in the format of its suffix (``.log`` candump, ``.asc``, ``.blf``,
+    ...; see :mod:`~snaketrack.hardware.can_log`). ``clock``: seconds, monotonic (reply ages, deadlines).
     """
 
     def __init__(
@@ -146,24 +198,21 @@ class ServoBus:
         self._lock = threading.RLock()
         self._owns_bus = bus is None
         self._bus = open_bus(config.bus) if bus is None else bus
-        self._writer: can.io.generic.MessageWriter | None = None
-        if log_path is not None:
-            try:
-                self._writer = can.Logger(str(log_path))
-            except Exception:
-                if self._owns_bus:
-                    self._bus.shutdown()
-                raise
+        try:
+            self._log = FrameLog(log_path)
+        except Exception:
+            if self._owns_bus:
+                self._bus.shutdown()
+            raise
         self._closed = False
         self._enabled = False
-        self._by_damiao_id = {
-            j.can_id & 0xF: i
-            for i, j in enumerate(self._joints)
-            if j.model.reply_format is mit.ReplyFormat.DAMIAO
-        }
-        self._by_classic_id = {
-            j.can_id: i for i, j in enumerate(self._joints) if j.model.reply_format is mit.ReplyFormat.CLASSIC
-        }
+        self._needs_disable = False
+        self._started: set[int] = set()  # joints whose start-up handshake passed
+        self._reply_ids = config.reply_ids
+        routes: dict[int, list[int]] = {}
+        for i, rid in enumerate(self._reply_ids):
+            routes.setdefault(rid, []).append(i)
+        self._routes = {rid: tuple(v) for rid, v in routes.items()}
         self._signs = config.signs
         self._offsets = config.offsets_rad
         self._lower = config.lower_rad
@@ -174,8 +223,13 @@ class ServoBus:
         self._pos = np.zeros(self._n)
         self._vel = np.zeros(self._n)
         self._tau = np.zeros(self._n)
+        self._t_mos = np.full(self._n, np.nan)
+        self._t_rotor = np.full(self._n, np.nan)
         self._status = [mit.ServoStatus.UNKNOWN] * self._n
+        self._error_code: list[int | None] = [None] * self._n
         self._last_reply = np.full(self._n, -math.inf)
+        # Until when (clock s) a joint that missed its reply may still send it late (-inf: it owes none).
+        self._owed_until = np.full(self._n, -math.inf)
         self._stats = BusStats()
         self._feedback = self._make_feedback(np.zeros(self._n, dtype=bool), [], self._clock())
         # A weak reference, so that registering for interpreter exit does not keep the bus alive.
@@ -190,8 +244,19 @@ class ServoBus:
 
     @property
     def enabled(self) -> bool:
-        """True between a successful :meth:`enable` and the next :meth:`disable`."""
+        """True between a successful :meth:`enable` of all joints and the next :meth:`disable`."""
         return self._enabled
+
+    @property
+    def torque_off_confirmed(self) -> bool:
+        """True when no servo may be enabled: nothing was enabled since the bus opened, or every servo
+        confirmed the last full :meth:`disable`. Exit paths skip a second torque-off when this is True."""
+        return not self._needs_disable
+
+    @property
+    def started_up(self) -> bool:
+        """True once :meth:`start_up` passed for every joint (servo-side watchdogs set, settings match)."""
+        return len(self._started) == self._n
 
     @property
     def closed(self) -> bool:
@@ -206,61 +271,206 @@ class ServoBus:
     def stats(self) -> BusStats:
         return self._stats
 
-    def enable(self, timeout: float = 0.1) -> Feedback:
-        """Turn every servo's torque on and wait (at most ``timeout`` s) until each confirms.
+    def joint_index(self, joint: str | int) -> int:
+        """Index of a joint given by name ("j3"), or by index; raises :class:`ServoError` naming the joints."""
+        if isinstance(joint, str):
+            try:
+                return self.joint_names.index(joint)
+            except ValueError:
+                raise ServoError(
+                    f"no joint {joint!r}; the joints are {', '.join(self.joint_names)}"
+                ) from None
+        if not 0 <= joint < self._n:
+            raise ServoError(f"joint index {joint} out of range 0..{self._n - 1}")
+        return int(joint)
 
-        Raises :class:`ServoTimeout` naming the joints that did not answer, or :class:`ServoFault` for one
-        that reports a fault or stays disabled; in both cases every servo is disabled again first.
-        """
+    def default_timeout(self, timeout: float | None) -> float:
+        """``timeout``, or the default wait of commands and register access: the larger of
+        :data:`MIN_COMMAND_TIMEOUT_S` and the tick's reply timeout (s)."""
+        return max(MIN_COMMAND_TIMEOUT_S, self.config.bus.reply_timeout_s) if timeout is None else timeout
+
+    def start_up(
+        self, timeout: float | None = None, *, joints: JointSelection = None
+    ) -> dict[str, dict[str, float | int]]:
+        """The start-up handshake (:mod:`~snaketrack.hardware.startup_check`) of all joints or ``joints``:
+        write the servo-side watchdog and read back each servo's settings. Raises
+        :class:`~snaketrack.hardware.servo_errors.ConfigMismatch` naming the joint and register that differ
+        (the servos are disabled first). Returns what was read, by joint name and register name."""
+        from snaketrack.hardware.startup_check import run_start_up
+
         with self._lock:
             self._check_open()
-            self._last_reply[:] = -math.inf
-            fb = self._exchange([mit.ENABLE_FRAME] * self._n, timeout)
+            chosen = self._select(joints)
+            report = run_start_up(self, self.default_timeout(timeout), chosen)
+            self._started.update(chosen)
+            return report
+
+    def enable(
+        self, timeout: float | None = None, *, joints: JointSelection = None, start_up: bool = True
+    ) -> Feedback:
+        """Turn the servos' torque on (all, or ``joints``) and wait (at most ``timeout`` s) until each
+        confirms. The first call runs :meth:`start_up` first unless ``start_up`` is False.
+
+        Raises :class:`ServoTimeout` naming the joints that did not answer, :class:`ServoFault` for one
+        that reports a fault or stays disabled, or ``ConfigMismatch`` from the start-up; in each case every
+        servo is disabled again first. Only enabling all joints allows :meth:`cycle`.
+        """
+        timeout = self.default_timeout(timeout)
+        with self._lock:
+            self._check_open()
+            chosen = self._select(joints)
+            if start_up and not self._started.issuperset(chosen):
+                self.start_up(timeout, joints=chosen)
+            self._last_reply[chosen] = -math.inf
+            self._needs_disable = True
+            fb = self._exchange([(i, mit.ENABLE_FRAME) for i in chosen], timeout)
             problem: ServoError | None = None
-            if fb.missing:
+            missing = [self.joint_names[i] for i in chosen if not fb.fresh[i]]
+            if missing:
                 problem = ServoTimeout(
-                    f"no reply to enable from {', '.join(fb.missing)} within {timeout} s; check power and "
-                    f"wiring, and that the CAN ids match servos.toml",
-                    joint=fb.missing[0],
+                    f"no reply to enable from {', '.join(missing)} within {timeout} s; check power and "
+                    f"wiring, and that the CAN ids and reply ids match servos.toml (`snaketrack servos scan`)",
+                    joint=missing[0],
                 )
             else:
-                for name, status in zip(self.joint_names, fb.status, strict=True):
+                for i in chosen:
+                    name, status, code = self.joint_names[i], fb.status[i], fb.error_code[i]
                     if status.is_fault or status is mit.ServoStatus.DISABLED:
                         problem = ServoFault(
-                            f"joint {name} did not enable: status {status.name}; clear_faults() once the "
-                            f"cause is fixed",
+                            f"joint {name} did not enable: status {status.name}; clear_faults() "
+                            f"(`snaketrack servos clear-faults {name}`) once the cause is fixed",
                             joint=name,
                             status=int(status),
+                        )
+                        break
+                    if code:
+                        problem = ServoFault(
+                            f"joint {name} did not enable: error {mit.AkFault.describe(code)}; fix the cause "
+                            f"and power-cycle the servo",
+                            joint=name,
+                            error_code=code,
                         )
                         break
             if problem is not None:
                 self.disable(timeout=timeout)
                 raise problem
-            self._enabled = True
+            self._enabled = len(chosen) == self._n
             return fb
 
-    def disable(self, timeout: float = 0.05) -> Feedback:
-        """Turn every servo's torque off (limp). Never raises for a servo that does not answer: this runs on
-        exit paths; look at the returned feedback's ``errors``. Safe to call when already disabled."""
+    def disable(self, timeout: float | None = None, *, joints: JointSelection = None) -> Feedback:
+        """Turn the servos' torque off (limp; all, or ``joints``). Never raises for a servo that does not
+        answer: this runs on exit paths; look at the returned feedback's ``errors``. Safe to call when
+        already disabled."""
+        timeout = self.default_timeout(timeout)
         with self._lock:
             self._check_open()
+            chosen = self._select(joints)
             self._enabled = False
-            return self._exchange([mit.DISABLE_FRAME] * self._n, timeout)
+            fb = self._exchange([(i, mit.DISABLE_FRAME) for i in chosen], timeout)
+            if len(chosen) == self._n and fb.fresh.all():
+                self._needs_disable = False
+            return fb
 
-    def set_zero(self, timeout: float = 0.1) -> Feedback:
-        """Make every servo's current position its zero (servo space). Servos must be disabled."""
+    def set_zero(self, timeout: float | None = None, *, joints: JointSelection = None) -> Feedback:
+        """Make the servos' current position their zero (servo space). Servos must be disabled."""
+        timeout = self.default_timeout(timeout)
         with self._lock:
             self._check_open()
             if self._enabled:
                 raise ServoError("set_zero() while enabled would jump the joints; call disable() first")
-            return self._exchange([mit.SET_ZERO_FRAME] * self._n, timeout)
+            return self._exchange([(i, mit.SET_ZERO_FRAME) for i in self._select(joints)], timeout)
 
-    def clear_faults(self, timeout: float = 0.1) -> Feedback:
-        """Clear latched faults (Damiao); servos stay disabled until :meth:`enable`."""
+    def clear_faults(self, timeout: float | None = None, *, joints: JointSelection = None) -> Feedback:
+        """Clear latched faults of the Damiao servos (all, or ``joints``); they stay disabled until
+        :meth:`enable`. Never sent to CubeMars or classic servos: their firmware knows no clear-fault frame
+        and would read ``FF*7 FB`` as a full-scale command (power-cycle them instead)."""
+        timeout = self.default_timeout(timeout)
         with self._lock:
             self._check_open()
+            chosen = self._damiao(joints)
             self._enabled = False
-            return self._exchange([mit.CLEAR_FAULT_FRAME] * self._n, timeout)
+            return self._exchange([(i, mit.CLEAR_FAULT_FRAME) for i in chosen], timeout)
+
+    def read_registers(
+        self, joints: JointSelection, register: int, timeout: float | None = None
+    ) -> dict[str, int | float]:
+        """Read Damiao register ``register`` (a :class:`~snaketrack.hardware.damiao_registers.Register`) of
+        ``joints`` (None: every Damiao joint) in one batch. Returns values by joint name. Raises
+        :class:`ServoTimeout` naming the joints that did not answer, ServoError for a non-Damiao joint."""
+        requests = [(i, regs.encode_read(self._joints[i].can_id, register)) for i in self._damiao(joints)]
+        return self._register_batch(requests, regs.RegisterOp.READ, register, timeout)
+
+    def write_registers(
+        self, joints: JointSelection, register: int, value: int | float, timeout: float | None = None
+    ) -> dict[str, int | float]:
+        """Write ``value`` into Damiao register ``register`` (RAM) of ``joints``; returns the value each
+        servo echoes. The servos must be disabled."""
+        if self._enabled:
+            raise ServoError("register writes while enabled are refused; call disable() first")
+        requests = [
+            (i, regs.encode_write(self._joints[i].can_id, register, value)) for i in self._damiao(joints)
+        ]
+        return self._register_batch(requests, regs.RegisterOp.WRITE, register, timeout)
+
+    def save_registers(self, joints: JointSelection, timeout: float | None = None) -> dict[str, int | float]:
+        """Store every register of ``joints`` in flash (Damiao 0xAA); returns each servo's answer (1: saved).
+        The servos must be disabled. Flash has limited write cycles: save once after a change, not at every
+        start."""
+        if self._enabled:
+            raise ServoError("saving registers while enabled is refused; call disable() first")
+        requests = [(i, regs.encode_save(self._joints[i].can_id)) for i in self._damiao(joints)]
+        return self._register_batch(requests, regs.RegisterOp.SAVE, None, timeout)
+
+    def send_and_collect(
+        self, frames: Sequence[can.Message], timeout: float | None = None
+    ) -> list[can.Message]:
+        """Bench tools only (``snaketrack servos scan``): send ``frames`` as they are, then return every frame
+        received within ``timeout`` s, unrouted (logged like any exchange). Nothing is credited to a joint."""
+        timeout = self.default_timeout(timeout)
+        with self._lock:
+            self._check_open()
+            self._drain()
+            for msg in frames:
+                msg.timestamp = time.time()
+                self._bus.send(msg, timeout=timeout)
+                self._log.add(msg)
+            got: list[can.Message] = []
+            deadline = self._clock() + timeout
+            while (remaining := deadline - self._clock()) > 0:
+                msg = self._bus.recv(timeout=remaining)
+                if msg is None:
+                    break
+                self._log.add(msg)
+                got.append(msg)
+            self._log.flush()
+            return got
+
+    def describe_frame(self, msg: can.Message) -> str:
+        """What a received frame is, in words: the joint it would be credited to and its decoded state, or
+        why it would not be (bench tools)."""
+        try:
+            i, reply = self._route(msg)
+        except MalformedFrame as exc:
+            data = bytes(msg.data)
+            if regs.is_register_frame(data):
+                frame = regs.decode(data)
+                return f"register {frame.op.name} reply of servo id {frame.can_id}: {_register_name(frame.rid)} = {frame.value}"
+            return f"not credited: {exc}"
+        joint = self._joints[i]
+        q = joint.to_joint(reply.position)
+        parts = [
+            f"{joint.name} ({joint.model.name}, id {joint.can_id})",
+            f"{q:+.3f} rad",
+            f"{reply.torque:+.2f} N m",
+        ]
+        if reply.status is not mit.ServoStatus.UNKNOWN:
+            parts.append(f"status {reply.status.name}")
+        temps = [f"{t:.0f}" for t in (reply.t_mos, reply.t_rotor) if t is not None]
+        if temps:
+            parts.append("/".join(temps) + " degC")
+        if reply.error_code is not None:
+            parts.append(f"error {mit.AkFault.describe(reply.error_code)}")
+        return ", ".join(parts)
 
     def cycle(
         self,
@@ -278,6 +488,8 @@ class ServoBus:
         ``velocity_rad_s`` / ``torque_nm``: optional feed-forward (rad/s, N m); default 0.
         ``kp`` (N m/rad) / ``kd`` (N m s/rad): optional gains; default from the config.
         ``timeout``: seconds to wait for the replies; default ``config.bus.reply_timeout_s``.
+        The per-joint command limits (kp, kd, feed-forward) are the safety guard's job; this layer only keeps
+        each field inside the servo's range.
 
         Raises :class:`InvalidCommand` (wrong shape, NaN/inf: nothing is sent), :class:`NotEnabled`,
         :class:`BusClosed`. Per-joint problems are reported in ``Feedback.errors``, not raised.
@@ -292,15 +504,18 @@ class ServoBus:
         servo_dq = self._signs * dq
         servo_tau = self._signs * tau
         frames = [
-            mit.encode_command(
-                mit.MitCommand(
-                    float(servo_q[i]),
-                    float(servo_dq[i]),
-                    float(gains_p[i]),
-                    float(gains_d[i]),
-                    float(servo_tau[i]),
+            (
+                i,
+                mit.encode_command(
+                    mit.MitCommand(
+                        float(servo_q[i]),
+                        float(servo_dq[i]),
+                        float(gains_p[i]),
+                        float(gains_d[i]),
+                        float(servo_tau[i]),
+                    ),
+                    joint.model,
                 ),
-                joint.model,
             )
             for i, joint in enumerate(self._joints)
         ]
@@ -308,15 +523,17 @@ class ServoBus:
             self._check_open()
             if not self._enabled:
                 raise NotEnabled("cycle() while the servos are disabled; call enable() first")
+            self._needs_disable = True
             return self._exchange(frames, self.config.bus.reply_timeout_s if timeout is None else timeout)
 
     def shutdown(self) -> None:
-        """Turn the torque off (if on), close the log and the bus. Safe to call any number of times."""
+        """Turn the torque off (unless already confirmed off), close the log and the bus. Safe to call any
+        number of times."""
         with self._lock:
             if self._closed:
                 return
             try:
-                if self._enabled:
+                if self._needs_disable:
                     fb = self.disable()
                     if fb.missing:
                         log.warning("shutdown: no disable confirmation from %s", ", ".join(fb.missing))
@@ -325,11 +542,7 @@ class ServoBus:
             finally:
                 self._closed = True
                 atexit.unregister(self._atexit)
-                if self._writer is not None:
-                    try:
-                        self._writer.stop()
-                    except Exception:  # noqa: BLE001
-                        log.exception("shutdown: closing the CAN log failed")
+                self._log.close()
                 if self._owns_bus:
                     self._bus.shutdown()
 
@@ -344,6 +557,25 @@ class ServoBus:
     def _check_open(self) -> None:
         if self._closed:
             raise BusClosed("the servo bus is shut down; open a new ServoBus")
+
+    def _select(self, joints: JointSelection) -> list[int]:
+        if joints is None:
+            return list(range(self._n))
+        return sorted({self.joint_index(j) for j in joints})
+
+    def _damiao(self, joints: JointSelection) -> list[int]:
+        if joints is None:
+            return [i for i, j in enumerate(self._joints) if j.model.reply_format is mit.ReplyFormat.DAMIAO]
+        chosen = self._select(joints)
+        for i in chosen:
+            j = self._joints[i]
+            if j.model.reply_format is not mit.ReplyFormat.DAMIAO:
+                raise ServoError(
+                    f"joint {j.name} is a {j.model.name} ({j.model.reply_format.value} layout): only Damiao "
+                    f"servos have the register protocol and the clear-fault frame; set a CubeMars servo up "
+                    f"with CubeMars' R-Link tool, and power-cycle it to clear a fault"
+                )
+        return chosen
 
     def _joint_array(self, values, name: str, default: float | None = None) -> np.ndarray:
         if values is None:
@@ -361,30 +593,68 @@ class ServoBus:
             raise InvalidCommand(f"{name} is NaN or inf for {', '.join(bad)}; nothing was sent")
         return a
 
-    def _log_frame(self, msg: can.Message) -> None:
-        if self._writer is not None:
-            try:
-                self._writer.on_message_received(msg)
-            except Exception:  # noqa: BLE001 - logging must never stop control
-                log.exception("writing the CAN log failed; logging stops")
-                self._writer = None
+    def _register_batch(
+        self,
+        requests: list[tuple[int, bytes]],
+        op: regs.RegisterOp,
+        register: int | None,
+        timeout: float | None,
+    ) -> dict[str, int | float]:
+        timeout = self.default_timeout(timeout)
+        with self._lock:
+            self._check_open()
+            if not requests:
+                return {}
+            ex = self._run_exchange(
+                requests, timeout, arbitration_id=regs.REGISTER_FRAME_ID, register=(op, register)
+            )
+            self._feedback = self._make_feedback(ex.fresh, ex.errors, self._clock(), ex.reply_wait_s)
+            missing = [self.joint_names[i] for i, _ in requests if i not in ex.registers]
+            if missing:
+                what = "save" if op is regs.RegisterOp.SAVE else f"register {_register_name(register)}"
+                seen = [str(e) for e in ex.errors if not isinstance(e, ServoTimeout)][:3]
+                raise ServoTimeout(
+                    f"no reply to the {what} request from {', '.join(missing)} within {timeout} s; check power, "
+                    f"that the servo is a Damiao, and its ESC_ID/MST_ID (`snaketrack servos scan`)"
+                    + (f". Seen instead: {'; '.join(seen)}" if seen else ""),
+                    joint=missing[0],
+                )
+            if op is regs.RegisterOp.SAVE:
+                return {self.joint_names[i]: ex.registers[i].rid for i, _ in requests}  # 1: saved
+            return {self.joint_names[i]: ex.registers[i].value for i, _ in requests}
 
-    def _exchange(self, payloads: list[bytes], timeout: float) -> Feedback:
-        """Send ``payloads[i]`` to joint i, then collect replies until all came or ``timeout`` s passed."""
+    def _exchange(self, payloads: list[tuple[int, bytes]], timeout: float) -> Feedback:
+        """Send ``payload`` to joint i for each ``(i, payload)``, then collect replies until all came or
+        ``timeout`` s passed."""
+        ex = self._run_exchange(payloads, timeout)
+        self._feedback = self._make_feedback(ex.fresh, ex.errors, self._clock(), ex.reply_wait_s)
+        return self._feedback
+
+    def _run_exchange(
+        self,
+        payloads: list[tuple[int, bytes]],
+        timeout: float,
+        *,
+        arbitration_id: int | None = None,
+        register: tuple[regs.RegisterOp, int | None] | None = None,
+    ) -> _Exchange:
         stats = self._stats
-        late = self._drain()
+        late_frames, late_replies = self._drain()
         errors: list[ServoError] = []
         fresh = np.zeros(self._n, dtype=bool)
         expected = np.zeros(self._n, dtype=bool)
+        paid = np.zeros(self._n, dtype=bool)  # consumed a presumed-late reply during this exchange
+        registers: dict[int, regs.RegisterFrame] = {}
         sent = send_errors = 0
-        for i, (joint, data) in enumerate(zip(self._joints, payloads, strict=True)):
+        for i, data in payloads:
+            joint = self._joints[i]
             msg = can.Message(
-                arbitration_id=joint.can_id,
+                arbitration_id=joint.can_id if arbitration_id is None else arbitration_id,
                 is_extended_id=False,
                 data=data,
                 is_rx=False,
-                timestamp=time.time(),
             )
+            msg.timestamp = time.time()
             try:
                 self._bus.send(msg, timeout=timeout)
             except can.CanError as exc:
@@ -397,7 +667,7 @@ class ServoBus:
                 continue
             sent += 1
             expected[i] = True
-            self._log_frame(msg)
+            self._log.add(msg)
         replies = malformed = 0
         frames_out = time.perf_counter()  # a wall-clock duration, whatever clock the bus was given
         deadline = self._clock() + timeout
@@ -412,42 +682,70 @@ class ServoBus:
                 break
             if msg is None:
                 break
-            self._log_frame(msg)
+            self._log.add(msg)
+            now = self._clock()
             try:
-                i = self._handle_reply(msg, fresh, errors)
+                if register is not None:
+                    i = self._handle_register_reply(msg, register, expected, registers)
+                    if i is not None:
+                        fresh[i] = True
+                        replies += 1
+                    continue
+                i, reply = self._route(msg)
             except MalformedFrame as exc:
                 malformed += 1
                 errors.append(exc)
+                owners = self._routes.get(msg.arbitration_id, ())
+                if len(owners) == 1:
+                    paid[owners[0]] = True  # its own reply id: it answered, badly; no late reply to expect
                 continue
-            if i is not None:
-                replies += 1
+            if now > deadline:
+                # Read after the deadline: it answers this command, but too late to count; consumed.
+                late_replies += 1
+                paid[i] = True
+                self._owed_until[i] = -math.inf
+                continue
+            if now <= self._owed_until[i]:
+                # The joint missed a reply and that reply may still be on its way. The MIT protocol carries
+                # no sequence number, so no reply of this joint is trusted until the window has passed.
+                late_replies += 1
+                paid[i] = True
+                continue
+            if fresh[i] or not expected[i]:
+                late_replies += 1  # a second reply in one exchange, or one nobody asked for
+                continue
+            self._store(i, reply, errors)
+            fresh[i] = True
+            replies += 1
         missing = expected & ~fresh
+        owe_until = deadline + self.config.bus.late_reply_window_s
         for i in np.flatnonzero(missing):
             j = self._joints[i]
+            if register is None and not paid[i]:
+                self._owed_until[i] = owe_until
             errors.append(
                 ServoTimeout(
                     f"joint {j.name} (id {j.can_id}) did not answer within {timeout} s", joint=j.name
                 )
             )
-        now = self._clock()
+        self._log.flush()
         self._stats = BusStats(
             exchanges=stats.exchanges + 1,
             frames_sent=stats.frames_sent + sent,
             replies=stats.replies + replies,
             missing_replies=stats.missing_replies + int(missing.sum()),
-            late_frames=stats.late_frames + late,
+            late_frames=stats.late_frames + late_frames,
+            late_replies=stats.late_replies + late_replies,
             malformed=stats.malformed + malformed,
             send_errors=stats.send_errors + send_errors,
         )
-        self._feedback = self._make_feedback(
-            fresh, errors, now, reply_wait_s=time.perf_counter() - frames_out
-        )
-        return self._feedback
+        return _Exchange(fresh, errors, time.perf_counter() - frames_out, registers)
 
-    def _drain(self) -> int:
+    def _drain(self) -> tuple[int, int]:
         """Read and drop frames that arrived between exchanges (late replies): they would otherwise be
-        taken for answers to this exchange. Returns how many."""
-        n = 0
+        taken for answers to this exchange. A drained reply of a joint pays what that joint owed. Returns
+        (frames drained, of which replies credited to a joint)."""
+        n = credited = 0
         while n < _MAX_DRAIN:
             try:
                 msg = self._bus.recv(timeout=0.0)
@@ -455,44 +753,93 @@ class ServoBus:
                 break
             if msg is None:
                 break
-            self._log_frame(msg)
+            self._log.add(msg)
             n += 1
-        return n
+            for i in self._routes.get(msg.arbitration_id, ()):
+                if mit.names_servo(bytes(msg.data), self._joints[i].model, self._joints[i].can_id):
+                    self._owed_until[i] = -math.inf
+                    credited += 1
+                    break
+        return n, credited
 
-    def _handle_reply(self, msg: can.Message, fresh: np.ndarray, errors: list[ServoError]) -> int | None:
-        """Decode one frame into the per-joint state. Returns the joint index, or None if not a reply."""
+    def _route(self, msg: can.Message) -> tuple[int, mit.MitReply]:
+        """The joint a state reply belongs to and its decoded content. A reply is credited only if it came
+        on the joint's reply id *and* names the joint's servo id. Raises :class:`MalformedFrame` /
+        :class:`UnknownServoId` otherwise."""
         if msg.is_error_frame or msg.is_remote_frame:
             raise MalformedFrame(
                 f"unexpected {'error' if msg.is_error_frame else 'remote'} frame id 0x{msg.arbitration_id:X}"
             )
-        if msg.arbitration_id != self.config.bus.host_id:
-            raise UnknownServoId(
-                f"frame on CAN id 0x{msg.arbitration_id:X}, not the host id "
-                f"0x{self.config.bus.host_id:X}: another node on the bus, or a mis-set MST_ID"
-            )
         data = bytes(msg.data)
-        if len(data) == 8 and self._by_damiao_id:
-            table, key = self._by_damiao_id, data[0] & 0xF
-        elif len(data) == 6 and self._by_classic_id:
-            table, key = self._by_classic_id, data[0]
-        else:
-            raise MalformedFrame(
-                f"reply of {len(data)} bytes ({data.hex(' ')}) matches no configured servo layout"
+        candidates = self._routes.get(msg.arbitration_id)
+        if not candidates:
+            raise UnknownServoId(
+                f"frame on CAN id 0x{msg.arbitration_id:X} ({data.hex(' ')}), which is no joint's reply id "
+                f"(reply ids {sorted(self._routes)}): another node on the bus, or a servo whose reply id "
+                f"(Damiao MST_ID) differs from servos.toml; `snaketrack servos scan` lists who answers"
             )
-        i = table.get(key)
-        if i is None:
-            raise UnknownServoId(f"reply names servo id {key}, which is not in the joint map")
-        joint = self._joints[i]
+        for i in candidates:
+            joint = self._joints[i]
+            if mit.names_servo(data, joint.model, joint.can_id):
+                break
+        else:
+            lengths = {self._joints[i].model.reply_length for i in candidates}
+            names = ", ".join(f"{self._joints[i].name} (id {self._joints[i].can_id})" for i in candidates)
+            if len(data) not in lengths:
+                raise MalformedFrame(
+                    f"reply of {len(data)} bytes ({data.hex(' ')}) on 0x{msg.arbitration_id:X}, where {names} "
+                    f"reply with {sorted(lengths)} bytes"
+                )
+            raise UnknownServoId(
+                f"reply on 0x{msg.arbitration_id:X} ({data.hex(' ')}) names a servo id that does not reply "
+                f"there (expected {names}): a servo with a mis-set id or reply id"
+            )
         try:
-            reply = mit.decode_reply(data, joint.model)
+            return i, mit.decode_reply(data, joint.model)
         except MalformedFrame as exc:
             raise MalformedFrame(f"joint {joint.name}: {exc}", joint=joint.name) from exc
+
+    def _handle_register_reply(
+        self,
+        msg: can.Message,
+        request: tuple[regs.RegisterOp, int | None],
+        expected: np.ndarray,
+        registers: dict[int, regs.RegisterFrame],
+    ) -> int | None:
+        """Credit a register reply to the joint that asked; other frames (state replies) are ignored."""
+        data = bytes(msg.data)
+        if msg.is_error_frame or msg.is_remote_frame or not regs.is_register_frame(data):
+            return None
+        op, rid = request
+        frame = regs.decode(data)
+        for i in self._routes.get(msg.arbitration_id, ()):
+            joint = self._joints[i]
+            if frame.can_id == joint.can_id and expected[i] and i not in registers:
+                if frame.op is not op or (rid is not None and frame.rid != rid):
+                    raise MalformedFrame(
+                        f"joint {joint.name}: register reply {data.hex(' ')} does not answer the "
+                        f"{op.name} of {_register_name(rid)}",
+                        joint=joint.name,
+                    )
+                registers[i] = frame
+                self._last_reply[i] = self._clock()
+                return i
+        raise UnknownServoId(
+            f"register reply for servo id {frame.can_id} on 0x{msg.arbitration_id:X}, which no joint that asked "
+            f"replies on; check the servo's MST_ID"
+        )
+
+    def _store(self, i: int, reply: mit.MitReply, errors: list[ServoError]) -> None:
+        joint = self._joints[i]
         self._pos[i] = reply.position
         self._vel[i] = reply.velocity
         self._tau[i] = reply.torque
         self._status[i] = reply.status
+        self._t_mos[i] = np.nan if reply.t_mos is None else reply.t_mos
+        self._t_rotor[i] = np.nan if reply.t_rotor is None else reply.t_rotor
+        self._error_code[i] = reply.error_code
         self._last_reply[i] = self._clock()
-        if reply.status.is_fault and not fresh[i]:
+        if reply.status.is_fault:
             errors.append(
                 ServoFault(
                     f"joint {joint.name} reports {reply.status.name}",
@@ -500,8 +847,14 @@ class ServoBus:
                     status=int(reply.status),
                 )
             )
-        fresh[i] = True
-        return i
+        if reply.error_code:
+            errors.append(
+                ServoFault(
+                    f"joint {joint.name} reports error {mit.AkFault.describe(reply.error_code)}",
+                    joint=joint.name,
+                    error_code=reply.error_code,
+                )
+            )
 
     def _make_feedback(
         self, fresh: np.ndarray, errors: list[ServoError], now: float, reply_wait_s: float = 0.0
@@ -517,7 +870,19 @@ class ServoBus:
             errors=tuple(errors),
             timestamp_s=now,
             reply_wait_s=reply_wait_s,
+            t_mos_c=_readonly(self._t_mos),
+            t_rotor_c=_readonly(self._t_rotor),
+            error_code=tuple(self._error_code),
         )
+
+
+def _register_name(rid: int | None) -> str:
+    if rid is None:
+        return "(save)"
+    try:
+        return regs.Register(rid).name
+    except ValueError:
+        return str(rid)
 
 
 def _weak_method(method: Callable[[], None]) -> Callable[[], None]:

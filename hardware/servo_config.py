@@ -1,16 +1,25 @@
 """The joint map: which CAN servo drives which joint, and how; loaded from a TOML file.
 
-``servos.toml`` next to this module describes the 8-joint snake (j1 head .. j8 tail, CAN ids 1..8, limits
-+-pi/2 rad). Joint space is what the policy and the MuJoCo model use; servo space is what the servo's
+``servos.toml`` next to this module describes the 8-joint snake (j1 head .. j8 tail, CAN ids 1..8, reply
+ids 0x11..0x18, limits +-pi/2 rad). Joint space is what the policy and the MuJoCo model use; servo space is what the servo's
 encoder reads. They are related per joint by ``servo = sign * joint + offset_rad``.
 
 File layout (every table but ``[[joints]]`` is optional; ``[defaults]`` fills fields a joint leaves out)::
 
-    [bus]       interface, channel, bitrate, host_id, reply_timeout_s
-    [safety]    max_step_rad, max_reply_age_s, host_watchdog_s, max_invalid_ticks
-    [models.NAME]  p_max, v_max, t_max, kp_max, kd_max, reply_format   (adds or overrides a preset)
-    [defaults]  model, sign, offset_rad, lower_rad, upper_rad, kp, kd
+    [bus]       interface, channel, bitrate, host_id, reply_timeout_s, late_reply_s
+    [safety]    max_step_rad, max_reply_age_s, host_watchdog_s, max_invalid_ticks, position_margin_rad,
+                max_velocity_rad_s, max_saturation_s, saturation_fraction, temperature_warn_c, temperature_stop_c, servo_timeout_s
+    [models.NAME]  p_max, v_max, t_max, kp_max, kd_max, reply_format, kp_limit, kd_limit, v_limit, t_limit
+                (adds or overrides a preset)
+    [defaults]  model, sign, offset_rad, lower_rad, upper_rad, kp, kd, reply_id, kp_limit, kd_limit,
+                velocity_limit_rad_s, torque_limit_nm
     [[joints]]  name, can_id, and any field of [defaults]
+
+Routing: a reply is credited to a joint only if it arrives on that joint's reply id *and* names the
+joint's servo id (the id byte; its low nibble for Damiao, which is all that layout holds). The checks
+below make that unambiguous: joints sharing a reply id must be of one reply layout with distinguishable
+ids, no reply id may be another servo's command id (that servo would take the reply for a command), and
+0x7FF is the Damiao register id.
 """
 
 from __future__ import annotations
@@ -29,8 +38,10 @@ try:
 except ModuleNotFoundError:  # Python 3.10: same API from the tomli backport
     import tomli as tomllib
 
+from snaketrack.hardware.damiao_registers import REGISTER_FRAME_ID
 from snaketrack.hardware.mit_protocol import SERVO_MODELS, ReplyFormat, ServoModel
 from snaketrack.hardware.servo_errors import ConfigError
+from snaketrack.task import TASK
 
 DEFAULT_CONFIG_NAME = "servos.toml"
 """The packaged joint map of the snake, loaded when no path is given."""
@@ -50,9 +61,21 @@ class BusConfig:
     bitrate: int = 1_000_000
     """Bit/s. SocketCAN takes it from ``ip link set can0 type can bitrate ...``, not from here."""
     host_id: int = 0x00
-    """CAN id the servos reply on (Damiao MST_ID, CubeMars host id)."""
+    """The host's CAN id: where Damiao and classic servos reply when a joint sets no ``reply_id``."""
     reply_timeout_s: float = 0.005
     """How long one control tick waits for all replies (s). Must be below the control period."""
+    late_reply_s: float | None = None
+    """How long after an exchange's reply timeout a missing reply may still turn up (s); None: half of
+    ``reply_timeout_s``. Until then no reply of that joint is trusted (each is dropped and counted in
+    ``BusStats.late_replies``): the MIT protocol has no sequence number, and a late reply to the previous
+    command would otherwise be taken as fresh. A reply later than that is indistinguishable from a fresh
+    one; keep it above the worst reply latency of the bus. At 100 Hz with the 5 ms timeout the window ends
+    before the next tick, so a lost reply costs one tick."""
+
+    @property
+    def late_reply_window_s(self) -> float:
+        """``late_reply_s`` with its default applied (s)."""
+        return self.reply_timeout_s / 2 if self.late_reply_s is None else self.late_reply_s
 
 
 @dataclass(frozen=True)
@@ -67,6 +90,23 @@ class SafetyConfig:
     """Torque off if the control loop does not call ``cycle()`` for this long (s) while enabled."""
     max_invalid_ticks: int = 5
     """Consecutive ticks a joint's target may be NaN/inf (the last target is held) before torque off."""
+    position_margin_rad: float = 0.2
+    """A measured joint position beyond its limits by more than this (rad) stops: :class:`JointOutOfRange`."""
+    max_velocity_rad_s: float = 20.0
+    """A measured joint speed above this (rad/s) stops: :class:`JointOverspeed`. The host commands at most
+    ``max_step_rad`` per tick (5 rad/s at 100 Hz)."""
+    max_saturation_s: float = 0.5
+    """A measured torque at its limit (``saturation_fraction`` of the joint's ``torque_limit_nm``) for
+    longer than this (s) stops: :class:`TorqueSaturated`."""
+    saturation_fraction: float = 0.95
+    """Share of the joint's torque limit that counts as "at the limit"."""
+    temperature_warn_c: float = 60.0
+    """A servo temperature (the hotter of MOSFET and rotor) at or above this (degC) logs a warning."""
+    temperature_stop_c: float = 75.0
+    """... and at or above this (degC) stops: :class:`OverTemperature`."""
+    servo_timeout_s: float = 0.1
+    """The servos' own watchdog, written at start-up where the family has one (Damiao TIMEOUT register): a
+    servo that hears no command for this long (s) goes limp by itself, even if the host died."""
 
 
 @dataclass(frozen=True)
@@ -83,14 +123,36 @@ class JointConfig:
     """+1 or -1: servo direction relative to the joint's positive direction."""
     offset_rad: float = 0.0
     """Servo position (rad) at joint position zero."""
-    lower_rad: float = -math.pi / 2
+    lower_rad: float = -TASK.joint_limit_rad
     """Lowest joint position the host will command (rad, joint space)."""
-    upper_rad: float = math.pi / 2
+    upper_rad: float = TASK.joint_limit_rad
     """Highest joint position the host will command (rad, joint space)."""
     kp: float = 20.0
     """Position gain sent with every command (N m/rad)."""
     kd: float = 0.5
     """Velocity gain sent with every command (N m s/rad)."""
+    reply_id: int | None = None
+    """CAN id this servo replies on (Damiao MST_ID); None: the family's default, ``bus.host_id`` for
+    Damiao and classic servos, the servo's own id for CubeMars (0x00 + drive id). See ``ServoConfig.reply_id_of``."""
+    kp_limit: float | None = None
+    """Largest kp the safety guard sends (N m/rad); None: the model's ``kp_limit``."""
+    kd_limit: float | None = None
+    """Largest kd the safety guard sends (N m s/rad); None: the model's ``kd_limit``."""
+    velocity_limit_rad_s: float | None = None
+    """Largest velocity feed-forward magnitude the safety guard sends (rad/s); None: the model's ``v_limit``."""
+    torque_limit_nm: float | None = None
+    """Largest torque feed-forward magnitude the safety guard sends, and the measured torque that counts as
+    saturated (N m); None: the model's ``t_limit``."""
+
+    def __post_init__(self) -> None:
+        for name, fallback in (
+            ("kp_limit", self.model.kp_limit),
+            ("kd_limit", self.model.kd_limit),
+            ("velocity_limit_rad_s", self.model.v_limit),
+            ("torque_limit_nm", self.model.t_limit),
+        ):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, float(fallback))
 
     def to_servo(self, joint_rad: float) -> float:
         """Joint position (rad) -> servo position (rad)."""
@@ -139,6 +201,24 @@ class ServoConfig:
     def offsets_rad(self) -> np.ndarray:
         """Per-joint servo offset (rad), shape (num_joints,)."""
         return np.array([j.offset_rad for j in self.joints])
+
+    def reply_id_of(self, joint: JointConfig) -> int:
+        """The CAN id ``joint``'s servo replies on (its ``reply_id``, or its family's default)."""
+        if joint.reply_id is not None:
+            return joint.reply_id
+        if joint.model.reply_format is ReplyFormat.CUBEMARS:
+            return joint.can_id
+        return self.bus.host_id
+
+    @property
+    def reply_ids(self) -> tuple[int, ...]:
+        """Each joint's reply id, joint order."""
+        return tuple(self.reply_id_of(j) for j in self.joints)
+
+    def limit_array(self, name: str) -> np.ndarray:
+        """One per-joint limit (``kp_limit``, ``kd_limit``, ``velocity_limit_rad_s``, ``torque_limit_nm``) as
+        an array, shape (num_joints,)."""
+        return np.array([float(getattr(j, name)) for j in self.joints])
 
     def joint_to_servo(self, joint_rad: np.ndarray) -> np.ndarray:
         """Joint positions (rad, joint order) -> servo positions (rad). Shape (num_joints,)."""
@@ -195,11 +275,27 @@ def _validate(cfg: ServoConfig) -> None:
             f"safety.max_reply_age_s ({s.max_reply_age_s} s) must exceed bus.reply_timeout_s "
             f"({cfg.bus.reply_timeout_s} s): one late reply would otherwise make every joint stale"
         )
-    nibbles = [
-        i & 0xF for j, i in zip(cfg.joints, ids, strict=True) if j.model.reply_format is ReplyFormat.DAMIAO
-    ]
-    if len(set(nibbles)) != len(nibbles):
-        raise ConfigError(f"Damiao replies name a servo by the low 4 bits of its id; these collide: {ids}")
+    if not (
+        s.position_margin_rad >= 0
+        and s.max_velocity_rad_s > 0
+        and s.max_saturation_s > 0
+        and 0 < s.saturation_fraction <= 1
+        and s.temperature_warn_c <= s.temperature_stop_c
+        and s.servo_timeout_s > 0
+    ):
+        raise ConfigError(
+            f"safety: position_margin_rad >= 0, max_velocity_rad_s > 0, max_saturation_s > 0, "
+            f"saturation_fraction in (0, 1], "
+            f"temperature_warn_c <= temperature_stop_c and servo_timeout_s > 0 are required, got {s}"
+        )
+    if s.servo_timeout_s <= cfg.bus.reply_timeout_s:
+        raise ConfigError(
+            f"safety.servo_timeout_s ({s.servo_timeout_s} s) must exceed bus.reply_timeout_s "
+            f"({cfg.bus.reply_timeout_s} s): a tick that waits out a missing reply would trip every servo"
+        )
+    if cfg.bus.late_reply_s is not None and not 0 <= cfg.bus.late_reply_s < 1:
+        raise ConfigError(f"bus.late_reply_s must be in [0, 1) s, got {cfg.bus.late_reply_s}")
+    _validate_routing(cfg)
     for j in cfg.joints:
         where = f"joint {j.name!r}"
         if not 1 <= j.can_id <= 0x7FF:
@@ -219,9 +315,68 @@ def _validate(cfg: ServoConfig) -> None:
                 )
         if not (0 <= j.kp <= j.model.kp_max and 0 <= j.kd <= j.model.kd_max):
             raise ConfigError(f"{where}: kp/kd must be within [0, {j.model.kp_max}] / [0, {j.model.kd_max}]")
+        for name, rng in (
+            ("kp_limit", j.model.kp_max),
+            ("kd_limit", j.model.kd_max),
+            ("velocity_limit_rad_s", j.model.v_max),
+            ("torque_limit_nm", j.model.t_max),
+        ):
+            value = getattr(j, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and 0 < value <= rng):
+                raise ConfigError(
+                    f"{where}: {name} must be in (0, {rng}] (the {j.model.name}'s range), got {value}"
+                )
+        if j.kp > j.kp_limit or j.kd > j.kd_limit:
+            raise ConfigError(
+                f"{where}: kp {j.kp} / kd {j.kd} exceed kp_limit {j.kp_limit} / kd_limit {j.kd_limit}; raise the "
+                f"limits or lower the gains"
+            )
 
 
-_JOINT_FIELDS = {"model", "sign", "offset_rad", "lower_rad", "upper_rad", "kp", "kd"}
+def _validate_routing(cfg: ServoConfig) -> None:
+    ids = {j.can_id for j in cfg.joints}
+    groups: dict[int, list[JointConfig]] = {}
+    for j in cfg.joints:
+        rid = cfg.reply_id_of(j)
+        where = f"joint {j.name!r}"
+        if not 0 <= rid <= 0x7FF:
+            raise ConfigError(f"{where}: reply_id must be an 11-bit CAN id, got {rid}")
+        if rid == REGISTER_FRAME_ID:
+            raise ConfigError(f"{where}: reply_id 0x7FF is the Damiao register id; pick another")
+        if rid in ids and rid != j.can_id:
+            raise ConfigError(
+                f"{where}: reply_id 0x{rid:X} is another servo's command id: that servo would take every reply "
+                f"for a command; pick another"
+            )
+        if j.model.reply_format is not ReplyFormat.DAMIAO and j.can_id > 0xFF:
+            raise ConfigError(f"{where}: {j.model.reply_format.value} replies name the servo in one byte; "
+                              f"can_id must be <= 0xFF, got 0x{j.can_id:X}")  # fmt: skip
+        groups.setdefault(rid, []).append(j)
+    for rid, members in groups.items():
+        formats = {m.model.reply_format for m in members}
+        names = [m.name for m in members]
+        if len(formats) > 1:
+            raise ConfigError(
+                f"joints {names} share reply id 0x{rid:X} but reply in different layouts "
+                f"({sorted(f.value for f in formats)}): a reply could be credited to the wrong joint; give each "
+                f"servo its own reply id (Damiao MST_ID)"
+            )
+        keys = [m.can_id & 0xF if m.model.reply_format is ReplyFormat.DAMIAO else m.can_id for m in members]
+        if len(set(keys)) != len(keys):
+            raise ConfigError(
+                f"joints {names} share reply id 0x{rid:X} and their replies cannot be told apart (Damiao replies "
+                f"name a servo by the low 4 bits of its id; these collide: {[m.can_id for m in members]}); give "
+                f"each servo its own reply id"
+            )
+
+
+_JOINT_FIELDS = {
+    "model", "sign", "offset_rad", "lower_rad", "upper_rad", "kp", "kd", "reply_id", "kp_limit", "kd_limit",
+    "velocity_limit_rad_s", "torque_limit_nm",
+}  # fmt: skip
+_MODEL_FIELDS = {
+    "p_max", "v_max", "t_max", "kp_max", "kd_max", "reply_format", "kp_limit", "kd_limit", "v_limit", "t_limit",
+}  # fmt: skip
 
 
 def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
@@ -239,9 +394,7 @@ def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
     _check_keys(data.get("safety", {}), safety_fields, "[safety]")
     models = dict(SERVO_MODELS)
     for name, table in data.get("models", {}).items():
-        _check_keys(
-            table, {"p_max", "v_max", "t_max", "kp_max", "kd_max", "reply_format"}, f"[models.{name}]"
-        )
+        _check_keys(table, _MODEL_FIELDS, f"[models.{name}]")
         base = dataclasses.asdict(models[name]) if name in models else {}
         base.update(table, name=name)
         try:
@@ -261,7 +414,7 @@ def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
             )
         try:
             joints.append(JointConfig(model=models[model_name], **fields))
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
             raise ConfigError(f"[[joints]] #{i + 1}: {exc}") from exc
     return ServoConfig(
         joints=tuple(joints),

@@ -38,10 +38,52 @@ class StaleFeedback(ServoError):
 class ServoFault(ServoError):
     """A servo reported a fault status (over-current, over-temperature, comms lost, ...)."""
 
-    def __init__(self, message: str, *, joint: str | None = None, status: int | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        joint: str | None = None,
+        status: int | None = None,
+        error_code: int | None = None,
+    ) -> None:
         super().__init__(message, joint=joint)
         self.status = status
-        """The raw status code the servo reported (see ``mit_protocol.ServoStatus``)."""
+        """The raw status code the servo reported (see ``mit_protocol.ServoStatus``), or None."""
+        self.error_code = error_code
+        """The error code a CubeMars servo reported (see ``mit_protocol.AkFault``), or None."""
+
+
+class JointOutOfRange(ServoError):
+    """A joint's measured position is beyond its limits plus ``safety.position_margin_rad``."""
+
+
+class JointOverspeed(ServoError):
+    """A joint's measured speed exceeded ``safety.max_velocity_rad_s`` (a runaway, a slipping load, or a
+    servo whose velocity range differs from the joint map)."""
+
+
+class TorqueSaturated(ServoError):
+    """A joint's measured torque stayed at its limit for longer than ``safety.max_saturation_s``."""
+
+
+class OverTemperature(ServoError):
+    """A servo's temperature reached ``safety.temperature_stop_c`` (a warning is logged at
+    ``safety.temperature_warn_c`` first)."""
+
+    def __init__(self, message: str, *, joint: str | None = None, temperature_c: float | None = None) -> None:
+        super().__init__(message, joint=joint)
+        self.temperature_c = temperature_c
+        """The temperature that tripped the stop (degC)."""
+
+
+class ConfigMismatch(ServoError):
+    """A servo's own settings (a register read back at start-up) differ from the joint map; enabling is
+    refused because every frame would be mis-scaled or mis-routed. The message names the register."""
+
+    def __init__(self, message: str, *, joint: str | None = None, register: str | None = None) -> None:
+        super().__init__(message, joint=joint)
+        self.register = register
+        """Name of the register that differs (e.g. "PMAX"), or None."""
 
 
 class MalformedFrame(ServoError):

@@ -1,10 +1,19 @@
 """Simulated MIT servos that answer on a CAN bus like real ones, with fault injection.
 
 :class:`SimServos` opens its own bus on the configured channel (normally ``virtual``) and runs one thread
-that plays every servo of the joint map: it replies to every frame addressed to a servo, follows
-enable/disable/set-zero/clear-fault, runs each servo's firmware watchdog (no command for
-``watchdog_timeout_s`` while enabled: the servo goes limp and latches ``COMMS_LOST`` until enabled again),
-reports Damiao status codes, and moves the servos with a dynamics model.
+that plays every servo of the joint map: it replies to every frame addressed to a servo, on the joint's
+reply id and in its family's layout (Damiao 8 bytes with status and temperatures, CubeMars AK 8 bytes with
+temperature and error code, classic 6 bytes), follows enable/disable/set-zero/clear-fault, runs each
+servo's firmware watchdog (no command for the watchdog time while enabled: the servo goes limp and latches
+``COMMS_LOST`` until enabled again), reports Damiao status codes, and moves the servos with a dynamics
+model.
+
+Damiao servos also answer the register protocol (:mod:`~snaketrack.hardware.damiao_registers`) on 0x7FF:
+read, write (RAM) and save (flash, counted in ``flash_writes``). Their registers start as the joint map
+expects (ESC_ID, MST_ID, CTRL_MODE 1, PMAX/VMAX/TMAX of the model); :meth:`SimServos.set_register` changes
+one as a vendor tool would. PMAX/VMAX/TMAX are the ranges the servo encodes its replies and decodes
+commands with, so a mismatch mis-scales frames as on a real servo; TIMEOUT (x 50 us, 0 = off) is its
+firmware watchdog once written.
 
 The dynamics hook
 -----------------
@@ -37,13 +46,16 @@ joint map's sign and offset.
 Fault injection
 ---------------
 Methods of :class:`SimServos` (each takes the servo's CAN id): :meth:`drop_replies`,
-:meth:`delay_replies`, :meth:`send_malformed`, :meth:`silence`, :meth:`inject_fault`; and
-:class:`FlakyBus`, a wrapper around the host's bus whose ``send`` fails on demand.
+:meth:`delay_replies`, :meth:`send_malformed`, :meth:`silence`, :meth:`inject_fault` (Damiao status),
+:meth:`inject_error_code` (CubeMars), :meth:`set_temperature`, :meth:`reply_on` (a mis-set reply id),
+:meth:`set_register`; and :class:`FlakyBus`, a wrapper around the host's bus whose ``send`` fails on demand.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -54,6 +66,7 @@ from typing import Literal, Protocol
 import can
 import numpy as np
 
+from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.can_backend import open_bus
 from snaketrack.hardware.servo_config import ServoConfig
@@ -64,7 +77,7 @@ log = logging.getLogger(__name__)
 MalformedKind = Literal["short", "long", "unknown_id", "bad_status", "foreign_id"]
 """How :meth:`SimServos.send_malformed` spoils a reply: ``short`` 3 bytes; ``long`` a wrong length for the
 layout (7 bytes for damiao, 8 for classic); ``unknown_id`` names a servo id not in the joint map;
-``bad_status`` an unused status nibble (0x5); ``foreign_id`` a frame on a CAN id other than the host's."""
+``bad_status`` an unused status nibble (0x5); ``foreign_id`` a frame on a CAN id that is no joint's reply id."""
 
 
 @dataclass(frozen=True)
@@ -113,27 +126,66 @@ def mit_torque(commands: ServoCommands, position_rad: np.ndarray, velocity_rad_s
     return np.clip(tau, -commands.t_max_nm, commands.t_max_nm)
 
 
+DEFAULT_DAMPING_RATIO = 0.8
+"""Damping ratio of the default mock servos under the joint map's kp and kd: no ringing (5% overshoot is
+zeta 0.69), close to the simulated snake's joints, which its body and floor damp heavily."""
+
+
 class PDInertiaDynamics:
-    """Each servo a rotor of inertia ``inertia`` (kg m^2) with viscous damping ``damping`` (N m s/rad)
-    under the MIT law; semi-implicit Euler with step ``dt_s`` (s). The default load of a snake joint."""
+    """Each servo a rotor of inertia ``inertia`` (kg m^2) with viscous damping ``damping`` (N m s/rad;
+    a number or shape (num_servos,)) under the MIT law; semi-implicit Euler with step ``dt_s`` (s).
+
+    Under gains kp, kd the rotor is a second-order system with natural frequency sqrt(kp / inertia) and
+    damping ratio (damping + kd) / (2 sqrt(kp inertia)) (:meth:`damping_ratio`). :meth:`for_config`
+    picks the damping for a given ratio; it is :class:`SimServos`' default, so that ``--bus virtual``
+    does not ring with the shipped kd 0 (0.05 N m s/rad gave a ratio of 0.06 and a 2x overshoot)."""
 
     def __init__(
         self,
         num_servos: int,
         *,
         inertia: float = 0.01,
-        damping: float = 0.05,
+        damping: float | np.ndarray = 0.05,
         dt_s: float = 0.001,
         initial_position_rad: np.ndarray | None = None,
     ) -> None:
         self.dt_s = dt_s
         self.inertia = inertia
-        self.damping = damping
+        self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (num_servos,)).copy()
         self._q = (
             np.zeros(num_servos) if initial_position_rad is None else np.array(initial_position_rad, float)
         )
         self._dq = np.zeros(num_servos)
         self._tau = np.zeros(num_servos)
+
+    @classmethod
+    def for_config(
+        cls,
+        config: ServoConfig,
+        *,
+        damping_ratio: float = DEFAULT_DAMPING_RATIO,
+        inertia: float = 0.01,
+        dt_s: float = 0.001,
+        initial_position_rad: np.ndarray | None = None,
+    ) -> PDInertiaDynamics:
+        """Rotors whose viscous damping gives ``damping_ratio`` under each joint's configured kp and kd
+        (a joint with kp 0 gets the damping of kp 1 N m/rad)."""
+        kp = np.array([max(j.kp, 1.0) for j in config.joints])
+        kd = np.array([j.kd for j in config.joints])
+        damping = np.maximum(0.0, 2 * damping_ratio * np.sqrt(kp * inertia) - kd)
+        return cls(
+            config.num_joints,
+            inertia=inertia,
+            damping=damping,
+            dt_s=dt_s,
+            initial_position_rad=initial_position_rad,
+        )
+
+    def damping_ratio(self, kp: np.ndarray | float, kd: np.ndarray | float) -> np.ndarray:
+        """The damping ratio of each servo under gains ``kp`` (N m/rad) and ``kd`` (N m s/rad)."""
+        return (self.damping + np.asarray(kd, dtype=float)) / (
+            2 * np.sqrt(np.asarray(kp, dtype=float) * self.inertia)
+        )
 
     def state(self) -> ServoStates:
         return ServoStates(self._q.copy(), self._dq.copy(), self._tau.copy())
@@ -151,6 +203,8 @@ class _Node:
 
     can_id: int
     model: mit.ServoModel
+    """The ranges the servo encodes and decodes with (Damiao: from its PMAX/VMAX/TMAX registers)."""
+    reply_id: int
     enabled: bool = False
     comms_lost: bool = False
     fault: mit.ServoStatus | None = None
@@ -165,6 +219,16 @@ class _Node:
     delay_count: int = 0
     malformed: MalformedKind | None = None
     malformed_count: int = 0
+    reply_on: int | None = None
+    error_code: int = 0
+    t_mos: float = 35.0
+    t_rotor: float = 40.0
+    registers: dict[int, int | float] = field(default_factory=dict)
+    """Damiao registers by RID (empty for other families)."""
+
+    @property
+    def is_damiao(self) -> bool:
+        return self.model.reply_format is mit.ReplyFormat.DAMIAO
 
     @property
     def active(self) -> bool:
@@ -182,9 +246,11 @@ class _Node:
 class SimServos:
     """Every servo of ``config`` simulated on its own bus (``config.bus``), answered from one thread.
 
-    ``dynamics``: the physics hook (default :class:`PDInertiaDynamics`). ``watchdog_timeout_s``: the
-    firmware watchdog (s; None: off). ``clock``: seconds, monotonic; pass a fake one to run the physics in
-    lockstep with something else. Starts on construction; :meth:`shutdown` (or the with-block) stops it.
+    ``dynamics``: the physics hook (default :meth:`PDInertiaDynamics.for_config`: damping ratio 0.8 under the
+    configured gains). ``watchdog_timeout_s``: the firmware watchdog (s) until the host writes a Damiao
+    servo's TIMEOUT register (the start-up does), which then rules; None: off, whatever is written.
+    ``clock``: seconds, monotonic; pass a fake one to run the physics in lockstep with something else.
+    Starts on construction; :meth:`shutdown` (or the with-block) stops it.
     """
 
     def __init__(
@@ -201,15 +267,18 @@ class SimServos:
         self.config = config
         self.can_ids = tuple(j.can_id for j in config.joints)
         """The simulated servos' CAN ids, in the order of the dynamics arrays."""
-        self._nodes = [_Node(j.can_id, j.model) for j in config.joints]
+        self._nodes = [_Node(j.can_id, j.model, config.reply_id_of(j)) for j in config.joints]
         self._index = {j.can_id: i for i, j in enumerate(config.joints)}
-        self.dynamics: ServoDynamics = dynamics or PDInertiaDynamics(len(self._nodes))
+        self.dynamics: ServoDynamics = dynamics or PDInertiaDynamics.for_config(config)
         self._t_max = np.array([j.model.t_max for j in config.joints])
         self.watchdog_timeout_s = watchdog_timeout_s
+        """The firmware watchdog before the host writes one (Damiao TIMEOUT); None: off, whatever is written."""
+        for node in self._nodes:
+            if node.is_damiao:
+                node.registers = self._factory_registers(node, watchdog_timeout_s)
         self._poll_s = poll_s
         self._max_catch_up_s = max_catch_up_s
         self._clock = clock
-        self._host_id = config.bus.host_id
         self._lock = threading.Lock()
         self._owns_bus = bus is None
         self._bus = open_bus(config.bus) if bus is None else bus
@@ -220,6 +289,8 @@ class SimServos:
         """How many times the physics fell more than ``max_catch_up_s`` behind the wall clock."""
         self.frames_received = 0
         self.replies_sent = 0
+        self.flash_writes = 0
+        """Register saves (0xAA) the simulated servos executed."""
         self.commands_log: deque[tuple[int, mit.MitCommand]] = deque(maxlen=100_000)
         """(can_id, command as the servo decoded it, servo space) for every command frame received."""
         self._error: BaseException | None = None
@@ -283,6 +354,41 @@ class SimServos:
             node.fault_injected = status is not None
             if status is not None:
                 node.fault = status
+
+    def inject_error_code(self, can_id: int, code: int) -> None:
+        """CubeMars servo ``can_id`` reports error ``code`` (``mit_protocol.AkFault``) from now on (0 clears it)
+        and goes limp while it is not 0."""
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            node.error_code = int(code)
+            if code:
+                node.enabled = False
+                node.command = mit.MitCommand()
+
+    def set_temperature(self, can_id: int, t_mos: float | None = None, t_rotor: float | None = None) -> None:
+        """Servo ``can_id`` reports these temperatures (degC) from now on (None: unchanged)."""
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            node.t_mos = node.t_mos if t_mos is None else float(t_mos)
+            node.t_rotor = node.t_rotor if t_rotor is None else float(t_rotor)
+
+    def reply_on(self, can_id: int, arbitration_id: int | None) -> None:
+        """Servo ``can_id`` sends its replies on ``arbitration_id`` (a mis-set MST_ID; None: its own)."""
+        with self._lock:
+            self._nodes[self._index[can_id]].reply_on = arbitration_id
+
+    def set_register(self, can_id: int, rid: int, value: int | float) -> None:
+        """Damiao servo ``can_id``'s register ``rid`` holds ``value``, as if set with Damiao's tool (takes
+        effect at once, PMAX/VMAX/TMAX included)."""
+        with self._lock:
+            node = self._nodes[self._index[can_id]]
+            if not node.is_damiao:
+                raise ValueError(f"servo {can_id} is a {node.model.name}: no registers")
+            self._store_register(node, int(rid), value)
+
+    def register(self, can_id: int, rid: int) -> int | float:
+        """The value of Damiao servo ``can_id``'s register ``rid``."""
+        return self._nodes[self._index[can_id]].registers[int(rid)]
 
     # ---------------------------------------------------------------- life cycle
 
@@ -350,18 +456,32 @@ class SimServos:
                 v[i], kp[i], kd[i], t[i] = c.velocity, c.kp, c.kd, c.torque
         return ServoCommands(p, v, kp, kd, t, self._t_max)
 
+    def _watchdog_s(self, node: _Node) -> float | None:
+        if self.watchdog_timeout_s is None:
+            return None
+        if node.is_damiao:
+            counts = int(node.registers[regs.Register.TIMEOUT])
+            return None if counts == 0 else counts * regs.TIMEOUT_UNIT_S
+        return self.watchdog_timeout_s
+
     def _watchdog(self, now: float) -> None:
         if self.watchdog_timeout_s is None:
             return
         for node in self._nodes:
-            if node.active and now - node.last_command_s > self.watchdog_timeout_s:
+            limit = self._watchdog_s(node)
+            if limit is not None and node.active and now - node.last_command_s > limit:
                 # Firmware behaviour: commands zeroed (limp), "comms lost" latched until enabled again.
                 node.comms_lost = True
                 node.command = mit.MitCommand()
 
     def _handle(self, msg: can.Message, now: float) -> None:
+        if msg.is_error_frame or msg.is_remote_frame:
+            return
+        if msg.arbitration_id == regs.REGISTER_FRAME_ID:
+            self._handle_register(bytes(msg.data), now)
+            return
         i = self._index.get(msg.arbitration_id)
-        if i is None or msg.is_error_frame or msg.is_remote_frame:
+        if i is None:
             return
         node = self._nodes[i]
         if node.silent:
@@ -371,8 +491,10 @@ class SimServos:
             kind = mit.classify_frame(msg.data)
         except MalformedFrame:
             return  # firmware ignores frames of the wrong length
+        if kind is mit.FrameKind.CLEAR_FAULT and not node.is_damiao:
+            kind = mit.FrameKind.COMMAND  # MIT firmware knows FC/FD/FE only: FF*7 FB is a full-scale command
         if kind is mit.FrameKind.ENABLE:
-            if node.fault is None:
+            if node.fault is None and not node.error_code:
                 node.enabled, node.comms_lost = True, False
                 node.command = mit.MitCommand(position=self._states.position_rad[i] - node.zero_rad)
             node.last_command_s = now
@@ -401,40 +523,97 @@ class SimServos:
             node.drop -= 1
             return
         reply = mit.MitReply(
-            servo_id=node.can_id,
+            servo_id=node.can_id if node.is_damiao else node.can_id & 0xFF,
             position=float(self._states.position_rad[i]) - node.zero_rad,
             velocity=float(self._states.velocity_rad_s[i]),
             torque=float(self._states.torque_nm[i]),
             status=node.status,
-            t_mos=35.0,
-            t_rotor=40.0,
+            t_mos=node.t_mos,
+            t_rotor=node.t_rotor,
+            error_code=node.error_code,
         )
         data = mit.encode_reply(reply, node.model)
-        arbitration_id = self._host_id
+        arbitration_id = node.reply_id if node.reply_on is None else node.reply_on
         if node.malformed is not None and node.malformed_count > 0:
             node.malformed_count -= 1
-            data, arbitration_id = self._spoil(node, data)
-        msg = can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=data)
+            data, arbitration_id = self._spoil(node, data, arbitration_id)
+        self._queue_reply(
+            node, can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=data), now
+        )
+
+    def _queue_reply(self, node: _Node, msg: can.Message, now: float) -> None:
         if node.delay_count > 0:
             node.delay_count -= 1
             self._delayed.append((now + node.delay_s, msg))
             return
         self._send(msg)
 
-    def _spoil(self, node: _Node, data: bytes) -> tuple[bytes, int]:
+    @staticmethod
+    def _factory_registers(node: _Node, watchdog_timeout_s: float | None) -> dict[int, int | float]:
+        f32 = regs.decode_value(regs.Register.PMAX, regs.encode_value(regs.Register.PMAX, node.model.p_max))
+        return {
+            regs.Register.MST_ID: node.reply_id,
+            regs.Register.ESC_ID: node.can_id,
+            regs.Register.TIMEOUT: regs.timeout_counts(watchdog_timeout_s or 0.0),
+            regs.Register.CTRL_MODE: regs.CTRL_MODE_MIT,
+            regs.Register.PMAX: f32,
+            regs.Register.VMAX: regs.decode_value(22, regs.encode_value(22, node.model.v_max)),
+            regs.Register.TMAX: regs.decode_value(23, regs.encode_value(23, node.model.t_max)),
+            regs.Register.sw_ver: 5,
+            regs.Register.OT_Value: 100.0,
+        }
+
+    def _store_register(self, node: _Node, rid: int, value: int | float) -> None:
+        node.registers[rid] = int(value) if regs.is_integer_register(rid) else float(value)
+        if rid in (regs.Register.PMAX, regs.Register.VMAX, regs.Register.TMAX):
+            r = node.registers
+            p, v, t = float(r[regs.Register.PMAX]), float(r[regs.Register.VMAX]), float(r[regs.Register.TMAX])
+            if all(math.isfinite(x) and x > 0 for x in (p, v, t)):
+                m = node.model
+                node.model = dataclasses.replace(
+                    m, p_max=p, v_max=v, t_max=t, v_limit=min(m.v_limit, v), t_limit=min(m.t_limit, t)
+                )
+
+    def _handle_register(self, data: bytes, now: float) -> None:
+        try:
+            frame = regs.decode(data)
+        except MalformedFrame:
+            return
+        node = next((n for n in self._nodes if n.can_id == frame.can_id and n.is_damiao), None)
+        if node is None or node.silent:
+            return
+        self.frames_received += 1
+        if frame.op is regs.RegisterOp.SAVE:
+            if node.enabled:
+                return  # the firmware saves only while disabled
+            self.flash_writes += 1
+            reply = regs.RegisterFrame(node.can_id, regs.RegisterOp.SAVE, 1, 0)
+        else:
+            if frame.rid not in node.registers:
+                return  # registers this simulation does not hold: no answer, like an unknown RID
+            if frame.op is regs.RegisterOp.WRITE and not node.enabled:
+                self._store_register(node, frame.rid, frame.value)
+            reply = regs.RegisterFrame(node.can_id, frame.op, frame.rid, node.registers[frame.rid])
+        if node.drop > 0:
+            node.drop -= 1
+            return
+        arbitration_id = node.reply_id if node.reply_on is None else node.reply_on
+        msg = can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=regs.encode_reply(reply))
+        self._queue_reply(node, msg, now)
+
+    def _spoil(self, node: _Node, data: bytes, arbitration_id: int) -> tuple[bytes, int]:
         kind = node.malformed
         if kind == "short":
-            return data[:3], self._host_id
+            return data[:3], arbitration_id
         if kind == "long":
-            return (data + b"\x00\x00")[: 7 if len(data) == 8 else 8], self._host_id
+            return (data + b"\x00\x00")[: 7 if len(data) == 8 else 8], arbitration_id
         if kind == "unknown_id":
             known = {i & 0xF for i in self.can_ids} | set(self.can_ids)
             stranger = next(i for i in range(1, 16) if i not in known)
-            return bytes(
-                (data[0] & 0xF0 | stranger if len(data) == 8 else stranger, *data[1:])
-            ), self._host_id
+            head = data[0] & 0xF0 | stranger if node.is_damiao else stranger
+            return bytes((head, *data[1:])), arbitration_id
         if kind == "bad_status":
-            return bytes((0x50 | (data[0] & 0xF), *data[1:])), self._host_id
+            return bytes((0x50 | (data[0] & 0xF), *data[1:])), arbitration_id
         if kind == "foreign_id":
             return data, 0x7F0
         raise ValueError(f"unknown malformed kind {kind!r}")

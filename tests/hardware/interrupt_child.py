@@ -29,7 +29,11 @@ def _loop(guard: SafetyGuard) -> None:
 
 
 def main(log_path: str, channel: str, mode: str) -> None:
-    config = load_servo_config().replace_bus(channel=channel, reply_timeout_s=0.02)
+    # Generous timeouts (as in conftest.generous): a loaded machine must not make the child stop by itself.
+    config = load_servo_config().replace(
+        bus={"channel": channel, "reply_timeout_s": 0.9},
+        safety={"max_reply_age_s": 2.5, "host_watchdog_s": 10.0, "servo_timeout_s": 5.0},
+    )
     if mode == "with":
         with SimServos(config), ServoBus(config, log_path=log_path) as bus, SafetyGuard(bus) as guard:
             _loop(guard)

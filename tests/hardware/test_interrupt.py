@@ -51,13 +51,20 @@ def test_interrupt_turns_the_torque_off(tmp_path: Path, signum: int, mode: str) 
         assert returncode == 128 + signal.SIGTERM
     else:
         assert returncode != 0  # KeyboardInterrupt
-    sent = [m for m in frames if m.arbitration_id != 0]
+    sent = [m for m in frames if m.arbitration_id in range(1, 9)]  # commands (replies: 0x11..0x18)
     commands = [m for m in sent if bytes(m.data) not in (mit.ENABLE_FRAME, mit.DISABLE_FRAME)]
     assert len(commands) >= 8 * 5, "the child should have run some control ticks before the signal"
     # The last frame each servo got is a disable, and every servo confirmed it is disabled.
     last_to = {m.arbitration_id: bytes(m.data) for m in sent}
     assert last_to == {i: mit.DISABLE_FRAME for i in range(1, 9)}
     first_disable = next(k for k, m in enumerate(frames) if bytes(m.data) == mit.DISABLE_FRAME)
-    replies_after = [m for m in frames[first_disable:] if m.arbitration_id == 0]
+    replies_after = [m for m in frames[first_disable:] if m.arbitration_id in range(0x11, 0x19)]
     disabled = {m.data[0] & 0xF for m in replies_after if m.data[0] >> 4 == mit.ServoStatus.DISABLED}
     assert disabled == set(range(1, 9))
+    # Torque-off went out once: one disable per servo after the last command, not one per exit path.
+    last_command = max(k for k, m in enumerate(frames) if m in commands)
+    disables = [m for m in frames[last_command:] if bytes(m.data) == mit.DISABLE_FRAME]
+    assert sorted(m.arbitration_id for m in disables) == list(range(1, 9))
+    # The candump log runs forward in time.
+    stamps = [m.timestamp for m in frames]
+    assert stamps == sorted(stamps)

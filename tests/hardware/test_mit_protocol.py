@@ -13,6 +13,7 @@ from snaketrack.hardware.servo_errors import InvalidCommand, MalformedFrame
 
 DM4310 = mit.SERVO_MODELS["DM4310"]
 AK80_6 = mit.SERVO_MODELS["AK80-6"]
+MINI_CHEETAH = mit.ServoModel("mini-cheetah", p_max=12.5, v_max=65.0, t_max=18.0, reply_format="classic")
 
 
 def test_mid_scale_zero_command_bytes() -> None:
@@ -71,11 +72,48 @@ def test_known_damiao_reply_encodes() -> None:
 
 def test_classic_reply_layout() -> None:
     data = bytes.fromhex("05 7f ff 7f f7 ff")
-    reply = mit.decode_reply(data, AK80_6)
+    reply = mit.decode_reply(data, MINI_CHEETAH)
     assert reply.servo_id == 5
     assert reply.status is mit.ServoStatus.UNKNOWN
-    assert abs(reply.position) < AK80_6.position.resolution
+    assert reply.t_mos is None and reply.t_rotor is None and reply.error_code is None
+    assert abs(reply.position) < MINI_CHEETAH.position.resolution
+    assert mit.encode_reply(reply, MINI_CHEETAH) == data
+
+
+def test_cubemars_reply_bytes() -> None:
+    # AK manual V1.0.8: [id, pos 16, vel 12, current 12, temperature, error code]. Worked by hand for the
+    # AK80-6 (p +-12.5, v +-76, t +-12): pos 0x9000 -> 36864 * 25 / 65535 - 12.5 = 1.5627 rad;
+    # vel 0x700 -> 1792 * 152 / 4095 - 76 = -9.4837 rad/s; current 0x900 -> 2304 * 24 / 4095 - 12 = 1.5033 N m.
+    data = bytes.fromhex("2a 90 00 70 09 00 2d 02")
+    reply = mit.decode_reply(data, AK80_6)
+    assert reply.servo_id == 0x2A
+    assert reply.position == pytest.approx(36864 * 25 / 65535 - 12.5, abs=1e-12)
+    assert reply.velocity == pytest.approx(1792 * 152 / 4095 - 76, abs=1e-12)
+    assert reply.torque == pytest.approx(2304 * 24 / 4095 - 12, abs=1e-12)
+    assert reply.t_rotor == 45.0 and reply.t_mos is None
+    assert reply.error_code == 2 and mit.AkFault.describe(2) == "OVER_CURRENT"
+    assert reply.status is mit.ServoStatus.UNKNOWN
     assert mit.encode_reply(reply, AK80_6) == data
+    assert mit.AkFault.describe(0x77) == "UNKNOWN_0x77"
+
+
+def test_reply_names_its_servo_by_full_id_byte_or_damiao_nibble() -> None:
+    ak = mit.encode_reply(mit.MitReply(0x13, 0.0, 0.0, 0.0, t_rotor=30.0), AK80_6)
+    dm = mit.encode_reply(mit.MitReply(3, 0.0, 0.0, 0.0, status=mit.ServoStatus.ENABLED), DM4310)
+    assert mit.names_servo(ak, AK80_6, 0x13)
+    assert not mit.names_servo(ak, AK80_6, 0x03) and not mit.names_servo(ak, AK80_6, 0x23)
+    assert mit.names_servo(dm, DM4310, 3) and mit.names_servo(dm, DM4310, 0x13)  # all the nibble holds
+    # "enabled, id 3" in Damiao bytes is also "id 0x13" in AK bytes: only the reply id (the CAN id) tells
+    # them apart, which is why the bus routes on both and the config refuses mixed layouts on one reply id.
+    assert mit.names_servo(dm, AK80_6, 0x13)
+    assert not mit.names_servo(ak[:6], AK80_6, 0x13)  # wrong length
+
+
+def test_model_limits_default_from_ranges_and_stay_inside_them() -> None:
+    custom = mit.ServoModel("X", p_max=10.0, v_max=30.0, t_max=9.0)
+    assert (custom.kp_limit, custom.kd_limit, custom.v_limit, custom.t_limit) == (100.0, 2.5, 10.0, 9.0)
+    with pytest.raises(ValueError, match="t_limit"):
+        mit.ServoModel("Y", p_max=10.0, v_max=30.0, t_max=9.0, t_limit=10.0)
 
 
 @pytest.mark.parametrize("length", [0, 1, 5, 7, 9])
@@ -106,7 +144,7 @@ def test_status_faults() -> None:
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 wild = st.floats(allow_nan=True, allow_infinity=True, width=64)
-models = st.sampled_from([DM4310, AK80_6])
+models = st.sampled_from([DM4310, AK80_6, MINI_CHEETAH])
 
 
 def _fields(model: mit.ServoModel) -> tuple[mit.FieldRange, ...]:
@@ -175,3 +213,19 @@ def test_damiao_reply_round_trip(servo_id, status, p, v, t) -> None:
     assert abs(back.velocity - DM4310.velocity.clamp(v)) <= DM4310.velocity.resolution * (1 + 1e-9)
     assert abs(back.torque - DM4310.torque.clamp(t)) <= DM4310.torque.resolution * (1 + 1e-9)
     assert (back.t_mos, back.t_rotor) == (45.0, 50.0)
+
+
+@given(
+    servo_id=st.integers(0, 0xFF),
+    p=finite,
+    v=finite,
+    t=finite,
+    temp=st.integers(0, 255),
+    code=st.integers(0, 6),
+)
+def test_cubemars_reply_round_trip(servo_id, p, v, t, temp, code) -> None:
+    reply = mit.MitReply(servo_id, p, v, t, t_rotor=float(temp), error_code=code)
+    back = mit.decode_reply(mit.encode_reply(reply, AK80_6), AK80_6)
+    assert back.servo_id == servo_id and back.error_code == code and back.t_rotor == float(temp)
+    assert abs(back.position - AK80_6.position.clamp(p)) <= AK80_6.position.resolution * (1 + 1e-9)
+    assert abs(back.torque - AK80_6.torque.clamp(t)) <= AK80_6.torque.resolution * (1 + 1e-9)

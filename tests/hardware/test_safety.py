@@ -154,3 +154,38 @@ def test_dynamics_hook_gets_servo_space_mit_commands(config: ServoConfig) -> Non
     # Once disabled (by shutdown) the hook sees limp servos: no gains, no torque.
     final = dyn.seen[-1]
     assert not final.kp.any() and not final.kd.any() and not final.torque_nm.any()
+
+
+def test_torque_off_goes_out_once(config: ServoConfig, tmp_path) -> None:
+    # The deploy loop's end: guard.torque_off(), then the guard's and the bus's shutdown. Issue 16: the
+    # disable frames went out twice at the end of every run.
+    import can
+
+    path = tmp_path / "end.log"
+    with SimServos(config) as sim, ServoBus(config, log_path=path) as bus:
+        guard = SafetyGuard(bus, handle_signals=False)
+        guard.enable()
+        guard.cycle(np.zeros(8))
+        fb = guard.torque_off()
+        assert fb is not None and fb.ok and bus.torque_off_confirmed
+        sent = bus.stats.frames_sent
+        assert guard.torque_off() is fb  # confirmed already: the same feedback, nothing sent
+        assert bus.stats.frames_sent == sent
+        guard.shutdown()
+        guard.shutdown()
+        assert not any(sim.is_enabled(i) for i in sim.can_ids)
+    disables = [m for m in can.LogReader(path) if bytes(m.data) == mit.DISABLE_FRAME]
+    assert len(disables) == 8 + 8  # the start-up's first status query, and the one torque-off
+
+
+def test_an_unconfirmed_torque_off_is_sent_again_on_exit(config: ServoConfig) -> None:
+    with SimServos(config) as sim, ServoBus(config) as bus:
+        guard = SafetyGuard(bus, handle_signals=False)
+        guard.enable()
+        sim.drop_replies(4, count=1)
+        fb = guard.torque_off()
+        assert fb.missing == ("j4",) and not bus.torque_off_confirmed
+        sent = bus.stats.frames_sent
+        guard.shutdown()  # tries again: j4 never confirmed
+        assert bus.stats.frames_sent == sent + 8
+        assert not any(sim.is_enabled(i) for i in sim.can_ids)

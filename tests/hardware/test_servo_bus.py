@@ -146,22 +146,37 @@ def test_raw_traffic_log(config: ServoConfig, tmp_path, suffix: str) -> None:
         bus.enable()
         bus.cycle(np.zeros(8))
     frames = list(can.LogReader(path))
-    sent = [m for m in frames if m.arbitration_id != config.bus.host_id]
-    replies = [m for m in frames if m.arbitration_id == config.bus.host_id]
-    # enable, one tick, disable from shutdown: 3 x 8 frames each way.
-    assert len(sent) == 24 and len(replies) == 24
-    assert [bytes(m.data) for m in sent[:8]] == [mit.ENABLE_FRAME] * 8
-    assert [bytes(m.data) for m in sent[-8:]] == [mit.DISABLE_FRAME] * 8
-    assert [m.arbitration_id for m in sent[8:16]] == list(range(1, 9))
+    commands = [m for m in frames if m.arbitration_id in range(1, 9)]
+    registers = [m for m in frames if m.arbitration_id == 0x7FF]
+    replies = [m for m in frames if m.arbitration_id in range(0x11, 0x19)]
+    assert len(commands) + len(registers) + len(replies) == len(frames)
+    # Start-up: a disable, a TIMEOUT write and six register reads per servo; then enable, one tick and the
+    # disable from shutdown (once: nothing else turns the torque off again).
+    assert len(registers) == 7 * 8 and len(commands) == 4 * 8 and len(replies) == 11 * 8
+    assert [bytes(m.data) for m in commands[:8]] == [mit.DISABLE_FRAME] * 8
+    assert [bytes(m.data) for m in commands[8:16]] == [mit.ENABLE_FRAME] * 8
+    assert [m.arbitration_id for m in commands[16:24]] == list(range(1, 9))
+    assert [bytes(m.data) for m in commands[-8:]] == [mit.DISABLE_FRAME] * 8
+    # In time order, each servo's frames alternate request, reply: no reply is logged before its request.
+    stamps = [m.timestamp for m in frames]
+    assert stamps == sorted(stamps)
+    for servo in range(1, 9):
+        own = [
+            m
+            for m in frames
+            if m.arbitration_id in (servo, 0x10 + servo) or (m.arbitration_id == 0x7FF and m.data[0] == servo)
+        ]
+        kinds = ["reply" if m.arbitration_id == 0x10 + servo else "request" for m in own]
+        assert kinds == ["request", "reply"] * 11
 
 
 @pytest.mark.slow
 def test_eight_servos_paced_at_100_hz_lose_no_exchange(config: ServoConfig) -> None:
-    # 2.5 s of ticks scheduled at 100 Hz. The reply timeout is generous (50 ms) so that the test checks the
-    # protocol (every command answered, every reply decoded), not how this machine's scheduler treats the
-    # simulated servos' thread under load: an 8 ms timeout failed once while two trainings ran. The rate
-    # the layer sustains is measured side by side with bare python-can in bench/bench_can.py.
-    cfg = config.replace_bus(reply_timeout_s=0.05)
+    # 2.5 s of ticks scheduled at 100 Hz. The reply timeout is generous (0.9 s, conftest) so that the test
+    # checks the protocol (every command answered, every reply decoded), not how this machine's scheduler
+    # treats the simulated servos' thread under load: an 8 ms timeout failed once while two trainings ran.
+    # The rate the layer sustains is measured side by side with bare python-can in bench/bench_can.py.
+    cfg = config
     period, ticks = 0.01, 250
     with SimServos(cfg) as sim, ServoBus(cfg) as bus, SafetyGuard(bus, handle_signals=False) as guard:
         guard.enable()
@@ -176,7 +191,7 @@ def test_eight_servos_paced_at_100_hz_lose_no_exchange(config: ServoConfig) -> N
             time.sleep(max(0.0, start + (k + 1) * period - time.monotonic()))
         sim.check()
     assert incomplete == []
-    assert bus.stats.replies == 8 * (ticks + 2)  # + enable + disable
+    assert bus.stats.replies == 8 * (ticks + 2 + 8)  # + enable + disable + start-up (disable, 7 registers)
     assert bus.stats.missing_replies == bus.stats.malformed == 0
     # Every servo received one command per tick.
     assert [len(_servo_positions_sent(sim, i)) for i in sim.can_ids] == [ticks] * 8

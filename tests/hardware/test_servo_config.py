@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.robot_description import joint_names
 from snaketrack.hardware.servo_config import load_servo_config, parse_servo_config
 from snaketrack.hardware.servo_errors import ConfigError
+from snaketrack.task import TASK
 
 
 def _minimal(**joint) -> dict:
@@ -20,6 +22,8 @@ def test_packaged_snake_config() -> None:
     cfg = load_servo_config()
     assert cfg.joint_names == tuple(joint_names()) == tuple(f"j{i}" for i in range(1, 9))
     assert [j.can_id for j in cfg.joints] == list(range(1, 9))
+    assert list(cfg.reply_ids) == list(range(0x11, 0x19))  # one reply id per servo, not master id 0
+    assert cfg.safety.servo_timeout_s == 0.1 and cfg.safety.temperature_stop_c == 75.0
     assert np.allclose(cfg.lower_rad, -math.pi / 2) and np.allclose(cfg.upper_rad, math.pi / 2)
     assert {j.model.name for j in cfg.joints} == {"DM8009"}
     assert cfg.bus.interface == "virtual"
@@ -63,11 +67,36 @@ def test_model_override_and_defaults() -> None:
         ({"bus": {"host_id": 1}, **_minimal()}, "host_id"),
         ({"joints": [{"name": "a", "can_id": 1}, {"name": "b", "can_id": 17}]}, "low 4 bits"),
         ({"bus": {"reply_timeout_s": 0.1}, "safety": {"max_reply_age_s": 0.05}, **_minimal()}, "must exceed"),
+        (
+            {
+                "bus": {"reply_timeout_s": 0.2},
+                "safety": {"max_reply_age_s": 0.5, "servo_timeout_s": 0.1},
+                **_minimal(),
+            },
+            "servo_timeout_s",
+        ),
+        (
+            {"safety": {"temperature_warn_c": 80.0, "temperature_stop_c": 70.0}, **_minimal()},
+            "temperature_warn_c",
+        ),
+        (_minimal(kp_limit=600.0), "kp_limit must be in"),
+        (_minimal(torque_limit_nm=-1.0), "torque_limit_nm must be in"),
+        (_minimal(kp=30.0, kp_limit=25.0), "exceed kp_limit"),
+        ({"models": {"DM4310": {"t_limit": 11.0}}, **_minimal()}, "t_limit"),
     ],
 )
 def test_invalid_configs_are_rejected_with_the_field_named(data: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         parse_servo_config(data)
+
+
+def test_limits_default_from_the_model_and_can_be_set_per_joint() -> None:
+    cfg = parse_servo_config(_minimal(torque_limit_nm=3.0, model="DM4310"))
+    a, b = cfg.joints
+    assert (a.kp_limit, a.kd_limit, a.velocity_limit_rad_s, a.torque_limit_nm) == (100.0, 2.5, 10.0, 3.0)
+    assert b.torque_limit_nm == mit.SERVO_MODELS["DM4310"].t_limit == 7.0
+    assert cfg.limit_array("torque_limit_nm").tolist() == [3.0, 7.0]
+    assert cfg.lower_rad.tolist() == [-TASK.joint_limit_rad] * 2  # the task's joint limit by default
 
 
 def test_load_from_file(tmp_path) -> None:

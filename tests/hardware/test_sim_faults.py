@@ -25,8 +25,9 @@ from snaketrack.hardware.servo_errors import (
 )
 from snaketrack.hardware.sim_servos import FlakyBus, ServoCommands, ServoStates, SimServos
 
-HANG_BOUND_S = 1.0
-"""No call may take this long; the longest timeout involved is 0.1 s (enable)."""
+HANG_BOUND_S = 30.0
+"""No call may take this long: far above the longest wait involved (the start-up handshake before the first
+enable: about ten exchanges of at most the 0.9 s reply timeout each). A hang would be unbounded."""
 
 
 def _timed(fn, *args, **kwargs):
@@ -54,6 +55,7 @@ def _all_limp(sim: SimServos) -> bool:
 
 
 def test_dropped_reply_is_reported_and_tolerated(config: ServoConfig) -> None:
+    window = config.bus.late_reply_window_s + 0.05  # counted from the end (the deadline) of the exchange
     with SimServos(config) as sim, ServoBus(config) as bus, SafetyGuard(bus, handle_signals=False) as guard:
         guard.enable()
         sim.drop_replies(3, count=1)
@@ -61,8 +63,24 @@ def test_dropped_reply_is_reported_and_tolerated(config: ServoConfig) -> None:
         assert fb.missing == ("j3",)
         (err,) = _errors_of(fb, ServoTimeout)
         assert err.joint == "j3"
+        time.sleep(window)  # once a late reply can no longer come, the next one is fresh
         assert _timed(guard.cycle, np.zeros(8)).ok
+        assert bus.stats.late_replies == 0
         _assert_commands_in_range(sim, config)
+
+
+def test_a_reply_right_after_a_drop_is_not_trusted(config: ServoConfig) -> None:
+    # Back to back, the next exchange starts while the dropped reply could still arrive: j3's next reply
+    # might be it, so it is dropped and counted, and the one after is trusted again. (A wide window, so
+    # that a pause of this machine between the ticks cannot close it.)
+    cfg = config.replace_bus(late_reply_s=0.45)  # tick 2 waits out j3: tick 3 starts after the window
+    with SimServos(cfg) as sim, ServoBus(cfg) as bus:
+        bus.enable()
+        sim.drop_replies(3, count=1)
+        assert _timed(bus.cycle, np.zeros(8)).missing == ("j3",)
+        fb = _timed(bus.cycle, np.zeros(8))
+        assert fb.missing == ("j3",) and bus.stats.late_replies == 1
+        assert _timed(bus.cycle, np.zeros(8)).ok
 
 
 def test_persistent_drops_become_stale_feedback_and_torque_off(config: ServoConfig) -> None:
@@ -80,15 +98,36 @@ def test_persistent_drops_become_stale_feedback_and_torque_off(config: ServoConf
 
 def test_delayed_reply_is_not_taken_for_the_next_tick(config: ServoConfig) -> None:
     # Firmware watchdog off: the pause below is longer than it.
+    timeout = config.bus.reply_timeout_s
     with SimServos(config, watchdog_timeout_s=None) as sim, ServoBus(config) as bus:
         bus.enable()
-        sim.delay_replies(4, delay_s=0.3, count=1)  # later than the 40 ms reply timeout
+        sim.delay_replies(4, delay_s=timeout + 0.3, count=1)  # later than the reply timeout
         fb = _timed(bus.cycle, np.zeros(8))
         assert fb.missing == ("j4",) and _errors_of(fb, ServoTimeout)[0].joint == "j4"
-        time.sleep(0.4)  # the late reply is now waiting in the queue
+        time.sleep(config.bus.late_reply_window_s + 0.35)  # the late reply is waiting; its window has passed
         fb = _timed(bus.cycle, np.zeros(8))
-        assert fb.ok and bus.stats.late_frames == 1
+        assert fb.ok and bus.stats.late_frames == 1 and bus.stats.late_replies == 1
         _assert_commands_in_range(sim, config)
+
+
+def test_late_reply_arriving_during_the_next_exchange_is_not_fresh(config: ServoConfig) -> None:
+    # j4's reply to tick 1 arrives 0.15 s after tick 1's deadline: normally in the middle of tick 2 (which
+    # starts at once), after j4's prompt reply to tick 2. Neither is credited to tick 2; tick 3 is fresh.
+    # (Should this machine pause 0.15 s between the ticks, the late reply is drained before tick 2's send
+    # instead, and tick 2 is fresh: also right. Either way no reply to tick 1 is taken for tick 2's.)
+    cfg = config.replace_bus(late_reply_s=0.4)
+    timeout = cfg.bus.reply_timeout_s
+    with SimServos(cfg, watchdog_timeout_s=None) as sim, ServoBus(cfg) as bus:
+        bus.enable()
+        sim.delay_replies(4, delay_s=timeout + 0.15, count=1)
+        assert _timed(bus.cycle, np.zeros(8)).missing == ("j4",)
+        fb = _timed(bus.cycle, np.zeros(8))
+        outcome = (bus.stats.late_frames, bus.stats.late_replies, fb.missing)
+        assert outcome in {(0, 2, ("j4",)), (1, 1, ())}, outcome
+        time.sleep(0.3)  # past the window whichever way it went
+        late = bus.stats.late_replies
+        fb = _timed(bus.cycle, np.zeros(8))
+        assert fb.ok and bus.stats.late_replies == late
 
 
 @pytest.mark.parametrize(
@@ -111,6 +150,8 @@ def test_malformed_reply_is_reported(config: ServoConfig, kind: str, error: type
         assert fb.missing == ("j5",)  # the spoilt frame is not taken as j5's (or anyone's) state
         assert fb.position_rad[4] == before[4]
         assert bus.stats.malformed == 1
+        # A frame on a foreign id cannot be told to be j5's: j5 may still owe a late reply; wait that out.
+        time.sleep(config.bus.late_reply_window_s + 0.05)  # from the end (the deadline) of that exchange
         assert _timed(guard.cycle, np.zeros(8)).ok
         _assert_commands_in_range(sim, config)
 
@@ -171,10 +212,16 @@ def test_send_errors_are_raised_as_bus_send_error(config: ServoConfig) -> None:
 
 
 def test_firmware_watchdog_goes_limp_and_latches_comms_lost(config: ServoConfig) -> None:
-    with SimServos(config, watchdog_timeout_s=0.05) as sim, ServoBus(config) as bus:
+    # The start-up writes safety.servo_timeout_s into each servo's TIMEOUT register; the simulated firmware
+    # runs its watchdog from it.
+    cfg = config.replace_safety(servo_timeout_s=1.5)
+    with SimServos(cfg) as sim, ServoBus(cfg) as bus:
         bus.enable()
+        assert all(sim.register(i, 9) == 30_000 for i in sim.can_ids)  # 1.5 s in 50 us counts
         bus.cycle(np.zeros(8))
-        time.sleep(0.2)  # the host stops sending
+        deadline = time.monotonic() + HANG_BOUND_S  # the host stops sending
+        while not _all_limp(sim) and time.monotonic() < deadline:
+            time.sleep(0.05)
         assert all(sim.status(i) is mit.ServoStatus.COMMS_LOST for i in sim.can_ids) and _all_limp(sim)
         with SafetyGuard(bus, handle_signals=False) as guard:
             guard.filter.reset(np.zeros(8))

@@ -1,0 +1,68 @@
+"""The raw CAN traffic log of a :class:`~snaketrack.hardware.servo_bus.ServoBus`, in time order.
+
+Frames are stamped when they are handed to the interface (sent) or when the interface received them (the
+bus's own timestamp: the kernel's for SocketCAN, the sender's ``send`` for the virtual bus), collected for
+one exchange and written sorted by that stamp, so a candump ``.log`` never goes backwards even though the
+replies to the first commands arrive while the last commands are still being sent. A stamp earlier than
+the last one written (a clock step) is raised to it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import can
+
+log = logging.getLogger(__name__)
+
+
+class FrameLog:
+    """Collects frames with :meth:`add`, writes them in time order with :meth:`flush`. ``path``: the file,
+    in the format of its suffix (``.log`` candump, ``.asc``, ``.blf``, ...; see ``can.Logger``); None keeps
+    nothing. Logging never raises into control: a write error is logged once and logging stops."""
+
+    def __init__(self, path: str | Path | None) -> None:
+        self._writer: can.io.generic.MessageWriter | None = None if path is None else can.Logger(str(path))
+        self._pending: list[can.Message] = []
+        self._last = -float("inf")
+
+    @property
+    def active(self) -> bool:
+        return self._writer is not None
+
+    def add(self, msg: can.Message) -> None:
+        """Queue ``msg``; a frame without a timestamp is stamped now (s, ``time.time()``)."""
+        if self._writer is None:
+            return
+        if not msg.timestamp:
+            msg.timestamp = time.time()
+        self._pending.append(msg)
+
+    def flush(self) -> None:
+        """Write the queued frames sorted by timestamp (stable: send order for equal stamps)."""
+        if self._writer is None or not self._pending:
+            self._pending.clear()
+            return
+        frames = sorted(self._pending, key=lambda m: m.timestamp)
+        self._pending.clear()
+        try:
+            for msg in frames:
+                if msg.timestamp < self._last:
+                    msg.timestamp = self._last
+                self._last = msg.timestamp
+                self._writer.on_message_received(msg)
+        except Exception:  # noqa: BLE001 - logging must never stop control
+            log.exception("writing the CAN log failed; logging stops")
+            self._writer = None
+
+    def close(self) -> None:
+        """Flush and close the file. Safe to call twice."""
+        self.flush()
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            try:
+                writer.stop()
+            except Exception:  # noqa: BLE001
+                log.exception("closing the CAN log failed")
