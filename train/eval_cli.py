@@ -3,10 +3,14 @@
 Examples::
 
     snaketrack eval --controllers baseline --out reports/baseline
+    snaketrack eval --policy default                      # the shipped policy beside the baseline
     snaketrack eval --controllers baseline --policy policies/ppo.onnx --tracks line wave
     snaketrack eval --controllers --policy a.onnx b.onnx --protocols authors
 
-Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files.
+Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files and
+for when a run counts as "not tracking" (then no ATE reduction is claimed for it). As in ``snaketrack
+deploy``, "default" names the shipped policy and "baseline" the gait equation, in --controllers and
+--policy alike; a missing, corrupt or mismatched policy file and an unwritable --out exit 2 before any run.
 The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pixel row it was trained on
 (:func:`snaketrack.train.evaluation.controller_camera`).
 """
@@ -20,10 +24,13 @@ from pathlib import Path
 from typing import Literal
 
 from snaketrack.cli import UsageError
+from snaketrack.policy_file import SHIPPED_POLICY
 from snaketrack.sim.tracks import PACES, TEST_TRACKS, TRACKS
 
 BASELINE_CHOICE = "baseline"
 """Name of the gait-equation baseline on the command line."""
+DEFAULT_CHOICE = "default"
+"""Name of the shipped policy (:data:`snaketrack.policy_file.SHIPPED_POLICY`) on the command line."""
 
 
 @dataclass(frozen=True)
@@ -31,10 +38,11 @@ class EvalConfig:
     """What to evaluate and where to write the report."""
 
     controllers: tuple[str, ...] = (BASELINE_CHOICE,)
-    """Controllers to run: "baseline" (the gait-equation controller) and/or paths to ONNX policies.
-    Pass `--controllers` with no value to run only the --policy files."""
-    policy: tuple[Path, ...] = ()
-    """ONNX policy files to run as well (each one a controller)."""
+    """Controllers to run: "baseline" (the gait-equation controller), "default" (the shipped policy) and/or
+    paths to ONNX policies. Pass `--controllers` with no value to run only the --policy files."""
+    policy: tuple[str, ...] = ()
+    """ONNX policy files to run as well (each one a controller); "default" is the shipped policy,
+    "baseline" the gait equation."""
     tracks: tuple[str, ...] = TEST_TRACKS
     """Track names (default: the paper's four test tracks)."""
     steps: int = 3000
@@ -73,18 +81,25 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
         raise UsageError("give at least one track, seed and protocol")
     entries: list[tuple[str, Path | None]] = []
     paths = []
-    for c in cfg.controllers:
+    for c in (*cfg.controllers, *cfg.policy):
         if c == BASELINE_CHOICE:
-            entries.append((BASELINE_CHOICE, None))
+            if (BASELINE_CHOICE, None) not in entries:
+                entries.append((BASELINE_CHOICE, None))
+        elif c == DEFAULT_CHOICE:
+            paths.append(SHIPPED_POLICY)
         elif c.endswith(".onnx"):
             paths.append(Path(c))
         else:
-            raise UsageError(f"unknown controller {c!r}; use 'baseline' or the path of an .onnx policy file")
-    for path in (*paths, *cfg.policy):
-        if not path.is_file():
             raise UsageError(
-                f"policy file {str(path)!r} not found; export one with `snaketrack export` or fix the path"
+                f"unknown controller {c!r}; use 'baseline', 'default' (the shipped policy) or the path of "
+                "an .onnx policy file"
             )
+    for path in paths:
+        if not path.is_file():
+            hint = (
+                "`make policy` makes it" if path == SHIPPED_POLICY else "export one with `snaketrack export`"
+            )
+            raise UsageError(f"policy file {str(path)!r} not found; {hint} or fix the path")
         entries.append((f"policy:{path.stem}", path))
     if not entries:
         raise UsageError("no controller to run; pass --controllers baseline and/or --policy PATH.onnx")
@@ -92,6 +107,33 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
     if len(set(labels)) != len(labels):
         raise UsageError(f"two controllers share a label {labels}; give policy files distinct names")
     return entries
+
+
+def check_policies(entries: list[tuple[str, Path | None]]) -> None:
+    """Load each policy file once (metadata, interface, graph); raise UsageError naming the bad one."""
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.policy_file import PolicyFileError
+
+    for label, path in entries:
+        if path is None:
+            continue
+        try:
+            OnnxPolicyController(path)
+        except PolicyFileError as err:  # PolicyInterfaceMismatch too
+            raise UsageError(f"cannot run {label} ({path}): {err}") from err
+
+
+def check_out(out: Path) -> None:
+    """Make the --out folder and write a probe file in it; raise UsageError when that fails."""
+    import tempfile
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write_check_"):
+            pass
+    except OSError as err:
+        raise UsageError(f"cannot write the report to --out {str(out)!r} ({err.strerror or err}); "
+                         "choose a folder you can write") from err  # fmt: skip
 
 
 def make_controller(label: str, path: Path | None, cfg: EvalConfig):
@@ -144,22 +186,27 @@ def run_randomized(cfg: EvalConfig, entries) -> dict:
     from snaketrack.metrics import ate
     from snaketrack.train.evaluation import run_episode
     from snaketrack.train.randomization import DomainRandomization
+    from snaketrack.train.report import tracking_measures
 
     seeds = [1001 + i for i in range(cfg.randomized_tracks)]
     result = {"protocol": "random tracks, DomainRandomization() defaults, pace authors", "steps": cfg.steps,
               "seeds": seeds, "controllers": {}}  # fmt: skip
     for label, path in entries:
-        kept, ates, means = [], [], []
+        kept, ates, means, measures = [], [], [], []
         for seed in tqdm(seeds, desc=f"randomized {label}", disable=not cfg.progress, file=sys.stderr):
             tr = run_episode(make_controller(label, path, cfg), "random", seed, "authors", steps=cfg.steps,
                              randomization=DomainRandomization())  # fmt: skip
             kept.append(tr.end_reason == "steps")
             ates.append(ate(tr.distance, tr.bearing))
             means.append(float(tr.distance.mean()))
+            measures.append(tracking_measures(tr.distance, tr.visible))
         name = "gait_equation" if path is None else label
         result["controllers"][name] = {
             "share_kept_to_end": float(np.mean(kept)), "runs": len(seeds), "kept": int(np.sum(kept)),
             "ate_mean": float(np.mean(ates)), "distance_mean_of_means": float(np.mean(means)),
+            **{f"{k}_mean": float(np.mean([m[k] for m in measures]))
+               for k in ("mean_abs_distance_error_m", "share_near_d_t", "time_in_view")},
+            "not_tracking": int(sum(not m["tracking"] for m in measures)),
         }  # fmt: skip
     cfg.out.mkdir(parents=True, exist_ok=True)
     (cfg.out / "robustness.json").write_text(json.dumps(result, indent=2))
@@ -168,18 +215,24 @@ def run_randomized(cfg: EvalConfig, entries) -> dict:
 
 
 def robustness_markdown(result: dict, command: str) -> str:
+    from snaketrack.train.report import NEAR_BAND_M, tracking_rule_text
+
+    lo, hi = NEAR_BAND_M
     lines = [
         "## Under domain randomization",
         "",
         f"{len(result['seeds'])} random tracks (seeds {result['seeds'][0]}..{result['seeds'][-1]}), "
-        f"{result['steps']} steps, {result['protocol']}.",
+        f"{result['steps']} steps, {result['protocol']}. Means over the runs; " + tracking_rule_text(),
         "",
-        "| controller | kept to the end | mean ATE | mean distance (m) |",
-        "|---|---|---|---|",
+        f"| controller | kept to the end | mean ATE | mean distance (m) | mean \\|d - 4 m\\| (m) | within {lo:g}-{hi:g} m "
+        "| in view | runs not tracking |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in result["controllers"].items():
         lines.append(f"| {name} | {r['kept']}/{r['runs']} ({r['share_kept_to_end']:.0%}) | {r['ate_mean']:.4f} | "
-                     f"{r['distance_mean_of_means']:.2f} |")  # fmt: skip
+                     f"{r['distance_mean_of_means']:.2f} | {r['mean_abs_distance_error_m_mean']:.2f} | "
+                     f"{r['share_near_d_t_mean']:.0%} | {r['time_in_view_mean']:.0%} | "
+                     f"{r['not_tracking']}/{r['runs']} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -193,7 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
         return int(exc.code or 0)
     try:
-        check_config(cfg)
+        check_policies(check_config(cfg))
+        check_out(cfg.out)
     except UsageError as err:
         print(f"snaketrack eval: error: {err}", file=sys.stderr)
         return 2

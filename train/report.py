@@ -1,5 +1,12 @@
-"""The evaluation report: the paper's Table 2 and an ATE table beside the paper's numbers (this module),
-and Figures 7-9 (drawn by :mod:`snaketrack.train.report_figures`).
+"""The evaluation report: the paper's Table 2 and an ATE table beside the paper's numbers, and beside the
+ATE the figures it cannot hide (this module), and Figures 7-9 (drawn by
+:mod:`snaketrack.train.report_figures`).
+
+The ATE multiplies the distance error by the bearing error, so a controller that faces the target from
+6 m scores well. Every table therefore also shows mean |d - d_t|, the share of steps within 3.5-4.5 m and
+the time in view, and marks a run with more than 20% of its steps outside the 2-6 m pace band as "not
+tracking", for which no ATE reduction against the baseline is claimed (:func:`tracking_measures`,
+:func:`ate_reduction`).
 
 :func:`write_report` takes recorded :class:`snaketrack.train.evaluation.Trajectory` runs and writes, into
 one folder:
@@ -56,6 +63,55 @@ PACE_BAND_M = TASK.pace_band_m
 BASELINE_CONTROLLER = GaitEquationController.name
 """Controller name of the gait-equation baseline in recorded runs."""
 
+NEAR_HALF_WIDTH_M = 0.5
+"""Half width (m) of the band around d_t that counts as keeping the distance: 3.5-4.5 m for d_t = 4 m."""
+NEAR_BAND_M = (TASK.desired_distance_m - NEAR_HALF_WIDTH_M, TASK.desired_distance_m + NEAR_HALF_WIDTH_M)
+"""The distances (m) that count as keeping d_t (both ends inside)."""
+MAX_SHARE_OUTSIDE_PACE_BAND = 0.2
+"""A run with more than this share of its steps outside the pace band (2-6 m) is marked "not tracking",
+and no ATE reduction is claimed for it: the ATE multiplies the distance error by the bearing error, so a
+controller that faces the target from 6 m (where the authors' pace rule parks it) scores a low ATE."""
+NOT_TRACKING = "not tracking"
+
+
+def tracking_measures(distance: np.ndarray, visible: np.ndarray) -> dict:
+    """The figures beside the ATE, from d(n) (m) and target in view (bool), shapes (N,):
+
+    ``mean_abs_distance_error_m`` (mean |d - d_t|, m), ``share_near_d_t`` (share of steps with d in
+    :data:`NEAR_BAND_M`), ``time_in_view``, ``share_outside_pace_band`` (d outside 2-6 m) and
+    ``tracking`` (False when that share exceeds :data:`MAX_SHARE_OUTSIDE_PACE_BAND`, or for an empty run).
+    Shares in [0, 1]; NaN for an empty run.
+    """
+    d = np.asarray(distance, float)
+    if not d.size:
+        return {"mean_abs_distance_error_m": math.nan, "share_near_d_t": math.nan, "time_in_view": math.nan,
+                "share_outside_pace_band": math.nan, "tracking": False}  # fmt: skip
+    outside = float(np.mean((d < PACE_BAND_M[0]) | (d > PACE_BAND_M[1])))
+    return {
+        "mean_abs_distance_error_m": float(np.abs(d - TASK.desired_distance_m).mean()),
+        "share_near_d_t": float(np.mean((d >= NEAR_BAND_M[0]) & (d <= NEAR_BAND_M[1]))),
+        "time_in_view": metrics.time_in_view(visible),
+        "share_outside_pace_band": outside,
+        "tracking": outside <= MAX_SHARE_OUTSIDE_PACE_BAND,
+    }
+
+
+def ate_reduction(run: dict | None, baseline: dict | None) -> str:
+    """The ATE table's cell for `run` against `baseline` (run summaries): '-46%' style (1 - ATE / ATE of
+    the baseline, positive when lower), or why no reduction is claimed: the run is not tracking, lost the
+    target, or the baseline is not tracking."""
+    if run is None or baseline is None:
+        return "-"
+    if not run["tracking"]:
+        return NOT_TRACKING
+    if run["target_lost"]:
+        return "lost"
+    if not baseline["tracking"]:
+        return "baseline not tracking"
+    if not baseline["ate"] or not math.isfinite(baseline["ate"]):
+        return "-"
+    return f"{1 - run['ate'] / baseline['ate']:+.0%}"
+
 
 def summarize_run(tr: Trajectory) -> dict:
     """Every number the report prints for one run (distances in m, angles in deg, ATE dimensionless)."""
@@ -72,8 +128,8 @@ def summarize_run(tr: Trajectory) -> dict:
         "end_reason": tr.end_reason,
         "target_lost": tr.end_reason == END_LOST,
         "lost_at_step": None if lost is None else lost + 1,
-        "time_in_view": metrics.time_in_view(tr.visible),
         "ate": metrics.ate(tr.distance, tr.phi),
+        **tracking_measures(tr.distance, tr.visible),
         "mean_phi_deg": float(np.degrees(tr.phi.mean())) if tr.steps else math.nan,
         "steps_outside_2_6m": int(
             np.count_nonzero((tr.distance < PACE_BAND_M[0]) | (tr.distance > PACE_BAND_M[1]))
@@ -98,6 +154,7 @@ def _table2_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
         "min",
         "max",
         "paper RL (mean/std/min/max)",
+        "tracking",
     ]
     rows = []
     for s in summaries:
@@ -108,9 +165,36 @@ def _table2_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
         rows.append(
             [s["pace"], s["controller"], s["track"], str(s["seed"]), steps]
             + [_fmt(d.get(k)) for k in ("mean", "std", "min", "max")]
-            + [paper]
+            + [paper, _tracking_cell(s)]
         )
     return head, rows
+
+
+def _tracking_cell(s: dict) -> str:
+    """'yes', or 'NOT TRACKING (78% outside 2-6 m)'."""
+    if s["tracking"]:
+        return "yes"
+    outside = s["share_outside_pace_band"]
+    lo, hi = PACE_BAND_M
+    return "NOT TRACKING" + ("" if math.isnan(outside) else f" ({outside:.0%} outside {lo:g}-{hi:g} m)")
+
+
+def _tracking_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
+    lo, hi = NEAR_BAND_M
+    head = ["protocol", "controller", "track", "seed", "steps", f"mean |d - {TASK.desired_distance_m:g} m|",
+            f"within {lo:g}-{hi:g} m", "in view", f"outside {PACE_BAND_M[0]:g}-{PACE_BAND_M[1]:g} m", "ATE",
+            "tracking"]  # fmt: skip
+    rows = []
+    for s in summaries:
+        steps = f"{s['steps']}" + (" (lost)" if s["target_lost"] else "")
+        rows.append([s["pace"], s["controller"], s["track"], str(s["seed"]), steps,
+                     _fmt(s["mean_abs_distance_error_m"]) + " m", _pct(s["share_near_d_t"]), _pct(s["time_in_view"]),
+                     _pct(s["share_outside_pace_band"]), _fmt(s["ate"], 4), _tracking_cell(s)])  # fmt: skip
+    return head, rows
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0%}"
 
 
 def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
@@ -128,17 +212,20 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
         row = [pace, track, str(seed)]
         for c in controllers:
             r = runs.get(c)
-            row.append("-" if r is None else _fmt(r["ate"], 4) + (" (lost)" if r["target_lost"] else ""))
+            row.append("-" if r is None else _fmt(r["ate"], 4) + _ate_note(r))
         if BASELINE_CONTROLLER in controllers:
             base = runs.get(BASELINE_CONTROLLER)
             for c in others:
-                r = runs.get(c)
-                ok = r is not None and base is not None and base["ate"] > 0
-                row.append(f"{1 - r['ate'] / base['ate']:+.0%}" if ok else "-")
+                row.append(ate_reduction(runs.get(c), base))
         red = PAPER_ATE_REDUCTION.get(track)
         row.append(f"RL ~{red:.0%} lower" if red is not None else "-")
         rows.append(row)
     return head, rows
+
+
+def _ate_note(s: dict) -> str:
+    notes = [n for n, on in (("lost", s["target_lost"]), (NOT_TRACKING, not s["tracking"])) if on]
+    return f" ({', '.join(notes)})" if notes else ""
 
 
 def _text_table(head: list[str], rows: list[list[str]]) -> str:
@@ -150,8 +237,11 @@ def _text_table(head: list[str], rows: list[list[str]]) -> str:
 
 
 def _md_table(head: list[str], rows: list[list[str]]) -> str:
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    def cells(r: list[str]) -> str:  # a "|" inside a cell (mean |d - 4 m|) would end it
+        return "| " + " | ".join(c.replace("|", "\\|") for c in r) + " |"
+
+    out = [cells(head), "|" + "---|" * len(head)]
+    out += [cells(r) for r in rows]
     return "\n".join(out)
 
 
@@ -161,6 +251,8 @@ def protocol_text(paces: Sequence[str], steps: int) -> list[str]:
         f"- {steps}-step runs ({steps * 0.05:.0f} s at 20 Hz), deterministic controllers, no domain randomization.",
         "- d(n): head centre to target centre (m); phi(n): |angle between head heading and direction to target|.",
         "- ATE (equation 2) = mean of |d - 4 m| / 4 m x phi / 60 deg. Distance std is the population std.",
+        f"- Beside it: mean |d - 4 m|, the share of steps within {NEAR_BAND_M[0]:g}-{NEAR_BAND_M[1]:g} m and "
+        "the time in view; " + tracking_rule_text(),
         "- Baseline camera: the rendered 128 x 80 head frame (paper section 4); ONNX policies: the 32-pixel row.",
     ]
     lines += [f"- pace `{p}`: {PROTOCOLS.get(p, p)}." for p in paces]
@@ -175,7 +267,19 @@ def terminal_report(summaries: list[dict]) -> str:
             _text_table(*_table2_rows(summaries)),
             "Averaged tracking error (ATE, equation 2; lower is better)",
             _text_table(*_ate_rows(summaries)),
+            "Beside the ATE: " + tracking_rule_text(),
+            _text_table(*_tracking_rows(summaries)),
         ]
+    )
+
+
+def tracking_rule_text() -> str:
+    """The sentence that says what "not tracking" means and why."""
+    lo, hi = PACE_BAND_M
+    return (
+        f"a run with more than {MAX_SHARE_OUTSIDE_PACE_BAND:.0%} of its steps outside {lo:g}-{hi:g} m is "
+        f"not tracking, and no ATE reduction is claimed for it (the ATE multiplies the distance error by the "
+        f"bearing error, so facing the target from {hi:g} m scores well)."
     )
 
 
@@ -205,6 +309,17 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
         "",
         _md_table(*_ate_rows(summaries)),
         "",
+        "## Tracking figures beside the ATE",
+        "",
+        f"Mean |d - {TASK.desired_distance_m:g} m|, the share of steps within {NEAR_BAND_M[0]:g}-"
+        f"{NEAR_BAND_M[1]:g} m, the share with the target in view, and the share outside the pace band. "
+        + tracking_rule_text()[0].upper()
+        + tracking_rule_text()[1:],
+        "",
+        _md_table(*_tracking_rows(summaries)),
+        "",
+        _not_tracking_text(summaries),
+        "",
         "In a run whose distance never leaves 2-6 m the authors' pace rule never acts, and both protocols "
         "give the same run (column `steps outside 2-6 m` of the JSON: "
         + ", ".join(
@@ -227,6 +342,21 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
         "",
     ]
     return "\n".join(lines)
+
+
+def _not_tracking_text(summaries: list[dict]) -> str:
+    bad = [s for s in summaries if not s["tracking"]]
+    if not bad:
+        return "Every run tracked the target."
+    return (
+        "Not tracking: "
+        + "; ".join(
+            f"{s['controller']} on {s['track']} (seed {s['seed']}, pace {s['pace']}): "
+            f"{_pct(s['share_outside_pace_band'])} of its steps outside {PACE_BAND_M[0]:g}-{PACE_BAND_M[1]:g} m"
+            for s in bad
+        )
+        + "."
+    )
 
 
 def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") -> dict:
@@ -257,7 +387,14 @@ def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") 
     doc = {
         "command": command,
         "protocols": {p: PROTOCOLS.get(p, p) for p in dict.fromkeys(t.pace for t in trajs)},
-        "metric": {"d_t_m": metrics.DESIRED_DISTANCE, "phi_max_deg": math.degrees(metrics.PHI_MAX)},
+        "metric": {
+            "d_t_m": metrics.DESIRED_DISTANCE,
+            "phi_max_deg": math.degrees(metrics.PHI_MAX),
+            "near_band_m": list(NEAR_BAND_M),
+            "pace_band_m": list(PACE_BAND_M),
+            "max_share_outside_pace_band": MAX_SHARE_OUTSIDE_PACE_BAND,
+            "tracking_rule": tracking_rule_text(),
+        },  # fmt: skip
         "paper": {"table2_rl": PAPER_TABLE2, "ate_reduction_rl_vs_baseline": PAPER_ATE_REDUCTION},
         "runs": summaries,
         "figures": figures,

@@ -4,23 +4,58 @@
 
     runs/NAME/
       config.json            the TrainConfig (and the policy interface it was trained against)
-      progress.csv           reward, episode length, tracking measures and losses per update
-      checkpoints/           ppo_<steps>_steps.zip + ppo_vecnormalize_<steps>_steps.pkl
+      progress.csv, log.txt  reward, episode length, tracking measures and losses per update
+      events.out.tfevents.*  the same for TensorBoard (when the tensorboard package is installed)
+      checkpoints/           ppo_<steps>_steps.zip + ppo_vecnormalize_<steps>_steps.pkl (also on Ctrl-C)
+      best/                  model.zip + vecnormalize.pkl of the best deterministic validation evaluation,
+                             best.json (its step and figures), final_eval.json (its end-of-run evaluation)
       model.zip, vecnormalize.pkl   the final policy and its observation normalization
-      train.log              wall time and steps/s
+      train.log              wall time and steps/s of each training session
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from snaketrack.interface import POLICY_INTERFACE
 
+CONFIG_NAME = "config.json"
+"""The file whose presence marks a folder as holding a run."""
+RUN_FILES = ("config.json", "progress.csv", "log.txt", "model.zip", "vecnormalize.pkl", "train.log")
+"""Top-level files a run writes (``--overwrite`` removes them, with checkpoints/, best/ and the
+TensorBoard event files; other files in the folder are left alone)."""
+RUN_FOLDERS = ("checkpoints", "best")
+BEST_FOLDER = "best"
+
+
+def holds_run(run_dir: Path) -> bool:
+    """Whether `run_dir` already holds a training run (it has a config.json)."""
+    return (Path(run_dir) / CONFIG_NAME).is_file()
+
+
+def clear_run(run_dir: Path) -> list[str]:
+    """Remove a previous run's files from `run_dir` (see :data:`RUN_FILES`); return the names removed."""
+    run_dir = Path(run_dir)
+    removed = []
+    for name in RUN_FILES:
+        if (run_dir / name).is_file():
+            (run_dir / name).unlink()
+            removed.append(name)
+    for name in RUN_FOLDERS:
+        if (run_dir / name).is_dir():
+            shutil.rmtree(run_dir / name)
+            removed.append(name + "/")
+    for events in sorted(run_dir.glob("events.out.tfevents.*")):
+        events.unlink()
+        removed.append(events.name)
+    return removed
+
 
 def write_run_config(run_dir: Path, train_config: dict) -> Path:
     """Write ``config.json``: the training config and the policy interface it trains against."""
-    path = Path(run_dir) / "config.json"
+    path = Path(run_dir) / CONFIG_NAME
     path.write_text(
         json.dumps(
             {
@@ -34,16 +69,28 @@ def write_run_config(run_dir: Path, train_config: dict) -> Path:
     return path
 
 
-def append_train_log(run_dir: Path, steps: int, wall_s: float, total_steps: int) -> None:
-    """Add one line (JSON) with a training session's steps, wall time and rate to ``train.log``."""
+def append_train_log(
+    run_dir: Path, steps: int, wall_s: float, total_steps: int, interrupted: bool = False
+) -> None:
+    """Add one line (JSON) with a training session's steps, wall time (s) and rate to ``train.log``."""
     with open(Path(run_dir) / "train.log", "a") as f:
-        record = {"steps": int(steps), "wall_s": round(wall_s, 1), "steps_per_s": round(steps / wall_s, 1),
+        record = {"steps": int(steps), "wall_s": round(wall_s, 1), "steps_per_s": round(steps / max(wall_s, 1e-9), 1),
                   "total_steps": int(total_steps)}  # fmt: skip
+        if interrupted:
+            record["interrupted"] = True
         f.write(json.dumps(record) + "\n")
+
+
+def checkpoint_paths(run_dir: Path, steps: int) -> tuple[Path, Path]:
+    """(model .zip, vecnormalize .pkl) of the checkpoint at `steps`, named as SB3's CheckpointCallback
+    names them, so that :func:`vecnormalize_beside` and ``--resume`` find the pair."""
+    folder = Path(run_dir) / "checkpoints"
+    return folder / f"ppo_{int(steps)}_steps.zip", folder / f"ppo_vecnormalize_{int(steps)}_steps.pkl"
 
 
 def vecnormalize_beside(model_zip: Path) -> Path:
     """The VecNormalize stats saved with a model: ppo_vecnormalize_<N>_steps.pkl or vecnormalize.pkl."""
+    model_zip = Path(model_zip)
     name = model_zip.name
     candidates = [model_zip.with_name("vecnormalize.pkl")]
     if name.startswith("ppo_") and name.endswith("_steps.zip"):

@@ -7,25 +7,67 @@ Usage::
 
     snaketrack train --run-dir runs/default --total-steps 3000000 --seed 1
     snaketrack train --resume runs/default/checkpoints/ppo_1000000_steps.zip --run-dir runs/default
+
+Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINING.md):
+
+- Speed: 1,000-1,100 env steps/s with the 2 default envs alone, 640-750 steps/s each when two runs
+  share the machine: 100k steps take about 2 min, 1M steps 15-25 min, the default 3M 45-75 min.
+
+- From scratch (these defaults, the paper's recipe): in this project's runs the deterministic (exported)
+  policy did not learn to follow: after 400k-580k steps it barely moves and the pace rule parks the
+  target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
+
+- Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
+  --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about
+  125 min of PPO) from a behaviour clone of the baseline.
+
+On the terminal: steps, steps/s and ETA, and every --eval-every steps the deterministic policy on a
+validation track (mean |d - 4 m|, time in view, ATE). The best evaluation's checkpoint is kept in
+RUN_DIR/best/ and evaluated at the end on other validation tracks. Ctrl-C saves a checkpoint (model,
+normalization; config.json is written at the start) in RUN_DIR/checkpoints/ and exits 130, the shell's
+code for an interrupted command, so that a script or make stops instead of exporting an unfinished run.
+A folder that holds a run is refused unless --resume or --overwrite is given; bad arguments exit 2.
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import tyro
 
+from snaketrack.cli import UsageError
 from snaketrack.task import TASK
 from snaketrack.train.callbacks import (
+    InterruptRequest,
+    TerminalProgress,
     bc_anchor_callback,
     critic_warmup_callback,
     deterministic_eval_callback,
+    evaluate_saved,
+    format_figures,
+    progress_callback,
     set_actor_trainable,
+    stop_on_interrupt_callback,
     tracking_callback,
 )
-from snaketrack.train.run_folder import append_train_log, vecnormalize_beside, write_run_config
+from snaketrack.train.run_folder import (
+    BEST_FOLDER,
+    append_train_log,
+    checkpoint_paths,
+    clear_run,
+    holds_run,
+    vecnormalize_beside,
+    write_run_config,
+)
+from snaketrack.train.select_policy import VALIDATION_SEEDS
+
+INTERRUPTED_EXIT = 130
+"""Exit code after Ctrl-C (128 + SIGINT, as a shell reports an interrupted command): the checkpoint is
+saved, but a script or make that runs later stages (export, selection) should stop, not go on."""
 
 
 @dataclass(frozen=True)
@@ -87,11 +129,22 @@ class TrainConfig:
     checkpoint_every: int = 200_000
     """Save a checkpoint every this many env steps."""
     resume: str | None = None
-    """Checkpoint .zip to continue from (its vecnormalize .pkl must lie beside it)."""
+    """Checkpoint .zip to continue from (its vecnormalize .pkl must lie beside it); trains --total-steps
+    more steps, into --run-dir (which may be the folder the checkpoint came from)."""
     init_policy: str | None = None
     """A model .zip whose policy weights (and beside it, vecnormalize .pkl) start this run, e.g. from
     `snaketrack.train.pretrain`."""
+    init_onnx: str | None = None
+    """An exported policy file (.onnx) whose actor weights and observation normalization start this run
+    (:mod:`snaketrack.train.onnx_init`); the critic starts fresh, so give ``critic_warmup_steps``."""
+    overwrite: bool = False
+    """Replace the run already in ``run_dir`` (its config, logs, checkpoints/, best/, final model)."""
+    final_eval_seeds: tuple[int, ...] = VALIDATION_SEEDS[:3]
+    """Random validation tracks on which the best checkpoint is evaluated at the end (constant pace,
+    ``max_episode_steps`` each; never the report's tracks). Give none to skip."""
     progress_bar: bool = True
+    """A live progress bar on a terminal; without it (or when stderr is not a terminal) plain progress
+    lines, for a log file. Evaluation lines print either way."""
 
 
 def env_config(cfg: TrainConfig):
@@ -112,10 +165,16 @@ def env_config(cfg: TrainConfig):
 
 def _make_env(env_cfg, rank: int, seed: int):
     def thunk():
+        import multiprocessing
+        import signal
+
         from stable_baselines3.common.monitor import Monitor
 
         from snaketrack.train.env import SnakeTrackingEnv
 
+        if multiprocessing.parent_process() is not None:
+            # a worker: Ctrl-C reaches the whole process group, and the main process handles it (it saves)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         env = Monitor(SnakeTrackingEnv(env_cfg))
         env.reset(seed=seed + 1000 * rank)
         return env
@@ -147,23 +206,129 @@ def new_ppo(cfg: TrainConfig, venv):
     )  # fmt: skip
 
 
-def train(cfg: TrainConfig) -> Path:
-    """Run PPO as configured; returns the run folder."""
-    import torch
+def _check_checkpoint(option: str, path: Path) -> None:
+    """A model .zip from `snaketrack train` with its vecnormalize .pkl beside it, both readable."""
+    import pickle
+    import zipfile
+
+    from snaketrack.interface import POLICY_INTERFACE
+
+    if not zipfile.is_zipfile(path):
+        raise UsageError(f"{option} {str(path)!r} is not a stable-baselines3 checkpoint (not a zip file)")
+    with zipfile.ZipFile(path) as z:
+        missing = [m for m in ("data", "policy.pth") if m not in z.namelist()]
+    if missing:
+        raise UsageError(
+            f"{option} {str(path)!r} is not a stable-baselines3 checkpoint (no {', '.join(missing)})"
+        )
+    try:
+        stats = vecnormalize_beside(path)
+    except FileNotFoundError as err:
+        raise UsageError(f"{option}: {err}") from err
+    try:
+        with open(stats, "rb") as f:
+            shape = tuple(pickle.load(f).obs_rms.mean.shape)
+    except Exception as err:  # a truncated or foreign pickle raises anything from EOFError to AttributeError
+        raise UsageError(
+            f"{option}: {stats} is not a readable VecNormalize file ({type(err).__name__})"
+        ) from err
+    if shape != (POLICY_INTERFACE.obs_size,):
+        raise UsageError(f"{option}: {stats} normalizes {shape} observations, this code's policy has "
+                         f"({POLICY_INTERFACE.obs_size},)")  # fmt: skip
+
+
+def _check_demonstrations(path: Path) -> None:
+    import numpy as np
+
+    from snaketrack.interface import POLICY_INTERFACE as I
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("obs", "actions") if k not in data.files]
+            if missing:
+                raise UsageError(f"--bc-demonstrations {str(path)!r} lacks the array(s) {', '.join(missing)}; "
+                                 "it needs obs and actions")  # fmt: skip
+            obs, actions = data["obs"].shape, data["actions"].shape
+    except UsageError:
+        raise
+    except Exception as err:  # not a zip, truncated, ...
+        raise UsageError(
+            f"--bc-demonstrations {str(path)!r} is not a readable .npz ({type(err).__name__}); "
+            "make one with `python -m snaketrack.train.pretrain`"
+        ) from err
+    if len(obs) != 2 or obs[1] != I.obs_size or actions != (obs[0], I.num_joints):
+        raise UsageError(f"--bc-demonstrations {str(path)!r} holds obs {obs} and actions {actions}; "
+                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})")  # fmt: skip
+
+
+def check_config(cfg: TrainConfig) -> None:
+    """Raise UsageError, saying what to do, for a config that cannot train (before anything is written)."""
+    from snaketrack.sim.tracks import PACES, TRACKS
+
+    positive = {"--total-steps": cfg.total_steps, "--n-envs": cfg.n_envs, "--n-steps": cfg.n_steps,
+                "--batch-size": cfg.batch_size, "--n-epochs": cfg.n_epochs, "--eval-every": cfg.eval_every,
+                "--checkpoint-every": cfg.checkpoint_every, "--max-episode-steps": cfg.max_episode_steps}  # fmt: skip
+    for option, value in positive.items():
+        if value < 1:
+            raise UsageError(f"{option} must be >= 1, got {value}")
+    if cfg.n_steps * cfg.n_envs < 2:
+        raise UsageError("--n-steps x --n-envs must be >= 2 (PPO normalizes advantages over a rollout)")
+    if not cfg.learning_rate > 0 or not math.isfinite(cfg.learning_rate):
+        raise UsageError(f"--learning-rate must be > 0, got {cfg.learning_rate}")
+    if cfg.track not in TRACKS:
+        raise UsageError(f"unknown --track {cfg.track!r}; known tracks: {', '.join(sorted(TRACKS))}")
+    if cfg.pace not in PACES:
+        raise UsageError(f"unknown --pace {cfg.pace!r}; choose one of {', '.join(PACES)}")
+    starts = [o for o, v in (("--resume", cfg.resume), ("--init-policy", cfg.init_policy),
+                             ("--init-onnx", cfg.init_onnx)) if v]  # fmt: skip
+    if len(starts) > 1:
+        raise UsageError(f"give at most one of {', '.join(starts)}: each one sets the starting weights")
+    run_dir = Path(cfg.run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UsageError(f"--run-dir {cfg.run_dir!r} is a file, not a folder")
+    if cfg.overwrite and cfg.resume:
+        raise UsageError(
+            "give --resume (continue the run in --run-dir) or --overwrite (replace it), not both"
+        )
+    if holds_run(run_dir) and not (cfg.resume or cfg.overwrite):
+        raise UsageError(
+            f"{cfg.run_dir} already holds a run (config.json); pass --resume CHECKPOINT.zip to continue it, "
+            "--overwrite to replace it, or another --run-dir"
+        )
+    files = {"--resume": cfg.resume, "--init-policy": cfg.init_policy, "--init-onnx": cfg.init_onnx,
+             "--bc-demonstrations": cfg.bc_demonstrations}  # fmt: skip
+    for option, value in files.items():
+        if value is None:
+            continue
+        path = Path(value)
+        if not path.is_file():
+            raise UsageError(f"{option} {value!r}: no such file")
+        if cfg.overwrite and path.resolve().is_relative_to(run_dir.resolve()):
+            raise UsageError(f"{option} {value!r} lies in --run-dir, which --overwrite would clear")
+    for option in ("--resume", "--init-policy"):
+        if files[option]:
+            _check_checkpoint(option, Path(files[option]))
+    if cfg.init_onnx:
+        from snaketrack.policy_file import PolicyFileError
+        from snaketrack.train.onnx_init import policy_weights
+
+        try:
+            policy_weights(cfg.init_onnx)
+        except PolicyFileError as err:
+            raise UsageError(f"--init-onnx: {err}") from err
+    if cfg.bc_demonstrations:
+        _check_demonstrations(Path(cfg.bc_demonstrations))
+
+
+def _load_start(cfg: TrainConfig, venv):
+    """(model, venv) continued from --resume or warm-started from --init-policy; load errors as UsageError."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
-    torch.set_num_threads(1)
-    run_dir = Path(cfg.run_dir)
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    write_run_config(run_dir, asdict(cfg))
-    venv = make_vec_env(cfg)
     start_from = cfg.resume or cfg.init_policy
-    if start_from:
-        stats = vecnormalize_beside(Path(start_from))
-        venv = VecNormalize.load(str(stats), venv)
+    option = "--resume" if cfg.resume else "--init-policy"
+    try:
+        venv = VecNormalize.load(str(vecnormalize_beside(Path(start_from))), venv)
         venv.training = True
         # the config's PPO settings apply to a resumed or warm-started run too (load sets them before setup)
         model = PPO.load(
@@ -171,25 +336,111 @@ def train(cfg: TrainConfig) -> Path:
             n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
             clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=cfg.seed,
         )  # fmt: skip
-        if cfg.init_policy and not cfg.resume:
+    except Exception as err:  # SB3 raises ValueError on other spaces, KeyError/RuntimeError on odd files
+        venv.close()
+        raise UsageError(
+            f"{option} {start_from!r} cannot start this run: {type(err).__name__}: {err}"
+        ) from err
+    return model, venv
+
+
+def _logger_formats(run_dir: Path, say) -> list[str]:
+    formats = ["csv", "log"]
+    try:
+        import tensorboard  # noqa: F401
+    except ModuleNotFoundError:
+        say(
+            "TensorBoard: off (the tensorboard package is not installed; `pip install tensorboard` turns it on)"
+        )
+        return formats
+    say(f"TensorBoard: on (`tensorboard --logdir {run_dir}`)")
+    return [*formats, "tensorboard"]
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a call of :func:`train` did."""
+
+    run_dir: Path
+    steps: int
+    """The model's env step count at the end (a resumed run counts the steps before it too)."""
+    interrupted: bool
+    """Stopped by Ctrl-C; the last checkpoint is ``checkpoint``, and no final model.zip was written."""
+    checkpoint: Path
+    """The model .zip saved last (``run_dir/model.zip`` after a full run)."""
+    best_eval: dict | None = None
+    """The best checkpoint's evaluation on ``final_eval_seeds`` (see callbacks.evaluate_saved)."""
+
+
+def train(cfg: TrainConfig, progress_stream=None) -> TrainResult:
+    """Run PPO as configured; raises UsageError for a bad config (before config.json is written).
+
+    A first SIGINT (Ctrl-C) while stepping stops training at the next env step and saves a checkpoint
+    and its normalization; `progress_stream` (default stdout) gets the progress and evaluation lines.
+    """
+    import torch
+
+    def say(text: str) -> None:
+        print(text, file=progress_stream or sys.stdout, flush=True)
+
+    check_config(cfg)
+    torch.set_num_threads(1)
+    run_dir = Path(cfg.run_dir)
+    if cfg.overwrite and holds_run(run_dir):
+        say(f"--overwrite: removed the previous run's {', '.join(clear_run(run_dir))} from {run_dir}")
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    request = InterruptRequest()
+    with request:  # from here a first Ctrl-C stops at the first step it can and saves a checkpoint
+        result = _train(cfg, run_dir, request, say, progress_stream)
+    best = run_dir / BEST_FOLDER / "model.zip"
+    if result.interrupted or not cfg.final_eval_seeds or not best.is_file():
+        return result
+    import json
+
+    best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps)
+    best_eval["checkpoint_steps"] = json.loads((best.parent / "best.json").read_text())["steps"]
+    (best.parent / "final_eval.json").write_text(json.dumps(best_eval, indent=1))
+    seeds = cfg.final_eval_seeds
+    kept = f"{best_eval['mean']['steps_kept']}/{len(seeds)} runs kept the target to the end"
+    say(f"best checkpoint ({best}, from step {best_eval['checkpoint_steps']:,}) on validation tracks "
+        f"{', '.join(map(str, seeds))}: {format_figures(best_eval['mean'], kept)} (means over runs)")  # fmt: skip
+    return replace(result, best_eval=best_eval)
+
+
+def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, progress_stream) -> TrainResult:
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = make_vec_env(cfg)
+    if cfg.resume or cfg.init_policy:
+        model, venv = _load_start(cfg, venv)
+        if cfg.init_policy:
             model.num_timesteps = 0
             with torch.no_grad():
                 model.policy.log_std.fill_(cfg.log_std_init)
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
+        if cfg.init_onnx:
+            from snaketrack.train.onnx_init import load_into, policy_weights
+
+            load_into(model, venv, policy_weights(cfg.init_onnx))
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
-    formats = ["csv", "log"]
-    try:
-        import tensorboard  # noqa: F401
-
-        formats.append("tensorboard")
-    except ModuleNotFoundError:
-        pass
-    model.set_logger(configure(str(run_dir), formats))
+    write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind
+    model.set_logger(configure(str(run_dir), _logger_formats(run_dir, say)))
+    start = model.num_timesteps if cfg.resume else 0
+    end = start + cfg.total_steps
+    rollout = cfg.n_steps * cfg.n_envs
+    say(f"training {run_dir}: steps {start:,} to {end:,} with {cfg.n_envs} env{'s' if cfg.n_envs > 1 else ''} "
+        f"({rollout:,} steps per update); Ctrl-C saves a checkpoint and stops")  # fmt: skip
+    progress = TerminalProgress(start, end, live=cfg.progress_bar and sys.stderr.isatty(),
+                                every=max(rollout, cfg.total_steps // 50), stream=progress_stream)  # fmt: skip
     callbacks = CallbackList(
         [
+            stop_on_interrupt_callback(request, progress),
             CheckpointCallback(
                 save_freq=max(1, cfg.checkpoint_every // cfg.n_envs),
                 save_path=str(run_dir / "checkpoints"),
@@ -197,29 +448,53 @@ def train(cfg: TrainConfig) -> Path:
                 save_vecnormalize=True,
             ),
             tracking_callback(),
-            deterministic_eval_callback(cfg, venv),
+            deterministic_eval_callback(cfg, venv, progress, best_dir=run_dir / BEST_FOLDER),
             critic_warmup_callback(cfg),
             *([bc_anchor_callback(cfg, venv)] if cfg.bc_demonstrations else []),
+            progress_callback(progress),
         ]
     )
-    t0 = time.time()
-    steps0 = model.num_timesteps
-    model.learn(
-        total_timesteps=cfg.total_steps,
-        callback=callbacks,
-        reset_num_timesteps=cfg.resume is None,
-        progress_bar=cfg.progress_bar,
-    )
-    wall = time.time() - t0
-    model.save(run_dir / "model.zip")
-    venv.save(str(run_dir / "vecnormalize.pkl"))
-    append_train_log(run_dir, model.num_timesteps - steps0, wall, model.num_timesteps)
+    t0 = time.monotonic()
+    try:
+        model.learn(total_timesteps=cfg.total_steps, callback=callbacks,
+                    reset_num_timesteps=cfg.resume is None, progress_bar=False)  # fmt: skip
+    finally:
+        progress.close()
+    wall = time.monotonic() - t0
+    with request.ignored():  # a Ctrl-C now would leave half-written files
+        if request.requested:
+            model_zip, stats = checkpoint_paths(run_dir, model.num_timesteps)
+        else:
+            model_zip, stats = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
+        model.save(model_zip)
+        venv.save(str(stats))
+        append_train_log(run_dir, model.num_timesteps - start, wall, model.num_timesteps, request.requested)
     venv.close()
-    return run_dir
+    if request.requested:
+        left = end - model.num_timesteps
+        say(f"interrupted at {model.num_timesteps:,} steps; saved {model_zip} and {stats.name} "
+            f"(config: {run_dir / 'config.json'}). Go on with: snaketrack train --resume {model_zip} "
+            f"--run-dir {run_dir} --total-steps {left} (and this run's other options)")  # fmt: skip
+    return TrainResult(run_dir, int(model.num_timesteps), request.requested, model_zip)
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg = tyro.cli(TrainConfig, args=argv, description=__doc__)
-    run_dir = train(cfg)
-    print(f"trained; run folder: {run_dir}")
+    """Entry point of ``snaketrack train``: 0 when trained, 2 for bad arguments, 130 after Ctrl-C."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        cfg = tyro.cli(TrainConfig, args=argv, description=__doc__, prog="snaketrack train")
+    except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
+        return int(exc.code or 0)
+    try:
+        result = train(cfg)
+    except UsageError as err:
+        print(f"snaketrack train: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("snaketrack train: interrupted (Ctrl-C twice, or during the final evaluation); the checkpoints "
+              f"saved so far are in {cfg.run_dir}/checkpoints/", file=sys.stderr)  # fmt: skip
+        return INTERRUPTED_EXIT
+    if result.interrupted:
+        return INTERRUPTED_EXIT
+    print(f"trained {result.steps:,} steps; run folder: {result.run_dir} (final policy: {result.checkpoint})")
     return 0

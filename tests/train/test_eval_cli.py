@@ -114,4 +114,69 @@ def test_randomized_tracks_report_the_share_kept_to_the_end(tmp_path, capsys):
     baseline = result["controllers"]["gait_equation"]
     assert baseline["runs"] == 2 and 0.0 <= baseline["share_kept_to_end"] <= 1.0
     assert baseline["share_kept_to_end"] == baseline["kept"] / 2
-    assert "kept to the end" in (tmp_path / "robustness.md").read_text()
+    assert 0.0 <= baseline["share_near_d_t_mean"] <= 1.0 and 0.0 <= baseline["time_in_view_mean"] <= 1.0
+    assert baseline["mean_abs_distance_error_m_mean"] >= 0.0 and 0 <= baseline["not_tracking"] <= 2
+    md = (tmp_path / "robustness.md").read_text()
+    assert (
+        "kept to the end" in md
+        and "| mean \\|d - 4 m\\| (m) | within 3.5-4.5 m | in view | runs not tracking |" in md
+    )
+
+
+def _with_metadata(path, **changes):
+    """Rewrite some of an ONNX file's snaketrack metadata in place."""
+    import onnx
+
+    from snaketrack.policy_file import attach_metadata
+
+    model = onnx.load(str(path))
+    attach_metadata(model, changes)
+    onnx.save(model, str(path))
+    return path
+
+
+def test_policy_default_is_the_shipped_policy_and_baseline_is_named_once(tmp_path, monkeypatch):
+    shipped = _zero_policy(tmp_path / "default.onnx")
+    monkeypatch.setattr(eval_cli, "SHIPPED_POLICY", shipped)
+    out = tmp_path / "rep"
+    argv = ["--policy", "default", "baseline", "--tracks", "line", "--steps", "60", "--protocols", "authors",
+            "--baseline-camera", "raycast", "--out", str(out), "--no-progress"]  # fmt: skip
+    assert eval_cli.main(argv) == 0
+    runs = json.loads((out / "report.json").read_text())["runs"]
+    assert [r["controller"] for r in runs] == ["gait_equation", "policy:default"]
+    cfg = eval_cli.EvalConfig(controllers=("default",), policy=())
+    assert eval_cli.check_config(cfg) == [("policy:default", shipped)]
+
+
+def test_a_missing_shipped_policy_says_how_to_make_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(eval_cli, "SHIPPED_POLICY", tmp_path / "policies" / "default.onnx")
+    assert eval_cli.main(["--policy", "default", "--out", str(tmp_path / "rep")]) == 2
+    assert "not found; `make policy` makes it" in capsys.readouterr().err
+    assert not (tmp_path / "rep").exists()
+
+
+def test_corrupt_or_mismatched_onnx_and_an_unwritable_out_exit_2_before_any_run(tmp_path, capsys):
+    from testkit import make_policy_file
+
+    corrupt = tmp_path / "corrupt.onnx"
+    corrupt.write_bytes(b"\x08\x07garbage that is not a protobuf" * 10)
+    other = _with_metadata(_zero_policy(tmp_path / "other.onnx"), interface_hash="0000000000000000")
+    narrow = make_policy_file(tmp_path / "narrow.onnx", n_obs=48)  # metadata says 49 observations, graph 48
+    cases = [
+        (corrupt, "cannot run policy:corrupt"),
+        (corrupt, "is not a readable ONNX file"),
+        (other, "policy interface mismatch (file hash 0000000000000000"),
+        (narrow, "cannot run policy:narrow"),
+    ]
+    for path, message in cases:
+        out = tmp_path / "rep"
+        assert (
+            eval_cli.main(["--controllers", "--policy", str(path), "--out", str(out), "--no-progress"]) == 2
+        )
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert not out.exists()
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    assert eval_cli.main(["--out", str(a_file / "rep"), "--no-progress"]) == 2
+    assert f"cannot write the report to --out '{a_file / 'rep'}'" in capsys.readouterr().err

@@ -34,7 +34,7 @@ def test_same_seed_same_run():
 
 
 class _Spy:
-    """A motionless controller that records the frames it is given."""
+    """A motionless controller that records the frame and mask shapes it is given."""
 
     name = "spy"
 
@@ -47,7 +47,8 @@ class _Spy:
         self.shapes.clear()
 
     def act(self, sensed):
-        self.shapes.append(sensed.frame_bgr.shape)
+        frame = None if sensed.frame_bgr is None else sensed.frame_bgr.shape
+        self.shapes.append((frame, sensed.target_mask.shape))
         assert sensed.joint_pos.shape == sensed.joint_vel.shape == (8,)
         return np.zeros(8)
 
@@ -57,7 +58,8 @@ def test_camera_comes_from_the_controller_or_defaults_to_the_row():
     assert controller_camera(_Spy()) == "raycast"
     spy = _Spy()
     tr = run_episode(spy, "line", seed=1, steps=3)
-    assert tr.camera == "raycast" and spy.shapes == [(1, 32, 3)] * 3
+    # the ray-cast camera gives the row's coverage only; the rendered one the frame and its classified mask
+    assert tr.camera == "raycast" and spy.shapes == [(None, (1, 32))] * 3
     spy = _Spy(camera="render")
     tr = run_episode(spy, "line", seed=1, steps=3)
-    assert tr.camera == "render" and spy.shapes == [(80, 128, 3)] * 3
+    assert tr.camera == "render" and spy.shapes == [((80, 128, 3), (80, 128))] * 3
