@@ -32,12 +32,14 @@ bench: $(STAMP)
 
 # Reproduces the shipped policy snaketrack/policies/default.onnx and its reports (reports/policy/TRAINING.md
 # says why each step is there). The row became target coverage (issue 14), so the policy is the previous
-# red-intensity policy (commit 00360de, 6.1M steps: how it was made is in TRAINING.md) fine-tuned on it:
-#  1. 150k DART demonstrations of that policy acting on the coverage row (~4 min), for the anchor;
-#  2. PPO started from its weights (train --init-onnx: actor and normalisation; fresh critic, warmed up
+# red-intensity policy (commit 00360de, 6.1M steps: how it was made is in TRAINING.md) carried over and
+# fine-tuned on it:
+#  1. the row gain that zeroes its distance bias on validation tracks 2001-2004 (~1 min);
+#  2. 150k DART demonstrations of that policy acting on the coverage row (~4 min), for the anchor;
+#  3. PPO started from its weights (train --init-onnx: actor and normalisation; fresh critic, warmed up
 #     for 60k steps), anchored to those demonstrations, 1M steps with perception randomization (~25 min);
-#  3. the best checkpoint on 20 validation tracks (seeds 2001-2020, never the report's) is shipped;
-#  4. the reports: test tracks, randomized tracks, the lights, the perception terms.
+#  4. the best checkpoint on 20 validation tracks (seeds 2001-2020, never the report's) is shipped;
+#  5. the reports: test tracks, randomized tracks, the lights, the perception terms.
 PREVIOUS_POLICY_COMMIT := 00360de
 FINAL_SEEDS := $(shell seq 2001 2020)
 FINETUNE_FLAGS := --learning-rate 3e-5 --log-std-init -2.5 --freeze-log-std --target-kl 0.01 --n-epochs 5 \
@@ -47,12 +49,13 @@ FINETUNE_FLAGS := --learning-rate 3e-5 --log-std-init -2.5 --freeze-log-std --ta
 policy: $(STAMP)
 	mkdir -p runs
 	git show $(PREVIOUS_POLICY_COMMIT):snaketrack/policies/default.onnx > runs/red_intensity_policy.onnx
-	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/cov_demo --samples 150000 --epochs 10 --batch-size 1024 \
-	  --seed 7 --teacher-policy runs/red_intensity_policy.onnx --teacher-retired-interface --train.max-episode-steps 600
-	$(BIN)/snaketrack train --init-onnx runs/red_intensity_policy.onnx --bc-demonstrations runs/cov_demo/demonstrations.npz \
-	  --run-dir runs/coverage_s8 --total-steps 1000000 --seed 8 $(FINETUNE_FLAGS)
-	for c in runs/coverage_s8/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
-	$(BIN)/python -m snaketrack.train.select_policy runs/coverage_s8/checkpoints/ppo_*_steps.onnx --seeds $(FINAL_SEEDS) \
+	$(BIN)/python -m snaketrack.train.row_gain runs/red_intensity_policy.onnx --out runs/teacher.onnx
+	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/teacher_demo --samples 150000 --epochs 10 --batch-size 1024 \
+	  --seed 7 --teacher-policy runs/teacher.onnx --teacher-retired-interface --train.max-episode-steps 600
+	$(BIN)/snaketrack train --init-onnx runs/teacher.onnx --bc-demonstrations runs/teacher_demo/demonstrations.npz \
+	  --run-dir runs/coverage --overwrite --total-steps 1000000 --seed 8 $(FINETUNE_FLAGS)
+	for c in runs/coverage/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
+	$(BIN)/python -m snaketrack.train.select_policy runs/coverage/checkpoints/ppo_*_steps.onnx --seeds $(FINAL_SEEDS) \
 	  --copy-to snaketrack/policies/default.onnx --with-baseline --report reports/policy/selection.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 2 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized

@@ -1,46 +1,48 @@
-"""A PPO run started from an exported policy file acts exactly as the file does."""
+"""A PPO run started from an exported policy file acts exactly as the file does; a row gain is exact."""
 
 import numpy as np
 import onnxruntime as ort
 import pytest
 
+from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train.export import policy_module
 from snaketrack.train.onnx_init import load_into, policy_weights
+from snaketrack.train.row_gain import write_with_row_gain
 from snaketrack.train.train_cli import TrainConfig, make_vec_env, new_ppo
 
 
-def test_the_started_model_equals_the_file(policy_file, tmp_path):
-    import onnx
+def run(path, obs):
+    return ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"obs": obs})[0]
+
+
+def observations(n=32):
+    obs = np.random.default_rng(0).normal(0, 1, (n, 49)).astype(np.float32)
+    obs[:, POLICY_INTERFACE.obs_slice("target_row")] = np.abs(obs[:, 17:]) * 0.2
+    return obs
+
+
+def test_the_started_model_equals_the_file(exported_policy, tmp_path):
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from snaketrack.train.export import export_onnx  # noqa: F401 - the exporter this inverts
-
-    # a file the exporter's graph shape: normalisation + 2 x 128 tanh MLP, from a random PPO model
-    cfg = TrainConfig(n_envs=1, run_dir=str(tmp_path))
+    cfg = TrainConfig(n_envs=1, run_dir=str(tmp_path), seed=9)
     venv = VecNormalize(make_vec_env(cfg), norm_obs=True, norm_reward=True, clip_obs=10.0)
-    source = new_ppo(cfg, venv)
-    venv.obs_rms.mean = np.linspace(-1, 1, 49)
-    venv.obs_rms.var = np.linspace(0.5, 2, 49)
-    module = policy_module(source, venv)
-    path = tmp_path / "exported.onnx"
-    torch.onnx.export(module, (torch.zeros(1, 49),), str(path), input_names=["obs"], output_names=["actions"],
-                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, opset_version=17, dynamo=False)  # fmt: skip
-    proto = onnx.load(str(path))
-    meta = {p.key: p.value for p in onnx.load(str(policy_file)).metadata_props}
-    for k, v in meta.items():
-        proto.metadata_props.add(key=k, value=v)
-    onnx.save(proto, str(path))
-
-    venv2 = VecNormalize(make_vec_env(cfg), norm_obs=True, norm_reward=True, clip_obs=10.0)
-    started = new_ppo(TrainConfig(n_envs=1, run_dir=str(tmp_path), seed=9), venv2)
-    load_into(started, venv2, policy_weights(path))
-    obs = np.random.default_rng(0).normal(0, 1, (32, 49)).astype(np.float32)
-    want = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"obs": obs})[0]
-    got = policy_module(started, venv2)(torch.as_tensor(obs)).detach().numpy()
-    np.testing.assert_allclose(got, want, atol=1e-5)
+    started = new_ppo(cfg, venv)
+    load_into(started, venv, policy_weights(exported_policy))
+    obs = observations()
+    got = policy_module(started, venv)(torch.as_tensor(obs)).detach().numpy()
+    np.testing.assert_allclose(got, run(exported_policy, obs), atol=1e-5)
     venv.close()
-    venv2.close()
+
+
+def test_a_row_gain_is_the_old_graph_on_the_row_times_the_gain(exported_policy, tmp_path):
+    gained = write_with_row_gain(exported_policy, tmp_path / "gained.onnx", 1.04)
+    obs = observations()
+    scaled = obs.copy()
+    scaled[:, POLICY_INTERFACE.obs_slice("target_row")] *= 1.04
+    np.testing.assert_allclose(run(gained, obs), run(exported_policy, scaled), atol=1e-5)
+    with pytest.raises(ValueError, match="gain must be > 0"):
+        write_with_row_gain(exported_policy, tmp_path / "bad.onnx", 0.0)
 
 
 def test_a_file_that_is_not_an_exported_graph_is_refused(policy_file):
