@@ -26,7 +26,7 @@ import numpy as np
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, CameraGrid
 from snaketrack.sim.cameras import HEAD_CAMERA, RenderedCamera, head_camera_geomgroup
-from snaketrack.sim.scene import Distractor, SceneSpec, build_model
+from snaketrack.sim.scene import Distractor, SceneSpec, build_model, jittered, lit
 
 
 @dataclass(frozen=True)
@@ -92,31 +92,6 @@ def render_frames(
         camera.close()
         seg.close()
     return out
-
-
-def lit(scene: SceneSpec, scale: float) -> SceneSpec:
-    """`scene` with the headlight's ambient and diffuse and the top light all multiplied by `scale`."""
-    return replace(
-        scene,
-        headlight_ambient=scene.headlight_ambient * scale,
-        headlight_diffuse=scene.headlight_diffuse * scale,
-        top_light_diffuse=scene.top_light_diffuse * scale,
-    )
-
-
-def jittered(scene: SceneSpec, rng: np.random.Generator, amount: float = 0.05) -> SceneSpec:
-    """`scene` with each channel of the target, floor and sky colours shifted by U(-amount, amount),
-    clipped to [0, 1] (the training env's colour jitter)."""
-
-    def shift(rgb):
-        return tuple(float(np.clip(c + rng.uniform(-amount, amount), 0.0, 1.0)) for c in rgb)
-
-    return replace(
-        scene,
-        target_rgb=shift(scene.target_rgb),
-        floor_rgb=shift(scene.floor_rgb),
-        sky_rgb=shift(scene.sky_rgb),
-    )
 
 
 FLOORS: dict[str, tuple[float, float, float]] = {

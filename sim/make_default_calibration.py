@@ -22,8 +22,8 @@ import numpy as np
 
 from snaketrack.calibration import calibrate_cli
 from snaketrack.calibration_file import DEFAULT_SIM_PATH
-from snaketrack.sim.calibration_frames import SimFrame, jittered, lit, render_frames, target_positions
-from snaketrack.sim.scene import SceneSpec
+from snaketrack.sim.calibration_frames import SimFrame, render_frames, target_positions
+from snaketrack.sim.scene import SceneSpec, jittered, lit
 
 LIGHT_SCALES = (0.3, 0.5, 0.75, 1.0, 1.5, 2.0)
 """Factors on every light: the training env's brightness range, 0.3x to 2x."""

@@ -11,9 +11,10 @@ the deploy loop than in training. 128 x 64 halves that gap (0.623-0.633); with t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
+import numpy as np
 
 from snaketrack.hardware.robot_description import (
     ROBOT_GEOM_GROUP,
@@ -64,6 +65,31 @@ class SceneSpec:
     distractors: tuple[Distractor, ...] = ()
     """Other objects in view (calibration scenes: an orange box, a pink cylinder, skin, wood); none in
     training. With none the MJCF is exactly the scene without the field."""
+
+
+def lit(scene: SceneSpec, scale: float) -> SceneSpec:
+    """`scene` with the headlight's ambient and diffuse and the top light all multiplied by `scale`."""
+    return replace(
+        scene,
+        headlight_ambient=scene.headlight_ambient * scale,
+        headlight_diffuse=scene.headlight_diffuse * scale,
+        top_light_diffuse=scene.top_light_diffuse * scale,
+    )
+
+
+def jittered(scene: SceneSpec, rng: np.random.Generator, amount: float = 0.05) -> SceneSpec:
+    """`scene` with each channel of the target, floor and sky colours shifted by U(-amount, amount),
+    clipped to [0, 1] (the training env's colour jitter)."""
+
+    def shift(rgb):
+        return tuple(float(np.clip(c + rng.uniform(-amount, amount), 0.0, 1.0)) for c in rgb)
+
+    return replace(
+        scene,
+        target_rgb=shift(scene.target_rgb),
+        floor_rgb=shift(scene.floor_rgb),
+        sky_rgb=shift(scene.sky_rgb),
+    )
 
 
 def scene_xml(

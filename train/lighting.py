@@ -12,7 +12,7 @@ and whether the target stayed in view::
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,7 @@ import tyro
 
 from snaketrack import metrics
 from snaketrack.policy_file import SHIPPED_POLICY
-from snaketrack.sim.scene import SceneSpec
+from snaketrack.sim.scene import SceneSpec, lit
 
 LIGHT_SCALES = (0.3, 0.5, 1.0, 1.5, 2.0)
 """Factors on all light strengths: the range the calibration and the perception tests cover."""
@@ -28,21 +28,11 @@ SETTLE_STEPS = 300
 """Steps left out of the mean distance: the start from rest."""
 
 
-def lit_scene(scale: float, scene: SceneSpec = SceneSpec()) -> SceneSpec:
-    """`scene` with its headlight (ambient and diffuse) and top light scaled by `scale`."""
-    return replace(
-        scene,
-        headlight_ambient=scene.headlight_ambient * scale,
-        headlight_diffuse=scene.headlight_diffuse * scale,
-        top_light_diffuse=scene.top_light_diffuse * scale,
-    )
-
-
 def lighting_run(controller, scale: float, track: str, seed: int, steps: int, render_size) -> dict:
     """One run of `controller` with the rendered camera and the lights at `scale`: its tracking figures."""
     from snaketrack.train.evaluation import run_episode
 
-    tr = run_episode(controller, track, seed, "constant", steps, camera="render", scene=lit_scene(scale),
+    tr = run_episode(controller, track, seed, "constant", steps, camera="render", scene=lit(SceneSpec(), scale),
                      render_size=render_size)  # fmt: skip
     settled = tr.distance[SETTLE_STEPS:]
     return {

@@ -7,13 +7,13 @@ values. The env records every draw in ``info["randomization"]`` at reset. Evalua
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
-from snaketrack.sim.scene import SceneSpec
+from snaketrack.sim.scene import SceneSpec, jittered, lit
 from snaketrack.task import TASK
 from snaketrack.train.perception_noise import PerceptionDraw, PerceptionRandomization, sample_perception
 
@@ -80,21 +80,8 @@ def sample(cfg: DomainRandomization, rng: np.random.Generator, snake: SnakeSpec,
     def u(lo_hi):
         return float(rng.uniform(*lo_hi))
 
-    def jitter(rgb):
-        return tuple(
-            float(np.clip(c + rng.uniform(-cfg.colour_jitter, cfg.colour_jitter), 0, 1)) for c in rgb
-        )
-
     b = u(cfg.brightness_scale)
-    drawn_scene = replace(
-        scene,
-        target_rgb=jitter(scene.target_rgb),
-        floor_rgb=jitter(scene.floor_rgb),
-        sky_rgb=jitter(scene.sky_rgb),
-        headlight_ambient=scene.headlight_ambient * b,
-        headlight_diffuse=scene.headlight_diffuse * b,
-        top_light_diffuse=scene.top_light_diffuse * b,
-    )
+    drawn_scene = lit(jittered(scene, rng, cfg.colour_jitter), b)
     return Draw(
         wheel_friction=u(cfg.wheel_friction),
         module_mass_scale=u(cfg.module_mass_scale),

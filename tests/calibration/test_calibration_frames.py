@@ -13,10 +13,9 @@ from snaketrack.sim.calibration_frames import (
     LIGHT_SCALES,
     SKIES,
     calibration_shots,
-    lit,
     render_shots,
 )
-from snaketrack.sim.scene import Distractor, SceneSpec, scene_xml
+from snaketrack.sim.scene import Distractor, SceneSpec, lit, scene_xml
 
 
 def test_distractors_only_add_their_lines_to_the_world():

@@ -8,8 +8,8 @@ from calibration_scenes import grow, shrink
 
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import target_mask
-from snaketrack.sim.calibration_frames import jittered, lit, render_frames, target_positions
-from snaketrack.sim.scene import SceneSpec
+from snaketrack.sim.calibration_frames import render_frames, target_positions
+from snaketrack.sim.scene import SceneSpec, jittered, lit
 
 
 def test_shipped_classifier_holds_across_lights_and_colour_jitter():

@@ -8,7 +8,6 @@
 """
 
 import math
-from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -17,34 +16,19 @@ import pytest
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import extract_target_row
 from snaketrack.sim.cameras import RayCastRowCamera, RenderedCamera, head_camera_geomgroup
-from snaketrack.sim.scene import SceneSpec, build_model
+from snaketrack.sim.scene import SceneSpec, build_model, jittered, lit
 
 RNG = np.random.default_rng(14)
 AGREEMENT_POSES = [
     (float(d), float(b), float(light))
     for d, b, light in zip(
-        RNG.uniform(1.0, 8.0, 30), RNG.uniform(-50.0, 40.0, 30), np.exp(RNG.uniform(np.log(0.3), np.log(2.0), 30)),
+        RNG.uniform(1.0, 8.0, 30),
+        RNG.uniform(-50.0, 40.0, 30),
+        np.exp(RNG.uniform(np.log(0.3), np.log(2.0), 30)),
         strict=True,
     )
 ]
 """(distance m, bearing deg, light scale) of the agreement test, drawn once with a fixed seed."""
-
-
-def jittered_scene(light: float, rng: np.random.Generator, jitter: float = 0.05) -> SceneSpec:
-    nominal = SceneSpec()
-
-    def j(rgb):
-        return tuple(float(np.clip(c + rng.uniform(-jitter, jitter), 0, 1)) for c in rgb)
-
-    return replace(
-        nominal,
-        target_rgb=j(nominal.target_rgb),
-        floor_rgb=j(nominal.floor_rgb),
-        sky_rgb=j(nominal.sky_rgb),
-        headlight_ambient=nominal.headlight_ambient * light,
-        headlight_diffuse=nominal.headlight_diffuse * light,
-        top_light_diffuse=nominal.top_light_diffuse * light,
-    )
 
 
 def place_target(model, data, distance, bearing_deg):
@@ -77,7 +61,9 @@ def multiray_coverage(model, data, camera: RayCastRowCamera) -> np.ndarray:
     return (geom == camera.target_geom).reshape(camera.grid.width, camera.per_cell).mean(axis=1)
 
 
-@pytest.mark.parametrize("distance,bearing", [(d, b) for d in (1.0, 2.5, 4.0, 6.0, 8.0) for b in (-50, -12, 0, 7, 40)])
+@pytest.mark.parametrize(
+    "distance,bearing", [(d, b) for d in (1.0, 2.5, 4.0, 6.0, 8.0) for b in (-50, -12, 0, 7, 40)]
+)
 def test_the_analytic_rays_hit_what_mujocos_ray_caster_hits(nominal, distance, bearing):
     model, data, camera = nominal
     place_target(model, data, distance, bearing)
@@ -92,7 +78,7 @@ def test_the_analytic_rays_hit_what_mujocos_ray_caster_hits(nominal, distance, b
 def test_the_rendered_camera_through_the_classifier_agrees_with_the_ray_cast_row(pose):
     distance, bearing, light = AGREEMENT_POSES[pose]
     rng = np.random.default_rng(pose)
-    model = build_model(scene=jittered_scene(light, rng))
+    model = build_model(scene=lit(jittered(SceneSpec(), rng), light))
     data = mujoco.MjData(model)
     place_target(model, data, distance, bearing)
     render = RenderedCamera(model, 640, 400)
