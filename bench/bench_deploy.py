@@ -1,7 +1,11 @@
 """Benchmark of the deploy loop's per-tick compute (camera wait excluded), split into preprocessing,
 inference, bus exchange and logging; onnxruntime against torch inference of the same policy; the
-achievable rate. Runs the simulated robot in lockstep behind the virtual CAN bus with a random-weight
-policy of the exported shape (2 x 64 tanh MLP, clipping and scaling inside the graph).
+achievable rate; the recorder's hand-off to its writer thread. The wall-clock goals live here, not in the
+tests (a loaded CI machine): compute p99 2 ms (lockstep), logging hand-off p50 under 0.3 ms in the loop,
+and the recorder's hand-off median under 2 ms with its writer far behind. Runs the simulated robot in
+lockstep behind the virtual CAN bus with a random-weight policy of the exported shape (2 x 64 tanh MLP,
+clipping and scaling inside the graph), rate-limited to 5 rad/s: at the default 10 rad/s its jumps between
+the joint limits drive the simulated servos past the safety layer's 20 rad/s (a JointOverspeed stop).
 
     .venv/bin/python bench/bench_deploy.py [--ticks 400] [--realtime]
 """
@@ -72,6 +76,31 @@ def inference_compare(path: Path, weights: list[np.ndarray], n: int = 2000) -> d
     return {k: np.array(v) * 1e3 for k, v in out.items()}
 
 
+def handoff(n: int = 300) -> np.ndarray:
+    """Seconds each ``Recorder.log_tick`` call takes while the writer thread is held back (it must not wait
+    for the writer): the hand-off the loop pays per tick."""
+    import threading
+
+    from snaketrack.deploy.recording import Recorder
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = Recorder(Path(tmp) / "handoff.rrd", {"what": "bench"}, simulated=False, drain_timeout_s=60)
+        release = threading.Event()
+        write_tick = rec._write_tick
+        rec._write_tick = lambda *a: (release.wait(60), write_tick(*a))
+        frame = np.full((400, 640, 3), 40, np.uint8)
+        out = []
+        for k in range(n):
+            t = time.perf_counter()
+            rec.log_tick(
+                k, 0.05 * k, {"/policy/action": np.zeros(8), "/loop/phase": 1.0}, frame, np.zeros(32)
+            )
+            out.append(time.perf_counter() - t)
+        release.set()
+        rec.close({})
+    return np.array(out)
+
+
 PARTS = ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick")
 
 
@@ -86,7 +115,7 @@ def run_loop(policy: Path, ticks: int, realtime: bool, record: Path | None) -> d
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
 
     args = DeployArgs(bus="sim", realtime=realtime, policy=str(policy), duration=ticks * PI.control_period_s,
-                      record=record, no_record=record is None)  # fmt: skip
+                      recording=record, record=record is not None, max_joint_speed=5.0)  # fmt: skip
     summary, code = build_and_run(args)
     assert code == 0, summary.get("stop_reason")
     return summary
@@ -126,6 +155,12 @@ def main() -> None:
     print(
         f"lockstep sim run: {summary['ticks']} ticks in {summary['wall_s']:.2f} s wall ({summary['ticks'] / summary['wall_s']:.0f} ticks/s incl. physics and render)"
     )
+    h = handoff() * 1e3
+    log_p50 = tables["lockstep"]["log"][0]
+    print(f"recorder hand-off with the writer held back (ms): p50 {np.percentile(h, 50):.3f}, p99 "
+          f"{np.percentile(h, 99):.3f} (goal p50 < 2 ms: {'met' if np.median(h) < 2 else 'NOT met'}); "
+          f"in the loop p50 {log_p50:.3f} (goal < 0.3 ms: {'met' if log_p50 < 0.3 else 'NOT met'})")  # fmt: skip
+    print(f"lockstep compute p99 {p99:.2f} ms (goal 2 ms: {'met' if p99 <= 2.0 else 'NOT met'})")
     o, t = inf["onnxruntime"], inf["torch"]
     print(f"inference, same policy (ms): onnxruntime p50 {np.percentile(o, 50):.4f} p99 {np.percentile(o, 99):.4f} | "
           f"torch p50 {np.percentile(t, 50):.4f} p99 {np.percentile(t, 99):.4f} | torch/onnxruntime p50 x{np.percentile(t, 50) / np.percentile(o, 50):.1f}")  # fmt: skip

@@ -258,6 +258,25 @@ def fit_colour_model(
         raise _inseparable(
             least_bad_model(hist, settings.search), hsvs, detections, used, names, settings
         ) from None
+    reports, sep = score_model(model, frames_bgr, hsvs, detections, settings)
+    below = sep.frames_below_bar
+    if len(used) < len(frames_bgr):
+        warnings.append(
+            f"{len(frames_bgr) - len(used)} of {len(frames_bgr)} frames showed no target and were left out"
+        )
+    if below:
+        warnings.append(f"{below} of {len(used)} frames do not meet the bar on their own (see above)")
+    return FitResult(model, sep, tuple(detections), tuple(reports), tuple(warnings))
+
+
+def score_model(
+    model: ColourModel,
+    frames_bgr: Sequence[np.ndarray],
+    hsvs: Sequence[np.ndarray],
+    detections: Sequence[TargetDetection | None],
+    settings: FitSettings = FitSettings(),
+) -> tuple[list[FrameReport], Separation]:
+    """Each frame's report and the pooled separation of `model` on frames whose target was detected."""
     reports = [
         _frame_report(i, frame, hsvs[i], det, model, settings)
         for i, (frame, det) in enumerate(zip(frames_bgr, detections, strict=True))
@@ -266,25 +285,18 @@ def fit_colour_model(
     with_inner = [r for r in scored if r.inner_pixels]
     inner_total = sum(r.inner_pixels for r in scored)
     background_total = sum(r.background_pixels for r in scored)
-    below = sum(1 for r in scored if r.missed_bar)
-    if len(used) < len(frames_bgr):
-        warnings.append(
-            f"{len(frames_bgr) - len(used)} of {len(frames_bgr)} frames showed no target and were left out"
-        )
-    if below:
-        warnings.append(f"{below} of {len(used)} frames do not meet the bar on their own (see above)")
     sep = Separation(
         target_found=sum(r.found * r.inner_pixels for r in with_inner) / max(inner_total, 1),
         background_taken=sum(r.taken * r.background_pixels for r in scored) / max(background_total, 1),
         worst_frame_target_found=min((r.found for r in with_inner), default=0.0),
-        worst_frame_background_taken=max(r.taken for r in scored),
+        worst_frame_background_taken=max((r.taken for r in scored), default=0.0),
         target_pixels=inner_total,
         background_pixels=background_total,
-        frames_used=len(used),
+        frames_used=len(scored),
         frames_total=len(frames_bgr),
-        frames_below_bar=below,
+        frames_below_bar=sum(1 for r in scored if r.missed_bar),
     )
-    return FitResult(model, sep, tuple(detections), tuple(reports), tuple(warnings))
+    return reports, sep
 
 
 def _frame_report(

@@ -5,7 +5,8 @@
   :class:`~snaketrack.camera.CameraSource` interface.
 
 Every read has a timeout and raises :class:`CameraError` (or its subclass :class:`CameraLost`) with what
-to check; the control loop turns that into a safe stop.
+to check; the control loop turns that into a safe stop. The end of a video file raises
+:class:`EndOfVideo` (a :class:`CameraLost`), which the loop treats as a normal stop.
 """
 
 from __future__ import annotations
@@ -17,7 +18,19 @@ import numpy as np
 
 from snaketrack.camera import CameraError, CameraLost, CameraSource, check_frame
 
-__all__ = ["CameraError", "CameraLost", "CameraSource", "OpenCVCamera", "check_frame", "parse_camera_spec"]
+__all__ = [
+    "CameraError",
+    "CameraLost",
+    "CameraSource",
+    "EndOfVideo",
+    "OpenCVCamera",
+    "check_frame",
+    "parse_camera_spec",
+]
+
+
+class EndOfVideo(CameraLost):
+    """A video file used as the camera has no more frames: the run's normal end, not a fault."""
 
 
 def parse_camera_spec(spec: str) -> int | str:
@@ -102,7 +115,7 @@ class OpenCVCamera:
         if self._is_file:
             ok, frame = self._cap.read()
             if not ok:
-                raise CameraLost(f"{self.name}: no more frames (end of the video file)")
+                raise EndOfVideo(f"{self.name}: end of the video file")
         else:
             deadline = time.monotonic() + self.read_timeout_s
             with self._cond:

@@ -27,28 +27,38 @@ DEFAULT_POLICY = Path(str(resources.files("snaketrack") / "policies" / "default.
 """The shipped policy; the baseline runs when it does not exist."""
 
 
+EXAMPLES = """examples:
+  snaketrack deploy --bus sim --track random --duration 60 --no-realtime   # the simulated robot, lockstep
+  snaketrack deploy --bus sim --track zigzag --duration inf                # until Ctrl-C (a normal stop)
+  snaketrack deploy --bus socketcan --channel can0 --camera 0 --calibration my_camera.toml --duration 120
+  snaketrack deploy --bus virtual --camera clip.mp4 --no-record            # simulated servos, a video as camera
+
+exit codes: 0 normal stop (duration reached, Ctrl-C or SIGTERM, end of the video file, search timed out),
+1 fault (servo, camera, controller output; the torque went off), 2 bad input (nothing was enabled)."""
+
+
 @dataclass(frozen=True)
 class DeployArgs:
-    """Run the deploy loop."""
+    """Run the control loop: camera -> policy -> CAN servos at the policy's rate, with a safe stop."""
 
     bus: Literal["sim", "virtual", "socketcan"] = "sim"
     """sim: the MuJoCo snake behind simulated CAN servos; virtual: simulated servos without MuJoCo (a
     camera device or file is needed); socketcan: the real robot."""
     channel: str | None = None
-    """CAN channel (default: can0 for socketcan, a per-process name for sim/virtual)."""
+    """CAN channel; unset: can0 for socketcan, a per-process name for sim and virtual."""
     servo_config: Path | None = None
-    """Joint map TOML (default: the packaged hardware/servos.toml)."""
+    """Joint map TOML; unset: the packaged hardware/servos.toml."""
     camera: str = "sim"
     """sim (the rendered head camera; --bus sim only), a device index (0), a video file or a stream URL."""
     camera_size: tuple[int, int] = (640, 400)
-    """Camera resolution (width, height) in px; keep 16:10 for the 32 x 20 grid."""
+    """Camera resolution WIDTH HEIGHT (px); keep 16:10 for the 32 x 20 grid."""
     camera_fps: float | None = None
-    """Frame rate to request from a real camera (Hz)."""
+    """Frame rate to request from a real camera (Hz); unset: the device's."""
     policy: str = "default"
-    """Path to an exported .onnx policy, 'baseline' (gait equation), or 'default' (the shipped
+    """An exported .onnx policy, 'baseline' (gait equation), or 'default' (the shipped
     snaketrack/policies/default.onnx if it exists, else the baseline)."""
     calibration: Path | None = None
-    """Colour calibration TOML from `snaketrack calibrate` (default: the packaged default model)."""
+    """Colour calibration TOML from `snaketrack calibrate`; unset: the packaged model of the simulated camera."""
     track: str = "random"
     """Target track of the simulated robot: random, line, wave, zigzag."""
     track_seed: int = 1
@@ -56,15 +66,15 @@ class DeployArgs:
     pace: Literal["authors", "constant"] = "authors"
     """Target pace: authors (moves only while 2-6 m away) or constant (always 0.3 m/s)."""
     duration: float = 60.0
-    """Run time (s) after the start-up ramp; inf runs until Ctrl-C."""
+    """Run time (s) after the start-up ramp; inf runs until Ctrl-C or SIGTERM."""
     rate: float | None = None
-    """Control rate (Hz); default and strongly recommended: the policy's 1 / control_period_s = 20 Hz."""
+    """Control rate (Hz); unset and strongly recommended: the policy's 20 Hz."""
     realtime: bool = True
-    """Pace the loop by the wall clock. --no-realtime (sim only) runs as fast as the CPU allows."""
-    record: Path | None = None
-    """Recording path (.rrd); default logs/deploy_<bus>_<track>_<controller>_<UTC time>.rrd."""
-    no_record: bool = False
-    """Do not write a rerun recording."""
+    """Pace the loop by the wall clock; --no-realtime (simulated robot only) runs as fast as the CPU allows."""
+    record: bool = True
+    """Write a rerun recording (--no-record: none)."""
+    recording: Path | None = None
+    """Recording path (.rrd); unset: logs/deploy_<bus>_<track>_<controller>_<UTC time>.rrd."""
     can_log: Path | None = None
     """Also log every CAN frame to this file (candump .log, .asc, .blf)."""
     ramp_s: float = 1.0
@@ -75,6 +85,17 @@ class DeployArgs:
     """Rate limit on joint targets (rad/s), enforced by the safety guard."""
     head_speed: Literal["auto", "sim", "kinematic"] = "auto"
     """Head speed source: the sim's velocimeter (auto with --bus sim) or the kinematic estimate."""
+    search: bool = True
+    """Search for a lost target (a slow turn toward where it was last seen); --no-search: the policy acts
+    on an empty row."""
+    search_after_s: float = 1.0
+    """Seconds without the target in view before the search starts."""
+    search_timeout_s: float = 30.0
+    """Seconds of searching before the loop stops (a normal stop); inf searches until stopped."""
+    json: bool = False
+    """Print the summary as JSON instead of text."""
+    quiet: bool = False
+    """Log warnings and errors only, and print one summary line."""
 
 
 def resolve_policy(spec: str, colour_model):
@@ -90,25 +111,103 @@ def resolve_policy(spec: str, colour_model):
     return OnnxPolicyController(spec, colour_model=colour_model)
 
 
-def load_colour_model(path: Path | None):
-    """The colour model from a calibration file, or the packaged default for the simulated camera."""
+def load_calibration_file(path: Path | None):
+    """(colour model, calibration or None): from a calibration file, or the packaged default model."""
     from snaketrack.calibration_file import default_colour_model, load_calibration
 
-    return default_colour_model() if path is None else load_calibration(path).colour_model
+    if path is None:
+        return default_colour_model(), None
+    cal = load_calibration(path)
+    return cal.colour_model, cal
+
+
+def load_colour_model(path: Path | None):
+    """The colour model from a calibration file, or the packaged default for the simulated camera."""
+    return load_calibration_file(path)[0]
+
+
+def load_servo_map(path: Path | None):
+    """The joint map, checked against the policy's joints; bad values become a PreflightError."""
+    from snaketrack.deploy.preflight import PreflightError, check_servo_map
+    from snaketrack.hardware.robot_description import joint_names
+    from snaketrack.hardware.servo_config import load_servo_config
+    from snaketrack.hardware.servo_errors import ServoError
+
+    source = str(path) if path is not None else "(packaged servos.toml)"
+    try:
+        config = load_servo_config(path)
+    except ServoError:
+        raise
+    except FileNotFoundError as err:
+        raise PreflightError(f"servo map {source} does not exist: {err}") from err
+    except (TypeError, ValueError, KeyError, AttributeError) as err:
+        # the servo layer's loader does not type-check every field (e.g. can_id = "four")
+        where = _string_numbers(path) if path is not None else []
+        what = (
+            ("; ".join(where) + ": write numbers without quotes") if where else f"{type(err).__name__}: {err}"
+        )
+        raise PreflightError(f"servo map {source}: {what}") from err
+    check_servo_map(config.joint_names, tuple(joint_names()), source)
+    return config
+
+
+def _string_numbers(path: Path) -> list[str]:
+    """Fields of a joint map TOML that hold a string where the packaged map holds a number."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    packaged = tomllib.loads(resources.files("snaketrack.hardware").joinpath("servos.toml").read_text())
+    numeric = {key for table in packaged.values() for entry in (table if isinstance(table, list) else [table])
+               if isinstance(entry, dict) for key, v in entry.items() if isinstance(v, int | float)}  # fmt: skip
+    try:
+        doc = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return []
+    found = []
+    for name, table in doc.items():
+        entries = table if isinstance(table, list) else [table]
+        for i, entry in enumerate(entries):
+            if not isinstance(entry, dict):
+                continue
+            label = f"[[{name}]] #{i + 1}" if isinstance(table, list) else f"[{name}]"
+            found += [f"{key} = {v!r} in {label} is a string, not a number" for key, v in entry.items()
+                      if key in numeric and isinstance(v, str)]  # fmt: skip
+    return found
+
+
+HOST_WATCHDOG_PERIODS = 4
+"""Control periods without a ``cycle()`` before the host watchdog turns the torque off (the robot)."""
+SIM_WATCHDOG_PERIODS = 10
+"""The same for the simulated robot, and its servos' firmware watchdog (Damiao TIMEOUT register)."""
+STALE_PERIODS = 2.5
+"""A joint reply older than this many control periods is stale (the loop stops): one whole tick without a
+reply is tolerated, two in a row are not, so a silent servo stops the loop within 2 ticks. See
+docs/stale_feedback.md for the reply ages measured under load."""
 
 
 def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
-    """Open everything, run the loop, close everything. Returns (summary, exit code)."""
+    """Check the input, open everything, pre-flight, run the loop, close everything. Returns (summary,
+    exit code). Raises :class:`~snaketrack.deploy.preflight.PreflightError` (and the file and servo errors
+    of loading) before any servo is enabled."""
     from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
     from snaketrack.deploy.clocks import RealClock, SteppedClock
     from snaketrack.deploy.head_speed import KinematicHeadSpeed
     from snaketrack.deploy.loop import DeployLoop, LoopConfig
+    from snaketrack.deploy.preflight import PreflightError, calibration_camera_warning, check_arguments
     from snaketrack.deploy.recording import Recorder, default_recording_path
+    from snaketrack.deploy.search import SearchConfig
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
-    from snaketrack.hardware.servo_config import load_servo_config
     from snaketrack.interface import POLICY_INTERFACE
 
+    known_tracks = None
+    if args.bus == "sim":
+        from snaketrack.sim.tracks import TRACKS
+
+        known_tracks = tuple(TRACKS)
+    check_arguments(args, known_tracks)
     period = POLICY_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
     if abs(period - POLICY_INTERFACE.control_period_s) > 1e-9:
         logging.warning(
@@ -117,21 +216,34 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             POLICY_INTERFACE.control_period_s,
         )
     if args.camera == "sim" and args.bus != "sim":
-        raise SystemExit("--camera sim needs --bus sim (the rendered camera looks into the simulated world)")
-    if not args.realtime and args.bus == "socketcan":
-        raise SystemExit("--no-realtime is for the simulated robot only")
-    colour_model = load_colour_model(args.calibration)
+        raise PreflightError(
+            "--camera sim needs --bus sim (the rendered camera looks into the simulated world)"
+        )
+    if not args.realtime and args.bus != "sim":
+        raise PreflightError("--no-realtime is for the simulated robot (--bus sim) only")
+    if args.head_speed == "sim" and args.bus != "sim":
+        raise PreflightError("--head-speed sim needs --bus sim")
+    colour_model, calibration = load_calibration_file(args.calibration)
     controller = resolve_policy(args.policy, colour_model)
-    config = load_servo_config(args.servo_config)
+    config = load_servo_map(args.servo_config)
     if args.bus == "socketcan":
         config = config.replace_bus(interface="socketcan", channel=args.channel or "can0")
     else:
         # The simulated servos share the CPU with the loop: give their replies more time than a real bus.
         config = config.replace_bus(interface="virtual", channel=args.channel or f"snaketrack-{os.getpid()}",
                                     reply_timeout_s=max(config.bus.reply_timeout_s, 0.02))  # fmt: skip
-    # Limits sized for this loop's rate: a reply older than 1.5 periods means a servo missed a tick.
-    config = config.replace_safety(max_step_rad=args.max_joint_speed * period, max_reply_age_s=1.5 * period,
-                                   host_watchdog_s=max(config.safety.host_watchdog_s, 4 * period))  # fmt: skip
+    simulated = args.bus != "socketcan"
+    # The simulated servos and the render share the CPU with the loop: their watchdogs get more slack than
+    # a real robot's (a 0.1-0.2 s limit stopped realtime runs under load with COMMS_LOST or the host watchdog).
+    slack = SIM_WATCHDOG_PERIODS if simulated else HOST_WATCHDOG_PERIODS
+    safety = dict(max_step_rad=args.max_joint_speed * period, max_reply_age_s=STALE_PERIODS * period,
+                  host_watchdog_s=max(config.safety.host_watchdog_s, slack * period))  # fmt: skip
+    if simulated and hasattr(config.safety, "servo_timeout_s"):
+        safety["servo_timeout_s"] = max(config.safety.servo_timeout_s, SIM_WATCHDOG_PERIODS * period)
+    config = config.replace_safety(**safety)
+    search = SearchConfig(after_s=args.search_after_s, timeout_s=args.search_timeout_s, enabled=args.search)
+    loop_cfg = LoopConfig(duration_s=args.duration, period_s=period, ramp_s=args.ramp_s,
+                          stop_mode=args.stop_mode, search=search)  # fmt: skip
 
     closers = []
     sim = None
@@ -163,42 +275,38 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             camera = OpenCVCamera(parse_camera_spec(args.camera), width=w, height=h, fps=args.camera_fps)
         closers.append(camera.close)
         use_sim_speed = args.head_speed == "sim" or (args.head_speed == "auto" and sim is not None)
-        if use_sim_speed and sim is None:
-            raise SystemExit("--head-speed sim needs --bus sim")
         head_speed = SimHeadSpeed(sim) if use_sim_speed else KinematicHeadSpeed()
-        info = {
-            "controller": controller.name, "policy": str(getattr(controller, "path", args.policy)),
-            "bus": args.bus, "channel": config.bus.channel, "camera": camera.name, "head_speed": head_speed.name,
-            "period_s": period, "duration_s": args.duration, "realtime": args.realtime,
-            "colour_model": dataclasses.asdict(colour_model), "interface_hash": POLICY_INTERFACE.hash,
-            "argv": sys.argv, **(sim.describe() if sim is not None else {}),
-        }  # fmt: skip
-        if not args.no_record:
-            path = args.record or default_recording_path(
-                controller.name, args.bus, args.track if sim else None
-            )
-            recorder = Recorder(path, info, simulated=sim is not None)
-            info["recording"] = str(recorder.path)
         bus = ServoBus(config, log_path=args.can_log, clock=clock.now)
         closers.append(bus.shutdown)
         guard = SafetyGuard(
             bus, clock=clock.now, handle_signals=threading.current_thread() is threading.main_thread()
         )
         closers.append(guard.shutdown)
-        loop_cfg = LoopConfig(
-            duration_s=args.duration, period_s=period, ramp_s=args.ramp_s, stop_mode=args.stop_mode
-        )
-        loop = DeployLoop(
-            controller,
-            camera,
-            guard,
-            head_speed,
-            clock,
-            loop_cfg,
-            recorder=recorder,
-            sim=sim,
-            on_tick=on_tick,
-        )
+        loop = DeployLoop(controller, camera, guard, head_speed, clock, loop_cfg, sim=sim, on_tick=on_tick)
+        loop.preflight()  # raises PreflightError: nothing was enabled, no recording is written
+        frame_size = getattr(camera, "frame_size", None) or tuple(args.camera_size)
+        info = {
+            "controller": controller.name, "policy": str(getattr(controller, "path", args.policy)),
+            "bus": args.bus, "channel": config.bus.channel, "camera": camera.name, "camera_size": list(frame_size),
+            "head_speed": head_speed.name, "period_s": period, "duration_s": args.duration,
+            "realtime": args.realtime, "colour_model": _jsonable(colour_model),
+            "calibration": str(args.calibration) if args.calibration else None,
+            "joint_names": list(config.joint_names), "obs_names": obs_names(), "interface_hash": POLICY_INTERFACE.hash,
+            "max_reply_age_s": config.safety.max_reply_age_s, "search": dataclasses.asdict(search),
+            "argv": sys.argv, **(sim.describe() if sim is not None else {}),
+        }  # fmt: skip
+        if calibration is not None:
+            warning = calibration_camera_warning(calibration, camera.name, frame_size)
+            if warning:
+                logging.warning("%s", warning)
+                info["calibration_warning"] = warning
+        if args.record:
+            path = args.recording or default_recording_path(
+                controller.name, args.bus, args.track if sim else None
+            )
+            recorder = Recorder(path, info, simulated=sim is not None)
+            info["recording"] = str(recorder.path)
+            loop.recorder = recorder
         try:
             stats = loop.run()
             code = 1 if stats.fault else 0
@@ -219,37 +327,107 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
                 logging.exception("closing failed")
 
 
+def obs_names() -> list[str]:
+    """One name per observation entry, from the interface's fields: joint_pos_1..8, ..., head_speed, ..."""
+    from snaketrack.interface import POLICY_INTERFACE
+
+    names = []
+    for f in POLICY_INTERFACE.fields:
+        names += [f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)]
+    return names
+
+
+def _jsonable(obj):
+    try:
+        return dataclasses.asdict(obj)
+    except TypeError:
+        return repr(obj)
+
+
+def wall_clock_words(s: dict) -> str:
+    """How the run's simulated time compares with its wall time, in words that are true for this run."""
+    sim_s, wall_s = s.get("sim_s", 0.0), s.get("wall_s", 0.0)
+    if s.get("realtime"):
+        return "paced by the wall clock"
+    if not (sim_s > 0 and wall_s > 0):
+        return "lockstep"
+    ratio = sim_s / wall_s
+    if ratio >= 1.05:
+        return f"lockstep, {ratio:.1f}x faster than real time"
+    if ratio <= 0.95:
+        return f"lockstep, {1 / ratio:.1f}x slower than real time"
+    return "lockstep, about real time"
+
+
 def format_summary(s: dict) -> str:
     """The printed end-of-run summary."""
+    nan = float("nan")
+    late, ticks = s.get("late_ticks", 0), s.get("ticks", 0)
+    late_text = (f"late ticks {late} of {ticks} (a tick is late when it starts more than "
+                 f"{1000 * s.get('late_tolerance_s', 0.005):.0f} ms after its deadline, e.g. the machine was busy "
+                 "or the camera slow; its command goes out that much later)") if late else "late ticks 0"  # fmt: skip
     lines = [
         f"ran        {s.get('controller')} on bus {s.get('bus')} ({s.get('camera')}, head speed {s.get('head_speed')})",
-        f"stopped    {s.get('stop_reason')}  (fault: {s.get('fault')}, torque off at tick {s.get('torque_off_tick')})",
-        f"ticks      {s.get('ticks')} run + {s.get('ramp_ticks')} ramp, {s.get('sim_s', 0):.2f} s at "
-        f"{1 / s.get('period_s', 0.05):.0f} Hz in {s.get('wall_s', 0):.2f} s wall "
-        f"({'realtime' if s.get('realtime') else 'faster than real time'})",
-        f"compute    p50 {s.get('compute_ms_p50', float('nan')):.2f} ms, p99 {s.get('compute_ms_p99', float('nan')):.2f} ms, "
-        f"max {s.get('compute_ms_max', float('nan')):.2f} ms (frame to CAN frames out); with the reply wait p99 "
-        f"{s.get('tick_ms_p99', float('nan')):.2f} ms; late ticks {s.get('late_ticks')}, overruns {s.get('overruns')}",
+        f"stopped    {s.get('stop_reason')}  ({'fault' if s.get('fault') else 'normal stop'}, exit code "
+        f"{s.get('exit_code')}, torque off at tick {s.get('torque_off_tick')})",
+        f"ticks      {ticks} run + {s.get('ramp_ticks')} ramp, {s.get('sim_s', 0):.2f} s at "
+        f"{1 / s.get('period_s', 0.05):.0f} Hz in {s.get('wall_s', 0):.2f} s wall ({wall_clock_words(s)})",
+        f"compute    p50 {s.get('compute_ms_p50', nan):.2f} ms, p99 {s.get('compute_ms_p99', nan):.2f} ms, "
+        f"max {s.get('compute_ms_max', nan):.2f} ms (frame to CAN frames out); with the reply wait p99 "
+        f"{s.get('tick_ms_p99', nan):.2f} ms; overruns {s.get('overruns')} (ticks longer than the period)",
+        f"timing     {late_text}; oldest servo reply p99 {s.get('reply_age_ms_p99', nan):.1f} ms "
+        f"(stale above {1000 * s.get('max_reply_age_s', nan):.0f} ms)",
     ]
+    if s.get("searches"):
+        lines.append(f"search     target lost {s['searches']} times, found again {s['recoveries']} times; "
+                     f"{s.get('search_ticks', 0)} ticks of search")  # fmt: skip
     tr = s.get("tracking") or {}
     if tr:
         lines.append(f"tracking   {s.get('track')} (seed {s.get('track_seed')}, pace {s.get('pace')}): ATE {tr['ate']:.4f}, "
                      f"distance {tr['distance_mean']:.2f} +- {tr['distance_std']:.2f} m "
                      f"[{tr['distance_min']:.2f}, {tr['distance_max']:.2f}]")  # fmt: skip
+    if s.get("calibration_warning"):
+        lines.append(f"warning    {s['calibration_warning']}")
     if s.get("recording"):
         lines.append(f"recording  {s['recording']}  (snaketrack inspect {s['recording']}; "
                      f"view: rerun --web-viewer --bind 127.0.0.1 {s['recording']})")  # fmt: skip
     return "\n".join(lines)
 
 
+def _interrupted(exc: BaseException | None) -> bool:
+    """`exc` is Ctrl-C, or an error raised because of it (an extension module, e.g. MuJoCo, that was
+    interrupted while it loaded raises ImportError with the KeyboardInterrupt as its context)."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except (KeyboardInterrupt, ImportError) as exc:  # before the loop (Ctrl-C there is a normal stop)
+        if not _interrupted(exc):
+            raise
+        print("snaketrack deploy: interrupted (Ctrl-C) outside the control loop; no servo was left enabled",
+              file=sys.stderr)  # fmt: skip
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     import tyro
 
-    args = tyro.cli(DeployArgs, args=argv, prog="snaketrack deploy")
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = tyro.cli(DeployArgs, args=argv, prog="snaketrack deploy",
+                    description=f"{DeployArgs.__doc__}\n\n{EXAMPLES}")  # fmt: skip
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")  # fmt: skip
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's INFO line on every sim run
     import can
 
     from snaketrack.calibration_file import CalibrationFileError
+    from snaketrack.cli import UsageError
     from snaketrack.deploy.camera_source import CameraError
     from snaketrack.hardware.servo_errors import ServoError
     from snaketrack.policy_file import PolicyFileError
@@ -257,6 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary, code = build_and_run(args)
     except (
+        UsageError,
         CalibrationFileError,
         PolicyFileError,
         ServoError,
@@ -271,7 +450,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"snaketrack deploy: needs the package {err.name!r}; for --bus sim install the simulation "
               "extra: pip install 'snaketrack[sim]'", file=sys.stderr)  # fmt: skip
         return 2
-    print(format_summary(summary))
+    if args.json:
+        print(json.dumps(summary, indent=1, default=str))
+    elif args.quiet:
+        print(f"stopped: {summary.get('stop_reason')} (exit code {code})")
+    else:
+        print(format_summary(summary))
     if os.environ.get("SNAKETRACK_SUMMARY_JSON"):
         Path(os.environ["SNAKETRACK_SUMMARY_JSON"]).write_text(json.dumps(summary, indent=1, default=str))
     return code

@@ -1,5 +1,8 @@
 """``snaketrack inspect RECORDING``: summary, CSV and plots of a deploy recording, read with rerun's own API.
 
+Needs rerun's dataframe reader, ``rerun-sdk[catalog]`` (pyarrow, datafusion, pandas; about 370 MB), which
+the robot-side install leaves out: ``pip install 'snaketrack[inspect]'``.
+
 Reads with ``rerun.chunk.RrdReader(path).stream().collect()``, which also reads a recording whose process
 was killed (no footer; ``RrdReader.store()`` refuses those). Repair such a file for the viewer with
 ``rerun rrd optimize -o fixed.rrd broken.rrd``. View a recording with ``rerun FILE`` (desktop) or
@@ -9,6 +12,7 @@ was killed (no footer; ``RrdReader.store()`` refuses those). Repair such a file 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -21,15 +25,32 @@ from snaketrack.deploy.loop import LATE_TOLERANCE_S
 from snaketrack.deploy.recording import SCALAR_ENTITIES
 from snaketrack.metrics import tracking_summary
 
+EXAMPLES = """examples:
+  snaketrack inspect logs/deploy_sim_random_gait_equation_20261216T180000.rrd
+  snaketrack inspect RUN.rrd --csv run.csv --plot run.png     # one CSV row per tick, a PNG of the run
+  snaketrack inspect RUN.rrd --json                           # the summary as JSON
+
+exit codes: 0 read, 2 not a readable recording or an output path that cannot be written.
+
+repair a truncated recording (the disk filled, a copy cut short) for the viewer:
+  rerun rrd optimize -o fixed.rrd broken.rrd"""
+
+REPAIR_HINT = "try repairing it with: rerun rrd optimize -o fixed.rrd broken.rrd"
+
+
+class RecordingError(ValueError):
+    """The file is not a readable deploy recording; the message says why and what to try."""
+
 
 @dataclass(frozen=True)
 class InspectArgs:
-    """Summarize a deploy recording."""
+    """Summarize a deploy recording: what ran, timing, faults, tracking; optionally a CSV and a plot."""
 
     recording: tyro.conf.Positional[Path]
     """The .rrd file written by `snaketrack deploy`."""
     csv: Path | None = None
-    """Write one row per tick (every scalar entity, multi-valued ones as name_0, name_1, ...) to this CSV."""
+    """Write one row per tick to this CSV: tick, time_s, then every scalar, named by the policy interface's
+    fields (obs_joint_pos_1, ...) and the joint names (joints_measured_j1, ...)."""
     plot: Path | None = None
     """Save a PNG with timing, joints and (simulated) tracking to this path (needs matplotlib)."""
     json: bool = False
@@ -46,9 +67,22 @@ def read_recording(
     """
     import rerun.chunk as rc
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "no footer" for killed runs: the stream reads them anyway
-        store = rc.RrdReader(str(path)).stream().collect()
+    path = Path(path)
+    size = path.stat().st_size
+    if size == 0:
+        raise RecordingError(
+            f"{path} is empty (0 bytes): not a recording (did the run fail before it started?)"
+        )
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"RRF2":
+        raise RecordingError(f"{path} is not a rerun recording (.rrd): it starts with {magic!r}, not b'RRF2'")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer" for killed runs: the stream reads them anyway
+            store = rc.RrdReader(str(path)).stream().collect()
+    except (RuntimeError, ValueError, OSError) as err:
+        raise RecordingError(f"{path} ({size} bytes) is truncated or damaged: {err}. {REPAIR_HINT}") from err
 
     def static_doc(entity: str) -> dict | None:
         tab = store.reader(index=None, contents=entity).to_arrow_table()
@@ -68,6 +102,12 @@ def read_recording(
     )
     order = np.argsort(ticks)
     columns: dict[str, np.ndarray] = {"tick": ticks[order]}
+    if "time" in tab.column_names and tab.num_rows:
+        # the loop's time (a duration timeline) as seconds; NaN where a row has none
+        t = tab.column("time").cast("int64").to_numpy(zero_copy_only=False)
+        null = np.asarray(tab.column("time").is_null().to_numpy(zero_copy_only=False), bool)
+        secs = np.where(null, np.nan, np.asarray(t, dtype=float) * 1e-9)
+        columns["time_s"] = secs[order]
     for entity in SCALAR_ENTITIES:
         name = f"{entity}:Scalars:scalars"
         if name not in tab.column_names:
@@ -136,16 +176,39 @@ def summarize_recording(
     return out
 
 
-def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
-    names, data = ["tick"], [columns["tick"][:, None].astype(float)]
+def column_names(entity: str, width: int, info: dict) -> list[str]:
+    """CSV column names of one scalar entity: the interface's field names for the observation, the joint
+    names for joint-sized entities, the entity's path otherwise."""
+    from snaketrack.interface import POLICY_INTERFACE
+
+    base = entity.strip("/").replace("/", "_")
+    if entity == "/policy/obs":
+        names = info.get("obs_names") or [
+            n for f in POLICY_INTERFACE.fields
+            for n in ([f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)])
+        ]  # fmt: skip
+        if len(names) == width:
+            return [f"obs_{n}" for n in names]
+    joints = info.get("joint_names") or [f"j{i + 1}" for i in range(POLICY_INTERFACE.num_joints)]
+    if width == len(joints) and width > 1:
+        return [f"{base}_{j}" for j in joints]
+    return [base] if width == 1 else [f"{base}_{i}" for i in range(width)]
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray], info: dict | None = None) -> None:
+    """One row per tick: tick, time_s (the loop's time), then every scalar entity (see column_names)."""
+    info = info or {}
+    n = len(columns["tick"])
+    names = ["tick", "time_s"]
+    data = [columns["tick"][:, None].astype(float), columns.get("time_s", np.full(n, np.nan))[:, None]]
     for entity, arr in columns.items():
-        if entity == "tick":
+        if entity in ("tick", "time_s"):
             continue
-        base = entity.strip("/").replace("/", "_")
-        names += [base] if arr.shape[1] == 1 else [f"{base}_{i}" for i in range(arr.shape[1])]
+        names += column_names(entity, arr.shape[1], info)
         data.append(arr)
+    keep = columns["tick"] >= 0  # recordings made before the warm-up moved off the file have a tick -1 row
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(names), comments="", fmt="%.6g")
+    np.savetxt(path, np.hstack(data)[keep], delimiter=",", header=",".join(names), comments="", fmt="%.6g")
 
 
 def plot(path: Path, columns: dict[str, np.ndarray], title: str) -> None:
@@ -154,7 +217,7 @@ def plot(path: Path, columns: dict[str, np.ndarray], title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = columns["tick"]
+    t = columns.get("time_s", columns["tick"] * 0.05)
     panels = [("/loop/compute_ms", "compute (ms)"), ("/joints/measured", "measured joints (rad)"),
               ("/joints/commanded", "commanded joints (rad)")]  # fmt: skip
     if "/sim/distance" in columns:
@@ -164,7 +227,7 @@ def plot(path: Path, columns: dict[str, np.ndarray], title: str) -> None:
     for ax, (entity, label) in zip(np.atleast_1d(axes), panels, strict=True):
         ax.plot(t, columns[entity], lw=0.8)
         ax.set_ylabel(label)
-    np.atleast_1d(axes)[-1].set_xlabel("tick")
+    np.atleast_1d(axes)[-1].set_xlabel("loop time (s)")
     fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -193,18 +256,55 @@ def format_report(s: dict, path: Path) -> str:
     return "\n".join(lines)
 
 
+def _writable(path: Path, flag: str) -> str | None:
+    """None if `path` can be written, else why not (checked before reading the recording)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if path.is_dir():
+        return f"{flag} {path} is a directory; give a file name"
+    if (
+        not probe.is_dir()
+        or not os.access(probe, os.W_OK)
+        or (path.exists() and not os.access(path, os.W_OK))
+    ):
+        return f"{flag} {path} cannot be written (no write permission in {probe}); choose another path"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(InspectArgs, args=argv, prog="snaketrack inspect")
+    args = tyro.cli(InspectArgs, args=argv, prog="snaketrack inspect",
+                    description=f"{InspectArgs.__doc__}\n\n{EXAMPLES}")  # fmt: skip
     if not args.recording.is_file():
         print(f"snaketrack inspect: no such recording {args.recording}", file=sys.stderr)
         return 2
-    info, columns, faults, stored = read_recording(args.recording)
+    for flag, out in (("--csv", args.csv), ("--plot", args.plot)):
+        problem = None if out is None else _writable(out, flag)
+        if problem:
+            print(f"snaketrack inspect: {problem}", file=sys.stderr)
+            return 2
+    try:
+        import datafusion  # noqa: F401 - rerun's dataframe reader needs it
+    except ModuleNotFoundError:
+        print("snaketrack inspect: reading recordings needs rerun's dataframe reader (rerun-sdk[catalog]); "
+              "install it with: pip install 'snaketrack[inspect]'", file=sys.stderr)  # fmt: skip
+        return 2
+    try:
+        info, columns, faults, stored = read_recording(args.recording)
+    except RecordingError as err:
+        print(f"snaketrack inspect: {err}", file=sys.stderr)
+        return 2
     s = summarize_recording(info, columns, faults, stored)
     print(json.dumps(s, indent=1, default=str) if args.json else format_report(s, args.recording))
-    if args.csv:
-        write_csv(args.csv, columns)
-        print(f"csv        {args.csv}")
-    if args.plot:
-        plot(args.plot, columns, f"{info.get('controller')} {info.get('track', '')}")
-        print(f"plot       {args.plot}")
+    try:
+        if args.csv:
+            write_csv(args.csv, columns, info)
+            print(f"csv        {args.csv}")
+        if args.plot:
+            plot(args.plot, columns, f"{info.get('controller')} {info.get('track', '')}")
+            print(f"plot       {args.plot}")
+    except OSError as err:
+        print(f"snaketrack inspect: cannot write the output: {err}", file=sys.stderr)
+        return 2
     return 0

@@ -2,18 +2,24 @@
 
 Sequence (:meth:`DeployLoop.run`):
 
-1. **connect**: the camera and the servo bus are open already (the caller owns them);
+1. **pre-flight** (:meth:`DeployLoop.preflight`, :mod:`snaketrack.deploy.preflight`): the camera and the
+   servo bus are open already (the caller owns them); one camera frame and the servos' answer to a
+   torque-off command (a real observation that moves nothing) go through the controller once, which must
+   return ``num_joints`` finite targets; a failure raises :class:`PreflightError` and nothing is enabled;
 2. **enable**: torque on through :class:`~snaketrack.hardware.safety.SafetyGuard` (which installs the
    SIGINT/SIGTERM handlers and the host watchdog);
 3. **ramp**: move from the measured pose to the straight pose (all joints 0 rad) over ``ramp_s`` seconds,
    cosine-shaped, one command per tick;
 4. **run**: every ``period_s`` (POLICY_INTERFACE.control_period_s): read the camera, build
    :class:`~snaketrack.controller.Sensed` from the last servo feedback and the head-speed source, ask the
-   controller, check its output is finite, send it through the safety guard, log the tick;
-5. **stop**, on every exit path (duration reached, camera lost, servo silent, stale or faulted, non-finite
-   controller output, bus error, Ctrl-C, SIGTERM, any exception): hold the measured pose for ``hold_ticks``
+   controller (or, while the target is lost, the search gait of :mod:`snaketrack.deploy.search`), check its
+   output is finite, send it through the safety guard, log the tick;
+5. **stop**, on every exit path: hold the measured pose for ``hold_ticks``
    ticks (``stop_mode="hold"``, only when the bus is still healthy) or go limp at once (``"limp"``), then
-   torque off; the reason is logged to the recording's /faults and returned in the summary.
+   torque off; the reason is logged to the recording's /faults and returned in the summary. *Normal* stops
+   (``fault`` False, exit code 0): duration reached, Ctrl-C (SIGINT), SIGTERM, the end of a video file used
+   as the camera, a search that timed out. *Faults* (``fault`` True, exit code 1): camera lost, servo
+   silent, stale or faulted, non-finite controller output, bus error, any other exception.
 
 Deadlines: tick k is due at ``t0 + k * period_s``; a tick that starts more than ``late_tolerance_s`` after its
 deadline is *late*. A tick's *compute* runs from the camera frame to the command's CAN frames out (the
@@ -28,12 +34,15 @@ from __future__ import annotations
 import logging
 import math
 import time
+from array import array
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from snaketrack.controller import Controller, Sensed
-from snaketrack.deploy.camera_source import CameraError, CameraSource
+from snaketrack.deploy.camera_source import CameraError, CameraSource, EndOfVideo
+from snaketrack.deploy.preflight import PreflightError, check_controller
+from snaketrack.deploy.search import MODE_POLICY, MODE_SEARCH, SearchConfig, SearchTimedOut, TargetSearch
 from snaketrack.hardware.servo_errors import ServoError
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.metrics import tracking_summary
@@ -41,6 +50,8 @@ from snaketrack.metrics import tracking_summary
 log = logging.getLogger(__name__)
 
 PHASE_RAMP, PHASE_RUN, PHASE_STOP = 0, 1, 2
+ROW_FIELD = next(f.name for f in POLICY_INTERFACE.fields if f.name.endswith("_row"))
+"""The observation field holding the camera row (32 values in [0, 1])."""
 LATE_TOLERANCE_S = 0.005
 """A tick that starts more than this after its deadline counts as late (the summary's and inspect's)."""
 
@@ -67,6 +78,8 @@ class LoopConfig:
     """A tick starting later than this after its deadline (s) counts as late."""
     log_every: int = 1
     """Log the camera image every this many ticks (scalars are logged every tick)."""
+    search: SearchConfig = SearchConfig()
+    """What to do when the target is out of view (:mod:`snaketrack.deploy.search`)."""
     fresh_feedback: bool = True
     """Re-send the last command at the start of each tick to read the joints as they are now. MIT servos
     answer only to commands, so without it the controller sees the state of one period ago, while the
@@ -76,8 +89,10 @@ class LoopConfig:
     def __post_init__(self):
         if self.stop_mode not in ("hold", "limp"):
             raise ValueError(f"stop_mode must be 'hold' or 'limp', got {self.stop_mode!r}")
-        if not self.period_s > 0:
-            raise ValueError(f"period_s must be positive, got {self.period_s}")
+        if not (self.period_s > 0 and math.isfinite(self.period_s)):
+            raise ValueError(f"period_s must be positive and finite, got {self.period_s}")
+        if not (self.duration_s > 0 and not math.isnan(self.duration_s)):
+            raise ValueError(f"duration_s must be > 0 (inf: until stopped), got {self.duration_s}")
 
 
 @dataclass
@@ -95,21 +110,35 @@ class LoopStats:
     """Global tick index at which the stop began."""
     torque_off_tick: int = -1
     """Global tick index at which the torque went off."""
-    compute_s: list = field(default_factory=list)
-    """Per run tick (s): from the camera frame to the command's CAN frames out (camera wait excluded)."""
-    tick_s: list = field(default_factory=list)
+    compute_s: array = field(default_factory=lambda: array("d"))
+    """Per run tick (s): from the camera frame to the command's CAN frames out (camera wait excluded).
+    8 bytes a tick (36,000 ticks, 30 min at 20 Hz: 0.3 MB)."""
+    tick_s: array = field(default_factory=lambda: array("d"))
     """Per run tick (s): compute plus the wait for the servos' replies to the command."""
+    reply_age_s: array = field(default_factory=lambda: array("d"))
+    """Per run tick (s): the oldest joint reply the safety guard checked this tick (both exchanges)."""
+    late_s: array = field(default_factory=lambda: array("d"))
+    """Per run tick (s): how long after its deadline the tick started."""
+    searches: int = 0
+    """Times the target was lost long enough to search for it."""
+    recoveries: int = 0
+    """Searches that found the target again."""
+    search_ticks: int = 0
+    """Run ticks driven by the search gait instead of the controller."""
     wall_s: float = 0.0
     sim_s: float = 0.0
     tracking: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         c, t = np.asarray(self.compute_s) * 1e3, np.asarray(self.tick_s) * 1e3
-        d = asdict(self)
-        del d["compute_s"], d["tick_s"]
+        age = np.asarray(self.reply_age_s) * 1e3
+        d = {
+            k: v for k, v in asdict(self).items() if k not in ("compute_s", "tick_s", "reply_age_s", "late_s")
+        }
         if c.size:
             d.update(compute_ms_p50=float(np.percentile(c, 50)), compute_ms_p99=float(np.percentile(c, 99)),
-                     compute_ms_max=float(c.max()), tick_ms_p99=float(np.percentile(t, 99)))  # fmt: skip
+                     compute_ms_max=float(c.max()), tick_ms_p99=float(np.percentile(t, 99)),
+                     reply_age_ms_p99=float(np.percentile(age, 99)), reply_age_ms_max=float(age.max()))  # fmt: skip
         d["rate_hz"] = self.ticks / self.sim_s if self.sim_s > 0 else 0.0
         return d
 
@@ -143,6 +172,10 @@ class DeployLoop:
         self._t0 = 0.0
         self._feedback = None
         self._last_cmd = np.zeros(POLICY_INTERFACE.num_joints)
+        self._preflight_done = False
+        self.search = TargetSearch(config.search)
+        self.mode = MODE_POLICY
+        """MODE_POLICY or MODE_SEARCH (:mod:`snaketrack.deploy.search`) at the last run tick."""
 
     # -- timing ------------------------------------------------------------------------------------------
     def _wait_tick(self) -> float:
@@ -161,28 +194,49 @@ class DeployLoop:
         return self._k * self.config.period_s
 
     # -- phases ------------------------------------------------------------------------------------------
+    def preflight(self) -> np.ndarray:
+        """Run the controller once on a real observation before any torque: a camera frame, the servos'
+        answer to a torque-off command (their measured state; nothing moves) and the head speed from it.
+        Returns the controller's targets (rad); raises :class:`PreflightError` (nothing was enabled)."""
+        frame = self.camera.read()
+        fb = self.bus.disable()
+        if fb.missing:
+            raise PreflightError(
+                f"no answer from {', '.join(fb.missing)} before torque on; check power and wiring, and the CAN "
+                "ids in the servo map; nothing was enabled"
+            )
+        v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
+        self.head_speed.reset()
+        targets = check_controller(self.controller, frame, fb.position_rad, fb.velocity_rad_s, v)
+        self._preflight_done = True
+        return targets
+
     def run(self) -> LoopStats:
-        """Enable, ramp, run, stop. Never leaves the torque on; returns the stats (stop_reason set)."""
+        """Pre-flight (unless done), enable, ramp, run, stop. Never leaves the torque on; returns the stats
+        (stop_reason set). Raises :class:`PreflightError` before anything is enabled."""
         cfg, st = self.config, self.stats
         wall0 = time.perf_counter()
+        if not self._preflight_done:
+            self.preflight()
         try:
-            # connect: the camera must deliver and the controller must answer before the torque goes on
-            # (this also pays their first-call costs outside the real-time loop)
-            frame = self.camera.read()
-            n = POLICY_INTERFACE.num_joints
-            self.controller.act(Sensed(0.0, np.zeros(n), np.zeros(n), 0.0, frame))
             self._feedback = self.guard.enable()
             self._t0 = self.clock.now()
             self._ramp()
             self._run()
             self._stop("duration reached", fault=False)
         except KeyboardInterrupt:
-            self._stop("SIGINT (Ctrl-C) received", fault=True, healthy=False)
+            self._stop("SIGINT (Ctrl-C) received", fault=False, healthy=False)
         except SystemExit as exc:
-            self._stop(
-                f"{self.guard.estop_reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False
-            )
-            raise
+            reason = self.guard.estop_reason or ""
+            if reason.startswith("SIGTERM"):  # the guard's handler: a request to stop, not a fault
+                self._stop("SIGTERM received", fault=False, healthy=False)
+            else:
+                self._stop(f"{reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False)
+                raise
+        except EndOfVideo as exc:
+            self._stop(f"camera: {exc}", fault=False)
+        except SearchTimedOut as exc:
+            self._stop(f"search: {exc}", fault=False)
         except CameraError as exc:
             self._stop(f"camera: {exc}", fault=True)
         except NonFiniteOutput as exc:
@@ -195,6 +249,7 @@ class DeployLoop:
         finally:
             st.wall_s = time.perf_counter() - wall0
             st.sim_s = st.ticks * cfg.period_s
+            st.searches, st.recoveries = self.search.searches, self.search.recoveries
         return st
 
     def _ramp(self) -> None:
@@ -228,6 +283,7 @@ class DeployLoop:
         n = POLICY_INTERFACE.num_joints
         while run_k < n_ticks:
             late = self._wait_tick()
+            st.late_s.append(late)
             if late > cfg.late_tolerance_s:
                 st.late_ticks += 1
             if self.on_tick:
@@ -239,10 +295,18 @@ class DeployLoop:
             fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
             t_fb = time.perf_counter()
             v = self.head_speed.update(fb.position_rad, fb.velocity_rad_s)
-            sensed = Sensed(
-                run_k * cfg.period_s, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame
-            )
-            targets = np.asarray(self.controller.act(sensed), dtype=np.float64)
+            t_run = run_k * cfg.period_s
+            sensed = Sensed(t_run, np.asarray(fb.position_rad), np.asarray(fb.velocity_rad_s), v, frame)
+            was = self.search.mode
+            targets, row = self._act(sensed) if was == MODE_POLICY else (None, _row(frame, self.controller))
+            mode, event = self.search.update(row, t_run)
+            if mode == MODE_SEARCH:
+                targets = self.search.act(t_run)
+                st.search_ticks += 1
+            elif was == MODE_SEARCH:  # found again: the controller starts afresh on this frame
+                self.controller.reset()
+                targets, row = self._act(sensed)
+            self.mode = mode
             t_act = time.perf_counter()
             if targets.shape != (n,) or not np.isfinite(targets).all():
                 raise NonFiniteOutput(
@@ -254,30 +318,31 @@ class DeployLoop:
             t_out = t_bus - self._feedback.reply_wait_s  # the command frames are out
             compute = t_out - t_start + log_s  # frame to CAN frames out (what the benchmark's goal is on)
             tick = t_bus - t_start + log_s  # ... plus the wait for the servos' replies
+            age = max(float(np.max(fb.age_s)), float(np.max(self._feedback.age_s)))
             st.compute_s.append(compute)
             st.tick_s.append(tick)
+            st.reply_age_s.append(age)
             if tick > cfg.period_s:
                 st.overruns += 1
+            if event is not None:
+                log.warning("%s", event) if mode == MODE_SEARCH else log.info("%s", event)
             if rec is not None:
+                if event is not None:
+                    rec.fault(self._k, self._now(), event, level="WARN" if mode == MODE_SEARCH else "INFO")
                 pre, inf = getattr(self.controller, "last_timing", (t_act - t_start, 0.0))
-                obs = getattr(self.controller, "last_obs", None)
-                row = (
-                    obs[POLICY_INTERFACE.obs_slice("red_row")]
-                    if obs is not None
-                    else _row(frame, self.controller)
-                )
+                obs = getattr(self.controller, "last_obs", None) if mode == MODE_POLICY else None
                 if obs is None:
                     obs = POLICY_INTERFACE.pack_observation({"joint_pos": fb.position_rad, "joint_vel": fb.velocity_rad_s,
-                                                             "head_speed": v, "red_row": row})  # fmt: skip
+                                                             "head_speed": v, ROW_FIELD: row})  # fmt: skip
                 scalars = {
-                    "/loop/phase": PHASE_RUN, "/policy/obs": obs, "/policy/action": targets,
+                    "/loop/phase": PHASE_RUN, "/loop/mode": float(mode), "/policy/obs": obs, "/policy/action": targets,
                     "/joints/commanded": self._last_cmd, "/joints/measured": self._feedback.position_rad,
                     "/joints/velocity": self._feedback.velocity_rad_s,
                     "/loop/compute_ms": compute * 1e3, "/loop/preprocess_ms": pre * 1e3,
                     "/loop/inference_ms": inf * 1e3, "/loop/bus_ms": (t_fb - t_start + t_out - t_act) * 1e3,
                     "/loop/reply_wait_ms": self._feedback.reply_wait_s * 1e3, "/loop/tick_ms": tick * 1e3,
                     "/loop/log_ms": log_s * 1e3, "/loop/late_ms": late * 1e3, "/loop/overrun": float(tick > cfg.period_s),
-                    "/loop/log_queue": float(rec.pending),
+                    "/loop/reply_age_ms": age * 1e3, "/loop/log_queue": float(rec.pending),
                 }  # fmt: skip
                 image = run_k % cfg.log_every == 0
                 rec.log_tick(self._k, self._now(), scalars, frame if image else None, row if image else None,
@@ -289,10 +354,22 @@ class DeployLoop:
             run_k += 1
             self._k += 1
 
+    def _act(self, sensed: Sensed) -> tuple[np.ndarray, np.ndarray]:
+        """The controller's targets (rad, (num_joints,)) and the row it saw (from its observation when it
+        keeps one, else extracted here)."""
+        targets = np.asarray(self.controller.act(sensed), dtype=np.float64)
+        obs = getattr(self.controller, "last_obs", None)
+        row = (
+            obs[POLICY_INTERFACE.obs_slice(ROW_FIELD)]
+            if obs is not None
+            else _row(sensed.frame_bgr, self.controller)
+        )
+        return targets, row
+
     def _track(self, s) -> None:
         tr = self.stats.tracking
-        tr.setdefault("distance", []).append(s.distance)
-        tr.setdefault("bearing", []).append(s.bearing)
+        tr.setdefault("distance", array("d")).append(s.distance)
+        tr.setdefault("bearing", array("d")).append(s.bearing)
 
     def _stop(self, reason: str, fault: bool, healthy: bool = True) -> None:
         """Hold (if the bus is healthy and stop_mode is "hold") or go limp, then torque off. Never raises."""
@@ -333,6 +410,6 @@ class DeployLoop:
 
 def _row(frame: np.ndarray, controller) -> np.ndarray:
     from snaketrack.calibration_file import default_colour_model
-    from snaketrack.colour_model import extract_red_row
+    from snaketrack.colour_model import extract_target_row
 
-    return extract_red_row(frame, getattr(controller, "colour_model", None) or default_colour_model())
+    return extract_target_row(frame, getattr(controller, "colour_model", None) or default_colour_model())

@@ -5,17 +5,20 @@ Entities (timelines ``tick`` (sequence) and ``time`` (duration since the loop st
 ================================  ======================================================================
 /run/info, /run/summary           static JSON text: what ran (controller, bus, camera, track, ...), result
 /camera/image                     the head camera, downscaled to 80 x 50 and JPEG-compressed (every tick)
-/perception/red_row               the 32 red intensities as a 1 x 32 image
-/policy/obs, /policy/action       observation (49) and controller output (8, rad)
+/perception/row                   the policy's 32-value camera row as a bar chart (values in [0, 1])
+/policy/obs, /policy/action       observation (49, series named by the interface's fields) and controller
+                                  output (8, rad, series named by joint)
 /joints/commanded, /joints/...    commanded (after the safety filter) vs measured angles (rad), velocity
-/loop/*                           compute (frame to CAN frames out) and its parts: preprocessing, inference,
-                                  bus (feedback exchange and send), logging hand-off; the reply wait and the
-                                  whole tick (ms); lateness (ms),
-                                  overrun flag, items waiting for the writer thread, phase (0 ramp, 1 run,
-                                  2 stop)
-/faults                           TextLog: every fault and the stop reason
-/world/*, /sim/*                  simulated robot only: body line strip, target, paths; distance (m),
-                                  bearing error (deg), running ATE
+                                  (rad/s); series named by joint
+/loop/*_ms                        compute (frame to CAN frames out) and its parts: preprocessing, inference,
+                                  bus (feedback exchange and send), logging hand-off; the reply wait, the
+                                  whole tick, lateness, the oldest servo reply (ms)
+/loop/phase, /loop/mode, ...      phase (0 ramp, 1 run), mode (0 policy, 1 search), overrun flag, items
+                                  waiting for the writer thread
+/faults                           TextLog: every fault, search event and the stop reason
+/world/*, /sim/*                  simulated robot only: body line strip, target, head and target paths (one
+                                  entity each, re-sent every PATH_EVERY ticks with at most MAX_PATH_POINTS
+                                  points); distance (m), bearing error (deg), running ATE
 ================================  ======================================================================
 
 Cost: the loop only hands each tick to :meth:`Recorder.log_tick`, which copies the tick's values into a
@@ -23,9 +26,11 @@ queue (tens of microseconds); a writer thread does the work (image resize and JP
 calls) in the time the loop sleeps until its next deadline, so logging neither delays a command nor adds
 to a tick's compute. Scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about
 1 us a row instead of 40 us a call). The first log happens in :meth:`Recorder.__init__`, before the loop.
-A fault is written and flushed to disk in order with the ticks before it; :meth:`Recorder.close` waits
+Memory stays flat in long runs: the recorder keeps one batch of scalars and a bounded path, and rerun's
+stream writes to the file without keeping what it wrote. A fault is written and flushed to disk in order
+with the ticks before it; :meth:`Recorder.close` waits
 (with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to
-the last flush (every ``batch_ticks`` ticks).
+the last flush (every ``batch_ticks`` ticks, 1 s at 20 Hz, and BATCH_FLUSH_S).
 """
 
 from __future__ import annotations
@@ -36,15 +41,20 @@ import logging
 import queue
 import re
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+TIMING_ENTITIES = (
+    "/loop/compute_ms", "/loop/preprocess_ms", "/loop/inference_ms", "/loop/bus_ms", "/loop/log_ms",
+    "/loop/reply_wait_ms", "/loop/tick_ms", "/loop/late_ms", "/loop/reply_age_ms",
+)  # fmt: skip
+"""The per-tick timings (ms)."""
 SCALAR_ENTITIES = (
     "/policy/obs", "/policy/action", "/joints/commanded", "/joints/measured", "/joints/velocity",
-    "/loop/compute_ms", "/loop/preprocess_ms", "/loop/inference_ms", "/loop/bus_ms", "/loop/log_ms",
-    "/loop/reply_wait_ms", "/loop/tick_ms",
-    "/loop/late_ms", "/loop/overrun", "/loop/log_queue", "/loop/phase", "/sim/distance", "/sim/bearing_deg", "/sim/ate",
+    *TIMING_ENTITIES, "/loop/overrun", "/loop/log_queue", "/loop/phase", "/loop/mode",
+    "/sim/distance", "/sim/bearing_deg", "/sim/ate",
 )  # fmt: skip
 """Every per-tick scalar entity the recorder may write."""
 
@@ -63,34 +73,61 @@ def default_recording_path(
     return Path(logs_dir) / f"{name}_{stamp}.rrd"
 
 
+@dataclass(frozen=True)
+class ViewSpec:
+    """One view of the stored blueprint: its kind (a rerun.blueprint view class name), title, origin and
+    contents (whole entity paths or ``/**`` subtrees; rerun 0.41 matches no other pattern)."""
+
+    kind: str
+    name: str
+    origin: str
+    contents: tuple[str, ...]
+
+
+def views(simulated: bool) -> tuple[ViewSpec, ...]:
+    """The blueprint's views, left column then right column; one unit per plot."""
+    left = [ViewSpec("Spatial2DView", "camera", "/camera", ("/camera/**",)),
+            ViewSpec("BarChartView", "camera row (what the policy sees, 0-1)", "/perception/row",
+                     ("/perception/row",))]  # fmt: skip
+    if simulated:
+        left.insert(0, ViewSpec("Spatial3DView", "world", "/world", ("/world/**",)))
+    right = [
+        ViewSpec("TimeSeriesView", "joints commanded vs measured (rad)", "/joints",
+                 ("/joints/commanded", "/joints/measured")),
+        ViewSpec("TimeSeriesView", "action (rad)", "/policy/action", ("/policy/action",)),
+        ViewSpec("TimeSeriesView", "loop timing (ms)", "/loop", TIMING_ENTITIES),
+        ViewSpec("TimeSeriesView", "phase (0 ramp, 1 run) and mode (0 policy, 1 search)", "/loop",
+                 ("/loop/phase", "/loop/mode")),
+    ]  # fmt: skip
+    if simulated:
+        right += [ViewSpec("TimeSeriesView", "distance to the target (m)", "/sim/distance", ("/sim/distance",)),
+                  ViewSpec("TimeSeriesView", "bearing error (deg)", "/sim/bearing_deg", ("/sim/bearing_deg",)),
+                  ViewSpec("TimeSeriesView", "running ATE (unitless)", "/sim/ate", ("/sim/ate",))]  # fmt: skip
+    right.append(ViewSpec("TextLogView", "faults and events", "/faults", ("/faults",)))
+    return (*left, *right)
+
+
 def blueprint(simulated: bool):
-    """The views: camera and row, joints, policy, timing, faults; the 3D scene and tracking when simulated."""
+    """The stored blueprint: :func:`views` in two columns."""
     import rerun.blueprint as rrb
 
-    left = [
-        rrb.Spatial2DView(name="camera", origin="/camera"),
-        rrb.Spatial2DView(name="red row", origin="/perception"),
-    ]
-    if simulated:
-        left.insert(0, rrb.Spatial3DView(name="world", origin="/world"))
-    right = [
-        rrb.TimeSeriesView(
-            name="joints commanded vs measured (rad)",
-            origin="/joints",
-            contents=["/joints/commanded", "/joints/measured"],
-        ),
-        rrb.TimeSeriesView(name="action (rad)", origin="/policy/action"),
-        rrb.TimeSeriesView(name="loop timing (ms)", origin="/loop", contents=["/loop/*_ms"]),
-    ]
-    if simulated:
-        right.append(rrb.TimeSeriesView(name="tracking", origin="/sim"))
-    right.append(rrb.TextLogView(name="faults", origin="/faults"))
+    def make(v: ViewSpec):
+        return getattr(rrb, v.kind)(name=v.name, origin=v.origin, contents=list(v.contents))
+
+    specs = views(simulated)
+    n_left = 3 if simulated else 2
+    left, right = [make(v) for v in specs[:n_left]], [make(v) for v in specs[n_left:]]
     return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*left), rrb.Vertical(*right), column_shares=[2, 3]),
                          collapse_panels=True)  # fmt: skip
 
 
-PATH_CHUNK = 20
-"""Ticks of head and target path sent as one line-strip piece."""
+BATCH_FLUSH_S = 1.0
+"""rerun's batcher sends a chunk per entity at most this often (s); faults and close flush at once."""
+PATH_EVERY = 20
+"""Ticks between two sends of the head and target paths (1 s at 20 Hz)."""
+MAX_PATH_POINTS = 400
+"""Most points a path holds: past this, every other point is dropped (older parts get coarser), so each
+send costs the same however long the run."""
 
 
 class Recorder:
@@ -101,7 +138,7 @@ class Recorder:
         path: str | Path,
         info: dict,
         simulated: bool,
-        batch_ticks: int = 10,
+        batch_ticks: int = 20,
         image_size=(80, 50),
         background: bool = True,
         drain_timeout_s: float = 2.0,
@@ -122,33 +159,44 @@ class Recorder:
         self.batch_ticks = batch_ticks
         self.image_size = image_size
         stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S%f")
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{self.path.stem}-{stamp}")
+        # Larger chunks: rerun keeps about 0.5-1 KiB per chunk written for the whole run (RSS grew ~5 KiB a
+        # tick with 8 ms batches, about 6 chunks a tick); 1 s batches make that about one chunk a tick.
+        batcher = rr.ChunkBatcherConfig(flush_tick=BATCH_FLUSH_S)
+        self.rec = rr.RecordingStream(
+            APPLICATION_ID, recording_id=f"{self.path.stem}-{stamp}", batcher_config=batcher
+        )
         self.rec.save(str(self.path), default_blueprint=blueprint(simulated))
         self.rec.log("/run/info", rr.TextDocument(json.dumps(info, indent=1, default=str)), static=True)
-        self._buf: dict[str, list] = {}
+        self._buf: dict[str, tuple[list, list, list]] = {}
+        """Per entity: (ticks, times (s), values) not yet sent."""
         self._ticks: list[int] = []
-        self._times: list[float] = []
         self._head_path: list[np.ndarray] = []
         self._target_path: list[np.ndarray] = []
-        self._path_pieces: list[int] = []
+        self._path_ticks = 0
         self._ate_sum = 0.0
         self._ate_n = 0
         self._closed = False
         self._faults = 0
-        # Pay rerun's lazy set-up (about 230 ms) here, not in the first tick.
-        self.rec.set_time("tick", sequence=-1)
-        self.rec.send_columns(
-            "/loop/phase",
-            indexes=[rr.TimeColumn("tick", sequence=[-1])],
-            columns=rr.Scalars.columns(scalars=[0.0]),
+        self._log_series_names(info)
+        # Pay rerun's lazy set-up of each archetype (about 230 ms) here, not in the first tick, on a stream
+        # that writes nowhere: the recording itself starts at tick 0.
+        warm = rr.RecordingStream(f"{APPLICATION_ID}_warmup")
+        sink = warm.memory_recording()
+        warm.set_time("tick", sequence=0)
+        warm.send_columns(
+            "/s", indexes=[rr.TimeColumn("tick", sequence=[0])], columns=rr.Scalars.columns(scalars=[0.0])
         )
-        self.log_image(np.zeros((50, 80, 3), np.uint8), np.zeros(32, np.float32))
         for archetype in (
             rr.LineStrips3D([[[0, 0, 0], [0, 0, 0]]]),
             rr.Points3D([[0, 0, 0]]),
-            rr.TextLog("recording started"),
+            rr.TextLog("warm-up"),
+            rr.BarChart(np.zeros(32, np.float32)),
+            rr.EncodedImage(contents=b"", media_type="image/jpeg"),
         ):
-            self.rec.log("/warmup", archetype)
+            warm.log("/w", archetype)  # fmt: skip
+        warm.flush()
+        sink.drain_as_bytes()  # discard (rerun warns about a memory sink dropped with data in it)
+        warm.disconnect()
         self.rec.flush()
         self.drain_timeout_s = drain_timeout_s
         self.write_errors = 0
@@ -159,6 +207,20 @@ class Recorder:
             self._queue = queue.SimpleQueue()
             self._writer = threading.Thread(target=self._write_loop, name="rerun-writer", daemon=True)
             self._writer.start()
+
+    def _log_series_names(self, info: dict) -> None:
+        """Legends: joint names on the joint and action plots, the interface's field names on the
+        observation (static SeriesLines)."""
+        rr = self.rr
+        joints = list(info.get("joint_names") or [])
+        if joints:
+            for entity, suffix in (("/joints/commanded", " commanded"), ("/joints/measured", " measured"),
+                                   ("/joints/velocity", " (rad/s)"), ("/policy/action", "")):  # fmt: skip
+                self.rec.log(entity, rr.SeriesLines(names=[j + suffix for j in joints]), static=True)
+        if info.get("obs_names"):
+            self.rec.log("/policy/obs", rr.SeriesLines(names=list(info["obs_names"])), static=True)
+        for entity in TIMING_ENTITIES:
+            self.rec.log(entity, rr.SeriesLines(names=[entity.rsplit("/", 1)[1]]), static=True)
 
     # -- the writer thread --------------------------------------------------------------------------------
     @property
@@ -228,26 +290,32 @@ class Recorder:
 
     # -- per tick -----------------------------------------------------------------------------------------
     def buffer_scalars(self, k: int, t: float, scalars: dict[str, np.ndarray | float]) -> None:
-        """Buffer this tick's scalars (entity -> value or (n,) array); sends every ``batch_ticks`` ticks."""
+        """Buffer this tick's scalars (entity -> value or (n,) array); sends every ``batch_ticks`` ticks.
+        Each entity keeps its own ticks, so one logged on some ticks only (the ramp's few) loses nothing."""
         self._ticks.append(k)
-        self._times.append(t)
         for name, value in scalars.items():
-            self._buf.setdefault(name, []).append(np.asarray(value, dtype=np.float64).reshape(-1))
+            ticks, times, rows = self._buf.setdefault(name, ([], [], []))
+            ticks.append(k)
+            times.append(t)
+            rows.append(np.asarray(value, dtype=np.float64).reshape(-1))
         if len(self._ticks) >= self.batch_ticks:
             self.flush_scalars()
 
     def flush_scalars(self) -> None:
-        rr = self.rr
-        if not self._ticks:
-            return
-        n = len(self._ticks)
-        indexes = [rr.TimeColumn("tick", sequence=self._ticks), rr.TimeColumn("time", duration=self._times)]
-        for name, rows in self._buf.items():
-            if len(rows) != n:  # an entity not logged every tick of this batch: send it alone
+        for name, (ticks, times, rows) in self._buf.items():
+            width = {r.size for r in rows}
+            if len(width) != 1:  # the width changed within the batch: send row by row
+                for k, t, r in zip(ticks, times, rows, strict=True):
+                    self._send(name, [k], [t], r[None, :])
                 continue
-            self.rec.send_columns(name, indexes=indexes, columns=rr.Scalars.columns(scalars=np.stack(rows)))
+            self._send(name, ticks, times, np.stack(rows))
         self._buf.clear()
-        self._ticks, self._times = [], []
+        self._ticks = []
+
+    def _send(self, name: str, ticks: list, times: list, values: np.ndarray) -> None:
+        rr = self.rr
+        indexes = [rr.TimeColumn("tick", sequence=ticks), rr.TimeColumn("time", duration=times)]
+        self.rec.send_columns(name, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
 
     def set_time(self, k: int, t: float) -> None:
         self.rec.set_time("tick", sequence=k)
@@ -266,8 +334,7 @@ class Recorder:
         ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
         if ok:
             self.rec.log("/camera/image", rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"))
-        row = np.clip(np.asarray(red_row, dtype=np.float32) * 255, 0, 255).astype(np.uint8)[None, :]
-        self.rec.log("/perception/red_row", rr.Image(row, color_model="L"))
+        self.rec.log("/perception/row", rr.BarChart(np.clip(np.asarray(red_row, dtype=np.float32), 0, 1)))
 
     def log_world(self, k: int, state) -> dict[str, float]:
         """The simulated scene at this tick; returns the tracking scalars (distance, bearing, running ATE)."""
@@ -283,17 +350,15 @@ class Recorder:
         self.rec.log("/world/target", rr.Points3D(target, radii=0.2, colors=[(220, 30, 30)]))
         self._head_path.append(np.array([*state.head_xy, z]))
         self._target_path.append(target[0])
-        if len(self._head_path) > PATH_CHUNK:
-            # the paths go out in pieces of PATH_CHUNK ticks, each its own entity that stays in view: the
-            # cost per tick stays constant instead of growing with the run (a whole-path strip every 20
-            # ticks was a p99 spike of several ms late in long runs)
-            piece = len(self._path_pieces)
-            self.rec.log(f"/world/head_path/{piece}",
+        if len(self._head_path) > MAX_PATH_POINTS:  # coarser, not longer: a send costs the same all run
+            self._head_path, self._target_path = self._head_path[::2], self._target_path[::2]
+        self._path_ticks += 1
+        if self._path_ticks % PATH_EVERY == 0:
+            # one entity per path, re-sent whole: the latest send is the whole path so far
+            self.rec.log("/world/head_path",
                          rr.LineStrips3D([np.array(self._head_path)], radii=0.01, colors=[(40, 90, 200)]))  # fmt: skip
-            self.rec.log(f"/world/target_path/{piece}",
+            self.rec.log("/world/target_path",
                          rr.LineStrips3D([np.array(self._target_path)], radii=0.01, colors=[(200, 60, 60)]))  # fmt: skip
-            self._path_pieces.append(piece)
-            self._head_path, self._target_path = self._head_path[-1:], self._target_path[-1:]
         self._ate_sum += float(step_errors(np.array([state.distance]), np.array([state.bearing]))[0])
         self._ate_n += 1
         return {"/sim/distance": state.distance, "/sim/bearing_deg": math.degrees(state.bearing),

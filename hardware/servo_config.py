@@ -385,6 +385,25 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
         raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
 
 
+_NUMBER_FIELDS = {"can_id", "reply_id"}
+"""Joint fields without a numeric default that must still be numbers."""
+
+
+def _check_types(table: dict[str, Any], cls: type, where: str) -> None:
+    """Raise ConfigError naming the field when a value's type does not fit the field: a number where the field
+    holds a number (``reply_timeout_s = "fast"``, ``can_id = "four"``), text where it holds text."""
+    defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+    for key, value in table.items():
+        default = defaults.get(key)
+        wants_number = key in _NUMBER_FIELDS or (
+            isinstance(default, int | float) and not isinstance(default, bool)
+        )
+        if wants_number and (isinstance(value, bool) or not isinstance(value, int | float)):
+            raise ConfigError(f"{where}: {key} = {value!r} should be a number")
+        if isinstance(default, str) and not isinstance(value, str):
+            raise ConfigError(f"{where}: {key} = {value!r} should be text")
+
+
 def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
     """Build a :class:`ServoConfig` from parsed TOML. Raises :class:`ConfigError` naming the bad field."""
     _check_keys(data, {"bus", "safety", "models", "defaults", "joints"}, "top level")
@@ -392,6 +411,8 @@ def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
     safety_fields = {f.name for f in dataclasses.fields(SafetyConfig)}
     _check_keys(data.get("bus", {}), bus_fields, "[bus]")
     _check_keys(data.get("safety", {}), safety_fields, "[safety]")
+    _check_types(data.get("bus", {}), BusConfig, "[bus]")
+    _check_types(data.get("safety", {}), SafetyConfig, "[safety]")
     models = dict(SERVO_MODELS)
     for name, table in data.get("models", {}).items():
         _check_keys(table, _MODEL_FIELDS, f"[models.{name}]")
@@ -403,9 +424,11 @@ def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
             raise ConfigError(f"[models.{name}]: {exc}") from exc
     defaults = data.get("defaults", {})
     _check_keys(defaults, _JOINT_FIELDS, "[defaults]")
+    _check_types(defaults, JointConfig, "[defaults]")
     joints = []
     for i, table in enumerate(data.get("joints", [])):
         _check_keys(table, _JOINT_FIELDS | {"name", "can_id"}, f"[[joints]] #{i + 1}")
+        _check_types(table, JointConfig, f"[[joints]] #{i + 1}")
         fields = {**defaults, **table}
         model_name = fields.pop("model", "DM4310")
         if model_name not in models:

@@ -80,6 +80,11 @@ layout (7 bytes for damiao, 8 for classic); ``unknown_id`` names a servo id not 
 ``bad_status`` an unused status nibble (0x5); ``foreign_id`` a frame on a CAN id that is no joint's reply id."""
 
 
+COMMANDS_LOG_LENGTH = 2_000
+"""Latest command frames the simulated servos keep for inspection (tests read them): 250 ticks of 8 servos,
+about 0.5 MiB. A longer log is memory a long run does not give back (100,000 entries were 28 MiB)."""
+
+
 @dataclass(frozen=True)
 class ServoCommands:
     """What each servo's controller executes during one step. Servo space; shape (num_servos,)."""
@@ -291,8 +296,8 @@ class SimServos:
         self.replies_sent = 0
         self.flash_writes = 0
         """Register saves (0xAA) the simulated servos executed."""
-        self.commands_log: deque[tuple[int, mit.MitCommand]] = deque(maxlen=100_000)
-        """(can_id, command as the servo decoded it, servo space) for every command frame received."""
+        self.commands_log: deque[tuple[int, mit.MitCommand]] = deque(maxlen=COMMANDS_LOG_LENGTH)
+        """(can_id, command as the servo decoded it, servo space) for the latest command frames received."""
         self._error: BaseException | None = None
         self._stop = threading.Event()
         self._closed = False

@@ -90,6 +90,7 @@ class SimBackend:
                                 watchdog_timeout_s=3 * TASK.control_period_s)  # fmt: skip
         self._lead = self.dynamics.dt_s / 2
         self._moves = 0
+        self._held_target: np.ndarray | None = None
 
     def wait_physics(self, t: float, timeout_s: float = 2.0) -> None:
         """Block until the physics reached simulated time `t` (s) (lockstep only). Raises TimeoutError."""
@@ -107,11 +108,28 @@ class SimBackend:
     def before_tick(self, t: float, move_target: bool) -> None:
         """Called by the loop at each tick's time `t` (loop clock, s) before the camera is read."""
         self.wait_physics(t)
-        if move_target:
+        if move_target and self._held_target is None:
             with self.lock:
                 self.pacer.advance(TASK.control_period_s, self.robot.head_xy())
                 self.robot.set_target(self.pacer.pose()[0])
                 self._moves += 1
+
+    def place_target(self, xy) -> None:
+        """Teleport the target to world position `xy` (m, shape (2,)) and keep it there: the track no longer
+        moves it (tests of the loop's target search)."""
+        xy = np.array(xy, dtype=float).reshape(2)
+        with self.lock:
+            self._held_target = xy
+            self.robot.set_target(xy)
+
+    def place_target_relative(self, distance_m: float, bearing_rad: float) -> np.ndarray:
+        """:meth:`place_target` at `distance_m` from the head and `bearing_rad` off its heading (+ left,
+        counter-clockwise; pi: behind). Returns the world position (m)."""
+        with self.lock:
+            a = self.robot.head_heading() + bearing_rad
+            xy = self.robot.head_xy() + distance_m * np.array([np.cos(a), np.sin(a)])
+        self.place_target(xy)
+        return xy
 
     def state(self) -> SimTickState:
         with self.lock:

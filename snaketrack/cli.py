@@ -24,12 +24,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("snaketrack.train.eval_cli", "evaluate controllers on the test tracks with the paper's metrics"),
     "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env"),
     "export": ("snaketrack.train.export", "export a trained checkpoint to one ONNX file"),
+    "servos": (
+        "snaketrack.hardware.servos_cli",
+        "scan the CAN bus, read/write servo registers, zero, clear faults, enable/disable one servo",
+    ),
 }
 
 
 def _usage() -> str:
     lines = [
-        "usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options)",
+        "usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options and examples)",
+        "       snaketrack --version",
         "",
         "commands:",
     ]
@@ -37,10 +42,32 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"snaketrack {version('snaketrack')}"
+    except PackageNotFoundError:  # run from a source tree that was not installed
+        from snaketrack import __version__
+
+        return f"snaketrack {__version__}"
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # Ctrl-C while a verb was still importing: nothing has started
+        print("snaketrack: interrupted (Ctrl-C) during start-up; nothing was started", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        print(_version())
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
@@ -56,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    # verbs that leave their usage line to argparse/tyro show "snaketrack VERB", not the script's path
+    sys.argv[0] = f"snaketrack {name}"
     return int(module.main(rest) or 0)
 
 

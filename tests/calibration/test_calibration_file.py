@@ -65,8 +65,9 @@ def test_shipped_default_for_the_simulated_camera():
     assert default_colour_model() == cal.colour_model
     m = cal.colour_model
     # made by snaketrack.sim.make_default_calibration from 72 frames spanning lights 0.3x-2x and the
-    # training env's colour jitter: hue 162-16 (324-32 deg), saturation >= 128 (0.50), value >= 12 (0.05)
-    assert (m.hue_low, m.hue_high, m.min_saturation, m.min_value) == (162, 16, 128, 12)
+    # training env's colour jitter: hue 162-16 (324-32 deg), value >= 12 (0.05); the search's saturation bound
+    # 128 (0.50) lowered to 100 (0.39), where the rendered coverage is closest to the exact one (1.005)
+    assert (m.hue_low, m.hue_high, m.min_saturation, m.min_value) == (162, 16, 100, 12)
     assert (cal.camera.width, cal.camera.height) == (160, 100)
     assert cal.separation.target_found == 1.0 and cal.separation.background_taken == 0.0
     assert cal.separation.frames_below_bar == 0

@@ -1,5 +1,6 @@
-"""A deploy process stopped by SIGTERM turns the torque off within two ticks; a SIGKILLed one's recording
-can still be inspected."""
+"""A deploy process stopped by SIGTERM is a normal stop: exit 0, the torque off on every joint within two
+ticks of the stop, a complete recording. A SIGKILLed one's recording can still be inspected. Timeouts
+here are generous (a loaded machine); how fast the torque goes off in wall time is bench/bench_deploy.py's."""
 
 from __future__ import annotations
 
@@ -10,56 +11,54 @@ import sys
 import time
 from pathlib import Path
 
+from deploykit import disable_ids
+
 from snaketrack.deploy.inspect_cli import read_recording, summarize_recording
-from snaketrack.hardware import mit_protocol as mit
 
 ROOT = Path(__file__).resolve().parents[2]
+START_TIMEOUT_S = 180.0
+"""Longest wait (s) for the run phase to be under way."""
 
 
 def _start(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Path, Path]:
     rec, can_log = tmp_path / f"{name}.rrd", tmp_path / f"{name}.log"
-    cmd = [sys.executable, "-m", "snaketrack.cli", "deploy", "--bus", "sim", "--policy", "baseline", "--duration", "60",
-           "--camera-size", "320", "200", "--ramp-s", "0.5", "--record", str(rec), "--can-log", str(can_log)]  # fmt: skip
+    # lockstep (--no-realtime): the signal path is the robot's, while no wall-clock bound of the loop (stale
+    # feedback, watchdogs) can stop the run early on a loaded machine
+    cmd = [sys.executable, "-m", "snaketrack.cli", "deploy", "--bus", "sim", "--no-realtime", "--policy", "baseline", "--duration", "inf",
+           "--camera-size", "320", "200", "--ramp-s", "0.5", "--recording", str(rec), "--can-log", str(can_log)]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:  # wait until the run phase has been logged for a while
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline and proc.poll() is None:  # wait until the run phase has been logged
         if can_log.exists() and can_log.stat().st_size > 60_000:
             return proc, rec, can_log
         time.sleep(0.2)
     proc.kill()
-    raise AssertionError(f"deploy did not start: {proc.communicate()[0][-2000:]}")
+    raise AssertionError(f"deploy did not start: {proc.communicate()[0][-3000:]}")
 
 
-def test_sigterm_turns_torque_off_within_two_ticks(tmp_path):
+def test_sigterm_is_a_normal_stop_with_the_torque_off(tmp_path):
     proc, rec, can_log = _start(tmp_path, "term")
-    sent = time.time()
     proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 128 + signal.SIGTERM, out
-    disables = {}
-    for line in can_log.read_text().splitlines():
-        stamp, _, frame = line.split()[:3]
-        cid, data = frame.split("#")
-        if bytes.fromhex(data) == mit.DISABLE_FRAME:
-            disables.setdefault(int(cid, 16), float(stamp.strip("()")))
-    assert set(disables) == set(range(1, 9))
-    assert max(disables.values()) - sent < 0.1  # two ticks at 20 Hz
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out[-3000:]
+    assert "SIGTERM received" in out and "normal stop" in out
+    assert disable_ids(can_log) == set(range(1, 9))
     info, cols, faults, stored = read_recording(rec)
-    assert stored is not None  # clean file: the handler exits normally
+    assert stored is not None and stored["exit_code"] == 0 and not stored["fault"]  # clean file
+    assert stored["torque_off_tick"] - stored["stop_tick"] <= 2
     assert any("SIGTERM" in t for _, _, t in faults)
     assert any("torque off" in t for _, _, t in faults)
 
 
 def test_killed_recording_is_inspectable(tmp_path):
     proc, rec, _ = _start(tmp_path, "kill")
-    time.sleep(0.5)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.communicate(timeout=30)
+    proc.communicate(timeout=120)
     info, cols, faults, stored = read_recording(rec)
     s = summarize_recording(info, cols, faults, stored)
     assert stored is None and not s["complete"]
-    assert s["what"]["controller"] == "gait_equation" and s["ticks"] > 20
+    assert s["what"]["controller"] == "gait_equation" and s["ticks"] >= 10  # flushed every 10 ticks
     assert s["latency_ms_p50"] > 0 and "tracking" in s
     out = subprocess.run([sys.executable, "-m", "snaketrack.cli", "inspect", str(rec)], cwd=ROOT, capture_output=True,
-                         text=True, timeout=60)  # fmt: skip
+                         text=True, timeout=300)  # fmt: skip
     assert out.returncode == 0 and "incomplete" in out.stdout, out.stderr

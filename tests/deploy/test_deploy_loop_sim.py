@@ -1,42 +1,33 @@
-"""The deploy loop on the simulated robot through the virtual CAN bus (lockstep, faster than real time)."""
+"""The deploy loop on the simulated robot through the virtual CAN bus (lockstep, faster than real time):
+a run matches its recording; faults stop within two ticks with exit code 1."""
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
+from deploykit import disable_ids, fast_args
 
-from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
+from snaketrack.deploy.deploy_cli import build_and_run
 from snaketrack.deploy.inspect_cli import read_recording, summarize_recording
-from snaketrack.hardware import mit_protocol as mit
-
-FAST = dict(bus="sim", realtime=False, camera_size=(320, 200), ramp_s=0.5, track="random", track_seed=1)
-
-
-def _args(tmp_path, **kw):
-    return DeployArgs(**{**FAST, "record": tmp_path / "run.rrd", "can_log": tmp_path / "can.log", **kw})
-
-
-def _disable_ids(can_log) -> set[int]:
-    """CAN ids that got a disable (torque off) frame, from the candump log."""
-    ids = set()
-    for line in can_log.read_text().splitlines():
-        frame = line.split()[2]  # "(time) channel 001#FFFFFFFFFFFFFFFD [R|T]"
-        cid, data = frame.split("#")
-        if bytes.fromhex(data) == mit.DISABLE_FRAME:
-            ids.add(int(cid, 16))
-    return ids
 
 
 @pytest.mark.parametrize("policy", ["baseline", "onnx"])
 def test_runs_hundreds_of_ticks_and_recording_matches(tmp_path, policy_file, policy):
-    args = _args(tmp_path, policy="baseline" if policy == "baseline" else str(policy_file), duration=12.0)
+    # the random-weight policy jumps between its limits; at the default 10 rad/s rate limit the servos' measured
+    # speed passes the safety layer's 20 rad/s (JointOverspeed), so it runs at 5 rad/s (the gait needs ~3.5)
+    speed = 10.0 if policy == "baseline" else 5.0
+    args = fast_args(
+        tmp_path,
+        policy="baseline" if policy == "baseline" else str(policy_file),
+        duration=12.0,
+        max_joint_speed=speed,
+    )
     summary, code = build_and_run(args)
     assert code == 0 and summary["stop_reason"] == "duration reached" and not summary["fault"]
     assert summary["ticks"] == 240 and summary["ramp_ticks"] == 10
     assert summary["torque_off_tick"] - summary["stop_tick"] <= 2
-    assert _disable_ids(args.can_log) == set(range(1, 9))
-    info, cols, faults, stored = read_recording(args.record)
+    assert disable_ids(args.can_log) == set(range(1, 9))
+    info, cols, faults, stored = read_recording(args.recording)
     s = summarize_recording(info, cols, faults, stored)
     assert stored is not None and s["ticks"] == 240 and s["ramp_ticks"] == 10
     assert s["latency_ms_p50"] == pytest.approx(summary["compute_ms_p50"], rel=1e-6)
@@ -44,6 +35,7 @@ def test_runs_hundreds_of_ticks_and_recording_matches(tmp_path, policy_file, pol
     assert cols["/policy/obs"].shape[1] == 49 and cols["/policy/action"].shape[1] == 8
     run = cols["/loop/phase"][:, 0] == 1
     assert np.isfinite(cols["/joints/measured"][run]).all()
+    assert cols["tick"].min() >= 0  # no warm-up row
     if policy == "baseline":
         # the servos followed the smooth gait: the reply of tick k+1 shows the command of tick k
         err = np.abs(cols["/joints/measured"][run][1:] - cols["/joints/commanded"][run][:-1])
@@ -51,21 +43,17 @@ def test_runs_hundreds_of_ticks_and_recording_matches(tmp_path, policy_file, pol
         assert s["tracking"]["distance_min"] > 2.0 and s["tracking"]["ate"] < 0.1
 
 
-def test_lost_camera_stops_within_two_ticks(tmp_path):
-    video = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 20, (320, 200))
-    for _ in range(30):
-        writer.write(np.full((200, 320, 3), 90, np.uint8))
-    writer.release()
-    args = _args(tmp_path, camera=str(video), policy="baseline", duration=10.0)
-    summary, code = build_and_run(args)
-    assert code == 1 and summary["fault"] and "camera" in summary["stop_reason"], {
-        k: summary[k] for k in ("ticks", "stop_tick", "ramp_ticks")
-    }
-    assert summary["ticks"] == 29  # 30 frames: one read at connect, 29 in the run, then none
-    assert summary["torque_off_tick"] - summary["stop_tick"] <= 2
-    assert _disable_ids(args.can_log) == set(range(1, 9))
-    _, _, faults, _ = read_recording(args.record)
+def test_closed_camera_is_a_fault_within_two_ticks(tmp_path):
+    def on_tick(loop, k, phase):
+        if phase == 1 and k == 30:
+            loop.camera.close()
+
+    args = fast_args(tmp_path, policy="baseline", duration=10.0)
+    summary, code = build_and_run(args, on_tick=on_tick)
+    assert code == 1 and summary["fault"] and "camera" in summary["stop_reason"]
+    assert summary["stop_tick"] == 30 and summary["torque_off_tick"] - summary["stop_tick"] <= 2
+    assert disable_ids(args.can_log) == set(range(1, 9))
+    _, _, faults, _ = read_recording(args.recording)
     assert any("camera" in t for _, _, t in faults)
 
 
@@ -77,12 +65,12 @@ def test_silent_servo_stops_within_two_ticks(tmp_path):
             loop.sim.servos.silence(3)
             silenced["tick"] = k
 
-    args = _args(tmp_path, policy="baseline", duration=10.0)
+    args = fast_args(tmp_path, policy="baseline", duration=10.0)
     summary, code = build_and_run(args, on_tick=on_tick)
     assert code == 1 and "StaleFeedback" in summary["stop_reason"] and "j3" in summary["stop_reason"]
     assert summary["stop_tick"] - silenced["tick"] <= 2
-    assert _disable_ids(args.can_log) >= set(range(1, 9)) - {3}
-    _, _, faults, _ = read_recording(args.record)
+    assert disable_ids(args.can_log) >= set(range(1, 9)) - {3}
+    _, _, faults, _ = read_recording(args.recording)
     assert any("StaleFeedback" in t for _, _, t in faults)
 
 
@@ -93,7 +81,7 @@ def test_non_finite_output_stops(tmp_path, monkeypatch):
     monkeypatch.setattr(
         GaitEquationController, "act", lambda self, s: real_act(self, s) * (np.nan if s.time_s > 1.0 else 1)
     )
-    args = _args(tmp_path, policy="baseline", duration=5.0)
+    args = fast_args(tmp_path, policy="baseline", duration=5.0)
     summary, code = build_and_run(args)
     assert code == 1 and "controller" in summary["stop_reason"] and summary["ticks"] == 21
-    assert _disable_ids(args.can_log) == set(range(1, 9))
+    assert disable_ids(args.can_log) == set(range(1, 9))

@@ -45,7 +45,7 @@ def runs() -> dict[int, dict]:
         )
         summary, code = build_and_run(
             DeployArgs(bus="sim", realtime=False, policy=str(DEFAULT_POLICY), track="random", track_seed=seed,
-                       pace="authors", duration=STEPS * 0.05, no_record=True)
+                       pace="authors", duration=STEPS * 0.05, record=False)
         )  # fmt: skip
         out[seed] = {
             "env_end": trajectory.end_reason,

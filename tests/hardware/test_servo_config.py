@@ -107,3 +107,28 @@ def test_load_from_file(tmp_path) -> None:
     path.write_text("[[joints]\n")
     with pytest.raises(ConfigError):
         load_servo_config(path)
+
+
+@pytest.mark.parametrize(
+    "section,key,value",
+    [
+        ("bus", "reply_timeout_s", "fast"),
+        ("joint", "can_id", "four"),
+        ("joint", "kp", True),
+        ("bus", "interface", 3),
+    ],
+)
+def test_a_value_of_the_wrong_type_names_the_field(section, key, value):
+    import copy
+    from importlib import resources
+
+    import tomllib
+
+    from snaketrack.hardware.servo_config import parse_servo_config
+    from snaketrack.hardware.servo_errors import ConfigError
+
+    data = tomllib.loads(resources.files("snaketrack.hardware").joinpath("servos.toml").read_text())
+    data = copy.deepcopy(data)
+    (data["bus"] if section == "bus" else data["joints"][0])[key] = value
+    with pytest.raises(ConfigError, match=f"{key} = {value!r} should be"):
+        parse_servo_config(data)

@@ -1,0 +1,60 @@
+"""Helpers of the deploy tests: fast lockstep arguments, the CAN log's disable frames, a bus sniffer."""
+
+from __future__ import annotations
+
+import threading
+import uuid
+
+import can
+
+from snaketrack.deploy.deploy_cli import DeployArgs
+from snaketrack.hardware import mit_protocol as mit
+
+FAST = dict(bus="sim", realtime=False, camera_size=(320, 200), ramp_s=0.5, track="random", track_seed=1)
+"""A lockstep run of the simulated robot with a small render: deterministic, no wall-clock dependence."""
+
+
+def fast_args(tmp_path, **kw) -> DeployArgs:
+    return DeployArgs(**{**FAST, "recording": tmp_path / "run.rrd", "can_log": tmp_path / "can.log", **kw})
+
+
+def disable_ids(can_log) -> set[int]:
+    """CAN ids that got a disable (torque off) frame, from the candump log."""
+    ids = set()
+    for line in can_log.read_text().splitlines():
+        frame = line.split()[2]  # "(time) channel 001#FFFFFFFFFFFFFFFD [R|T]"
+        cid, data = frame.split("#")
+        if bytes.fromhex(data) == mit.DISABLE_FRAME:
+            ids.add(int(cid, 16))
+    return ids
+
+
+class BusSniffer:
+    """Every frame sent on a virtual CAN channel while in the with-block (python-can's virtual bus delivers
+    each frame to every other bus on the channel). ``channel``: a fresh name to pass as --channel."""
+
+    def __init__(self):
+        self.channel = f"sniff-{uuid.uuid4().hex[:8]}"
+        self.frames: list[tuple[int, bytes]] = []
+        self._stop = threading.Event()
+
+    def __enter__(self) -> BusSniffer:
+        self._bus = can.Bus(interface="virtual", channel=self.channel)
+        self._thread = threading.Thread(target=self._listen, daemon=True)
+        self._thread.start()
+        return self
+
+    def _listen(self) -> None:
+        while not self._stop.is_set():
+            msg = self._bus.recv(timeout=0.05)
+            if msg is not None:
+                self.frames.append((msg.arbitration_id, bytes(msg.data)))
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self._bus.shutdown()
+
+    @property
+    def enable_frames(self) -> int:
+        return sum(1 for _, data in self.frames if data == mit.ENABLE_FRAME)
