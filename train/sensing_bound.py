@@ -105,16 +105,17 @@ def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, flo
 
 
 class _EstimateRecordingBaseline(GaitEquationController):
-    """The tuned baseline on the ray-cast row, keeping the distance estimate (m, NaN without red) of each act."""
+    """The tuned baseline on the ray-cast row, keeping the distance estimate (m, NaN without the target) of
+    each act."""
 
     def reset(self) -> None:
         super().reset()
         self.estimates: list[float] = []
 
     def act(self, sensed: Sensed) -> np.ndarray:
-        seen = self.perceive(sensed.frame_bgr)
-        rows = sensed.frame_bgr.shape[0]
-        self.estimates.append(np.nan if seen is None else self.estimate_distance(seen[1], rows))
+        mask = sensed.mask(self.colour_model)
+        seen = self.perceive(mask)
+        self.estimates.append(np.nan if seen is None else self.estimate_distance(seen[1], mask.shape[0]))
         return super().act(sensed)
 
 
