@@ -137,5 +137,22 @@ def coverage_row(mask: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -
 def extract_target_row(
     frame_bgr: np.ndarray, model: ColourModel, grid: CameraGrid = POLICY_INTERFACE.camera
 ) -> np.ndarray:
-    """Frame to the policy's target row: (H, W, 3) uint8 BGR -> (grid.width,) float32 coverage in [0, 1]."""
-    return coverage_row(target_mask(frame_bgr, model), grid)
+    """Frame to the policy's target row: (H, W, 3) uint8 BGR -> (grid.width,) float32 coverage in [0, 1].
+
+    Equal to ``coverage_row(target_mask(frame_bgr, model), grid)``, but only the pixel rows under the
+    sampled row are classified (1/20 of a frame): ``INTER_AREA`` averages each cell over exactly those rows,
+    the ones at the band's ends weighted by the share of them inside it.
+    """
+    check_frame_bgr(frame_bgr)
+    h, w = frame_bgr.shape[:2]
+    if h < grid.height or w < grid.width:
+        raise ValueError(f"frame {w}x{h} is smaller than the policy's {grid.width}x{grid.height} grid")
+    top, bottom = grid.row * h / grid.height, (grid.row + 1) * h / grid.height
+    first, last = int(np.floor(top)), int(np.ceil(bottom))
+    rows = np.arange(first, last)
+    weights = np.minimum(rows + 1, bottom) - np.maximum(rows, top)  # share of each pixel row in the band
+    band = target_mask(frame_bgr[first:last], model).astype(np.float32)
+    line = (weights[:, None] * band).sum(axis=0, keepdims=True) / weights.sum()
+    if w != grid.width:
+        line = cv2.resize(line, (grid.width, 1), interpolation=cv2.INTER_AREA)
+    return np.clip(line[0], 0.0, 1.0).astype(np.float32)

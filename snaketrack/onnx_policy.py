@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
-from snaketrack.colour_model import ColourModel, coverage_row
+from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
 from snaketrack.controller import Sensed
 from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
@@ -121,7 +121,11 @@ class OnnxPolicyController:
                 "joint_pos": sensed.joint_pos,
                 "joint_vel": sensed.joint_vel,
                 "head_speed": sensed.head_speed,
-                "target_row": coverage_row(sensed.mask(self.colour_model), self.interface.camera),
+                "target_row": (
+                    coverage_row(sensed.target_mask, self.interface.camera)
+                    if sensed.target_mask is not None
+                    else extract_target_row(sensed.frame_bgr, self.colour_model, self.interface.camera)
+                ),
             }
         )
 

@@ -76,3 +76,15 @@ def test_a_bad_model_names_the_field():
         ColourModel(hue_low=180)
     with pytest.raises(ValueError, match="min_saturation"):
         ColourModel(min_saturation=300)
+
+
+@pytest.mark.parametrize("size", [(640, 400), (320, 200), (128, 80), (333, 217), (1280, 720), (32, 20)])
+def test_the_row_from_the_band_equals_the_row_of_the_whole_mask(size):
+    w, h = size
+    rng = np.random.default_rng(w * h)
+    frame = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    frame[rng.random((h, w)) < 0.3] = (10, 10, 230)  # red speckle over the whole frame
+    model = ColourModel()
+    np.testing.assert_allclose(
+        extract_target_row(frame, model), coverage_row(target_mask(frame, model)), atol=2e-6
+    )
