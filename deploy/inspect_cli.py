@@ -168,6 +168,11 @@ def summarize_recording(
         out["overruns"] = int(np.nansum(columns["/loop/overrun"][run, 0]))
     if "/loop/late_ms" in columns:
         out["late_ticks"] = int((columns["/loop/late_ms"][run, 0] > 1000 * LATE_TOLERANCE_S).sum())
+    temperature = columns.get("/joints/temperature_c")
+    if temperature is not None and run.any() and np.isfinite(temperature[run]).any():
+        hottest = np.nanmax(temperature[run], axis=0)  # per joint (degC)
+        out["temperature_c_max"] = float(np.nanmax(hottest))
+        out["temperature_c_max_joint"] = int(np.nanargmax(hottest))
     out["faults"] = [f"tick {k} {lv}: {t}" for k, lv, t in faults]
     if "/sim/distance" in columns and run.any():
         d = columns["/sim/distance"][run, 0]
@@ -247,6 +252,11 @@ def format_report(s: dict, path: Path) -> str:
         with_replies = f"; with the reply wait p99 {s['tick_ms_p99']:.2f} ms" if "tick_ms_p99" in s else ""
         lines.append(f"latency    p50 {s['latency_ms_p50']:.2f} ms, p99 {s['latency_ms_p99']:.2f} ms, max {s['latency_ms_max']:.2f} ms"
                      f" (frame to CAN frames out){with_replies}; overruns {s.get('overruns', 0)}, late ticks {s.get('late_ticks', 0)}")  # fmt: skip
+    if "temperature_c_max" in s:
+        joints = w.get("joint_names") or []
+        j = s["temperature_c_max_joint"]
+        name = joints[j] if j < len(joints) else f"j{j + 1}"
+        lines.append(f"servos     hottest {s['temperature_c_max']:.1f} degC ({name})")
     lines.append("faults     " + ("\n           ".join(s["faults"]) if s["faults"] else "none"))
     if "tracking" in s:
         tr = s["tracking"]

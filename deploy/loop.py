@@ -338,6 +338,7 @@ class DeployLoop:
                     "/loop/phase": PHASE_RUN, "/loop/mode": float(mode), "/policy/obs": obs, "/policy/action": targets,
                     "/joints/commanded": self._last_cmd, "/joints/measured": self._feedback.position_rad,
                     "/joints/velocity": self._feedback.velocity_rad_s,
+                    "/joints/temperature_c": self._feedback.temperature_c,
                     "/loop/compute_ms": compute * 1e3, "/loop/preprocess_ms": pre * 1e3,
                     "/loop/inference_ms": inf * 1e3, "/loop/bus_ms": (t_fb - t_start + t_out - t_act) * 1e3,
                     "/loop/reply_wait_ms": self._feedback.reply_wait_s * 1e3, "/loop/tick_ms": tick * 1e3,

@@ -53,7 +53,7 @@ TIMING_ENTITIES = (
 """The per-tick timings (ms)."""
 SCALAR_ENTITIES = (
     "/policy/obs", "/policy/action", "/joints/commanded", "/joints/measured", "/joints/velocity",
-    *TIMING_ENTITIES, "/loop/overrun", "/loop/log_queue", "/loop/phase", "/loop/mode",
+    "/joints/temperature_c", *TIMING_ENTITIES, "/loop/overrun", "/loop/log_queue", "/loop/phase", "/loop/mode",
     "/sim/distance", "/sim/bearing_deg", "/sim/ate",
 )  # fmt: skip
 """Every per-tick scalar entity the recorder may write."""
@@ -95,6 +95,7 @@ def views(simulated: bool) -> tuple[ViewSpec, ...]:
         ViewSpec("TimeSeriesView", "joints commanded vs measured (rad)", "/joints",
                  ("/joints/commanded", "/joints/measured")),
         ViewSpec("TimeSeriesView", "action (rad)", "/policy/action", ("/policy/action",)),
+        ViewSpec("TimeSeriesView", "servo temperature (degC)", "/joints/temperature_c", ("/joints/temperature_c",)),
         ViewSpec("TimeSeriesView", "loop timing (ms)", "/loop", TIMING_ENTITIES),
         ViewSpec("TimeSeriesView", "phase (0 ramp, 1 run) and mode (0 policy, 1 search)", "/loop",
                  ("/loop/phase", "/loop/mode")),
@@ -215,7 +216,8 @@ class Recorder:
         joints = list(info.get("joint_names") or [])
         if joints:
             for entity, suffix in (("/joints/commanded", " commanded"), ("/joints/measured", " measured"),
-                                   ("/joints/velocity", " (rad/s)"), ("/policy/action", "")):  # fmt: skip
+                                   ("/joints/velocity", " (rad/s)"), ("/joints/temperature_c", " (degC)"),
+                                   ("/policy/action", "")):  # fmt: skip
                 self.rec.log(entity, rr.SeriesLines(names=[j + suffix for j in joints]), static=True)
         if info.get("obs_names"):
             self.rec.log("/policy/obs", rr.SeriesLines(names=list(info["obs_names"])), static=True)

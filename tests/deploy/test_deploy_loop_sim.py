@@ -35,6 +35,9 @@ def test_runs_hundreds_of_ticks_and_recording_matches(tmp_path, policy_file, pol
     assert cols["/policy/obs"].shape[1] == 49 and cols["/policy/action"].shape[1] == 8
     run = cols["/loop/phase"][:, 0] == 1
     assert np.isfinite(cols["/joints/measured"][run]).all()
+    # the simulated Damiao servos report MOSFET 35 and rotor 40 degC; the hotter is recorded and inspected
+    np.testing.assert_allclose(cols["/joints/temperature_c"][run], 40.0)
+    assert s["temperature_c_max"] == pytest.approx(40.0)
     assert cols["tick"].min() >= 0  # no warm-up row
     if policy == "baseline":
         # the servos followed the smooth gait: the reply of tick k+1 shows the command of tick k

@@ -8,7 +8,7 @@ The issue's bound: ATE within 20% of the training env's. One run's ratio moves b
 changes in perception or policy (a 64 x 32 ball tessellation alone moved random seed 1 from +15% to +29%),
 so the bound is checked on the pooled ATE of three random tracks (seeds 1-3, 1200 steps, authors' pace),
 and each track on its own must come within 0.0015 of its env ATE (absolute: where the env ATE is small a
-ratio says little). Measured with the shipped policy (6.1M steps), env vs deploy ATE: seed 1 0.00300 vs
+ratio says little). Measured with the previous, red-intensity policy (6.1M steps), env vs deploy ATE: seed 1 0.00300 vs
 0.00400 (+33%), seed 2 0.00605 vs 0.00507 (-16%), seed 3 0.00555 vs 0.00531 (-4%), pooled 0.01459 vs
 0.01439 (-1.4%); the loop keeps the head 0.06-0.12 m nearer. The previous file (4.3M): +15%, -11%, +5%,
 pooled +1%. With MuJoCo's default sphere tessellation the rendered ball gave 3-4% less red than the
