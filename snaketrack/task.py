@@ -30,6 +30,8 @@ class TaskSpec:
     """v_t: the target's speed along its track."""
     lost_after_s: float = 1.0
     """Out of view for this long, the target counts as lost (the env ends the episode there)."""
+    settle_steps: int = 300
+    """Control steps left out of a run's mean distance: the start from rest (15 s at 20 Hz)."""
     phi_max_rad: float = math.radians(60.0)
     """phi_max of the ATE (equation 2): the bearing error that counts as a full miss."""
     interface: PolicyInterface = POLICY_INTERFACE

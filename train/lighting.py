@@ -21,10 +21,11 @@ import tyro
 from snaketrack import metrics
 from snaketrack.policy_file import SHIPPED_POLICY
 from snaketrack.sim.scene import SceneSpec, lit
+from snaketrack.task import TASK
 
 LIGHT_SCALES = (0.3, 0.5, 1.0, 1.5, 2.0)
 """Factors on all light strengths: the range the calibration and the perception tests cover."""
-SETTLE_STEPS = 300
+SETTLE_STEPS = TASK.settle_steps
 """Steps left out of the mean distance: the start from rest."""
 
 

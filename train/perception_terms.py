@@ -23,7 +23,7 @@ from snaketrack.task import TASK
 from snaketrack.train.perception_noise import PerceptionRandomization
 from snaketrack.train.randomization import DomainRandomization
 
-SETTLE_STEPS = 300
+SETTLE_STEPS = TASK.settle_steps
 """Steps left out of the mean distance: the start from rest."""
 
 

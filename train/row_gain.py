@@ -27,7 +27,7 @@ import tyro
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.task import TASK
 
-SETTLE_STEPS = 300
+SETTLE_STEPS = TASK.settle_steps
 """Steps left out of the mean distance: the start from rest."""
 
 

@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from snaketrack.task import TASK
+
 VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
-SETTLE_STEPS = 300
+SETTLE_STEPS = TASK.settle_steps
 """Steps of the start from rest left out of the distance bias (the snake needs about 15 s to catch up)."""
 MAX_DISTANCE_BIAS_M = 0.075
 """Default bound (m) on |mean distance - 4 m| after the start: half the issue's 0.15 m."""
