@@ -1,6 +1,7 @@
 """Helpers shared by tests in more than one folder (``tests/`` is on sys.path through its conftest).
 
 - :func:`make_policy_file`: a random-weight ONNX policy file with the exporter's metadata.
+- :func:`make_foreign_onnx`: a valid ONNX file that snaketrack did not write (no metadata).
 """
 
 from __future__ import annotations
@@ -45,4 +46,15 @@ def make_policy_file(
     model.ir_version = 8
     attach_metadata(model, policy_metadata(interface))
     onnx.save(model, str(path))
+    return path
+
+
+def make_foreign_onnx(path):
+    """A valid ONNX graph (obs (b, 49) -> actions (b, 49), Identity) without snaketrack's metadata."""
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["obs"], ["actions"])], "g",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["b", 49])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["b", 49])],
+    )  # fmt: skip
+    onnx.save(helper.make_model(graph), str(path))
     return path

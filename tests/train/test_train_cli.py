@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testkit import make_foreign_onnx
 
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train import train_cli
@@ -113,19 +114,12 @@ def test_a_checkpoint_that_passes_the_checks_but_does_not_load_exits_2(tmp_path,
 
 
 def test_corrupt_or_foreign_onnx_and_demonstrations_exit_2(tmp_path, capsys):
-    from onnx import TensorProto, helper, save
 
     run = ["--run-dir", str(tmp_path / "run")]
     corrupt = tmp_path / "corrupt.onnx"
     corrupt.write_bytes(b"\x08\x07garbage that is not a protobuf" * 10)
     assert "--init-onnx: " in _bad(["--init-onnx", str(corrupt), *run], tmp_path, capsys)
-    graph = helper.make_graph(
-        [helper.make_node("Identity", ["obs"], ["actions"])], "g",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["b", 49])],
-        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["b", 49])],
-    )  # fmt: skip
-    foreign = tmp_path / "foreign.onnx"
-    save(helper.make_model(graph), str(foreign))
+    foreign = make_foreign_onnx(tmp_path / "foreign.onnx")
     assert "lacks snaketrack metadata" in _bad(["--init-onnx", str(foreign), *run], tmp_path, capsys)
 
     bad_npz = tmp_path / "demos.npz"

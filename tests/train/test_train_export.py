@@ -8,6 +8,7 @@ import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
+from testkit import make_foreign_onnx
 
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.policy_file import (
@@ -111,15 +112,7 @@ def test_corrupt_or_foreign_onnx_files_give_clear_errors(tmp_path):
     corrupt.write_bytes(b"\x08\x07garbage that is not a protobuf" * 10)
     with pytest.raises(PolicyFileError, match="not a readable ONNX file"):
         load_policy_metadata(corrupt)
-    from onnx import TensorProto, helper
-
-    graph = helper.make_graph(
-        [helper.make_node("Identity", ["obs"], ["actions"])], "g",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["b", 49])],
-        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["b", 49])],
-    )  # fmt: skip
-    foreign = tmp_path / "foreign.onnx"
-    onnx.save(helper.make_model(graph), str(foreign))
+    foreign = make_foreign_onnx(tmp_path / "foreign.onnx")
     with pytest.raises(PolicyFileError, match="lacks snaketrack metadata"):
         load_policy_metadata(foreign)
     with pytest.raises(PolicyFileError, match="does not exist"):
