@@ -39,7 +39,7 @@ from snaketrack.calibration_file import (
     now_utc,
     save_calibration,
 )
-from snaketrack.cli import UsageError
+from snaketrack.cli import UsageError, plain_help
 
 MAX_OVERLAY_TILES = 16
 """Most frames drawn in the overlay: those that miss the bar or show no target first, then evenly spread."""
@@ -221,7 +221,7 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg = tyro.cli(CalibrateConfig, args=argv, description=__doc__)
+    cfg = tyro.cli(CalibrateConfig, args=argv, description=plain_help(__doc__))
     try:
         result, cal, names = calibrate(cfg)
     except (UsageError, FrameSourceError, FitError, FileExistsError) as err:

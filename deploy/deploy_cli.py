@@ -84,7 +84,8 @@ class DeployArgs:
     max_joint_speed: float = 10.0
     """Rate limit on joint targets (rad/s), enforced by the safety guard."""
     head_speed: Literal["auto", "sim", "kinematic"] = "auto"
-    """Head speed source: the sim's velocimeter (auto with --bus sim) or the kinematic estimate."""
+    """Head speed source: the kinematic estimate from joint motion (the robot's), or the sim's velocimeter.
+    auto: kinematic, except with --bus sim for a policy trained on the velocimeter."""
     search: bool = True
     """Search for a lost target (a slow turn toward where it was last seen); --no-search: the policy acts
     on an empty row."""
@@ -193,11 +194,11 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     of loading) before any servo is enabled."""
     from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
     from snaketrack.deploy.clocks import RealClock, SteppedClock
-    from snaketrack.deploy.head_speed import KinematicHeadSpeed
     from snaketrack.deploy.loop import DeployLoop, LoopConfig
     from snaketrack.deploy.preflight import PreflightError, calibration_camera_warning, check_arguments
     from snaketrack.deploy.recording import Recorder, default_recording_path
     from snaketrack.deploy.search import SearchConfig
+    from snaketrack.hardware.head_speed import KinematicHeadSpeed
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
     from snaketrack.interface import POLICY_INTERFACE
@@ -274,7 +275,10 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             w, h = args.camera_size
             camera = OpenCVCamera(parse_camera_spec(args.camera), width=w, height=h, fps=args.camera_fps)
         closers.append(camera.close)
-        use_sim_speed = args.head_speed == "sim" or (args.head_speed == "auto" and sim is not None)
+        trained_on = getattr(controller, "head_speed_source", "velocimeter")
+        use_sim_speed = args.head_speed == "sim" or (
+            args.head_speed == "auto" and sim is not None and trained_on == "velocimeter"
+        )
         head_speed = SimHeadSpeed(sim) if use_sim_speed else KinematicHeadSpeed()
         bus = ServoBus(config, log_path=args.can_log, clock=clock.now)
         closers.append(bus.shutdown)

@@ -147,7 +147,7 @@ class DeployLoop:
     """Runs `controller` on the servos behind `guard` (a SafetyGuard over a ServoBus) with frames from `camera`.
 
     Args:
-        head_speed: a :mod:`snaketrack.deploy.head_speed` source.
+        head_speed: a :mod:`snaketrack.hardware.head_speed` source.
         clock: ``now() -> s`` and ``sleep_until(s)``; RealClock on the robot, SteppedClock in lockstep sim.
         recorder: a :class:`snaketrack.deploy.recording.Recorder` or None.
         sim: the :class:`snaketrack.sim.backend.SimBackend` when the robot is simulated (its hooks run

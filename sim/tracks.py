@@ -179,14 +179,73 @@ class PaceRule:
             raise ValueError(f"unknown target pace {self.mode!r}; choose one of {PACES}")
 
 
-class TargetPacer:
-    """The target's arc-length position along a track, advanced once per control step."""
+@dataclass(frozen=True)
+class SpeedProfile:
+    """A target that stops, starts and changes pace: piecewise-constant speeds over time.
 
-    def __init__(self, track: Track, origin: np.ndarray, rule: PaceRule = PaceRule()):
+    ``starts_s[k]`` (s, increasing, the first 0) is when speed ``speeds_m_s[k]`` (m/s, >= 0; 0 is a stop)
+    begins; the last speed holds to the end of the episode.
+    """
+
+    starts_s: tuple[float, ...]
+    speeds_m_s: tuple[float, ...]
+
+    def __post_init__(self):
+        if len(self.starts_s) != len(self.speeds_m_s) or not self.starts_s or self.starts_s[0] != 0.0:
+            raise ValueError("a speed profile needs one start time per speed, the first at 0 s")
+        if any(b <= a for a, b in zip(self.starts_s, self.starts_s[1:], strict=False)):
+            raise ValueError(f"speed profile start times must increase, got {self.starts_s}")
+        if any(not math.isfinite(v) or v < 0 for v in self.speeds_m_s):
+            raise ValueError(f"speed profile speeds must be finite and >= 0 m/s, got {self.speeds_m_s}")
+
+    def speed_at(self, t_s: float) -> float:
+        """The target's speed (m/s) at time `t_s` (s) since the episode started."""
+        k = int(np.searchsorted(self.starts_s, t_s, side="right")) - 1
+        return self.speeds_m_s[max(k, 0)]
+
+    @classmethod
+    def constant(cls, speed_m_s: float) -> SpeedProfile:
+        return cls((0.0,), (float(speed_m_s),))
+
+
+def draw_speed_profile(
+    rng: np.random.Generator,
+    speed_m_s: tuple[float, float],
+    segment_s: tuple[float, float],
+    stop_share: float,
+    duration_s: float,
+) -> SpeedProfile:
+    """Random pace changes over `duration_s` seconds: segments of U(segment_s) seconds, each a stop with
+    probability `stop_share`, else a speed drawn from U(speed_m_s) m/s."""
+    starts, speeds, t = [], [], 0.0
+    while t < duration_s:
+        starts.append(t)
+        stop = rng.random() < stop_share
+        speeds.append(0.0 if stop else float(rng.uniform(*speed_m_s)))
+        t += float(rng.uniform(*segment_s))
+    return SpeedProfile(tuple(starts), tuple(speeds))
+
+
+class TargetPacer:
+    """The target's arc-length position along a track, advanced once per control step.
+
+    The rule's ``speed`` is the target's pace unless a :class:`SpeedProfile` is given, which then sets the
+    speed at every moment (the rule's mode still decides whether the target waits or is pushed ahead).
+    """
+
+    def __init__(
+        self,
+        track: Track,
+        origin: np.ndarray,
+        rule: PaceRule = PaceRule(),
+        profile: SpeedProfile | None = None,
+    ):
         self.track = track
         self.origin = np.asarray(origin, dtype=np.float64)
         self.rule = rule
+        self.profile = profile
         self.s = 0.0
+        self.t = 0.0
 
     def pose(self) -> tuple[np.ndarray, float]:
         """Target position (2,) in the world frame (m) and heading (rad)."""
@@ -196,7 +255,9 @@ class TargetPacer:
     def advance(self, dt: float, head_xy: np.ndarray) -> None:
         """Move the target for `dt` seconds given the robot head's position (2,) in m."""
         rule = self.rule
-        step = rule.speed * dt
+        speed = rule.speed if self.profile is None else self.profile.speed_at(self.t)
+        self.t = round(self.t + dt, 9)  # whole control periods stay exact: a pace change lands on its tick
+        step = speed * dt
         if rule.mode == "constant":
             self.s += step
             return

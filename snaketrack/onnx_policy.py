@@ -27,6 +27,7 @@ from snaketrack.policy_file import (
     PolicyFileError,
     check_policy_interface,
     load_policy_metadata,
+    trained_head_speed,
 )
 
 
@@ -64,6 +65,8 @@ class OnnxPolicyController:
         if not (allow_retired_interface and self.metadata.get("interface_hash") in RETIRED_INTERFACES):
             check_policy_interface(self.metadata, interface)
         self.name = f"onnx:{self.path.stem}"
+        self.head_speed_source = trained_head_speed(self.metadata)
+        """The head-speed source the policy was trained on (:func:`snaketrack.policy_file.trained_head_speed`)."""
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1

@@ -100,6 +100,25 @@ def check_policy_interface(meta: dict[str, str], interface: PolicyInterface = PO
     )
 
 
+HEAD_SPEED_SOURCE_DEFAULT = "velocimeter"
+"""The head-speed source of a policy whose training config does not name one (every file made before the
+option existed trained on the simulator's velocimeter)."""
+
+
+def trained_head_speed(meta: dict[str, str]) -> str:
+    """The head-speed source a policy was trained on ("kinematic" or "velocimeter"), from its train_config;
+    the deploy loop on the simulated robot and the evaluation give it the same source by default."""
+    try:
+        config = json.loads(meta.get("train_config") or "{}")
+    except json.JSONDecodeError:
+        return HEAD_SPEED_SOURCE_DEFAULT
+    return (
+        str(config.get("head_speed", HEAD_SPEED_SOURCE_DEFAULT))
+        if isinstance(config, dict)
+        else HEAD_SPEED_SOURCE_DEFAULT
+    )
+
+
 def policy_metadata(
     interface: PolicyInterface = POLICY_INTERFACE, train_config: dict | None = None, steps_trained: int = 0
 ) -> dict[str, str]:

@@ -156,13 +156,20 @@ def format_duration(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}"
 
 
-def validation_env(seed: int, max_steps: int):
-    """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization."""
+def validation_env(seed: int, max_steps: int, head_speed: str = "velocimeter"):
+    """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
+    the head speed from the source the policy trains on."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
     return SnakeTrackingEnv(
-        EnvConfig(track="random", track_seed=seed, pace=PaceRule(mode="constant"), max_steps=max_steps)
+        EnvConfig(
+            track="random",
+            track_seed=seed,
+            pace=PaceRule(mode="constant"),
+            max_steps=max_steps,
+            head_speed=head_speed,
+        )
     )
 
 
@@ -182,7 +189,9 @@ def run_deterministic(env, model, normalize_obs, seed: int) -> dict:
     return tracking_figures(np.array(distance), np.array(bearing), np.array(visible, bool))
 
 
-def evaluate_saved(model_zip: Path, seeds: tuple[int, ...], max_steps: int) -> dict:
+def evaluate_saved(
+    model_zip: Path, seeds: tuple[int, ...], max_steps: int, head_speed: str = "velocimeter"
+) -> dict:
     """A saved model (its vecnormalize .pkl beside it) on validation tracks `seeds`: per-seed figures and
     their mean (``mean``; ``steps_kept`` there is the number of runs that kept the target to the end)."""
     import pickle
@@ -196,7 +205,7 @@ def evaluate_saved(model_zip: Path, seeds: tuple[int, ...], max_steps: int) -> d
         norm = pickle.load(f)
     runs = {}
     for seed in seeds:
-        env = validation_env(seed, max_steps)
+        env = validation_env(seed, max_steps, head_speed)
         runs[seed] = run_deterministic(env, model, norm.normalize_obs, seed)
         env.close()
     keys = ("mean_distance_error_m", "distance_std_m", "time_in_view", "ate")
@@ -337,7 +346,7 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
 
     class DeterministicTracking(BaseCallback):
         def _init_callback(self):
-            self._env = validation_env(VALIDATION_TRACK_SEED, cfg.max_episode_steps)
+            self._env = validation_env(VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed)
             self._next = 0
             self._best = None
             if best_dir is not None and (best_dir / "best.json").is_file():

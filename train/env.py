@@ -31,6 +31,7 @@ import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, target_mask
+from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.sim.robot import SimRobot
@@ -41,6 +42,7 @@ from snaketrack.train.perception_noise import RowCorruptor
 from snaketrack.train.randomization import DomainRandomization, PhysicsRandomizer, nominal_draw, sample
 
 CAMERA_SOURCES = ("raycast", "render")
+HEAD_SPEED_SOURCES = ("velocimeter", "kinematic")
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,11 @@ class EnvConfig:
     """"raycast" (fast) or "render" (MuJoCo offscreen render at render_size)."""
     render_size: tuple[int, int] = (128, 80)
     """(width, height) of the rendered head-camera frame for camera="render"."""
+    head_speed: str = "velocimeter"
+    """Where the head-speed observation comes from: "kinematic", the estimate from the (noisy) joint angles
+    and velocities that the robot's deploy loop computes (:mod:`snaketrack.hardware.head_speed`), or
+    "velocimeter", the simulator's exact sensor plus the randomization's ``head_speed_noise`` (a sensor the
+    robot does not have)."""
     initial_joint_noise: float = 0.05
     """Half-width (rad) of the uniform noise on the initial joint angles."""
     randomization: DomainRandomization | None = None
@@ -100,6 +107,10 @@ class EnvConfig:
     def __post_init__(self):
         if self.camera not in CAMERA_SOURCES:
             raise ValueError(f"unknown camera source {self.camera!r}; choose one of {CAMERA_SOURCES}")
+        if self.head_speed not in HEAD_SPEED_SOURCES:
+            raise ValueError(
+                f"unknown head-speed source {self.head_speed!r}; choose one of {HEAD_SPEED_SOURCES}"
+            )
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
 
@@ -148,6 +159,7 @@ class SnakeTrackingEnv(gym.Env):
         low[row], high[row] = 0.0, 1.0
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._lost_limit = max(1, round(config.lost_after_s / self.dt))
+        self._kinematic_speed = KinematicHeadSpeed(config.snake) if config.head_speed == "kinematic" else None
 
     # -- camera -------------------------------------------------------------------------------------
     def _make_camera(self):
@@ -174,7 +186,7 @@ class SnakeTrackingEnv(gym.Env):
         super().reset(seed=seed)
         cfg, rng = self.config, self.np_random
         if cfg.randomization is not None:
-            draw = sample(cfg.randomization, rng, cfg.snake, cfg.scene)
+            draw = sample(cfg.randomization, rng, cfg.snake, cfg.scene, episode_s=cfg.max_steps * self.dt)
         else:
             draw = nominal_draw(cfg.snake, cfg.scene, cfg.pace.speed)
         self.draw = draw
@@ -190,7 +202,11 @@ class SnakeTrackingEnv(gym.Env):
         q0 = rng.uniform(-cfg.initial_joint_noise, cfg.initial_joint_noise, size=n)
         self.robot.reset(joint_pos=q0)
         origin = self.robot.head_xy() + np.array([cfg.target_start_distance, 0.0])
-        self.pacer = TargetPacer(self.track, origin, replace(cfg.pace, speed=draw.target_speed))
+        self.pacer = TargetPacer(
+            self.track, origin, replace(cfg.pace, speed=draw.target_speed), profile=draw.speed_profile
+        )
+        if self._kinematic_speed is not None:
+            self._kinematic_speed.reset()
         self.robot.set_target(self.pacer.pose()[0])
         self._pending = deque([q0] * draw.latency_steps, maxlen=draw.latency_steps + 1)
         self._last_targets = q0.copy()
@@ -263,11 +279,16 @@ class SnakeTrackingEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         draw, rng = self.draw, self.np_random
         n = self.interface.num_joints
-        q, qd, v = self.robot.joint_pos(), self.robot.joint_vel(), self.robot.head_speed()
+        q, qd = self.robot.joint_pos(), self.robot.joint_vel()
         if draw.joint_pos_noise:
             q = q + rng.normal(0, draw.joint_pos_noise, n)
             qd = qd + rng.normal(0, draw.joint_vel_noise, n)
-            v = v + rng.normal(0, draw.head_speed_noise)
+        if self._kinematic_speed is not None:
+            v = self._kinematic_speed.update(q, qd)
+        else:
+            v = self.robot.head_speed()
+            if draw.head_speed_noise:
+                v = v + rng.normal(0, draw.head_speed_noise)
         return self.interface.pack_observation(
             {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
         )

@@ -89,6 +89,12 @@ def controller_camera(controller: Controller) -> str:
     return getattr(controller, "camera", "raycast")
 
 
+def controller_head_speed(controller: Controller) -> str:
+    """The env head-speed source for a controller: the one a policy trained on (``head_speed_source``),
+    else the simulator's velocimeter."""
+    return getattr(controller, "head_speed_source", "velocimeter")
+
+
 def _pace_rule(pace: str | PaceRule) -> PaceRule:
     return pace if isinstance(pace, PaceRule) else PaceRule(mode=pace)
 
@@ -103,6 +109,7 @@ def run_episode(
     randomization: DomainRandomization | None = None,
     scene: SceneSpec | None = None,
     render_size: tuple[int, int] | None = None,
+    head_speed: str | None = None,
 ) -> Trajectory:
     """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
 
@@ -116,6 +123,7 @@ def run_episode(
         randomization: domain randomization, None (off) for evaluation.
         scene: the world's colours and lights (None: the nominal SceneSpec()).
         render_size: (width, height) of the rendered camera's frame (None: the env's default, 128 x 80).
+        head_speed: "kinematic" or "velocimeter"; None asks the controller (:func:`controller_head_speed`).
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """
@@ -131,6 +139,7 @@ def run_episode(
             max_steps=steps,
             camera=camera,
             randomization=randomization,
+            head_speed=controller_head_speed(controller) if head_speed is None else head_speed,
             **({} if scene is None else {"scene": scene}),
             **({} if render_size is None else {"render_size": render_size}),
         )

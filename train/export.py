@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from snaketrack.cli import plain_help
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
@@ -148,7 +149,7 @@ class ExportArgs:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(ExportArgs, args=argv, description=__doc__)
+    args = tyro.cli(ExportArgs, args=argv, description=plain_help(__doc__))
     try:
         path = export_onnx(args.checkpoint, args.out)
     except (FileNotFoundError, PolicyInterfaceMismatch) as err:

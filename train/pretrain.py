@@ -164,8 +164,9 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     return model, venv, history
 
 
-def main(argv: list[str] | None = None) -> int:
-    cfg = tyro.cli(PretrainConfig, args=argv, description=__doc__)
+def pretrain(cfg: PretrainConfig, fit_clone: bool = True) -> dict:
+    """Collect `cfg.samples` demonstrations into RUN_DIR/demonstrations.npz and (with `fit_clone`) fit
+    the clone into RUN_DIR/model.zip with its vecnormalize.pkl; returns what RUN_DIR/config.json records."""
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
@@ -174,16 +175,26 @@ def main(argv: list[str] | None = None) -> int:
     np.savez_compressed(data_path, obs=obs, actions=actions)
     t1 = time.time()
     print(f"collected {len(obs)} samples in {t1 - t0:.0f} s: {stats}", flush=True)
-    model, venv, history = fit(cfg, obs, actions)
-    model.save(run_dir / "model.zip")
-    venv.save(str(run_dir / "vecnormalize.pkl"))
+    history = []
+    if fit_clone:
+        model, venv, history = fit(cfg, obs, actions)
+        model.save(run_dir / "model.zip")
+        venv.save(str(run_dir / "vecnormalize.pkl"))
     train_cfg = replace(cfg.train, run_dir=str(run_dir))
-    (run_dir / "config.json").write_text(json.dumps({
+    record = {
         "train": asdict(train_cfg), "pretrain": asdict(cfg), "interface": POLICY_INTERFACE.to_dict(),
         "interface_hash": POLICY_INTERFACE.hash, "collect": stats, "validation_mse": history,
         "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1),
-    }, indent=2))  # fmt: skip
-    print(f"wrote {run_dir / 'model.zip'}")
+    }  # fmt: skip
+    (run_dir / "config.json").write_text(json.dumps(record, indent=2))
+    if fit_clone:
+        print(f"wrote {run_dir / 'model.zip'}")
+    return record
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(PretrainConfig, args=argv, description=__doc__)
+    pretrain(cfg)
     return 0
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
 from snaketrack.sim.scene import SceneSpec, jittered, lit
+from snaketrack.sim.tracks import SpeedProfile, draw_speed_profile
 from snaketrack.task import TASK
 from snaketrack.train.perception_noise import PerceptionDraw, PerceptionRandomization, sample_perception
 
@@ -44,7 +45,11 @@ class DomainRandomization:
     colour_jitter: float = 0.05
     """Each colour channel of the target, floor and sky is shifted by U(-jitter, jitter)."""
     target_speed: tuple[float, float] = (0.25, 0.35)
-    """Target speed along the track (m/s)."""
+    """Target speed along the track (m/s): one per episode, or one per segment with ``pace_segment_s``."""
+    pace_segment_s: tuple[float, float] | None = None
+    """The target changes pace every U(lo, hi) s within an episode (None: one speed per episode)."""
+    stop_share: float = 0.0
+    """With ``pace_segment_s``: the share of segments in which the target stands still."""
     perception: PerceptionRandomization = field(default_factory=PerceptionRandomization)
     """What a real camera and classifier do to the row (:mod:`snaketrack.train.perception_noise`)."""
 
@@ -64,6 +69,8 @@ class Draw:
     head_speed_noise: float = 0.0
     scene: SceneSpec = SceneSpec()
     target_speed: float = TASK.target_speed_m_s
+    speed_profile: SpeedProfile | None = None
+    """The target's pace over the episode when it changes (None: ``target_speed`` throughout)."""
     perception: PerceptionDraw = PerceptionDraw()
 
     def to_dict(self) -> dict:
@@ -74,8 +81,14 @@ def nominal_draw(snake: SnakeSpec, scene: SceneSpec, target_speed: float) -> Dra
     return Draw(wheel_friction=snake.wheel_friction, scene=scene, target_speed=target_speed)
 
 
-def sample(cfg: DomainRandomization, rng: np.random.Generator, snake: SnakeSpec, scene: SceneSpec) -> Draw:
-    """Draw one episode's values."""
+def sample(
+    cfg: DomainRandomization,
+    rng: np.random.Generator,
+    snake: SnakeSpec,
+    scene: SceneSpec,
+    episode_s: float = 3600.0,
+) -> Draw:
+    """Draw one episode's values; `episode_s` (s) is how long a changing pace must be drawn for."""
 
     def u(lo_hi):
         return float(rng.uniform(*lo_hi))
@@ -94,6 +107,9 @@ def sample(cfg: DomainRandomization, rng: np.random.Generator, snake: SnakeSpec,
         head_speed_noise=cfg.head_speed_noise,
         scene=drawn_scene,
         target_speed=u(cfg.target_speed),
+        speed_profile=None
+        if cfg.pace_segment_s is None
+        else draw_speed_profile(rng, cfg.target_speed, cfg.pace_segment_s, cfg.stop_share, episode_s),
         perception=sample_perception(cfg.perception, rng),
     )
 

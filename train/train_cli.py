@@ -39,7 +39,7 @@ from pathlib import Path
 
 import tyro
 
-from snaketrack.cli import UsageError
+from snaketrack.cli import UsageError, plain_help
 from snaketrack.task import TASK
 from snaketrack.train.callbacks import (
     InterruptRequest,
@@ -93,7 +93,7 @@ class TrainConfig:
     ent_coef: float = 0.0
     critic_warmup_steps: int = 0
     """Train only the value function for this many env steps before the policy may change. A warm-started
-    policy (``init_policy``) meets an untrained critic whose first advantages are noise; without a
+    policy (--init-policy) meets an untrained critic whose first advantages are noise; without a
     warm-up the first updates undo the cloned gait."""
     bc_demonstrations: str | None = None
     """demonstrations.npz from `snaketrack.train.pretrain`: after every PPO update the policy's mean also
@@ -124,6 +124,16 @@ class TrainConfig:
     """Domain randomization on (the default DomainRandomization ranges)."""
     pace: str = "authors"
     """Target pace during training: "authors" (2-to-6 m rule) or "constant"."""
+    target_speed: tuple[float, float] = (0.25, 0.35)
+    """Range (m/s) the target's speed is drawn from under randomization."""
+    pace_segment_s: tuple[float, float] | None = None
+    """The target changes pace every U(lo, hi) seconds within an episode, a new speed from
+    --target-speed each time (None: one speed per episode)."""
+    stop_share: float = 0.0
+    """With --pace-segment-s: the share of segments in which the target stops."""
+    head_speed: str = "velocimeter"
+    """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
+    computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
@@ -136,12 +146,12 @@ class TrainConfig:
     `snaketrack.train.pretrain`."""
     init_onnx: str | None = None
     """An exported policy file (.onnx) whose actor weights and observation normalization start this run
-    (:mod:`snaketrack.train.onnx_init`); the critic starts fresh, so give ``critic_warmup_steps``."""
+    (snaketrack.train.onnx_init); the critic starts fresh, so give --critic-warmup-steps."""
     overwrite: bool = False
-    """Replace the run already in ``run_dir`` (its config, logs, checkpoints/, best/, final model)."""
+    """Replace the run already in --run-dir (its config, logs, checkpoints/, best/, final model)."""
     final_eval_seeds: tuple[int, ...] = VALIDATION_SEEDS[:3]
     """Random validation tracks on which the best checkpoint is evaluated at the end (constant pace,
-    ``max_episode_steps`` each; never the report's tracks). Give none to skip."""
+    --max-episode-steps each; never the report's tracks). Give none to skip."""
     progress_bar: bool = True
     """A live progress bar on a terminal; without it (or when stderr is not a terminal) plain progress
     lines, for a log file. Evaluation lines print either way."""
@@ -158,8 +168,13 @@ def env_config(cfg: TrainConfig):
         pace=PaceRule(mode=cfg.pace),
         max_steps=cfg.max_episode_steps,
         lost_after_s=cfg.lost_after_s,
-        randomization=DomainRandomization() if cfg.randomize else None,
+        randomization=DomainRandomization(
+            target_speed=cfg.target_speed, pace_segment_s=cfg.pace_segment_s, stop_share=cfg.stop_share
+        )
+        if cfg.randomize
+        else None,
         reward=RewardConfig(keep_weight=cfg.keep_weight, bearing_weight=cfg.bearing_weight),
+        head_speed=cfg.head_speed,
     )
 
 
@@ -264,6 +279,7 @@ def _check_demonstrations(path: Path) -> None:
 def check_config(cfg: TrainConfig) -> None:
     """Raise UsageError, saying what to do, for a config that cannot train (before anything is written)."""
     from snaketrack.sim.tracks import PACES, TRACKS
+    from snaketrack.train.env import HEAD_SPEED_SOURCES
 
     positive = {"--total-steps": cfg.total_steps, "--n-envs": cfg.n_envs, "--n-steps": cfg.n_steps,
                 "--batch-size": cfg.batch_size, "--n-epochs": cfg.n_epochs, "--eval-every": cfg.eval_every,
@@ -279,6 +295,19 @@ def check_config(cfg: TrainConfig) -> None:
         raise UsageError(f"unknown --track {cfg.track!r}; known tracks: {', '.join(sorted(TRACKS))}")
     if cfg.pace not in PACES:
         raise UsageError(f"unknown --pace {cfg.pace!r}; choose one of {', '.join(PACES)}")
+    lo, hi = cfg.target_speed
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
+        raise UsageError(f"--target-speed LOW HIGH must satisfy 0 <= LOW <= HIGH (m/s), got {lo} {hi}")
+    if cfg.pace_segment_s is not None:
+        lo, hi = cfg.pace_segment_s
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise UsageError(f"--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got {lo} {hi}")
+    if not 0 <= cfg.stop_share <= 1:
+        raise UsageError(f"--stop-share must be in [0, 1], got {cfg.stop_share}")
+    if cfg.head_speed not in HEAD_SPEED_SOURCES:
+        raise UsageError(
+            f"unknown --head-speed {cfg.head_speed!r}; choose one of {', '.join(HEAD_SPEED_SOURCES)}"
+        )
     starts = [o for o, v in (("--resume", cfg.resume), ("--init-policy", cfg.init_policy),
                              ("--init-onnx", cfg.init_onnx)) if v]  # fmt: skip
     if len(starts) > 1:
@@ -397,7 +426,7 @@ def train(cfg: TrainConfig, progress_stream=None) -> TrainResult:
         return result
     import json
 
-    best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps)
+    best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps, cfg.head_speed)
     best_eval["checkpoint_steps"] = json.loads((best.parent / "best.json").read_text())["steps"]
     (best.parent / "final_eval.json").write_text(json.dumps(best_eval, indent=1))
     seeds = cfg.final_eval_seeds
@@ -481,8 +510,12 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``snaketrack train``: 0 when trained, 2 for bad arguments, 130 after Ctrl-C."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == "--recipe" or a.startswith("--recipe=") for a in argv):
+        from snaketrack.train.recipe import main as recipe_main
+
+        return recipe_main(argv)
     try:
-        cfg = tyro.cli(TrainConfig, args=argv, description=__doc__, prog="snaketrack train")
+        cfg = tyro.cli(TrainConfig, args=argv, description=plain_help(__doc__), prog="snaketrack train")
     except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
         return int(exc.code or 0)
     try:

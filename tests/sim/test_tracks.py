@@ -5,8 +5,10 @@ from snaketrack.sim.tracks import (
     TEST_TRACKS,
     TRACKS,
     PaceRule,
+    SpeedProfile,
     TargetPacer,
     Track,
+    draw_speed_profile,
     make_track,
     register_track,
 )
@@ -95,3 +97,32 @@ def test_mixed_training_tracks_are_seeded_start_straight_and_avoid_the_test_shap
         if track.name == "mixed:zigzag":
             turns = np.abs(np.diff(_headings(track)))[1:]
             assert not np.any(np.isclose(turns, 60.0, atol=4.9)), "a training zigzag must not be the test one"
+
+
+def test_speed_profile_stops_and_changes_pace_along_the_track():
+    profile = SpeedProfile((0.0, 2.0, 5.0), (0.4, 0.0, 0.2))
+    assert [profile.speed_at(t) for t in (0.0, 1.99, 2.0, 4.9, 5.0, 100.0)] == [0.4, 0.4, 0.0, 0.0, 0.2, 0.2]
+    pacer = TargetPacer(make_track("line"), np.array([4.0, 0.0]), PaceRule(mode="constant"), profile=profile)
+    for _ in range(200):  # 10 s
+        pacer.advance(0.05, head_xy=np.array([100.0, 0.0]))
+    assert pacer.s == pytest.approx(0.4 * 2.0 + 0.0 * 3.0 + 0.2 * 5.0)
+
+
+def test_drawn_speed_profiles_cover_the_episode_with_the_asked_share_of_stops():
+    rng = np.random.default_rng(0)
+    profiles = [draw_speed_profile(rng, (0.0, 0.45), (4.0, 12.0), 0.2, 30.0) for _ in range(400)]
+    speeds = np.concatenate([p.speeds_m_s for p in profiles])
+    assert all(p.starts_s[0] == 0.0 and p.starts_s[-1] < 30.0 for p in profiles)
+    assert all(
+        4.0 <= b - a <= 12.0 for p in profiles for a, b in zip(p.starts_s, p.starts_s[1:], strict=False)
+    )
+    assert speeds.min() == 0.0 and speeds.max() <= 0.45
+    assert np.mean(speeds == 0.0) == pytest.approx(0.2, abs=0.04)
+
+
+@pytest.mark.parametrize(
+    "starts, speeds", [((1.0,), (0.3,)), ((0.0, 0.0), (0.3, 0.2)), ((0.0,), (-0.1,)), ((0.0, 1.0), (0.3,))]
+)
+def test_bad_speed_profiles_are_refused(starts, speeds):
+    with pytest.raises(ValueError, match="speed profile"):
+        SpeedProfile(starts, speeds)

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import snaketrack.train  # noqa: F401  (registers the env)
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.sim.tracks import PaceRule
 from snaketrack.train.env import EnvConfig, RewardConfig, SnakeTrackingEnv, reward_terms
 from snaketrack.train.randomization import DomainRandomization
 
@@ -173,3 +174,39 @@ def test_bad_config_names_the_problem():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="non-finite"):
         env.step(np.full(8, np.nan, np.float32))
+    with pytest.raises(ValueError, match="unknown head-speed source"):
+        EnvConfig(head_speed="gps")
+
+
+def test_kinematic_head_speed_is_the_deploy_estimate_of_the_observed_joints():
+    """With head_speed="kinematic" entry 16 is KinematicHeadSpeed run on the observation's own (noisy)
+    joint angles and velocities, tick by tick, as the deploy loop runs it on servo feedback."""
+    from snaketrack.hardware.head_speed import KinematicHeadSpeed
+
+    env = SnakeTrackingEnv(EnvConfig(head_speed="kinematic", randomization=DomainRandomization()))
+    obs_seq, _ = rollout(env, seed=3, steps=80)
+    est = KinematicHeadSpeed()
+    q, qd, v = (POLICY_INTERFACE.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
+    expected = [est.update(o[q].astype(np.float64), o[qd].astype(np.float64)) for o in obs_seq]
+    # float32 observations feed the reference, float64 the env: agreement to float32 precision
+    np.testing.assert_allclose(obs_seq[:, v][:, 0], expected, atol=2e-3)
+    assert np.ptp(obs_seq[:, v]) > 0.05
+
+
+def test_target_pace_changes_within_an_episode_under_randomization():
+    r = DomainRandomization(target_speed=(0.0, 0.45), pace_segment_s=(4.0, 12.0), stop_share=0.3)
+    env = SnakeTrackingEnv(EnvConfig(randomization=r, max_steps=600, pace=PaceRule(mode="constant")))
+    env.reset(seed=5)
+    profile = env.draw.speed_profile
+    assert profile is not None and profile.starts_s[-1] < 600 * env.dt <= profile.starts_s[-1] + 12.0
+    s0 = env.pacer.s
+    for _ in range(200):
+        env.step(np.zeros(8, np.float32))
+    expected = sum(profile.speed_at(k * env.dt) * env.dt for k in range(200))
+    assert env.pacer.s - s0 == pytest.approx(expected, rel=1e-6)
+    assert (
+        SnakeTrackingEnv(EnvConfig(randomization=DomainRandomization())).reset(seed=5)[1]["randomization"][
+            "speed_profile"
+        ]
+        is None
+    )

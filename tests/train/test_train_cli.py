@@ -65,6 +65,16 @@ def fake_checkpoint(tmp_path):
         (["--init-policy", "no/such/model.zip"], "--init-policy 'no/such/model.zip': no such file"),
         (["--init-onnx", "no/such/policy.onnx"], "--init-onnx 'no/such/policy.onnx': no such file"),
         (["--bc-demonstrations", "no/such.npz"], "--bc-demonstrations 'no/such.npz': no such file"),
+        (["--head-speed", "gps"], "unknown --head-speed 'gps'; choose one of velocimeter, kinematic"),
+        (
+            ["--target-speed", "0.4", "0.1"],
+            "--target-speed LOW HIGH must satisfy 0 <= LOW <= HIGH (m/s), got 0.4 0.1",
+        ),
+        (
+            ["--pace-segment-s", "0", "5"],
+            "--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got 0.0 5.0",
+        ),
+        (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message_and_write_nothing(argv, message, tmp_path, capsys):

@@ -1,0 +1,155 @@
+"""The one-command pipeline (``snaketrack train --recipe``): stages, manifest, skipping, refusals, Ray.
+
+The ``smoke`` recipe runs every stage of the default one on a few thousand env steps (seconds); its
+policy does not track, so these tests check the pipeline, not the policy (reports/policy/TRAINING.md
+holds the default recipe's measured figures)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from snaketrack.train import recipe, train_cli
+from snaketrack.train.recipe import RECIPES, bar_on_test_tracks, pace_bar, pace_figures, ranking, run_recipe
+
+STAGES = ["clone", "anchored", "self_demos", "refined", "select", "evaluate"]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("recipe") / "seed_3"
+    logs: list[str] = []
+    data = run_recipe(RECIPES["smoke"], run_dir, seed=3, say=logs.append)
+    return run_dir, data, logs
+
+
+@pytest.mark.slow
+def test_smoke_recipe_runs_every_stage_and_records_it(smoke_run):
+    run_dir, data, logs = smoke_run
+    smoke = RECIPES["smoke"]
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert list(manifest["stages"]) == STAGES
+    assert manifest["seed"] == 3 and manifest["recipe"]["name"] == "smoke"
+    # the budget counts demonstrations and PPO, every stage
+    assert manifest["env_steps"] == manifest["budget_env_steps"] == smoke.env_steps == 600 + 512 + 300 + 512
+    assert [manifest["stages"][s]["env_steps"] for s in STAGES[:4]] == [600, 512, 300, 512]
+    assert manifest["scoring_steps"] > 0 and manifest["wall_s"] > 0
+    assert (run_dir / "policy.onnx").is_file()
+    chosen = manifest["stages"]["select"]["result"]["chosen"]
+    selection = json.loads((run_dir / "selection.json").read_text())
+    assert (
+        selection["chosen"] == chosen
+        and len(selection["scores"]) == manifest["stages"]["select"]["result"]["candidates"]
+    )
+    summary = manifest["stages"]["evaluate"]["result"]
+    assert [(r["seed"], r["pace"]) for r in summary["pace_table"]] == [(1, 0.0), (1, 0.3)]
+    assert [(r["track"], r["seed"]) for r in summary["test_tracks"]["runs"]] == [("line", 1)]
+    assert [ln for ln in logs if ln.endswith("starting")] == [f"[{s}] starting" for s in STAGES]
+
+
+@pytest.mark.slow
+def test_the_policy_trains_on_the_robots_head_speed_and_a_changing_pace(smoke_run):
+    from snaketrack.onnx_policy import OnnxPolicyController
+
+    run_dir, _, _ = smoke_run
+    policy = OnnxPolicyController(run_dir / "policy.onnx")
+    assert policy.head_speed_source == "kinematic"
+    train = json.loads(policy.metadata["train_config"])
+    assert train["pace_segment_s"] == [4.0, 12.0] and train["target_speed"] == [0.0, 0.45]
+    assert train["stop_share"] == 0.2
+
+
+@pytest.mark.slow
+def test_a_second_run_skips_what_is_done_and_redoes_what_follows_a_missing_output(smoke_run):
+    run_dir, first, _ = smoke_run
+    logs: list[str] = []
+    run_recipe(RECIPES["smoke"], run_dir, seed=3, say=logs.append)
+    assert logs == [f"[{s}] done before ({first['stages'][s]['wall_s']:.0f} s), skipped" for s in STAGES]
+    (run_dir / "policy.onnx").unlink()
+    logs.clear()
+    run_recipe(RECIPES["smoke"], run_dir, seed=3, say=logs.append)
+    assert [ln for ln in logs if ln.endswith("starting")] == ["[select] starting", "[evaluate] starting"]
+
+
+@pytest.mark.slow
+def test_a_folder_of_another_seed_or_recipe_is_refused(smoke_run):
+    run_dir, _, _ = smoke_run
+    with pytest.raises(train_cli.UsageError, match="another recipe or seed"):
+        run_recipe(RECIPES["smoke"], run_dir, seed=4)
+    with pytest.raises(train_cli.UsageError, match="another recipe or seed"):
+        run_recipe(RECIPES["default"], run_dir, seed=3)
+
+
+def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    for steps in (256, 1024, 512):
+        (tmp_path / "checkpoints" / f"ppo_{steps}_steps.zip").write_bytes(b"")
+    (tmp_path / "checkpoints" / "ppo_vecnormalize_1024_steps.pkl").write_bytes(b"")
+    assert recipe.latest_checkpoint(tmp_path) == (tmp_path / "checkpoints" / "ppo_1024_steps.zip", 1024)
+    assert recipe.latest_checkpoint(tmp_path / "none") is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--recipe", "fast"], "unknown --recipe 'fast'; choose one of default, smoke"),
+        (["--recipe", "smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
+        (["--recipe", "smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
+    ],
+)
+def test_bad_recipe_arguments_exit_2(argv, message, capsys):
+    assert train_cli.main(argv) == 2
+    assert f"snaketrack train: error: {message}" in capsys.readouterr().err
+
+
+def test_the_default_recipe_fits_the_3m_step_budget():
+    assert RECIPES["default"].env_steps <= 3_000_000
+    assert RECIPES["default"].task.head_speed == "kinematic"
+    assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
+
+
+def test_pace_figures_leave_out_the_start_and_the_bars_count_runs():
+    distance = np.concatenate([np.full(300, 6.0), np.full(700, 4.1)])
+    fig = pace_figures(distance, np.zeros(1000), np.ones(1000, bool), steps=1000)
+    assert fig["mean_after_settle_m"] == pytest.approx(4.1) and fig["std_after_settle_m"] == pytest.approx(
+        0.0
+    )
+    assert fig["kept"] and fig["time_in_view"] == 1.0 and fig["ate"] == pytest.approx(0.0)
+    lost = pace_figures(distance[:500], np.zeros(500), np.ones(500, bool), steps=1000)
+    assert not lost["kept"]
+    far = {**fig, "mean_after_settle_m": 4.25}
+    assert pace_bar([fig, far]) == {"met": False, "runs_met": 1, "runs": 2}
+    assert ranking([fig, far, lost]) == {
+        "kept": 2,
+        "within_bar": 1,
+        "mean_ate": pytest.approx(np.mean([fig["ate"], far["ate"], lost["ate"]])),
+    }
+
+
+def test_test_track_bar_compares_each_run_with_the_baseline_on_the_same_track_and_seed():
+    def run(controller, track, ate, mean=4.0, std=0.2):
+        return {"controller": controller, "track": track, "seed": 1, "ate": ate, "target_lost": False,
+                "time_in_view": 1.0, "distance": {"mean": mean, "std": std}}  # fmt: skip
+
+    report = {"runs": [run("gait_equation", "line", 0.01), run("onnx:p", "line", 0.004),
+                       run("gait_equation", "wave", 0.01), run("onnx:p", "wave", 0.0041)]}  # fmt: skip
+    bar = bar_on_test_tracks(report)
+    assert [r["met"] for r in bar["runs"]] == [True, False] and not bar["met"]
+    assert bar["runs"][1]["ate_ratio"] == pytest.approx(0.41)
+    assert math.isnan(bar_on_test_tracks({"runs": [run("onnx:p", "line", 0.004)]})["runs"][0]["ate_ratio"])
+
+
+@pytest.mark.slow
+def test_two_trials_run_locally_through_ray(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    argv = ["--recipe", "smoke", "--run-dir", str(tmp_path), "--seeds", "1", "2", "--cpus-per-trial", "1"]
+    assert train_cli.main(argv) == 0
+    out = capsys.readouterr().out
+    for seed in (1, 2):
+        manifest = json.loads((tmp_path / f"seed_{seed}" / "manifest.json").read_text())
+        assert manifest["seed"] == seed and list(manifest["stages"]) == STAGES
+        assert f"seed {seed}: 1,924 env steps (budget 1,924)" in out
+    # each trial resumes from its folder: a second run skips every stage
+    assert train_cli.main(argv) == 0

@@ -1,0 +1,576 @@
+"""The shipped policy's recipe as one pipeline: ``snaketrack train --recipe default``.
+
+Stages, each a function of a frozen config whose result is recorded in RUN_DIR/manifest.json:
+
+1. ``clone``: DART demonstrations of the gait-equation baseline (with the perspective-corrected distance
+   estimate) and a behaviour clone of them, the warm start (:mod:`snaketrack.train.pretrain`);
+2. ``anchored``: PPO from the clone, anchored to those demonstrations (DAPG-like);
+3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
+4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
+5. ``select``: every checkpoint of the PPO stages scored on validation tracks (random tracks 2001-2004,
+   the target at constant pace 0, 0.15, 0.3 and 0.45 m/s), the best exported to RUN_DIR/policy.onnx;
+6. ``evaluate``: the chosen policy on the four test tracks against the baseline
+   (``snaketrack eval``'s report) and on random tracks at each constant pace (the pace table).
+
+The environment steps of every stage that simulates for learning (demonstrations and PPO) count against
+the recipe's budget (:attr:`Recipe.env_steps`, 3M for ``default``); the scoring runs of ``select`` and
+``evaluate`` are counted apart (``scoring_steps`` in the manifest). The target changes pace within every
+training episode (0 to 0.45 m/s, with stops), and the head speed the policy sees is the kinematic
+estimate the robot's deploy loop computes.
+
+A stage is skipped when the manifest records it done and its outputs exist, so a failure or a Ctrl-C in
+a later stage does not redo the earlier ones: run the same command again to go on. An interrupted PPO
+stage resumes from its last checkpoint. The manifest also refuses a run folder made by another recipe or
+seed (pass ``--overwrite`` to start again).
+
+Several seeds go through Ray (:mod:`snaketrack.train.recipe_ray`): one trial per seed, each in its own
+folder RUN_DIR/seed_<n>, locally by default or on a cluster with ``--address`` (or ``RAY_ADDRESS``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from snaketrack.cli import UsageError, plain_help
+from snaketrack.task import TASK
+
+MANIFEST = "manifest.json"
+POLICY_FILE = "policy.onnx"
+PACE_TABLE_SPEEDS = (0.0, 0.15, 0.3, 0.45)
+"""Constant target paces (m/s) of the pace table (and of the selection's validation runs)."""
+
+
+class RecipeInterrupted(Exception):
+    """Ctrl-C during a PPO stage: its checkpoint is saved; running the recipe again resumes it."""
+
+
+@dataclass(frozen=True)
+class TaskSettings:
+    """The training world every stage shares."""
+
+    target_speed: tuple[float, float] = (0.0, 0.45)
+    """Target pace range (m/s)."""
+    pace_segment_s: tuple[float, float] = (4.0, 12.0)
+    """The target takes a new pace every U(lo, hi) s."""
+    stop_share: float = 0.2
+    """Share of those segments in which it stands still."""
+    head_speed: str = "kinematic"
+    """The head-speed observation: the robot's own estimate from joint motion."""
+    pace: str = "authors"
+    """Pace rule: the target waits beyond 6 m and is pushed ahead inside 2 m."""
+    max_episode_steps: int = 600
+    keep_weight: float = 0.02
+    bearing_weight: float = 0.02
+    n_envs: int = 2
+
+
+@dataclass(frozen=True)
+class CloneStage:
+    samples: int = 150_000
+    epochs: int = 10
+    batch_size: int = 1024
+    action_noise: float = 0.15
+    teacher_cos_power: float = 1.0
+    """1: the baseline with the perspective-corrected distance estimate (its clones scored better)."""
+
+
+@dataclass(frozen=True)
+class PPOStage:
+    steps: int
+    learning_rate: float = 3e-5
+    log_std_init: float = -2.5
+    """Exploration std exp(-2.5) = 0.08 raw action units, frozen."""
+    target_kl: float = 0.01
+    n_epochs: int = 5
+    n_steps: int = 1024
+    batch_size: int = 256
+    critic_warmup_steps: int = 60_000
+    bc_steps: int = 20
+    checkpoint_every: int = 250_000
+    eval_every: int = 50_000
+
+
+@dataclass(frozen=True)
+class DemoStage:
+    samples: int = 100_000
+    action_noise: float = 0.15
+
+
+@dataclass(frozen=True)
+class SelectStage:
+    seeds: tuple[int, ...] = (2001, 2002, 2003, 2004)
+    paces: tuple[float, ...] = PACE_TABLE_SPEEDS
+    steps: int = 1500
+
+
+@dataclass(frozen=True)
+class EvaluateStage:
+    test_seeds: tuple[int, ...] = (1, 2)
+    """Seeds of the four test tracks (``snaketrack eval --seeds``)."""
+    pace_seeds: tuple[int, ...] = (1, 2)
+    """Random-track seeds of the pace table."""
+    paces: tuple[float, ...] = PACE_TABLE_SPEEDS
+    steps: int = 3000
+    tracks: tuple[str, ...] = ("line", "wave", "zigzag", "random")
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """Every stage's config; :data:`RECIPES` holds the named ones."""
+
+    name: str
+    task: TaskSettings = field(default_factory=TaskSettings)
+    clone: CloneStage = field(default_factory=CloneStage)
+    anchored: PPOStage = field(default_factory=lambda: PPOStage(steps=1_500_000))
+    self_demos: DemoStage = field(default_factory=DemoStage)
+    refined: PPOStage = field(default_factory=lambda: PPOStage(steps=1_250_000, critic_warmup_steps=0))
+    select: SelectStage = field(default_factory=SelectStage)
+    evaluate: EvaluateStage = field(default_factory=EvaluateStage)
+
+    @property
+    def env_steps(self) -> int:
+        """Environment steps that learning simulates: demonstrations and PPO, every stage."""
+        return self.clone.samples + self.anchored.steps + self.self_demos.samples + self.refined.steps
+
+
+RECIPES = {
+    "default": Recipe("default"),
+    "smoke": Recipe(
+        "smoke",
+        task=TaskSettings(max_episode_steps=100, n_envs=1),
+        clone=CloneStage(samples=600, epochs=1, batch_size=128),
+        anchored=PPOStage(
+            steps=512,
+            n_steps=256,
+            batch_size=64,
+            n_epochs=1,
+            critic_warmup_steps=256,
+            bc_steps=1,
+            checkpoint_every=256,
+            eval_every=256,
+        ),  # fmt: skip
+        self_demos=DemoStage(samples=300),
+        refined=PPOStage(
+            steps=512,
+            n_steps=256,
+            batch_size=64,
+            n_epochs=1,
+            critic_warmup_steps=0,
+            bc_steps=1,
+            checkpoint_every=256,
+            eval_every=256,
+        ),  # fmt: skip
+        select=SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=60),
+        evaluate=EvaluateStage(
+            test_seeds=(1,), pace_seeds=(1,), paces=(0.0, 0.3), steps=60, tracks=("line",)
+        ),
+    ),
+}
+"""``default``: the shipped policy's recipe, 3M env steps. ``smoke``: the same pipeline on a few thousand
+steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
+
+
+# -- the manifest ----------------------------------------------------------------------------------------
+class Manifest:
+    """RUN_DIR/manifest.json: the recipe, the seed, and per stage its outputs, steps, wall time and result."""
+
+    def __init__(self, run_dir: Path, recipe: Recipe, seed: int):
+        self.path = run_dir / MANIFEST
+        self.data = {
+            "recipe": json.loads(json.dumps(asdict(recipe))),  # as it reads back: tuples are lists
+            "seed": seed,
+            "budget_env_steps": recipe.env_steps,
+            "stages": {},
+        }
+        if self.path.is_file():
+            try:
+                old = json.loads(self.path.read_text())
+            except (OSError, json.JSONDecodeError) as err:
+                raise UsageError(
+                    f"{self.path} is not a readable manifest ({err}); give --overwrite to start again"
+                ) from err
+            if old.get("recipe") != self.data["recipe"] or old.get("seed") != seed:
+                raise UsageError(
+                    f"{run_dir} holds a run of another recipe or seed (recipe {old.get('recipe', {}).get('name')!r}, "
+                    f"seed {old.get('seed')}); give another --run-dir, or --overwrite to replace it"
+                )
+            self.data["stages"] = old.get("stages", {})
+        self.ran_a_stage = False
+
+    def done(self, name: str) -> dict | None:
+        """The stage's record when it finished and its outputs are still there, else None. Once a stage
+        has run again, every later one runs again too (its inputs changed)."""
+        if self.ran_a_stage:
+            return None
+        rec = self.data["stages"].get(name)
+        if rec is None or not all(Path(p).exists() for p in rec["outputs"]):
+            return None
+        return rec
+
+    def record(self, name: str, rec: dict) -> None:
+        self.ran_a_stage = True
+        self.data["stages"][name] = rec
+        stages = self.data["stages"].values()
+        self.data["env_steps"] = sum(r.get("env_steps", 0) for r in stages)
+        self.data["scoring_steps"] = sum(r.get("scoring_steps", 0) for r in stages)
+        self.data["wall_s"] = round(sum(r.get("wall_s", 0.0) for r in stages), 1)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=1))
+        tmp.replace(self.path)
+
+
+def run_stage(manifest: Manifest, name: str, say, work: Callable[[], dict]) -> dict:
+    """Run `work` (which returns the stage's record: ``outputs`` and the rest) unless the manifest has it."""
+    rec = manifest.done(name)
+    if rec is not None:
+        say(f"[{name}] done before ({rec['wall_s']:.0f} s), skipped")
+        return rec
+    say(f"[{name}] starting")
+    t0 = time.monotonic()
+    rec = work()
+    rec["wall_s"] = round(time.monotonic() - t0, 1)
+    rec["outputs"] = [str(p) for p in rec["outputs"]]
+    manifest.record(name, rec)
+    say(f"[{name}] done in {rec['wall_s']:.0f} s")
+    return rec
+
+
+# -- the stages -------------------------------------------------------------------------------------------
+def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **extra):
+    from snaketrack.train.train_cli import TrainConfig
+
+    t = recipe.task
+    return TrainConfig(
+        run_dir=str(run_dir), total_steps=stage.steps, seed=seed, n_envs=t.n_envs, n_steps=stage.n_steps,
+        batch_size=stage.batch_size, n_epochs=stage.n_epochs, learning_rate=stage.learning_rate,
+        critic_warmup_steps=stage.critic_warmup_steps, bc_steps=stage.bc_steps, freeze_log_std=True,
+        target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
+        keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
+        pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
+        eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
+        progress_bar=False, **extra,
+    )  # fmt: skip
+
+
+def demonstrations(recipe: Recipe, out: Path, seed: int, samples: int, noise: float, **teacher) -> dict:
+    from snaketrack.train.pretrain import PretrainConfig, pretrain
+
+    fit_clone = "teacher_policy" not in teacher
+    cfg = PretrainConfig(
+        run_dir=str(out), samples=samples, action_noise=noise, seed=seed,
+        epochs=recipe.clone.epochs, batch_size=recipe.clone.batch_size,
+        train=train_config(recipe, recipe.anchored, out, seed), **teacher,
+    )  # fmt: skip
+    record = pretrain(cfg, fit_clone=fit_clone)
+    outputs = [out / "demonstrations.npz"] + ([out / "model.zip"] if fit_clone else [])
+    return {"outputs": outputs, "env_steps": samples, "result": {"collect": record["collect"],
+            "validation_mse": record["validation_mse"]}}  # fmt: skip
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    """The checkpoint with the most steps in RUN_DIR/checkpoints (an interrupted stage resumes there)."""
+    best = None
+    for p in (run_dir / "checkpoints").glob("ppo_*_steps.zip"):
+        try:
+            steps = int(p.stem.split("_")[1])
+        except (IndexError, ValueError):
+            continue
+        if best is None or steps > best[1]:
+            best = (p, steps)
+    return best
+
+
+def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int = 0, **start) -> dict:
+    """A PPO stage into `out`; `start` is ``init_policy=`` or ``resume=`` (at `start_steps`) plus
+    ``bc_demonstrations=``. An interrupted earlier attempt is resumed from its last checkpoint."""
+    from snaketrack.train.train_cli import train
+
+    end = start_steps + stage.steps
+    last = latest_checkpoint(out)
+    if last is not None and last[1] > start_steps:
+        start = {"resume": str(last[0]), "bc_demonstrations": start["bc_demonstrations"]}
+        cfg = train_config(recipe, replace(stage, steps=end - last[1]), out, seed, **start)
+    else:  # a first attempt; one that failed before its first checkpoint is started again
+        cfg = train_config(recipe, stage, out, seed, overwrite="resume" not in start, **start)
+    if cfg.total_steps > 0:
+        result = train(cfg)
+        if result.interrupted:
+            raise RecipeInterrupted(f"stopped at {result.steps:,} steps, saved {result.checkpoint}")
+    best = json.loads((out / "best" / "best.json").read_text())
+    return {"outputs": [out / "model.zip", out / "best" / "model.zip"], "env_steps": stage.steps,
+            "result": {"best_steps": best["steps"], "best_figures": best["figures"], "end_steps": end}}  # fmt: skip
+
+
+def score_candidate(policy: Path, cfg: SelectStage) -> dict:
+    """A policy file on the selection's validation runs: random tracks `cfg.seeds` at each constant pace."""
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.sim.tracks import PaceRule
+    from snaketrack.train.evaluation import run_episode
+
+    runs = []
+    for seed in cfg.seeds:
+        for speed in cfg.paces:
+            tr = run_episode(OnnxPolicyController(policy), "random", seed, PaceRule("constant", speed=speed),
+                             steps=cfg.steps)  # fmt: skip
+            runs.append(
+                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, cfg.steps)}
+            )
+    return {"policy": str(policy), "runs": runs, **ranking(runs)}
+
+
+def pace_figures(distance: np.ndarray, bearing: np.ndarray, visible: np.ndarray, steps: int) -> dict:
+    """One run's figures: kept to the end, time in view, ATE, and the mean and std of the distance after
+    the first :attr:`TaskSpec.settle_steps` steps (the start from rest)."""
+    from snaketrack.metrics import ate
+
+    settle = min(TASK.settle_steps, max(len(distance) // 2, 0))
+    after = np.asarray(distance[settle:], float)
+    return {"kept": bool(len(distance) == steps and bool(np.all(visible))),
+            "time_in_view": float(np.mean(visible)) if len(visible) else 0.0,
+            "ate": float(ate(distance, bearing)) if len(distance) else math.inf,
+            "mean_after_settle_m": float(after.mean()) if after.size else math.nan,
+            "std_after_settle_m": float(after.std()) if after.size else math.nan}  # fmt: skip
+
+
+def ranking(runs: list[dict]) -> dict:
+    """Sort key of a candidate: every run kept first, then the number of runs within the pace bar
+    (mean after settle 4.0 +- 0.2 m, std <= 0.3 m), then the mean ATE (lower is better)."""
+    kept = sum(r["kept"] for r in runs)
+    within = sum(r["kept"] and abs(r["mean_after_settle_m"] - TASK.desired_distance_m) <= 0.2
+                 and r["std_after_settle_m"] <= 0.3 for r in runs)  # fmt: skip
+    return {"kept": kept, "within_bar": within, "mean_ate": float(np.mean([r["ate"] for r in runs]))}
+
+
+def select(recipe: Recipe, run_dir: Path, stages: list[Path]) -> dict:
+    from snaketrack.train.export import export_onnx
+
+    cfg = recipe.select
+    candidates, scores = [], []
+    for stage_dir in stages:
+        zips = sorted(stage_dir.glob("checkpoints/ppo_*_steps.zip")) + [stage_dir / "best" / "model.zip"]
+        for z in zips:
+            onnx = z.with_suffix(".onnx")
+            if not onnx.is_file():
+                export_onnx(z, onnx)
+            candidates.append(onnx)
+    for onnx in candidates:
+        scores.append(score_candidate(onnx, cfg))
+    order = sorted(
+        range(len(scores)),
+        key=lambda i: (-scores[i]["kept"], -scores[i]["within_bar"], scores[i]["mean_ate"]),
+    )
+    chosen = candidates[order[0]]
+    shutil.copyfile(chosen, run_dir / POLICY_FILE)
+    (run_dir / "selection.json").write_text(json.dumps({"chosen": str(chosen), "scores": scores}, indent=1))
+    runs = len(cfg.seeds) * len(cfg.paces)
+    return {"outputs": [run_dir / POLICY_FILE, run_dir / "selection.json"], "scoring_steps": runs * cfg.steps * len(candidates),
+            "result": {"chosen": str(chosen), **{k: scores[order[0]][k] for k in ("kept", "within_bar", "mean_ate")},
+                       "candidates": len(candidates)}}  # fmt: skip
+
+
+def evaluate(recipe: Recipe, run_dir: Path) -> dict:
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.sim.tracks import PaceRule
+    from snaketrack.train.eval_cli import main as eval_main
+    from snaketrack.train.evaluation import run_episode
+
+    cfg = recipe.evaluate
+    policy = run_dir / POLICY_FILE
+    out = run_dir / "evaluate"
+    argv = ["--controllers", "baseline", "--policy", str(policy), "--seeds", *map(str, cfg.test_seeds),
+            "--protocols", "authors", "--tracks", *cfg.tracks, "--steps", str(cfg.steps), "--out", str(out),
+            "--no-progress"]  # fmt: skip
+    if eval_main(argv) != 0:
+        raise RuntimeError(f"snaketrack eval {' '.join(argv)} failed")
+    report = json.loads((out / "report.json").read_text())
+    pace_rows = []
+    for seed in cfg.pace_seeds:
+        for speed in cfg.paces:
+            tr = run_episode(
+                OnnxPolicyController(policy),
+                "random",
+                seed,
+                PaceRule("constant", speed=speed),
+                steps=cfg.steps,
+            )
+            pace_rows.append(
+                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, cfg.steps)}
+            )
+    summary = {
+        "test_tracks": bar_on_test_tracks(report),
+        "pace_table": pace_rows,
+        "pace_bar": pace_bar(pace_rows),
+    }
+    (out / "recipe_summary.json").write_text(json.dumps(summary, indent=1))
+    scoring = (2 * len(cfg.test_seeds) * len(cfg.tracks) + len(pace_rows)) * cfg.steps
+    return {
+        "outputs": [out / "report.json", out / "recipe_summary.json"],
+        "scoring_steps": scoring,
+        "result": summary,
+    }
+
+
+def bar_on_test_tracks(report: dict) -> dict:
+    """Per test-track run, the bar of issue 15: kept in view, mean 4.0 +- 0.15 m, std <= 0.25 m, ATE <= 0.4x
+    the baseline's on the same track and seed."""
+    base = {(r["track"], r["seed"]): r for r in report["runs"] if r["controller"] == "gait_equation"}
+    rows = []
+    for r in report["runs"]:
+        if r["controller"] == "gait_equation":
+            continue
+        b = base.get((r["track"], r["seed"]))
+        ratio = r["ate"] / b["ate"] if b and b["ate"] > 0 else math.nan
+        d = r["distance"]
+        met = (not r["target_lost"] and r["time_in_view"] == 1.0 and abs(d["mean"] - 4.0) <= 0.15
+               and d["std"] <= 0.25 and ratio <= 0.4)  # fmt: skip
+        rows.append({"track": r["track"], "seed": r["seed"], "mean_m": d["mean"], "std_m": d["std"],
+                     "time_in_view": r["time_in_view"], "ate": r["ate"], "baseline_ate": b["ate"] if b else None,
+                     "ate_ratio": ratio, "met": bool(met)})  # fmt: skip
+    return {"runs": rows, "met": all(r["met"] for r in rows)}
+
+
+def pace_bar(rows: list[dict]) -> dict:
+    """Issue 15's pace table bar: at every pace, kept, mean after settle 4.0 +- 0.2 m and std <= 0.3 m."""
+    met = [
+        r["kept"] and abs(r["mean_after_settle_m"] - 4.0) <= 0.2 and r["std_after_settle_m"] <= 0.3
+        for r in rows
+    ]
+    return {"met": bool(all(met)), "runs_met": int(sum(met)), "runs": len(rows)}
+
+
+# -- the pipeline -----------------------------------------------------------------------------------------
+def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False, say=print) -> dict:
+    """Run (or go on with) every stage of `recipe` for `seed` in `run_dir`; returns the manifest's data."""
+    run_dir = Path(run_dir)
+    if overwrite and run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    manifest = Manifest(run_dir, recipe, seed)
+    clone_dir, anchored_dir = run_dir / "clone", run_dir / "anchored"
+    self_dir, refined_dir = run_dir / "self_demos", run_dir / "refined"
+    c = recipe.clone
+    run_stage(manifest, "clone", say, lambda: demonstrations(recipe, clone_dir, seed, c.samples, c.action_noise,
+                                                              teacher_cos_power=c.teacher_cos_power))  # fmt: skip
+    run_stage(manifest, "anchored", say, lambda: ppo(
+        recipe, recipe.anchored, anchored_dir, seed + 100, init_policy=str(clone_dir / "model.zip"),
+        bc_demonstrations=str(clone_dir / "demonstrations.npz")))  # fmt: skip
+
+    def self_demos() -> dict:
+        from snaketrack.train.export import export_onnx
+
+        teacher = export_onnx(anchored_dir / "best" / "model.zip", anchored_dir / "best" / "policy.onnx")
+        return demonstrations(recipe, self_dir, seed + 200, recipe.self_demos.samples,
+                              recipe.self_demos.action_noise, teacher_policy=str(teacher))  # fmt: skip
+
+    run_stage(manifest, "self_demos", say, self_demos)
+    best_steps = manifest.data["stages"]["anchored"]["result"]["best_steps"]
+    run_stage(manifest, "refined", say, lambda: ppo(
+        recipe, recipe.refined, refined_dir, seed + 300, start_steps=best_steps,
+        resume=str(anchored_dir / "best" / "model.zip"), bc_demonstrations=str(self_dir / "demonstrations.npz")))  # fmt: skip
+    run_stage(manifest, "select", say, lambda: select(recipe, run_dir, [anchored_dir, refined_dir]))
+    run_stage(manifest, "evaluate", say, lambda: evaluate(recipe, run_dir))
+    return manifest.data
+
+
+# -- the command ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RecipeArgs:
+    """``snaketrack train --recipe NAME``: the whole pipeline, one folder per seed (RUN_DIR/seed_<n>)."""
+
+    recipe: str = "default"
+    """Which recipe: "default" (the shipped policy's, 3M env steps) or "smoke" (a few thousand steps: does
+    the pipeline run here?)."""
+    run_dir: str = "runs/recipe"
+    """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
+    seeds: tuple[int, ...] = (1,)
+    """One trial per seed. One seed runs in this process; several go through Ray."""
+    address: str | None = None
+    """A Ray cluster to run the trials on (default: RAY_ADDRESS if set, else a local Ray with this machine's
+    cores). On a cluster every node needs snaketrack installed and RUN_DIR on storage they share."""
+    ray: bool = False
+    """Use Ray even for one seed."""
+    cpus_per_trial: int = 2
+    """Cores Ray reserves per trial (the PPO stages run 2 env processes)."""
+    overwrite: bool = False
+    """Remove each seed's folder and start it again."""
+
+
+def check_args(args: RecipeArgs) -> None:
+    if args.recipe not in RECIPES:
+        raise UsageError(f"unknown --recipe {args.recipe!r}; choose one of {', '.join(RECIPES)}")
+    if not args.seeds:
+        raise UsageError("give at least one --seeds value")
+    if len(set(args.seeds)) != len(args.seeds):
+        raise UsageError(f"--seeds has repeats: {args.seeds}")
+    if args.cpus_per_trial < 1:
+        raise UsageError(f"--cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
+    run_dir = Path(args.run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UsageError(f"--run-dir {args.run_dir!r} is a file, not a folder")
+
+
+def seed_dir(run_dir: str | Path, seed: int) -> Path:
+    return Path(run_dir) / f"seed_{seed}"
+
+
+def summary_line(seed: int, data: dict) -> str:
+    """One line per seed: budget used, wall time, and whether the bars were met."""
+    stages = data.get("stages", {})
+    ev = stages.get("evaluate", {}).get("result", {})
+    tests, pace = ev.get("test_tracks", {}), ev.get("pace_bar", {})
+    met = sum(r["met"] for r in tests.get("runs", []))
+    return (f"seed {seed}: {data.get('env_steps', 0):,} env steps (budget {data.get('budget_env_steps', 0):,}), "
+            f"{data.get('wall_s', 0) / 60:.1f} min; test-track bar met on {met}/{len(tests.get('runs', []))} runs, "
+            f"pace bar on {pace.get('runs_met', 0)}/{pace.get('runs', 0)}")  # fmt: skip
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``snaketrack train --recipe``: 0 done, 1 a trial failed, 2 bad arguments, 130 Ctrl-C."""
+    import os
+    import sys
+
+    import tyro
+
+    from snaketrack.train.train_cli import INTERRUPTED_EXIT
+
+    try:
+        args = tyro.cli(
+            RecipeArgs, args=argv, description=plain_help(__doc__), prog="snaketrack train --recipe"
+        )
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        check_args(args)
+        recipe = RECIPES[args.recipe]
+        use_ray = args.ray or len(args.seeds) > 1 or args.address or os.environ.get("RAY_ADDRESS")
+        if use_ray:
+            from snaketrack.train.recipe_ray import run_trials
+
+            outcomes = run_trials(
+                args.recipe, args.run_dir, args.seeds, args.address, args.cpus_per_trial, args.overwrite
+            )
+        else:
+            seed = args.seeds[0]
+            outcomes = {seed: run_recipe(recipe, seed_dir(args.run_dir, seed), seed, args.overwrite)}
+    except UsageError as err:
+        print(f"snaketrack train: error: {err}", file=sys.stderr)
+        return 2
+    except (RecipeInterrupted, KeyboardInterrupt) as err:
+        print(f"snaketrack train: interrupted ({err}); run the same command again to go on", file=sys.stderr)
+        return INTERRUPTED_EXIT
+    failed = False
+    for seed, outcome in outcomes.items():
+        if isinstance(outcome, BaseException):
+            failed = True
+            print(f"seed {seed}: failed: {outcome}", file=sys.stderr)
+        else:
+            print(summary_line(seed, outcome))
+    return 1 if failed else 0
