@@ -64,8 +64,11 @@ class TaskSettings:
     """Share of those segments in which it stands still."""
     head_speed: str = "kinematic"
     """The head-speed observation: the robot's own estimate from joint motion."""
-    pace: str = "authors"
-    """Pace rule: the target waits beyond 6 m and is pushed ahead inside 2 m."""
+    pace: str = "constant"
+    """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
+    the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
+    deterministic policy learned to hang back: fixed-track mean |d - 4| 0.5 m at 50k steps, 4.3 m at 400k,
+    while the training return rose; reports/policy/TRAINING.md.)"""
     max_episode_steps: int = 600
     keep_weight: float = 0.02
     bearing_weight: float = 0.02
