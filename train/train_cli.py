@@ -7,6 +7,8 @@ Usage::
 
     snaketrack train --run-dir runs/default --total-steps 3000000 --seed 1
     snaketrack train --resume runs/default/checkpoints/ppo_1000000_steps.zip --run-dir runs/default
+    snaketrack train --recipe default --seeds 1               # the whole pipeline, RUN_DIR/seed_1
+    snaketrack train --recipe default --seeds 1 2 3           # one Ray trial per seed (--address: a cluster)
 
 Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINING.md):
 
@@ -16,6 +18,11 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
 - From scratch (these defaults, the paper's recipe): in this project's runs the deterministic (exported)
   policy did not learn to follow: after 400k-580k steps it barely moves and the pace rule parks the
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
+
+- The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): clone of
+  the baseline, two anchored PPO stages, selection and evaluation in 3.0M env steps (about 45-50 min
+  alone). Its two attempts so far did not reach the shipped policy: best mean |d - 4 m| 0.46 m on the
+  validation track, against the shipped policy's 0.23 m (TRAINING.md, issue 15).
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about
