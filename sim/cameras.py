@@ -79,6 +79,8 @@ class RayCastRowCamera:
         """Unit ray directions in the camera frame (x right, y up, looking along -z), shape
         (grid.width * nx * ny, 3), cell by cell from the left."""
         cells = self.directions.reshape(grid.width, self.per_cell, 3)
+        self._cell_rays = cells
+        """The same directions grouped by cell, (grid.width, nx * ny, 3) (a view)."""
         centres = cells.mean(axis=1)
         self._cell_axes = centres / np.linalg.norm(centres, axis=1, keepdims=True)
         """Each cell's mean ray direction, (grid.width, 3)."""
@@ -87,20 +89,37 @@ class RayCastRowCamera:
         )
         """Largest angle (rad) between a cell's rays and its axis, (grid.width,): a ball whose cone is
         farther than this from the axis cannot be hit by any of the cell's rays."""
+        self._max_spread = float(self._cell_spread.max())
+        self._data = None
+        self._views = ()
+
+    def _data_views(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Views of `data` that :meth:`frame` reads, made once per MjData (its arrays never move): the
+        camera's rotation transposed (3, 3) (world to camera frame), the ball's centre (3,) and the
+        camera's position (3,), in m."""
+        if data is not self._data:
+            rot = data.cam_xmat[self.cam_id].reshape(3, 3)
+            self._views = (rot.T, data.geom_xpos[self.target_geom], data.cam_xpos[self.cam_id])
+            self._data = data
+        return self._views
 
     def frame(self, data: mujoco.MjData) -> np.ndarray:
-        rot = data.cam_xmat[self.cam_id].reshape(3, 3)
-        centre = rot.T @ (data.geom_xpos[self.target_geom] - data.cam_xpos[self.cam_id])  # camera frame
-        dist = float(np.linalg.norm(centre))
+        world_to_cam, ball, cam = self._data_views(data)
+        centre = world_to_cam @ (ball - cam)  # the ball's centre in the camera frame
+        dist = math.sqrt(centre.dot(centre))  # np.linalg.norm(centre), as norm computes it, to the bit
         if dist <= self.target_radius:
             return np.ones((1, self.grid.width), dtype=np.float32)
         unit = centre / dist
         cone = math.asin(self.target_radius / dist)
         out = np.zeros((1, self.grid.width), dtype=np.float32)
-        near = np.flatnonzero(self._cell_axes @ unit >= np.cos(np.minimum(cone + self._cell_spread, math.pi)))
+        reach = cone + self._cell_spread  # farthest angle from each cell's axis at which it sees the ball
+        if cone + self._max_spread > math.pi:  # only for cells wider than 90 deg
+            reach = np.minimum(reach, math.pi)
+        (near,) = (self._cell_axes @ unit >= np.cos(reach)).nonzero()
         if near.size:  # only cells the ball's cone can reach are cast
-            rays = self.directions.reshape(self.grid.width, self.per_cell, 3)[near]
-            out[0, near] = (rays @ unit >= math.cos(cone)).mean(axis=1)
+            hits = self._cell_rays[near] @ unit >= math.cos(cone)  # (near.size, nx * ny)
+            # the share of each cell's rays that hit: their mean, as a float64 sum over the count
+            out[0, near] = hits.sum(axis=1, dtype=np.float64) / self.per_cell
         return out
 
     def close(self) -> None:

@@ -22,6 +22,12 @@ def wrap_angle(a):
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
+def _wrap_angle_float(a: float) -> float:
+    """:func:`wrap_angle` of one angle (rad) as a Python float: the same operations (Python's float modulo
+    is numpy's), so the same result to the bit, at a tenth of the cost."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
 class SimRobot:
     """The snake and the target ball in one MuJoCo model."""
 
@@ -46,6 +52,17 @@ class SimRobot:
         self._head_vel_adr = int(m.sensor("head_vel").adr[0])
         self._target_mocap = m.body("target").mocapid[0]
         self._target_z = scene.target_radius
+        # Views of the rows read every control step (MjData's arrays stay where they are for its lifetime):
+        self._head_pos = self.data.xpos[self._head_body]
+        """The head module's centre (m), shape (3,)."""
+        self._head_xy = self._head_pos[:2]
+        """Its first two entries, (x, y), shape (2,)."""
+        self._head_rot = self.data.xmat[self._head_body]
+        """The head module's rotation matrix, row-major, shape (9,)."""
+        self._target_pos = self.data.mocap_pos[self._target_mocap]
+        """The target ball's centre (m), shape (3,)."""
+        self._target_xy = self._target_pos[:2]
+        """Its first two entries, (x, y), shape (2,)."""
         mujoco.mj_forward(m, self.data)
 
     @property
@@ -71,7 +88,7 @@ class SimRobot:
     def set_joint_targets(self, targets_rad: np.ndarray) -> None:
         """Position-servo targets (rad), shape (num_joints,), head to tail; clipped to the joint range."""
         lim = self.snake.joint_limit
-        self.data.ctrl[self._act_ids] = np.clip(targets_rad, -lim, lim)
+        self.data.ctrl[self._act_ids] = np.asarray(targets_rad).clip(-lim, lim)
 
     def step(self, seconds: float | None = None) -> None:
         """Advance the physics by one control period (or by `seconds`, a multiple of the timestep)."""
@@ -80,19 +97,19 @@ class SimRobot:
 
     def set_target(self, xy) -> None:
         """Place the target ball's centre above (x, y) in m."""
-        self.data.mocap_pos[self._target_mocap] = (xy[0], xy[1], self._target_z)
+        self._target_pos[:] = (xy[0], xy[1], self._target_z)
 
     @property
     def time(self) -> float:
         return float(self.data.time)
 
     def joint_pos(self) -> np.ndarray:
-        """Joint angles (rad), shape (num_joints,)."""
-        return self.data.qpos[self._qpos_adr].copy()
+        """Joint angles (rad), shape (num_joints,): a copy (indexing with an index array copies)."""
+        return self.data.qpos[self._qpos_adr]
 
     def joint_vel(self) -> np.ndarray:
-        """Joint angular velocities (rad/s), shape (num_joints,)."""
-        return self.data.qvel[self._dof_adr].copy()
+        """Joint angular velocities (rad/s), shape (num_joints,): a copy (index-array indexing copies)."""
+        return self.data.qvel[self._dof_adr]
 
     def head_speed(self) -> float:
         """Head module velocity along its own heading (m/s)."""
@@ -100,11 +117,11 @@ class SimRobot:
 
     def head_xy(self) -> np.ndarray:
         """Head module centre (m), shape (2,)."""
-        return self.data.xpos[self._head_body, :2].copy()
+        return self._head_xy.copy()
 
     def head_heading(self) -> float:
         """Heading of the head module (rad, 0 along +x, counter-clockwise positive)."""
-        r = self.data.xmat[self._head_body]
+        r = self._head_rot.tolist()
         return math.atan2(r[3], r[0])
 
     def module_xy(self) -> np.ndarray:
@@ -112,10 +129,13 @@ class SimRobot:
         return self.data.xpos[self._module_ids, :2].copy()
 
     def target_xy(self) -> np.ndarray:
-        return self.data.mocap_pos[self._target_mocap, :2].copy()
+        """The target ball's centre (m), shape (2,)."""
+        return self._target_xy.copy()
 
     def distance_and_bearing(self) -> tuple[float, float]:
         """Head-to-target distance (m) and signed bearing error (rad; + means the target is to the left)."""
-        delta = self.target_xy() - self.head_xy()
-        bearing = float(wrap_angle(math.atan2(delta[1], delta[0]) - self.head_heading()))
-        return math.hypot(delta[0], delta[1]), bearing
+        target_x, target_y, _ = self._target_pos.tolist()
+        head_x, head_y, _ = self._head_pos.tolist()
+        dx, dy = target_x - head_x, target_y - head_y
+        bearing = _wrap_angle_float(math.atan2(dy, dx) - self.head_heading())
+        return math.hypot(dx, dy), bearing

@@ -14,6 +14,7 @@ The target's arc-length position along the track is advanced by a :class:`Target
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,6 +43,12 @@ class Track:
         self._seg_len = np.linalg.norm(seg, axis=1)
         self._seg_heading = np.arctan2(seg[:, 1], seg[:, 0])
         self._cum = np.concatenate([[0.0], np.cumsum(self._seg_len)])
+        # The same values as plain floats for pose(), which runs a few times per control step: per segment
+        # its start point (m), arc length at its start (m), heading (rad) and (cos, sin) of the heading.
+        self._seg_start = self.points[:-1].tolist()
+        self._seg_cum = self._cum[:-1].tolist()
+        self._seg_heading_list = self._seg_heading.tolist()
+        self._seg_dir = [(math.cos(h), math.sin(h)) for h in self._seg_heading_list]
 
     @property
     def length(self) -> float:
@@ -51,10 +58,11 @@ class Track:
     def pose(self, s: float) -> tuple[np.ndarray, float]:
         """Position (2,) and heading (rad) at arc length `s` (m) from the start."""
         s = max(0.0, float(s))
-        i = min(max(int(np.searchsorted(self._cum, s, side="right")) - 1, 0), len(self._seg_len) - 1)
-        heading = float(self._seg_heading[i])
-        along = s - float(self._cum[i])
-        return self.points[i] + along * np.array([math.cos(heading), math.sin(heading)]), heading
+        # the segment holding s: the last one starting at or before it (the last one beyond the end)
+        i = max(bisect.bisect_right(self._seg_cum, s) - 1, 0)
+        (x0, y0), (c, sn) = self._seg_start[i], self._seg_dir[i]
+        along = s - self._seg_cum[i]
+        return np.array([x0 + along * c, y0 + along * sn]), self._seg_heading_list[i]
 
 
 def _polyline_from_headings(lengths, headings) -> np.ndarray:
@@ -200,7 +208,7 @@ class SpeedProfile:
 
     def speed_at(self, t_s: float) -> float:
         """The target's speed (m/s) at time `t_s` (s) since the episode started."""
-        k = int(np.searchsorted(self.starts_s, t_s, side="right")) - 1
+        k = bisect.bisect_right(self.starts_s, t_s) - 1
         return self.speeds_m_s[max(k, 0)]
 
     @classmethod
@@ -261,12 +269,18 @@ class TargetPacer:
         if rule.mode == "constant":
             self.s += step
             return
-        d = float(np.linalg.norm(self.pose()[0] - head_xy))
-        if d > rule.d_max:
+        if self._distance_to(head_xy) > rule.d_max:
             return
         self.s += step
         # pushed ahead: advance in small increments until it is d_min away again (bounded)
         for _ in range(200):
-            if float(np.linalg.norm(self.pose()[0] - head_xy)) >= rule.d_min:
+            if self._distance_to(head_xy) >= rule.d_min:
                 break
             self.s += 0.01
+
+    def _distance_to(self, xy: np.ndarray) -> float:
+        """Distance (m) from the target to the point `xy` (2,) in m: ``np.linalg.norm`` of the difference,
+        computed as norm computes it for a vector (the square root of its dot product with itself) without
+        norm's Python overhead, so the result is the same to the bit."""
+        delta = self.pose()[0] - xy
+        return math.sqrt(delta.dot(delta))

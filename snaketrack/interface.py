@@ -134,8 +134,7 @@ class PolicyInterface:
         import numpy as np
 
         return (
-            np.clip(np.asarray(action, dtype=np.float64), self.action_low, self.action_high)
-            * self.action_scale
+            np.asarray(action, dtype=np.float64).clip(self.action_low, self.action_high) * self.action_scale
         )
 
     def pack_observation(self, parts: dict):
@@ -145,21 +144,22 @@ class PolicyInterface:
         """
         import numpy as np
 
-        out = np.empty(self.obs_size, dtype=np.float32)
-        start = 0
+        values = []
         for f in self.fields:
             if f.name not in parts:
                 raise ValueError(
                     f"observation part {f.name!r} is missing; expected parts {[g.name for g in self.fields]}"
                 )
-            value = np.asarray(parts[f.name], dtype=np.float32).reshape(-1)
+            value = parts[f.name]
+            if type(value) is not np.ndarray:  # a number, a list, an array subclass
+                value = np.asarray(value, dtype=np.float32)
             if value.size != f.size:
                 raise ValueError(
                     f"observation part {f.name!r} has {value.size} values, expected {f.size} ({f.unit})"
                 )
-            out[start : start + f.size] = value
-            start += f.size
-        return out
+            values.append(value if value.ndim == 1 else value.reshape(-1))
+        # arrays of another dtype are cast to float32 as they are copied in, as astype(np.float32) would
+        return np.concatenate(values, dtype=np.float32, casting="unsafe")
 
     def to_dict(self) -> dict:
         d = asdict(self)

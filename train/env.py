@@ -214,7 +214,7 @@ class SnakeTrackingEnv(gym.Env):
         self._unseen = 0
         self._last_row = self._target_row()
         obs = self._observation()
-        info = self._info()
+        info = self._info(*self.robot.distance_and_bearing())
         info.update(
             randomization=draw.to_dict(),
             track=track_name,
@@ -232,7 +232,7 @@ class SnakeTrackingEnv(gym.Env):
         d_before, _ = robot.distance_and_bearing()
         # 2. the robot acts, after the control latency
         targets = self.interface.action_to_joint_targets(action)
-        if not np.all(np.isfinite(targets)):
+        if not np.isfinite(targets).all():
             raise ValueError(f"action has non-finite values: {action}")
         self._pending.append(targets)
         if len(self._pending) > self.draw.latency_steps:
@@ -247,7 +247,7 @@ class SnakeTrackingEnv(gym.Env):
         self._unseen = 0 if self._visible else self._unseen + 1
         terminated = self._unseen >= self._lost_limit
         truncated = self._steps >= cfg.max_steps
-        info = self._info()
+        info = self._info(d_after, bearing_after)  # the state d_after was measured in
         info.update(terms)
         info["d_before"], info["d_after"] = d_before, d_after
         return self._observation(), reward, terminated, truncated, info
@@ -293,14 +293,14 @@ class SnakeTrackingEnv(gym.Env):
             {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
         )
 
-    def _info(self) -> dict:
+    def _info(self, distance: float, bearing: float) -> dict:
+        """The info of the current state, given its :meth:`SimRobot.distance_and_bearing` (m, rad)."""
         r = self.robot
-        d, bearing = r.distance_and_bearing()
         return {
             "head_xy": r.head_xy(),
             "target_xy": r.target_xy(),
             "head_heading": r.head_heading(),
-            "distance": d,
+            "distance": distance,
             "bearing_error": bearing,
             "target_visible": self._visible,
             "steps_unseen": self._unseen,
