@@ -3,8 +3,9 @@ every simulated minute; the goal is RSS within 10% of its minute-5 value at the 
 
     .venv/bin/python bench/soak_deploy.py [--minutes 30] [--no-record] [--out bench/soak] [--camera-size 640 400]
 
-Writes <out>.csv (minute, tick, rss_mib, wall_s) and <out>.png (RSS against simulated minutes) and prints
-the table. 30 simulated minutes are 36,000 ticks: about 20-30 minutes of wall time here.
+Writes <out>.csv (minute, tick, rss_mib, wall_s: one row every --sample-s simulated seconds and one at the
+last run tick, all taken inside the loop), <out>.png (RSS against simulated minutes) and <out>.rrd (the
+recording), and prints the table. 30 simulated minutes are 36,000 ticks: about 20-30 minutes of wall time here.
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ def main() -> None:
     proc = psutil.Process()
     period = POLICY_INTERFACE.control_period_s
     every = round(a.sample_s / period)
+    last = round(a.minutes * 60 / period) - 1  # the last run tick: sampled too, before anything is closed
     rows: list[tuple[float, int, float, float]] = []
     wall0 = time.perf_counter()
 
     def on_tick(loop, k, phase):
-        if phase == 1 and loop.stats.ticks % every == 0:
+        if phase == 1 and (loop.stats.ticks % every == 0 or loop.stats.ticks == last):
             rss = proc.memory_info().rss / 2**20
             rows.append((loop.stats.ticks * period / 60, loop.stats.ticks, rss, time.perf_counter() - wall0))
             print(f"minute {rows[-1][0]:6.1f}  tick {loop.stats.ticks:6d}  RSS {rss:7.1f} MiB  "
@@ -53,8 +55,10 @@ def main() -> None:
                       servo_config=a.servo_config)  # fmt: skip
     summary, code = build_and_run(args, on_tick=on_tick)
     rss = proc.memory_info().rss / 2**20
-    rows.append((summary["ticks"] * period / 60, summary["ticks"], rss, time.perf_counter() - wall0))
-    print(f"end: {summary['stop_reason']} (exit {code}), {summary['ticks']} ticks, RSS {rss:.1f} MiB")
+    print(
+        f"end: {summary['stop_reason']} (exit {code}), {summary['ticks']} ticks; RSS after everything was "
+        f"closed (camera, servos, recording): {rss:.1f} MiB (not a sample of the run)"
+    )
     with open(a.out.with_suffix(".csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["minute", "tick", "rss_mib", "wall_s"])

@@ -182,10 +182,17 @@ HOST_WATCHDOG_PERIODS = 4
 """Control periods without a ``cycle()`` before the host watchdog turns the torque off (the robot)."""
 SIM_WATCHDOG_PERIODS = 10
 """The same for the simulated robot, and its servos' firmware watchdog (Damiao TIMEOUT register)."""
-STALE_PERIODS = 2.5
-"""A joint reply older than this many control periods is stale (the loop stops): one whole tick without a
-reply is tolerated, two in a row are not, so a silent servo stops the loop within 2 ticks. See
-docs/stale_feedback.md for the reply ages measured under load."""
+LOCKSTEP_REPLY_WAIT_S = 0.5
+"""Lockstep ``--bus sim`` (``--no-realtime``): the longest wall-clock wait for the simulated servos' replies
+in one exchange. Their deadlines and late-reply windows run on the simulated clock; this only bounds the
+wait, so a busy machine slows a lockstep run down instead of losing replies (a silent servo costs this much
+wall time per exchange before the loop stops)."""
+STALE_BACKSTOP_PERIODS = 20
+"""The stale-feedback backstop (``safety.max_reply_age_s``) is at least this many control periods (1 s at
+20 Hz). The bound itself counts exchanges (``safety.max_missed_replies``, 2 in the packaged map: one tick
+of this loop's two exchanges, so a silent servo stops the loop within 2 ticks) and is taken from the servo
+map as it is; a wall-clock bound near a period failed under load, where this host stalls for 0.2-3 s
+(docs/deploy_bench.md, "Stale feedback")."""
 
 
 def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
@@ -237,7 +244,8 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     # The simulated servos and the render share the CPU with the loop: their watchdogs get more slack than
     # a real robot's (a 0.1-0.2 s limit stopped realtime runs under load with COMMS_LOST or the host watchdog).
     slack = SIM_WATCHDOG_PERIODS if simulated else HOST_WATCHDOG_PERIODS
-    safety = dict(max_step_rad=args.max_joint_speed * period, max_reply_age_s=STALE_PERIODS * period,
+    safety = dict(max_step_rad=args.max_joint_speed * period,
+                  max_reply_age_s=max(config.safety.max_reply_age_s, STALE_BACKSTOP_PERIODS * period),
                   host_watchdog_s=max(config.safety.host_watchdog_s, slack * period))  # fmt: skip
     if simulated and hasattr(config.safety, "servo_timeout_s"):
         safety["servo_timeout_s"] = max(config.safety.servo_timeout_s, SIM_WATCHDOG_PERIODS * period)
@@ -280,7 +288,11 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             args.head_speed == "auto" and sim is not None and trained_on == "velocimeter"
         )
         head_speed = SimHeadSpeed(sim) if use_sim_speed else KinematicHeadSpeed()
-        bus = ServoBus(config, log_path=args.can_log, clock=clock.now)
+        # Lockstep: the stepped clock stands still while the bus waits, so the wait is bounded in wall-clock
+        # seconds, generously (the simulated servos are a thread that a loaded machine may not run for a while).
+        lockstep = sim is not None and not args.realtime
+        bus = ServoBus(config, log_path=args.can_log, clock=clock.now,
+                       real_wait_s=LOCKSTEP_REPLY_WAIT_S if lockstep else None)  # fmt: skip
         closers.append(bus.shutdown)
         guard = SafetyGuard(
             bus, clock=clock.now, handle_signals=threading.current_thread() is threading.main_thread()
@@ -296,7 +308,8 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             "realtime": args.realtime, "colour_model": _jsonable(colour_model),
             "calibration": str(args.calibration) if args.calibration else None,
             "joint_names": list(config.joint_names), "obs_names": obs_names(), "interface_hash": POLICY_INTERFACE.hash,
-            "max_reply_age_s": config.safety.max_reply_age_s, "search": dataclasses.asdict(search),
+            "max_reply_age_s": config.safety.max_reply_age_s,
+            "max_missed_replies": config.safety.max_missed_replies, "search": dataclasses.asdict(search),
             "argv": sys.argv, **(sim.describe() if sim is not None else {}),
         }  # fmt: skip
         if calibration is not None:
@@ -379,8 +392,9 @@ def format_summary(s: dict) -> str:
         f"compute    p50 {s.get('compute_ms_p50', nan):.2f} ms, p99 {s.get('compute_ms_p99', nan):.2f} ms, "
         f"max {s.get('compute_ms_max', nan):.2f} ms (frame to CAN frames out); with the reply wait p99 "
         f"{s.get('tick_ms_p99', nan):.2f} ms; overruns {s.get('overruns')} (ticks longer than the period)",
-        f"timing     {late_text}; oldest servo reply p99 {s.get('reply_age_ms_p99', nan):.1f} ms "
-        f"(stale above {1000 * s.get('max_reply_age_s', nan):.0f} ms)",
+        f"timing     {late_text}; oldest servo reply p99 {s.get('reply_age_ms_p99', nan):.1f} ms; most "
+        f"exchanges in a row a servo missed {s.get('missed_replies_max', 0)} (stale above "
+        f"{s.get('max_missed_replies', '?')}, or no reply for {s.get('max_reply_age_s', nan):.1f} s)",
     ]
     if s.get("searches"):
         lines.append(f"search     target lost {s['searches']} times, found again {s['recoveries']} times; "

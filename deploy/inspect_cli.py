@@ -3,9 +3,11 @@
 Needs rerun's dataframe reader, ``rerun-sdk[catalog]`` (pyarrow, datafusion, pandas; about 370 MB), which
 the robot-side install leaves out: ``pip install 'snaketrack[inspect]'``.
 
-Reads with ``rerun.chunk.RrdReader(path).stream().collect()``, which also reads a recording whose process
-was killed (no footer; ``RrdReader.store()`` refuses those). Repair such a file for the viewer with
-``rerun rrd optimize -o fixed.rrd broken.rrd``. View a recording with ``rerun FILE`` (desktop) or
+Reads with ``rerun.chunk.RrdReader(path).stream().collect()``, which reads a recording without rerun's
+footer (its chunk manifest): the recorder writes none, so that memory stays flat in long runs
+(:mod:`snaketrack.deploy.recording`), and a killed run's file ends anywhere (``RrdReader.store()`` and
+``rerun rrd verify`` refuse both). ``rerun rrd optimize -o fixed.rrd RUN.rrd`` adds the footer (and repairs
+a killed run's file). View a recording with ``rerun FILE`` (desktop) or
 ``rerun --web-viewer --bind 127.0.0.1 FILE`` (browser, served from this machine only).
 """
 
@@ -79,7 +81,7 @@ def read_recording(
         raise RecordingError(f"{path} is not a rerun recording (.rrd): it starts with {magic!r}, not b'RRF2'")
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "no footer" for killed runs: the stream reads them anyway
+            warnings.simplefilter("ignore")  # "no footer": none is written (see the module docstring)
             store = rc.RrdReader(str(path)).stream().collect()
     except (RuntimeError, ValueError, OSError) as err:
         raise RecordingError(f"{path} ({size} bytes) is truncated or damaged: {err}. {REPAIR_HINT}") from err

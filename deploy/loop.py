@@ -117,6 +117,9 @@ class LoopStats:
     """Per run tick (s): compute plus the wait for the servos' replies to the command."""
     reply_age_s: array = field(default_factory=lambda: array("d"))
     """Per run tick (s): the oldest joint reply the safety guard checked this tick (both exchanges)."""
+    missed_replies: array = field(default_factory=lambda: array("H"))
+    """Per run tick: the most exchanges in a row any joint had gone without a valid reply, over this tick's
+    exchanges (the stale-feedback bound's count, ``SafetyConfig.max_missed_replies``). 2 bytes a tick."""
     late_s: array = field(default_factory=lambda: array("d"))
     """Per run tick (s): how long after its deadline the tick started."""
     searches: int = 0
@@ -133,12 +136,15 @@ class LoopStats:
         c, t = np.asarray(self.compute_s) * 1e3, np.asarray(self.tick_s) * 1e3
         age = np.asarray(self.reply_age_s) * 1e3
         d = {
-            k: v for k, v in asdict(self).items() if k not in ("compute_s", "tick_s", "reply_age_s", "late_s")
+            k: v
+            for k, v in asdict(self).items()
+            if k not in ("compute_s", "tick_s", "reply_age_s", "late_s", "missed_replies")
         }
         if c.size:
             d.update(compute_ms_p50=float(np.percentile(c, 50)), compute_ms_p99=float(np.percentile(c, 99)),
                      compute_ms_max=float(c.max()), tick_ms_p99=float(np.percentile(t, 99)),
-                     reply_age_ms_p99=float(np.percentile(age, 99)), reply_age_ms_max=float(age.max()))  # fmt: skip
+                     reply_age_ms_p99=float(np.percentile(age, 99)), reply_age_ms_max=float(age.max()),
+                     missed_replies_max=int(max(self.missed_replies, default=0)))  # fmt: skip
         d["rate_hz"] = self.ticks / self.sim_s if self.sim_s > 0 else 0.0
         return d
 
@@ -291,6 +297,9 @@ class DeployLoop:
             if self.sim is not None:
                 self.sim.before_tick(self.clock.now(), move_target=run_k > 0)
             frame = self.camera.read()
+            # The simulated world as the camera saw it (recording and tracking; the robot has none): read
+            # once, outside the compute window it would otherwise be charged to through the log hand-off.
+            world = self.sim.state() if self.sim is not None else None
             t_start = time.perf_counter()
             fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
             t_fb = time.perf_counter()
@@ -322,6 +331,7 @@ class DeployLoop:
             st.compute_s.append(compute)
             st.tick_s.append(tick)
             st.reply_age_s.append(age)
+            st.missed_replies.append(min(0xFFFF, _most_missed(fb, self._feedback)))
             if tick > cfg.period_s:
                 st.overruns += 1
             if event is not None:
@@ -347,10 +357,10 @@ class DeployLoop:
                 }  # fmt: skip
                 image = run_k % cfg.log_every == 0
                 rec.log_tick(self._k, self._now(), scalars, frame if image else None, row if image else None,
-                             self.sim.state() if self.sim is not None else None)  # fmt: skip
+                             world)  # fmt: skip
                 log_s = time.perf_counter() - t_bus  # charged to the next tick's compute
             if self.sim is not None:
-                self._track(self.sim.state())
+                self._track(world)
             st.ticks += 1
             run_k += 1
             self._k += 1
@@ -407,6 +417,11 @@ class DeployLoop:
         tr = st.tracking
         if "distance" in tr:
             st.tracking = tracking_summary(np.asarray(tr.pop("distance")), np.asarray(tr.pop("bearing")))
+
+
+def _most_missed(*feedbacks) -> int:
+    """The largest per-joint missed-exchange count of these feedbacks (0 where the bus keeps none)."""
+    return max((int(fb.missed.max()) for fb in feedbacks if fb.missed is not None), default=0)
 
 
 def _row(frame: np.ndarray, controller) -> np.ndarray:

@@ -27,7 +27,9 @@ calls) in the time the loop sleeps until its next deadline, so logging neither d
 to a tick's compute. Scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about
 1 us a row instead of 40 us a call). The first log happens in :meth:`Recorder.__init__`, before the loop.
 Memory stays flat in long runs: the recorder keeps one batch of scalars and a bounded path, and rerun's
-stream writes to the file without keeping what it wrote. A fault is written and flushed to disk in order
+stream writes to the file without keeping what it wrote: the file has no footer (rerun's per-chunk
+manifest, which it would keep in memory until the end of the run; ``rerun rrd optimize`` adds one
+afterwards). A fault is written and flushed to disk in order
 with the ticks before it; :meth:`Recorder.close` waits
 (with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to
 the last flush (every ``batch_ticks`` ticks, 1 s at 20 Hz, and BATCH_FLUSH_S).
@@ -38,6 +40,7 @@ from __future__ import annotations
 import datetime
 import json
 import logging
+import os
 import queue
 import re
 import threading
@@ -151,6 +154,8 @@ class Recorder:
             background: write from a thread (the loop's default); False writes in the caller's thread.
             drain_timeout_s: longest wait (s) in :meth:`close` for the writer to catch up.
         """
+        # rerun warns on every footer-less file (see save() below); that is this recorder's choice, not a fault.
+        os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
         import rerun as rr
 
         self.rr = rr
@@ -166,7 +171,11 @@ class Recorder:
         self.rec = rr.RecordingStream(
             APPLICATION_ID, recording_id=f"{self.path.stem}-{stamp}", batcher_config=batcher
         )
-        self.rec.save(str(self.path), default_blueprint=blueprint(simulated))
+        # No footer: with one, rerun keeps a manifest entry for every chunk written (about 3.5 KiB a tick
+        # here) until the file is closed, so RSS grows for the whole run. Without it the file is streamed and
+        # nothing is kept; it is still a complete recording (every reader here streams it, as it does a killed
+        # run's file). `rerun rrd optimize run.rrd -o indexed.rrd` adds the manifest afterwards if wanted.
+        self.rec.save(str(self.path), default_blueprint=blueprint(simulated), write_footer=False)
         self.rec.log("/run/info", rr.TextDocument(json.dumps(info, indent=1, default=str)), static=True)
         self._buf: dict[str, tuple[list, list, list]] = {}
         """Per entity: (ticks, times (s), values) not yet sent."""
@@ -277,7 +286,11 @@ class Recorder:
         and the row are copied here, so the caller may reuse those arrays; the frame is not (every camera
         source returns a new array per read) and must not be written to afterwards. The writing happens on
         the writer thread."""
-        copied = {name: np.array(value, dtype=np.float64).reshape(-1) for name, value in scalars.items()}
+        # Arrays are copied (the caller may reuse them); numbers are immutable and go as they are.
+        copied = {
+            name: value if isinstance(value, float | int) else np.array(value, dtype=np.float64).reshape(-1)
+            for name, value in scalars.items()
+        }
         row = None if red_row is None else np.array(red_row, dtype=np.float32)
         self._submit(self._write_tick, k, t, copied, frame_bgr, row, world)
 
@@ -381,7 +394,7 @@ class Recorder:
         self.rec.flush()
 
     def close(self, summary: dict | None = None) -> None:
-        """Send what is buffered, the summary, and finish the file (its footer). Safe to call twice."""
+        """Send what is buffered and the summary, flush and close the file. Safe to call twice."""
         if self._closed:
             return
         self._closed = True

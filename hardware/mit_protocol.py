@@ -41,6 +41,7 @@ joint map if they differ.
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass
 
@@ -154,7 +155,7 @@ class FieldRange:
     hi: float
     bits: int
 
-    @property
+    @functools.cached_property
     def max_code(self) -> int:
         """Largest unsigned value the field holds."""
         return (1 << self.bits) - 1
@@ -173,9 +174,11 @@ def float_to_uint(x: float, field: FieldRange) -> int:
     """Encode ``x`` (finite) into the field's code, clamping to the range, truncating like the firmware."""
     if not math.isfinite(x):
         raise InvalidCommand(f"cannot encode {x!r}: not a finite number")
-    code = int((field.clamp(x) - field.lo) * field.max_code / (field.hi - field.lo))
+    lo, hi, top = field.lo, field.hi, field.max_code
+    # field.clamp(x) inlined: this runs for every field of every frame, twice a control tick.
+    code = int((min(max(x, lo), hi) - lo) * top / (hi - lo))
     # Float rounding at the top end must not spill over into the neighbouring field.
-    return min(max(code, 0), field.max_code)
+    return min(max(code, 0), top)
 
 
 def uint_to_float(code: int, field: FieldRange) -> float:
@@ -245,23 +248,23 @@ class ServoModel:
                     f"{getattr(self, rng)}"
                 )
 
-    @property
+    @functools.cached_property
     def position(self) -> FieldRange:
         return FieldRange(-self.p_max, self.p_max, 16)
 
-    @property
+    @functools.cached_property
     def velocity(self) -> FieldRange:
         return FieldRange(-self.v_max, self.v_max, 12)
 
-    @property
+    @functools.cached_property
     def kp(self) -> FieldRange:
         return FieldRange(0.0, self.kp_max, 12)
 
-    @property
+    @functools.cached_property
     def kd(self) -> FieldRange:
         return FieldRange(0.0, self.kd_max, 12)
 
-    @property
+    @functools.cached_property
     def torque(self) -> FieldRange:
         return FieldRange(-self.t_max, self.t_max, 12)
 
@@ -361,11 +364,19 @@ class MitReply:
 
 def encode_command(cmd: MitCommand, model: ServoModel) -> bytes:
     """The 8 payload bytes of ``cmd``, clamped into ``model``'s ranges. Raises :class:`InvalidCommand`."""
-    p = float_to_uint(cmd.position, model.position)
-    v = float_to_uint(cmd.velocity, model.velocity)
-    kp = float_to_uint(cmd.kp, model.kp)
-    kd = min(float_to_uint(cmd.kd, model.kd), _KD_CODE_CAP)
-    t = float_to_uint(cmd.torque, model.torque)
+    return encode_command_values(cmd.position, cmd.velocity, cmd.kp, cmd.kd, cmd.torque, model)
+
+
+def encode_command_values(
+    position: float, velocity: float, kp: float, kd: float, torque: float, model: ServoModel
+) -> bytes:
+    """:func:`encode_command` of ``MitCommand(position, velocity, kp, kd, torque)``, without building the
+    command object (the servo bus encodes every joint twice a tick)."""
+    p = float_to_uint(position, model.position)
+    v = float_to_uint(velocity, model.velocity)
+    kp = float_to_uint(kp, model.kp)
+    kd = min(float_to_uint(kd, model.kd), _KD_CODE_CAP)
+    t = float_to_uint(torque, model.torque)
     return bytes(
         (
             p >> 8,

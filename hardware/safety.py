@@ -5,8 +5,10 @@
 * :class:`SafetyGuard`: runs every tick through the filter and the command limits
   (:mod:`~snaketrack.hardware.command_limits`: kp, kd, velocity and torque feed-forward clamped per joint,
   each clamp counted and logged), checks the feedback (fault status or error code, a servo that dropped out
-  of motor mode, stale replies, send errors, and :mod:`~snaketrack.hardware.feedback_checks`: position
-  beyond the limits, torque held at its limit, temperature), keeps a host watchdog thread that turns the
+  of motor mode, stale replies: more than ``max_missed_replies`` exchanges in a row without a valid reply,
+  and a generous wall-clock backstop, ``max_reply_age_s``; send errors, and
+  :mod:`~snaketrack.hardware.feedback_checks`: position beyond the limits, torque held at its limit,
+  temperature), keeps a host watchdog thread that turns the
   torque off when the control loop stops calling ``cycle()``, latches an emergency stop, and turns the
   torque off on every exit path: leaving the with-block normally or by exception, Ctrl-C (SIGINT), SIGTERM,
   and interpreter exit (``ServoBus`` registers its shutdown with ``atexit``).
@@ -303,12 +305,25 @@ class SafetyGuard:
                         status=int(status),
                     )
                 )
-        stale = fb.age_s > self.config.max_reply_age_s
-        if stale.any():
+        # The bound: exchanges in a row without a valid reply (a stalled host misses none of them).
+        limit = self.config.max_missed_replies
+        if fb.missed is not None and int(fb.missed.max()) > limit:
+            names = [n for n, m in zip(fb.joint_names, fb.missed, strict=True) if m > limit]
+            self._trip(
+                StaleFeedback(
+                    f"no valid reply in {int(fb.missed.max())} exchanges in a row from {', '.join(names)} "
+                    f"(safety.max_missed_replies = {limit})",
+                    joint=names[0],
+                )
+            )
+        # The backstop: seconds since the last valid reply (generous; see SafetyConfig.max_reply_age_s).
+        if float(fb.age_s.max()) > self.config.max_reply_age_s:
+            stale = fb.age_s > self.config.max_reply_age_s
             names = [n for n, s in zip(fb.joint_names, stale, strict=True) if s]
             self._trip(
                 StaleFeedback(
-                    f"no valid reply for more than {self.config.max_reply_age_s} s from {', '.join(names)}",
+                    f"no valid reply for more than {self.config.max_reply_age_s} s from {', '.join(names)} "
+                    f"(safety.max_reply_age_s, the backstop)",
                     joint=names[0],
                 )
             )

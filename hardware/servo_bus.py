@@ -23,10 +23,13 @@ Routing: a reply is credited to a joint only if it arrives on the joint's reply 
 ``reply_id``, Damiao MST_ID; CubeMars: 0x00 + drive id) *and* names the joint's servo id (the id byte;
 Damiao: its low nibble). Anything else is reported (UnknownServoId / MalformedFrame) and never credited.
 
-Late replies: the MIT protocol has no sequence number. Frames waiting before an exchange are dropped; a
-frame read after the deadline is dropped; and after a joint missed its reply, none of its replies is
-trusted until ``BusConfig.late_reply_s`` after that deadline (each dropped one counts in
-``BusStats.late_replies``), so a reply to an earlier command is not taken as fresh.
+Late replies: the MIT protocol has no sequence number. Frames waiting before an exchange are dropped; after
+a joint missed its reply, none of its replies is trusted until ``BusConfig.late_reply_s`` after that
+deadline (each dropped one counts in ``BusStats.late_replies``), so a reply to an earlier command is not
+taken as fresh. At the deadline the exchange still reads, without waiting, the frames already there: a
+host that was descheduled around the deadline (a loaded machine) finds its replies waiting, and those of
+joints that owed no earlier reply are credited (``BusStats.read_late``); for a joint that still might
+owe one, a reply read after the deadline is dropped.
 
 Start-up: the first :meth:`ServoBus.enable` runs :meth:`ServoBus.start_up`
 (:mod:`~snaketrack.hardware.startup_check`): the servo-side watchdog is written (Damiao TIMEOUT) and the
@@ -117,6 +120,12 @@ class Feedback:
     """Rotor / motor temperature (degC), NaN where the layout has none (classic) or before any reply."""
     error_code: tuple[int | None, ...] = ()
     """Each CubeMars servo's last error code (``mit_protocol.AkFault``; 0 = none); None for other layouts."""
+    missed: np.ndarray | None = None
+    """Per joint: how many exchanges in a row, up to and including this one, asked the joint and got no
+    valid reply from it (0 where it answered this one). Counted in exchanges, not seconds, so a host that
+    stalls between ticks does not look like a silent servo (the safety guard's stale check,
+    ``SafetyConfig.max_missed_replies``). Exchanges that did not ask the joint leave its count as it was.
+    None in a Feedback not made by a :class:`ServoBus`."""
 
     @property
     def ok(self) -> bool:
@@ -151,11 +160,15 @@ class BusStats:
     late_frames: int = 0
     """Frames found waiting at the start of an exchange (late replies of an earlier one); dropped."""
     late_replies: int = 0
-    """Replies dropped because they answered an earlier command: found waiting before a send, read after
-    the exchange's deadline, or the first reply of a joint that still owed one (``BusConfig.late_reply_s``)."""
+    """Replies dropped because they answered an earlier command: found waiting before a send, or the first
+    reply of a joint that still owed one (``BusConfig.late_reply_s``), also when read after the deadline."""
     malformed: int = 0
     """Frames that could not be decoded or named an unknown servo."""
     send_errors: int = 0
+    read_late: int = 0
+    """Valid replies (counted in ``replies`` too) that the host read only after the exchange's deadline, from
+    joints that owed no earlier reply: a host descheduled around the deadline finds them waiting, and they
+    answer this exchange's command, so they are credited rather than missed."""
 
 
 @dataclass(frozen=True)
@@ -181,6 +194,10 @@ class ServoBus:
     with injected faults); the ServoBus then does not shut it down. ``log_path``: write every frame sent and
     received to this file, in time order, in the format of its suffix (``.log`` candump, ``.asc``, ``.blf``,
     ...; see :mod:`~snaketrack.hardware.can_log`). ``clock``: seconds, monotonic (reply ages, deadlines).
+    ``real_wait_s``: bound each exchange's wait for replies by this many wall-clock seconds instead of by
+    ``clock``: for a lockstep simulation, whose clock stands still during an exchange (deadlines, ages and
+    late-reply windows stay on ``clock``). Generous there, so that simulated servos starved of CPU on a
+    loaded machine are not taken for silent ones; None (the robot): the exchange's own timeout on ``clock``.
     """
 
     def __init__(
@@ -190,8 +207,12 @@ class ServoBus:
         bus: can.BusABC | None = None,
         log_path: str | Path | None = None,
         clock: Callable[[], float] = time.monotonic,
+        real_wait_s: float | None = None,
     ) -> None:
+        if real_wait_s is not None and not (math.isfinite(real_wait_s) and real_wait_s > 0):
+            raise ServoError(f"real_wait_s must be a positive number of seconds or None, got {real_wait_s!r}")
         self.config = config
+        self._real_wait_s = real_wait_s
         self._joints: tuple[JointConfig, ...] = config.joints
         self._n = len(self._joints)
         self._clock = clock
@@ -219,6 +240,7 @@ class ServoBus:
         self._upper = config.upper_rad
         self._kp = np.array([j.kp for j in self._joints])
         self._kd = np.array([j.kd for j in self._joints])
+        self._zeros = _readonly(np.zeros(self._n))  # the default feed-forwards, never written
         # Servo-space state of the last valid reply per joint.
         self._pos = np.zeros(self._n)
         self._vel = np.zeros(self._n)
@@ -228,6 +250,7 @@ class ServoBus:
         self._status = [mit.ServoStatus.UNKNOWN] * self._n
         self._error_code: list[int | None] = [None] * self._n
         self._last_reply = np.full(self._n, -math.inf)
+        self._missed = np.zeros(self._n, dtype=np.int64)  # exchanges in a row without a valid reply
         # Until when (clock s) a joint that missed its reply may still send it late (-inf: it owes none).
         self._owed_until = np.full(self._n, -math.inf)
         self._stats = BusStats()
@@ -500,23 +523,12 @@ class ServoBus:
         gains_p = self._kp if kp is None else self._joint_array(kp, "kp")
         gains_d = self._kd if kd is None else self._joint_array(kd, "kd")
         q = np.clip(q, self._lower, self._upper)
-        servo_q = self._signs * q + self._offsets
-        servo_dq = self._signs * dq
-        servo_tau = self._signs * tau
+        servo_q = (self._signs * q + self._offsets).tolist()
+        servo_dq = (self._signs * dq).tolist()
+        servo_tau = (self._signs * tau).tolist()
+        kps, kds = gains_p.tolist(), gains_d.tolist()
         frames = [
-            (
-                i,
-                mit.encode_command(
-                    mit.MitCommand(
-                        float(servo_q[i]),
-                        float(servo_dq[i]),
-                        float(gains_p[i]),
-                        float(gains_d[i]),
-                        float(servo_tau[i]),
-                    ),
-                    joint.model,
-                ),
-            )
+            (i, mit.encode_command_values(servo_q[i], servo_dq[i], kps[i], kds[i], servo_tau[i], joint.model))
             for i, joint in enumerate(self._joints)
         ]
         with self._lock:
@@ -579,7 +591,7 @@ class ServoBus:
 
     def _joint_array(self, values, name: str, default: float | None = None) -> np.ndarray:
         if values is None:
-            return np.full(self._n, default)
+            return self._zeros if default == 0.0 else np.full(self._n, default)
         try:
             a = np.asarray(values, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -646,8 +658,10 @@ class ServoBus:
         paid = np.zeros(self._n, dtype=bool)  # consumed a presumed-late reply during this exchange
         registers: dict[int, regs.RegisterFrame] = {}
         sent = send_errors = 0
+        asked = np.zeros(self._n, dtype=bool)
         for i, data in payloads:
             joint = self._joints[i]
+            asked[i] = True
             msg = can.Message(
                 arbitration_id=joint.can_id if arbitration_id is None else arbitration_id,
                 is_extended_id=False,
@@ -668,15 +682,26 @@ class ServoBus:
             sent += 1
             expected[i] = True
             self._log.add(msg)
-        replies = malformed = 0
+        replies = malformed = read_late = swept = 0
         frames_out = time.perf_counter()  # a wall-clock duration, whatever clock the bus was given
         deadline = self._clock() + timeout
+        real_deadline = None if self._real_wait_s is None else time.monotonic() + self._real_wait_s
+        # Joints whose late-reply window closed before this exchange: any reply of theirs from now on
+        # answers this exchange's command, however late the host reads it.
+        owes_nothing = self._owed_until < deadline - timeout
         while (expected & ~fresh).any():
-            remaining = deadline - self._clock()
+            if real_deadline is None:
+                remaining = deadline - self._clock()
+            else:
+                remaining = real_deadline - time.monotonic()
             if remaining <= 0:
-                break
+                # Past the deadline: still read what is already waiting, without waiting for more. A host
+                # that was descheduled around the deadline finds its replies there; they are not missed.
+                if swept >= _MAX_DRAIN:
+                    break
+                swept += 1
             try:
-                msg = self._bus.recv(timeout=remaining)
+                msg = self._bus.recv(timeout=max(0.0, remaining))
             except can.CanError as exc:
                 errors.append(ServoError(f"receiving failed: {exc}"))
                 break
@@ -700,11 +725,14 @@ class ServoBus:
                     paid[owners[0]] = True  # its own reply id: it answered, badly; no late reply to expect
                 continue
             if now > deadline:
-                # Read after the deadline: it answers this command, but too late to count; consumed.
-                late_replies += 1
-                paid[i] = True
-                self._owed_until[i] = -math.inf
-                continue
+                if not owes_nothing[i]:
+                    # Read after the deadline from a joint that may still send an earlier, late reply: it
+                    # cannot be told from that one (no sequence number); consumed, not trusted.
+                    late_replies += 1
+                    paid[i] = True
+                    self._owed_until[i] = -math.inf
+                    continue
+                read_late += 1  # the host read it late (it was waiting): it answers this command
             if now <= self._owed_until[i]:
                 # The joint missed a reply and that reply may still be on its way. The MIT protocol carries
                 # no sequence number, so no reply of this joint is trusted until the window has passed.
@@ -728,6 +756,8 @@ class ServoBus:
                     f"joint {j.name} (id {j.can_id}) did not answer within {timeout} s", joint=j.name
                 )
             )
+        # A joint asked and not answered (no reply, a late or malformed one, a failed send) misses one more.
+        self._missed = np.where(fresh, 0, self._missed + asked)
         self._log.flush()
         self._stats = BusStats(
             exchanges=stats.exchanges + 1,
@@ -738,6 +768,7 @@ class ServoBus:
             late_replies=stats.late_replies + late_replies,
             malformed=stats.malformed + malformed,
             send_errors=stats.send_errors + send_errors,
+            read_late=stats.read_late + read_late,
         )
         return _Exchange(fresh, errors, time.perf_counter() - frames_out, registers)
 
@@ -873,6 +904,7 @@ class ServoBus:
             t_mos_c=_readonly(self._t_mos),
             t_rotor_c=_readonly(self._t_rotor),
             error_code=tuple(self._error_code),
+            missed=_readonly(self._missed),
         )
 
 

@@ -7,7 +7,7 @@ encoder reads. They are related per joint by ``servo = sign * joint + offset_rad
 File layout (every table but ``[[joints]]`` is optional; ``[defaults]`` fills fields a joint leaves out)::
 
     [bus]       interface, channel, bitrate, host_id, reply_timeout_s, late_reply_s
-    [safety]    max_step_rad, max_reply_age_s, host_watchdog_s, max_invalid_ticks, position_margin_rad,
+    [safety]    max_step_rad, max_missed_replies, max_reply_age_s, host_watchdog_s, max_invalid_ticks, position_margin_rad,
                 max_velocity_rad_s, max_saturation_s, saturation_fraction, temperature_warn_c, temperature_stop_c, servo_timeout_s
     [models.NAME]  p_max, v_max, t_max, kp_max, kd_max, reply_format, kp_limit, kd_limit, v_limit, t_limit
                 (adds or overrides a preset)
@@ -49,6 +49,10 @@ DEFAULT_CONFIG_NAME = "servos.toml"
 INTERFACES = ("virtual", "socketcan")
 """python-can interfaces this layer is tested with."""
 
+MAX_MISSED_REPLIES_LIMIT = 1000
+"""Largest ``safety.max_missed_replies`` accepted: above it a silent servo would go unnoticed for many
+seconds at any control rate (a typo, not a setting)."""
+
 
 @dataclass(frozen=True)
 class BusConfig:
@@ -84,8 +88,19 @@ class SafetyConfig:
 
     max_step_rad: float = 0.05
     """Largest change of a joint target from one tick to the next (rad/tick); 5 rad/s at 100 Hz."""
-    max_reply_age_s: float = 0.05
-    """A joint whose last valid reply is older than this (s) is stale: torque off, :class:`StaleFeedback`."""
+    max_missed_replies: int = 2
+    """The stale-feedback bound: a joint that gave no valid reply in more than this many exchanges in a row
+    (no reply, a late, malformed or unsent one) is stale: torque off, :class:`StaleFeedback`. Counted in
+    exchanges, not seconds: a host that stalls between two ticks still sends and reads when it resumes, so
+    it misses nothing, while a silent servo misses every exchange. The deploy loop runs two exchanges a tick
+    (the fresh-feedback read and the command), so 2 tolerates one lost reply (which can cost two exchanges:
+    see ``BusConfig.late_reply_s``) and stops on a silent servo in the next tick. An integer >= 0."""
+    max_reply_age_s: float = 1.0
+    """Backstop only (s): a joint whose last valid reply is older than this is stale too. The bound is
+    ``max_missed_replies``; this catches a joint whose few missed exchanges are far apart (a loop running
+    much slower than the servos' timeouts assume). Keep it generous: this host was seen to stall for
+    0.2-3 s under load, and a wall-clock bound near a control period would stop runs a slow host could have
+    finished (``inf`` turns it off). Must exceed ``bus.reply_timeout_s``."""
     host_watchdog_s: float = 0.2
     """Torque off if the control loop does not call ``cycle()`` for this long (s) while enabled."""
     max_invalid_ticks: int = 5
@@ -270,6 +285,16 @@ def _validate(cfg: ServoConfig) -> None:
         s.max_step_rad > 0 and s.max_reply_age_s > 0 and s.host_watchdog_s > 0 and s.max_invalid_ticks >= 0
     ):
         raise ConfigError(f"safety limits must be positive, got {s}")
+    if isinstance(s.max_missed_replies, bool) or not isinstance(s.max_missed_replies, int | np.integer):
+        raise ConfigError(
+            f"safety.max_missed_replies must be a whole number of exchanges (an integer >= 0), got "
+            f"{s.max_missed_replies!r}"
+        )
+    if not 0 <= s.max_missed_replies <= MAX_MISSED_REPLIES_LIMIT:
+        raise ConfigError(
+            f"safety.max_missed_replies must be in 0..{MAX_MISSED_REPLIES_LIMIT} exchanges, got "
+            f"{s.max_missed_replies} (0: any missed reply stops; 2: one tick of the deploy loop)"
+        )
     if s.max_reply_age_s <= cfg.bus.reply_timeout_s:
         raise ConfigError(
             f"safety.max_reply_age_s ({s.max_reply_age_s} s) must exceed bus.reply_timeout_s "

@@ -80,6 +80,9 @@ layout (7 bytes for damiao, 8 for classic); ``unknown_id`` names a servo id not 
 ``bad_status`` an unused status nibble (0x5); ``foreign_id`` a frame on a CAN id that is no joint's reply id."""
 
 
+_MAX_BURST = 64
+"""Most frames the servo thread handles in one pass (a flooded bus cannot keep it from its physics)."""
+
 COMMANDS_LOG_LENGTH = 2_000
 """Latest command frames the simulated servos keep for inspection (tests read them): 250 ticks of 8 servos,
 about 0.5 MiB. A longer log is memory a long run does not give back (100,000 entries were 28 MiB)."""
@@ -427,8 +430,13 @@ class SimServos:
                 now = self._clock()
                 with self._lock:
                     self._advance(now)
-                    if msg is not None:
+                    # Every frame already waiting (a tick's commands come in a burst) is answered at once,
+                    # not one per pass, so the last servo of a tick does not wait for the others' passes.
+                    handled = 0
+                    while msg is not None:
                         self._handle(msg, now)
+                        handled += 1
+                        msg = self._bus.recv(timeout=0.0) if handled < _MAX_BURST else None
                     self._watchdog(now)
                 self._send_due(now)
         except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo

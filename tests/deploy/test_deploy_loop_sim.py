@@ -71,10 +71,25 @@ def test_silent_servo_stops_within_two_ticks(tmp_path):
     args = fast_args(tmp_path, policy="baseline", duration=10.0)
     summary, code = build_and_run(args, on_tick=on_tick)
     assert code == 1 and "StaleFeedback" in summary["stop_reason"] and "j3" in summary["stop_reason"]
+    assert "exchanges in a row" in summary["stop_reason"]  # the count tripped, not the wall-clock backstop
     assert summary["stop_tick"] - silenced["tick"] <= 2
     assert disable_ids(args.can_log) >= set(range(1, 9)) - {3}
     _, _, faults, _ = read_recording(args.recording)
     assert any("StaleFeedback" in t for _, _, t in faults)
+
+
+def test_one_lost_reply_costs_two_exchanges_and_does_not_stop(tmp_path):
+    # The tick's second exchange follows the first within the late-reply window, so after a lost reply the
+    # next reply of that servo is not trusted either: one lost reply is two missed exchanges, which the
+    # bound (safety.max_missed_replies = 2) tolerates; the next tick's replies are fresh again.
+    def on_tick(loop, k, phase):
+        if phase == 1 and k in (40, 80):
+            loop.sim.servos.drop_replies(3, count=1)
+
+    args = fast_args(tmp_path, policy="baseline", duration=6.0)
+    summary, code = build_and_run(args, on_tick=on_tick)
+    assert code == 0 and summary["stop_reason"] == "duration reached", summary["stop_reason"]
+    assert summary["missed_replies_max"] == 2 and summary["max_missed_replies"] == 2
 
 
 def test_non_finite_output_stops(tmp_path, monkeypatch):

@@ -13,12 +13,16 @@ from snaketrack.deploy.recording import views
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
+    import warnings
+
     import rerun.chunk as rc
 
     args = fast_args(tmp_path_factory.mktemp("views"), policy="baseline", duration=3.0)
     summary, code = build_and_run(args)
     assert code == 0
-    return rc.RrdReader(str(args.recording)).stream().collect()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer": the recorder writes none (flat memory); streamed here
+        return rc.RrdReader(str(args.recording)).stream().collect()
 
 
 def _data_columns(store, contents) -> dict[str, int]:

@@ -28,6 +28,8 @@ def test_packaged_snake_config() -> None:
     assert {j.model.name for j in cfg.joints} == {"DM8009"}
     assert cfg.bus.interface == "virtual"
     assert cfg.bus.reply_timeout_s < 0.01  # below the 100 Hz tick
+    # stale: more than 2 exchanges in a row without a reply; the wall-clock bound is a generous backstop
+    assert cfg.safety.max_missed_replies == 2 and cfg.safety.max_reply_age_s == 1.0
 
 
 def test_sign_and_offset_map_both_ways() -> None:
@@ -83,6 +85,10 @@ def test_model_override_and_defaults() -> None:
         (_minimal(torque_limit_nm=-1.0), "torque_limit_nm must be in"),
         (_minimal(kp=30.0, kp_limit=25.0), "exceed kp_limit"),
         ({"models": {"DM4310": {"t_limit": 11.0}}, **_minimal()}, "t_limit"),
+        ({"safety": {"max_missed_replies": 2.5}, **_minimal()}, "max_missed_replies must be a whole number"),
+        ({"safety": {"max_missed_replies": -1}, **_minimal()}, r"max_missed_replies must be in 0\.\.1000"),
+        ({"safety": {"max_missed_replies": 5000}, **_minimal()}, r"max_missed_replies must be in 0\.\.1000"),
+        ({"safety": {"max_reply_age_s": math.nan}, **_minimal()}, "must be positive"),
     ],
 )
 def test_invalid_configs_are_rejected_with_the_field_named(data: dict, match: str) -> None:
@@ -116,6 +122,8 @@ def test_load_from_file(tmp_path) -> None:
         ("joint", "can_id", "four"),
         ("joint", "kp", True),
         ("bus", "interface", 3),
+        ("safety", "max_missed_replies", True),
+        ("safety", "max_missed_replies", "2"),
     ],
 )
 def test_a_value_of_the_wrong_type_names_the_field(section, key, value):
@@ -129,6 +137,6 @@ def test_a_value_of_the_wrong_type_names_the_field(section, key, value):
 
     data = tomllib.loads(resources.files("snaketrack.hardware").joinpath("servos.toml").read_text())
     data = copy.deepcopy(data)
-    (data["bus"] if section == "bus" else data["joints"][0])[key] = value
+    (data[section] if section in ("bus", "safety") else data["joints"][0])[key] = value
     with pytest.raises(ConfigError, match=f"{key} = {value!r} should be"):
         parse_servo_config(data)

@@ -3,6 +3,7 @@ no call hangs (every call returns within a bound far above its timeout)."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -52,6 +53,20 @@ def _errors_of(fb: Feedback, kind: type) -> list[ServoError]:
 
 def _all_limp(sim: SimServos) -> bool:
     return not any(sim.is_enabled(i) for i in sim.can_ids)
+
+
+class _HostClock:
+    """The host's clock (bus and guard) as a stepped clock: it stands still during an exchange and jumps
+    when the test says the host stalled. The simulated servos keep the wall clock and answer as usual."""
+
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def now(self) -> float:
+        return self.t
+
+    def stall(self, seconds: float) -> None:
+        self.t += seconds
 
 
 def test_dropped_reply_is_reported_and_tolerated(config: ServoConfig) -> None:
@@ -176,6 +191,168 @@ def test_servo_going_silent_while_running_trips_the_guard(config: ServoConfig) -
         # Torque off reached every servo still listening; the silent one goes limp by its own watchdog.
         assert not any(sim.is_enabled(i) for i in sim.can_ids if i != 8)
         _assert_commands_in_range(sim, config)
+
+
+def test_silent_servo_is_stale_after_max_missed_replies_exchanges(config: ServoConfig) -> None:
+    # The host's clock stands still, so no reply ever gets old: the count of missed exchanges trips.
+    clock = _HostClock()
+    assert config.safety.max_missed_replies == 2
+    with (
+        SimServos(config) as sim,
+        ServoBus(config, clock=clock.now) as bus,
+        SafetyGuard(bus, handle_signals=False, clock=clock.now) as guard,
+    ):
+        guard.enable()
+        assert guard.cycle(np.zeros(8)).missed.tolist() == [0] * 8
+        sim.silence(3)
+        for missed in (1, 2):  # tolerated: at most max_missed_replies in a row
+            fb = _timed(guard.cycle, np.zeros(8))
+            assert fb.missing == ("j3",) and fb.missed.tolist() == [0, 0, missed, 0, 0, 0, 0, 0]
+        with pytest.raises(
+            StaleFeedback, match=r"3 exchanges in a row from j3 \(safety.max_missed_replies = 2\)"
+        ):
+            _timed(guard.cycle, np.zeros(8))
+        assert guard.estopped
+        assert not any(sim.is_enabled(i) for i in sim.can_ids if i != 3)
+
+
+def test_a_reply_after_misses_resets_the_count(config: ServoConfig) -> None:
+    clock = _HostClock()
+    with (
+        SimServos(config) as sim,
+        ServoBus(config, clock=clock.now) as bus,
+        SafetyGuard(bus, handle_signals=False, clock=clock.now) as guard,
+    ):
+        guard.enable()
+        for _ in range(3):  # two misses, then an answer, three times over: never three in a row
+            sim.drop_replies(5, count=2)
+            assert _timed(guard.cycle, np.zeros(8)).missed[4] == 1
+            assert _timed(guard.cycle, np.zeros(8)).missed[4] == 2
+            clock.stall(
+                2.0
+            )  # past the late-reply window (deadline 0.9 s + 0.45 s): the next reply is trusted
+            fb = _timed(guard.cycle, np.zeros(8))
+            assert fb.ok and fb.missed[4] == 0
+        assert not guard.estopped
+
+
+def test_a_lockstep_bus_bounds_its_wait_in_wall_clock_seconds(config: ServoConfig) -> None:
+    # A lockstep clock stands still during an exchange: real_wait_s bounds the wait instead, and the stepped
+    # deadline still decides nothing by itself (a reply that comes within the wait is credited).
+    clock = _HostClock()
+    with pytest.raises(ServoError, match="real_wait_s"):
+        ServoBus(config, clock=clock.now, real_wait_s=0.0)
+    with SimServos(config) as sim, ServoBus(config, clock=clock.now, real_wait_s=0.3) as bus:
+        bus.enable()
+        assert _timed(bus.cycle, np.zeros(8)).ok
+        sim.silence(6)
+        fb = _timed(bus.cycle, np.zeros(8))
+        assert fb.missing == ("j6",) and fb.missed[5] == 1
+
+
+def test_host_stall_between_ticks_is_not_stale(config: ServoConfig) -> None:
+    # The host stalls 3 s between ticks (as this machine's whole process did under load), longer than the
+    # suite's 2.5 s reply-age backstop: the servos still answer every exchange, so nothing is stale.
+    clock = _HostClock()
+    assert config.safety.max_reply_age_s < 3.0
+    with (
+        SimServos(config) as sim,
+        ServoBus(config, clock=clock.now) as bus,
+        SafetyGuard(bus, handle_signals=False, clock=clock.now, watchdog=False) as guard,
+    ):
+        guard.enable()
+        for _ in range(5):
+            clock.stall(3.0)
+            fb = _timed(guard.cycle, np.full(8, 0.1))
+            assert fb.ok and fb.missed.max() == 0
+        assert not guard.estopped and not _all_limp(sim)
+
+
+def test_host_stall_with_a_lost_reply_is_one_missed_exchange(config: ServoConfig) -> None:
+    # The exchange a stall interrupts may lose a reply. By seconds that reply is 3 s old: a wall-clock bound
+    # stops here whenever the stall outlasts it (the deploy loop's old 2.5 control periods, 125 ms, did
+    # under load). By exchanges it is one miss. The backstop is off here to show the count alone; at its
+    # default (1 s) it would stop this case too.
+    cfg = config.replace_safety(max_reply_age_s=math.inf)
+    clock = _HostClock()
+    with (
+        SimServos(cfg) as sim,
+        ServoBus(cfg, clock=clock.now) as bus,
+        SafetyGuard(bus, handle_signals=False, clock=clock.now, watchdog=False) as guard,
+    ):
+        guard.enable()
+        for _ in range(3):
+            clock.stall(3.0)
+            sim.drop_replies(3, count=1)
+            fb = _timed(guard.cycle, np.zeros(8))
+            assert fb.missing == ("j3",) and fb.age_s[2] >= 3.0 and fb.missed[2] == 1
+            clock.stall(3.0)
+            fb = _timed(guard.cycle, np.zeros(8))
+            assert fb.ok and fb.missed.max() == 0
+        assert not guard.estopped
+
+
+class _DescheduledHost:
+    """The host's bus, read by a host that is descheduled once the commands are out: once every reply is
+    waiting in its queue, the host's clock jumps past the exchange's deadline before it reads them."""
+
+    def __init__(self, inner, clock: _HostClock, replies: int = 8) -> None:
+        self.inner, self.clock, self.replies = inner, clock, replies
+        self.stall_s = 0.0
+        self._sent = False
+
+    def send(self, msg, timeout=None) -> None:
+        self.inner.send(msg, timeout)
+        self._sent = True
+
+    def recv(self, timeout=None):
+        stall, self._sent = self._sent and self.stall_s, False  # the first read after the commands went out
+        if stall:
+            deadline = time.monotonic() + HANG_BOUND_S / 3
+            while self.inner.queue.qsize() < self.replies and time.monotonic() < deadline:
+                time.sleep(0.005)
+            self.clock.stall(self.stall_s)
+        return self.inner.recv(timeout)
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
+def test_replies_waiting_when_a_stalled_host_reads_them_are_not_missed(config: ServoConfig) -> None:
+    # The host sends, is descheduled past the deadline, then finds every reply waiting: they answer this
+    # exchange's command (no joint owed an earlier reply), so they count, and nothing is stale.
+    clock = _HostClock()
+    host = _DescheduledHost(open_bus(config.bus), clock)
+    with SimServos(config), ServoBus(config, bus=host, clock=clock.now) as bus:
+        with SafetyGuard(bus, handle_signals=False, clock=clock.now, watchdog=False) as guard:
+            guard.enable()
+            host.stall_s = 3.0  # far past the 0.9 s reply timeout
+            for _ in range(4):
+                fb = _timed(guard.cycle, np.zeros(8))
+                assert fb.ok and fb.missed.max() == 0
+            assert bus.stats.read_late == 32 and bus.stats.late_replies == 0 and not guard.estopped
+    host.shutdown()
+
+
+def test_a_reply_read_late_from_a_joint_that_owes_one_is_not_trusted(config: ServoConfig) -> None:
+    # j3 missed its last reply, which may still come: read after the deadline, a reply of j3 cannot be told
+    # from that late one, so it is dropped (the other joints' are credited).
+    cfg = config.replace_bus(late_reply_s=0.95)
+    clock = _HostClock()
+    host = _DescheduledHost(open_bus(cfg.bus), clock)
+    with SimServos(cfg) as sim, ServoBus(cfg, bus=host, clock=clock.now) as bus:
+        bus.enable()
+        sim.drop_replies(3, count=1)
+        assert _timed(bus.cycle, np.zeros(8)).missing == ("j3",)
+        # Read past the next exchange's 0.9 s deadline, inside j3's window (the first deadline + 0.95 s).
+        host.stall_s = 1.2
+        fb = _timed(bus.cycle, np.zeros(8))
+        assert fb.missing == ("j3",) and fb.missed[2] == 2 and bus.stats.late_replies == 1
+        assert bus.stats.read_late == 7
+    host.shutdown()
 
 
 def test_servo_reporting_a_fault_trips_the_guard(config: ServoConfig) -> None:
