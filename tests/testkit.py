@@ -2,9 +2,12 @@
 
 - :func:`make_policy_file`: a random-weight ONNX policy file with the exporter's metadata.
 - :func:`make_foreign_onnx`: a valid ONNX file that snaketrack did not write (no metadata).
+- :func:`default_sigint`: ``preexec_fn`` for a child process that must take Ctrl-C as a terminal gives it.
 """
 
 from __future__ import annotations
+
+import signal
 
 import numpy as np
 import onnx
@@ -58,3 +61,12 @@ def make_foreign_onnx(path):
     )  # fmt: skip
     onnx.save(helper.make_model(graph), str(path))
     return path
+
+
+def default_sigint() -> None:
+    """Give a child process SIGINT's default disposition (``subprocess.Popen(preexec_fn=default_sigint)``).
+
+    A shell starts background jobs (``make test &``, some CI runners) with SIGINT ignored, children inherit
+    that, and Python then installs no KeyboardInterrupt handler: a test that sends Ctrl-C to a child would
+    measure how the suite was launched, not the code."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from testkit import default_sigint
 
 from snaketrack import cli
 from snaketrack.deploy import deploy_cli, inspect_cli
@@ -69,7 +70,7 @@ def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path):
             "sys.exit(snaketrack.cli.main(['deploy', '--bus', 'sim', '--policy', 'baseline', '--no-record', "
             "'--duration', '5']))")  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)  # fmt: skip
     assert proc.stderr.readline().strip() == "ready"
     time.sleep(0.3)  # inside main(): its imports alone take longer than this, the loop far longer
     proc.send_signal(signal.SIGINT)

@@ -42,10 +42,13 @@ def test_signal_on_an_endless_run(tmp_path, signum, reason):
             os.kill(os.getpid(), signum)  # the guard's handler raises in this (the main) thread
 
     args = fast_args(tmp_path, policy="baseline", duration=math.inf)
+    before = signal.getsignal(
+        signal.SIGINT
+    )  # default_int_handler, or SIG_IGN when launched in the background
     summary, code = build_and_run(args, on_tick=on_tick)
     _check_normal_stop(args, summary, code, reason)
     assert 30 - 10 <= summary["ticks"] <= 30 - 10 + 1  # 10 ramp ticks, then the run until tick 30
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
 
 
 def test_end_of_video_file(tmp_path, capsys):

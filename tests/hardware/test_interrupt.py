@@ -12,6 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
+from testkit import default_sigint
 
 from snaketrack.hardware import mit_protocol as mit
 
@@ -27,6 +28,7 @@ def _run_and_interrupt(tmp_path: Path, signum: int, mode: str) -> tuple[int, lis
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=default_sigint,
     )
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 30.0)

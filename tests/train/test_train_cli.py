@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from testkit import make_foreign_onnx
+from testkit import default_sigint, make_foreign_onnx
 
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train import train_cli
@@ -243,7 +243,8 @@ def _train_subprocess(run_dir: Path, *extra: str) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     argv = [sys.executable, "-m", "snaketrack.cli", "train", "--run-dir", str(run_dir), "--total-steps",
             "1000000", *TINY, *extra]  # fmt: skip
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=default_sigint)  # fmt: skip
 
 
 def _wait_for_line(proc: subprocess.Popen, prefix: str, timeout_s: float) -> list[str]:
