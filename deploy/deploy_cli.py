@@ -199,6 +199,7 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
     """Check the input, open everything, pre-flight, run the loop, close everything. Returns (summary,
     exit code). Raises :class:`~snaketrack.deploy.preflight.PreflightError` (and the file and servo errors
     of loading) before any servo is enabled."""
+    from snaketrack.controller import controller_head_speed
     from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
     from snaketrack.deploy.clocks import RealClock, SteppedClock
     from snaketrack.deploy.loop import DeployLoop, LoopConfig
@@ -283,9 +284,10 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             w, h = args.camera_size
             camera = OpenCVCamera(parse_camera_spec(args.camera), width=w, height=h, fps=args.camera_fps)
         closers.append(camera.close)
-        trained_on = getattr(controller, "head_speed_source", "velocimeter")
         use_sim_speed = args.head_speed == "sim" or (
-            args.head_speed == "auto" and sim is not None and trained_on == "velocimeter"
+            args.head_speed == "auto"
+            and sim is not None
+            and controller_head_speed(controller) == "velocimeter"
         )
         head_speed = SimHeadSpeed(sim) if use_sim_speed else KinematicHeadSpeed()
         # Lockstep: the stepped clock stands still while the bus waits, so the wait is bounded in wall-clock

@@ -22,6 +22,7 @@ import numpy as np
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, target_mask
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.policy_file import HEAD_SPEED_SOURCE_DEFAULT
 from snaketrack.task import TASK
 
 
@@ -67,6 +68,13 @@ class Controller(Protocol):
 
     def act(self, sensed: Sensed) -> np.ndarray:
         """Joint targets (rad), shape (num_joints,), head to tail."""
+
+
+def controller_head_speed(controller: Controller) -> str:
+    """The head-speed source a controller is to be given: the one a policy trained on (its
+    ``head_speed_source``), else the simulator's velocimeter (what every earlier policy trained on).
+    The evaluation env and the deploy loop on the simulated robot both ask this."""
+    return getattr(controller, "head_speed_source", HEAD_SPEED_SOURCE_DEFAULT)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from snaketrack.controller import Controller, Sensed
+from snaketrack.controller import Controller, Sensed, controller_head_speed
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule
@@ -89,12 +89,6 @@ def controller_camera(controller: Controller) -> str:
     return getattr(controller, "camera", "raycast")
 
 
-def controller_head_speed(controller: Controller) -> str:
-    """The env head-speed source for a controller: the one a policy trained on (``head_speed_source``),
-    else the simulator's velocimeter."""
-    return getattr(controller, "head_speed_source", "velocimeter")
-
-
 def _pace_rule(pace: str | PaceRule) -> PaceRule:
     return pace if isinstance(pace, PaceRule) else PaceRule(mode=pace)
 
@@ -123,7 +117,7 @@ def run_episode(
         randomization: domain randomization, None (off) for evaluation.
         scene: the world's colours and lights (None: the nominal SceneSpec()).
         render_size: (width, height) of the rendered camera's frame (None: the env's default, 128 x 80).
-        head_speed: "kinematic" or "velocimeter"; None asks the controller (:func:`controller_head_speed`).
+        head_speed: "kinematic" or "velocimeter"; None asks the controller (:func:`snaketrack.controller.controller_head_speed`).
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """

@@ -312,20 +312,27 @@ def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int 
             "result": {"best_steps": best["steps"], "best_figures": best["figures"], "end_steps": end}}  # fmt: skip
 
 
-def score_candidate(policy: Path, cfg: SelectStage) -> dict:
-    """A policy file on the selection's validation runs: random tracks `cfg.seeds` at each constant pace."""
+def pace_runs(policy: Path, seeds: tuple[int, ...], paces: tuple[float, ...], steps: int) -> list[dict]:
+    """A policy file on random tracks `seeds`, the target at each constant pace (m/s): one
+    :func:`pace_figures` row per run (the selection's validation runs and the pace table)."""
     from snaketrack.onnx_policy import OnnxPolicyController
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.evaluation import run_episode
 
-    runs = []
-    for seed in cfg.seeds:
-        for speed in cfg.paces:
+    rows = []
+    for seed in seeds:
+        for speed in paces:
             tr = run_episode(OnnxPolicyController(policy), "random", seed, PaceRule("constant", speed=speed),
-                             steps=cfg.steps)  # fmt: skip
-            runs.append(
-                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, cfg.steps)}
+                             steps=steps)  # fmt: skip
+            rows.append(
+                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, steps)}
             )
+    return rows
+
+
+def score_candidate(policy: Path, cfg: SelectStage) -> dict:
+    """A policy file on the selection's validation runs, ranked by :func:`ranking`."""
+    runs = pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
     return {"policy": str(policy), "runs": runs, **ranking(runs)}
 
 
@@ -343,12 +350,17 @@ def pace_figures(distance: np.ndarray, bearing: np.ndarray, visible: np.ndarray,
             "std_after_settle_m": float(after.std()) if after.size else math.nan}  # fmt: skip
 
 
+def within_pace_bar(row: dict) -> bool:
+    """Issue 15's pace bar for one run: kept, mean after settle 4.0 +- 0.2 m and std <= 0.3 m."""
+    return bool(row["kept"] and abs(row["mean_after_settle_m"] - TASK.desired_distance_m) <= 0.2
+                and row["std_after_settle_m"] <= 0.3)  # fmt: skip
+
+
 def ranking(runs: list[dict]) -> dict:
     """Sort key of a candidate: every run kept first, then the number of runs within the pace bar
-    (mean after settle 4.0 +- 0.2 m, std <= 0.3 m), then the mean ATE (lower is better)."""
+    (:func:`within_pace_bar`), then the mean ATE (lower is better)."""
     kept = sum(r["kept"] for r in runs)
-    within = sum(r["kept"] and abs(r["mean_after_settle_m"] - TASK.desired_distance_m) <= 0.2
-                 and r["std_after_settle_m"] <= 0.3 for r in runs)  # fmt: skip
+    within = sum(within_pace_bar(r) for r in runs)
     return {"kept": kept, "within_bar": within, "mean_ate": float(np.mean([r["ate"] for r in runs]))}
 
 
@@ -380,10 +392,7 @@ def select(recipe: Recipe, run_dir: Path, stages: list[Path]) -> dict:
 
 
 def evaluate(recipe: Recipe, run_dir: Path) -> dict:
-    from snaketrack.onnx_policy import OnnxPolicyController
-    from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.eval_cli import main as eval_main
-    from snaketrack.train.evaluation import run_episode
 
     cfg = recipe.evaluate
     policy = run_dir / POLICY_FILE
@@ -394,19 +403,7 @@ def evaluate(recipe: Recipe, run_dir: Path) -> dict:
     if eval_main(argv) != 0:
         raise RuntimeError(f"snaketrack eval {' '.join(argv)} failed")
     report = json.loads((out / "report.json").read_text())
-    pace_rows = []
-    for seed in cfg.pace_seeds:
-        for speed in cfg.paces:
-            tr = run_episode(
-                OnnxPolicyController(policy),
-                "random",
-                seed,
-                PaceRule("constant", speed=speed),
-                steps=cfg.steps,
-            )
-            pace_rows.append(
-                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, cfg.steps)}
-            )
+    pace_rows = pace_runs(policy, cfg.pace_seeds, cfg.paces, cfg.steps)
     summary = {
         "test_tracks": bar_on_test_tracks(report),
         "pace_table": pace_rows,
@@ -441,11 +438,8 @@ def bar_on_test_tracks(report: dict) -> dict:
 
 
 def pace_bar(rows: list[dict]) -> dict:
-    """Issue 15's pace table bar: at every pace, kept, mean after settle 4.0 +- 0.2 m and std <= 0.3 m."""
-    met = [
-        r["kept"] and abs(r["mean_after_settle_m"] - 4.0) <= 0.2 and r["std_after_settle_m"] <= 0.3
-        for r in rows
-    ]
+    """Issue 15's pace table bar: every run :func:`within_pace_bar`."""
+    met = [within_pace_bar(r) for r in rows]
     return {"met": bool(all(met)), "runs_met": int(sum(met)), "runs": len(rows)}
 
 
@@ -469,7 +463,8 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
     def self_demos() -> dict:
         from snaketrack.train.export import export_onnx
 
-        teacher = export_onnx(anchored_dir / "best" / "model.zip", anchored_dir / "best" / "policy.onnx")
+        best = anchored_dir / "best" / "model.zip"
+        teacher = export_onnx(best, best.with_suffix(".onnx"))  # the name select() looks for: exported once
         return demonstrations(recipe, self_dir, seed + 200, recipe.self_demos.samples,
                               recipe.self_demos.action_noise, teacher_policy=str(teacher))  # fmt: skip
 
