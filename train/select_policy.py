@@ -18,6 +18,7 @@ import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import tyro
@@ -69,6 +70,55 @@ def score_controller(
     }
 
 
+BAR_MEAN_TOLERANCE_M = 0.15
+"""The policy bar on each test track (issue 4): mean distance within 4 m +- this (m) ..."""
+BAR_MAX_STD_M = 0.30
+"""... and its std (m) at most this, over the whole 3000-step run, as the report computes them."""
+
+
+def score_policy_bar(
+    path: Path, steps: int = 3000, seeds: tuple[int, ...] = VALIDATION_SEEDS, track: str = "mixed"
+) -> dict:
+    """The policy bar's measures of one ONNX policy on validation tracks `track` with `seeds`, in the test
+    report's protocol (no randomization, constant pace, `steps` steps): per run the mean and std of the
+    distance over the whole run and the ATE; ``within_bar`` counts the runs that keep the target with the
+    mean within 4 m +- BAR_MEAN_TOLERANCE_M and the std at most BAR_MAX_STD_M. ``mixed`` tracks are of every
+    kind the test tracks are (polylines, sines, zigzags, lines) with other shapes and seeds."""
+    from snaketrack.metrics import DESIRED_DISTANCE, ate
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.train.evaluation import run_episode
+
+    runs = []
+    for seed in seeds:
+        tr = run_episode(OnnxPolicyController(path), track, seed, "constant", steps=steps)
+        d = tr.distance
+        runs.append({"seed": seed, "kept": tr.end_reason == "steps", "mean_m": float(d.mean()),
+                     "std_m": float(d.std()), "ate": ate(d, tr.bearing)})  # fmt: skip
+    within = [
+        r["kept"]
+        and abs(r["mean_m"] - DESIRED_DISTANCE) <= BAR_MEAN_TOLERANCE_M
+        and r["std_m"] <= BAR_MAX_STD_M
+        for r in runs
+    ]
+    return {
+        "policy": str(path),
+        "track": track,
+        "kept": int(sum(r["kept"] for r in runs)),
+        "runs": len(runs),
+        "within_bar": int(sum(within)),
+        "ate": float(np.mean([r["ate"] for r in runs])),
+        "worst_std_m": float(max(r["std_m"] for r in runs)),
+        "worst_mean_error_m": float(max(abs(r["mean_m"] - DESIRED_DISTANCE) for r in runs)),
+        "per_run": runs,
+    }
+
+
+def rank_by_bar(rows: list[dict]) -> list[dict]:
+    """`rows` (from :func:`score_policy_bar`) best first: every run kept, then the most runs within the bar,
+    then the lowest mean ATE."""
+    return sorted(rows, key=lambda r: (r["kept"] < r["runs"], -r["within_bar"], r["ate"]))
+
+
 def rank(rows: list[dict], max_distance_bias_m: float = MAX_DISTANCE_BIAS_M) -> list[dict]:
     """`rows` (from :func:`score_policy`) best first: every run kept, then |distance_bias_m| within bound,
     then the lowest mean ATE."""
@@ -97,7 +147,14 @@ class SelectArgs:
     """Rank a policy whose mean distance after the start (runs without randomization) is off 4 m by more
     than this (m) after every policy within it."""
     with_baseline: bool = False
-    """Also score the tuned gait-equation baseline (on the same 32-pixel row), for reference; never chosen."""
+    """Also score the tuned gait-equation baseline (on the same 32-pixel row), for reference; never chosen
+    (rule "ate" only)."""
+    rule: Literal["ate", "bar"] = "ate"
+    """"ate": the mean ATE on random tracks with and without randomization, distance bias bounded (the rule
+    the shipped file was chosen by). "bar": the most validation runs within the policy bar (mean 4 +- 0.15 m,
+    std <= 0.3 m over the run), then the ATE, on `track` in the test protocol (`steps` 3000 is its length)."""
+    track: str = "random"
+    """Track kind of the validation runs for rule "bar" ("mixed": every kind the test tracks are)."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,6 +169,13 @@ def main(argv: list[str] | None = None) -> int:
             f"select_policy: seeds {leaked} are the evaluation report's; choose validation seeds outside them"
         )
         return 2
+    if args.rule == "bar":
+        rows = rank_by_bar([score_policy_bar(p, args.steps, args.seeds, args.track) for p in args.policies])
+        for r in rows:
+            print(f"{r['policy']:<40} within bar {r['within_bar']}/{r['runs']}  kept {r['kept']}/{r['runs']}  "
+                  f"ATE {r['ate']:.4f}  worst std {r['worst_std_m']:.3f} m  worst |mean - 4| "
+                  f"{r['worst_mean_error_m']:.3f} m")  # fmt: skip
+        return _finish(args, rows, [])
     rows = rank([score_policy(p, args.steps, args.seeds) for p in args.policies], args.max_distance_bias_m)
     reference = []
     if args.with_baseline:
@@ -127,6 +191,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['policy']:<40} ATE {r['ate']:.4f}  kept {r['kept']}/{r['runs']}  "
             f"|d-4| {r['mean_distance_error_m']:.3f} m  bias {r['distance_bias_m']:+.3f} m"
         )
+    return _finish(args, rows, reference)
+
+
+def _finish(args: SelectArgs, rows: list[dict], reference: list[dict]) -> int:
+    """Print the best, write the report and the copies the arguments ask for."""
     best = Path(rows[0]["policy"])
     print(f"best: {best}")
     if args.report is not None:
@@ -134,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         args.report.write_text(
             json.dumps(
                 {
+                    "rule": args.rule,
+                    "track": args.track if args.rule == "bar" else "random",
                     "validation_seeds": args.seeds,
                     "steps": args.steps,
                     "max_distance_bias_m": args.max_distance_bias_m,

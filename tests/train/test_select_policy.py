@@ -82,3 +82,39 @@ def test_rank_puts_lost_runs_last_and_a_distance_bias_after_every_unbiased_polic
     # A wider bound ranks on the ATE alone (lost runs still last).
     order = [r["policy"] for r in select_policy.rank(rows, max_distance_bias_m=0.2)]
     assert order == ["biased_best_ate", "unbiased", "biased_back", "unbiased_worse", "lost"]
+
+
+def test_bar_rule_counts_runs_within_the_bar_on_mixed_tracks(tmp_path):
+    random_weights = make_policy_file(tmp_path / "random.onnx", seed=3)
+    report = tmp_path / "bar.json"
+    argv = [str(random_weights), str(DEFAULT_POLICY), "--rule", "bar", "--track", "mixed",
+            "--steps", "400", "--seeds", "2001", "2002", "--report", str(report)]  # fmt: skip
+    assert select_policy.main(argv) == 0
+    data = json.loads(report.read_text())
+    assert data["rule"] == "bar" and data["track"] == "mixed"
+    best = data["ranking"][0]
+    assert best["policy"] == str(DEFAULT_POLICY) and best["kept"] == 2
+    for row in data["ranking"]:
+        runs = row["per_run"]
+        assert [r["seed"] for r in runs] == [2001, 2002]
+        within = sum(
+            r["kept"]
+            and abs(r["mean_m"] - 4.0) <= select_policy.BAR_MEAN_TOLERANCE_M
+            and r["std_m"] <= select_policy.BAR_MAX_STD_M
+            for r in runs
+        )
+        assert row["within_bar"] == within
+        assert row["worst_std_m"] == max(r["std_m"] for r in runs)
+
+
+def test_rank_by_bar_puts_lost_runs_last_then_most_within_then_ate():
+    def row(name, within, ate, kept=4):
+        return {"policy": name, "within_bar": within, "ate": ate, "kept": kept, "runs": 4}
+
+    rows = [
+        row("lost", 4, 0.001, kept=3),
+        row("two", 2, 0.002),
+        row("four_worse", 4, 0.009),
+        row("four", 4, 0.005),
+    ]
+    assert [r["policy"] for r in select_policy.rank_by_bar(rows)] == ["four", "four_worse", "two", "lost"]
