@@ -101,7 +101,7 @@ def handoff(n: int = 300) -> np.ndarray:
     return np.array(out)
 
 
-PARTS = ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick")
+PARTS = ("preprocess", "inference", "bus", "log", "compute", "reply_wait", "tick", "gc")
 
 
 def parts(cols: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:

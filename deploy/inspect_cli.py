@@ -159,7 +159,7 @@ def summarize_recording(
         c = c[np.isfinite(c)]
         out.update(latency_ms_p50=float(np.percentile(c, 50)), latency_ms_p99=float(np.percentile(c, 99)),
                    latency_ms_max=float(c.max()))  # fmt: skip
-        for part in ("preprocess", "inference", "bus", "log", "reply_wait"):
+        for part in ("preprocess", "inference", "bus", "log", "reply_wait", "gc"):
             col = columns.get(f"/loop/{part}_ms")
             if col is not None:
                 out[f"{part}_ms_p50"] = float(np.nanpercentile(col[run, 0], 50))

@@ -41,6 +41,7 @@ import numpy as np
 
 from snaketrack.controller import Controller, Sensed
 from snaketrack.deploy.camera_source import CameraError, CameraSource, EndOfVideo
+from snaketrack.deploy.collector import CollectorConfig, PacedCollector
 from snaketrack.deploy.preflight import PreflightError, check_controller
 from snaketrack.deploy.search import MODE_POLICY, MODE_SEARCH, SearchConfig, SearchTimedOut, TargetSearch
 from snaketrack.hardware.servo_errors import ServoError
@@ -85,6 +86,9 @@ class LoopConfig:
     answer only to commands, so without it the controller sees the state of one period ago, while the
     training env observes the state at the moment it acts (sim-to-sim, 600 steps: deploy ATE 0.037 stale
     vs 0.018 in the env)."""
+    collector: CollectorConfig | None = CollectorConfig()
+    """Garbage collection in each run tick's slack instead of wherever allocations trigger it
+    (:mod:`snaketrack.deploy.collector`); None leaves Python's automatic collection on."""
 
     def __post_init__(self):
         if self.stop_mode not in ("hold", "limp"):
@@ -182,6 +186,7 @@ class DeployLoop:
         self.search = TargetSearch(config.search)
         self.mode = MODE_POLICY
         """MODE_POLICY or MODE_SEARCH (:mod:`snaketrack.deploy.search`) at the last run tick."""
+        self._collector = None if config.collector is None else PacedCollector(config.collector)
 
     # -- timing ------------------------------------------------------------------------------------------
     def _wait_tick(self) -> float:
@@ -228,7 +233,13 @@ class DeployLoop:
             self._feedback = self.guard.enable()
             self._t0 = self.clock.now()
             self._ramp()
-            self._run()
+            try:
+                if self._collector is not None:
+                    self._collector.start()
+                self._run()
+            finally:
+                if self._collector is not None:
+                    self._collector.stop()
             self._stop("duration reached", fault=False)
         except KeyboardInterrupt:
             self._stop("SIGINT (Ctrl-C) received", fault=False, healthy=False)
@@ -285,7 +296,7 @@ class DeployLoop:
         cfg, st, rec = self.config, self.stats, self.recorder
         n_ticks = math.inf if math.isinf(cfg.duration_s) else round(cfg.duration_s / cfg.period_s)
         run_k = 0
-        log_s = 0.0
+        log_s = gc_s = 0.0
         n = POLICY_INTERFACE.num_joints
         while run_k < n_ticks:
             late = self._wait_tick()
@@ -300,6 +311,8 @@ class DeployLoop:
             # The simulated world as the camera saw it (recording and tracking; the robot has none): read
             # once, outside the compute window it would otherwise be charged to through the log hand-off.
             world = self.sim.state() if self.sim is not None else None
+            if rec is not None:
+                rec.hold()  # the writer thread waits until the commands are out
             t_start = time.perf_counter()
             fb = self.guard.cycle(self._last_cmd) if cfg.fresh_feedback else self._feedback
             t_fb = time.perf_counter()
@@ -324,6 +337,8 @@ class DeployLoop:
             self._feedback = self.guard.cycle(targets)
             self._last_cmd = self.guard.filter.previous
             t_bus = time.perf_counter()
+            if rec is not None:
+                rec.release()
             t_out = t_bus - self._feedback.reply_wait_s  # the command frames are out
             compute = t_out - t_start + log_s  # frame to CAN frames out (what the benchmark's goal is on)
             tick = t_bus - t_start + log_s  # ... plus the wait for the servos' replies
@@ -354,6 +369,7 @@ class DeployLoop:
                     "/loop/reply_wait_ms": self._feedback.reply_wait_s * 1e3, "/loop/tick_ms": tick * 1e3,
                     "/loop/log_ms": log_s * 1e3, "/loop/late_ms": late * 1e3, "/loop/overrun": float(tick > cfg.period_s),
                     "/loop/reply_age_ms": age * 1e3, "/loop/log_queue": float(rec.pending),
+                    "/loop/gc_ms": gc_s * 1e3,
                 }  # fmt: skip
                 image = run_k % cfg.log_every == 0
                 rec.log_tick(self._k, self._now(), scalars, frame if image else None, row if image else None,
@@ -364,6 +380,8 @@ class DeployLoop:
             st.ticks += 1
             run_k += 1
             self._k += 1
+            if self._collector is not None:  # in the slack before the next tick; logged with the next tick
+                gc_s = self._collector.collect()
 
     def _act(self, sensed: Sensed) -> tuple[np.ndarray, np.ndarray]:
         """The controller's targets (rad, (num_joints,)) and the row it saw (from its observation when it
@@ -389,6 +407,7 @@ class DeployLoop:
         level = "ERROR" if fault else "INFO"
         log.log(logging.ERROR if fault else logging.INFO, "stopping: %s", reason)
         if self.recorder is not None:
+            self.recorder.release()  # a tick that failed inside its compute window
             try:
                 self.recorder.fault(self._k, self._now(), f"stop: {reason}", level=level)
             except Exception:  # noqa: BLE001 - an exit path

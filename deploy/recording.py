@@ -51,9 +51,9 @@ import numpy as np
 
 TIMING_ENTITIES = (
     "/loop/compute_ms", "/loop/preprocess_ms", "/loop/inference_ms", "/loop/bus_ms", "/loop/log_ms",
-    "/loop/reply_wait_ms", "/loop/tick_ms", "/loop/late_ms", "/loop/reply_age_ms",
+    "/loop/reply_wait_ms", "/loop/tick_ms", "/loop/late_ms", "/loop/reply_age_ms", "/loop/gc_ms",
 )  # fmt: skip
-"""The per-tick timings (ms)."""
+"""The per-tick timings (ms); gc_ms is the garbage collection in the previous tick's slack."""
 SCALAR_ENTITIES = (
     "/policy/obs", "/policy/action", "/joints/commanded", "/joints/measured", "/joints/velocity",
     "/joints/temperature_c", *TIMING_ENTITIES, "/loop/overrun", "/loop/log_queue", "/loop/phase", "/loop/mode",
@@ -62,6 +62,8 @@ SCALAR_ENTITIES = (
 """Every per-tick scalar entity the recorder may write."""
 
 APPLICATION_ID = "snaketrack_deploy"
+HOLD_MAX_S = 0.1
+"""Longest (s) the writer waits for the loop's :meth:`Recorder.release` before writing anyway."""
 
 log = logging.getLogger(__name__)
 
@@ -213,6 +215,8 @@ class Recorder:
         """Items the writer failed to log (each also logged as an exception)."""
         self._queue: queue.SimpleQueue | None = None
         self._writer: threading.Thread | None = None
+        self._may_write = threading.Event()
+        self._may_write.set()
         if background:
             self._queue = queue.SimpleQueue()
             self._writer = threading.Thread(target=self._write_loop, name="rerun-writer", daemon=True)
@@ -239,6 +243,16 @@ class Recorder:
         """Items queued for the writer and not yet written (0 without a writer thread)."""
         return 0 if self._queue is None else self._queue.qsize()
 
+    def hold(self) -> None:
+        """The loop's compute window begins: the writer thread starts no new item until :meth:`release`
+        (or for at most ``HOLD_MAX_S``). Python runs one thread at a time, so a writer busy in a tick's
+        window takes the interpreter from the loop: in lockstep runs that was most of the compute p99."""
+        self._may_write.clear()
+
+    def release(self) -> None:
+        """The compute window is over (the commands are out): the writer may go on. Safe to call twice."""
+        self._may_write.set()
+
     def _write_loop(self) -> None:
         while True:
             try:
@@ -247,6 +261,7 @@ class Recorder:
                 continue
             if item is None:
                 return
+            self._may_write.wait(HOLD_MAX_S)
             fn, args = item
             try:
                 fn(*args)

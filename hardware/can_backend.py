@@ -7,15 +7,51 @@ virtual bus could end up on a real one.
 
 from __future__ import annotations
 
+import queue
+import time
 from typing import Any
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 from snaketrack.hardware.servo_config import BusConfig
 from snaketrack.hardware.servo_errors import ServoError
 
 VIRTUAL_RX_QUEUE = 4096
 """Frames a virtual bus holds before a sender's ``send(timeout=...)`` fails; bounds memory on a flood."""
+
+
+class CopyingVirtualBus(VirtualBus):
+    """python-can's virtual bus whose ``send`` copies each frame with the Message constructor (an
+    independent frame per receiver, every field as VirtualBus sets it) rather than ``copy.deepcopy``."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is self.queue and not self.receive_own_messages:
+                continue
+            copy = can.Message(
+                timestamp=timestamp,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=msg.is_extended_id,
+                is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame,
+                channel=self.channel_id,
+                dlc=msg.dlc,
+                data=bytearray(msg.data),  # the constructor keeps a bytearray as given: copy it
+                is_fd=msg.is_fd,
+                is_rx=bus_queue is not self.queue,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+            )
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
 
 
 def open_bus(config: BusConfig, **overrides: Any) -> can.BusABC:
@@ -28,6 +64,8 @@ def open_bus(config: BusConfig, **overrides: Any) -> can.BusABC:
         kwargs["rx_queue_size"] = VIRTUAL_RX_QUEUE
     kwargs.update(overrides)
     try:
+        if config.interface == "virtual":
+            return CopyingVirtualBus(channel=config.channel, **kwargs)
         return can.Bus(interface=config.interface, channel=config.channel, ignore_config=True, **kwargs)
     except (can.CanError, OSError, ImportError, ValueError) as exc:
         hint = ""

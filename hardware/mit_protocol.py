@@ -424,22 +424,40 @@ def _clamp_temperature(x: float | None) -> int:
 
 def encode_reply(reply: MitReply, model: ServoModel) -> bytes:
     """The payload a servo of ``model`` sends for ``reply`` (the simulated servos use this)."""
-    p = float_to_uint(reply.position, model.position)
-    v = float_to_uint(reply.velocity, model.velocity)
-    t = float_to_uint(reply.torque, model.torque)
+    return encode_reply_values(
+        reply.servo_id, reply.position, reply.velocity, reply.torque, reply.status, reply.t_mos, reply.t_rotor,
+        reply.error_code, model,
+    )  # fmt: skip
+
+
+def encode_reply_values(
+    servo_id: int,
+    position: float,
+    velocity: float,
+    torque: float,
+    status: ServoStatus,
+    t_mos: float | None,
+    t_rotor: float | None,
+    error_code: int | None,
+    model: ServoModel,
+) -> bytes:
+    """:func:`encode_reply` of ``MitReply(servo_id, position, ...)``, without building the reply object (the
+    simulated servos answer every command, 16 times a tick)."""
+    p = float_to_uint(position, model.position)
+    v = float_to_uint(velocity, model.velocity)
+    t = float_to_uint(torque, model.torque)
     body = (p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (t >> 8), t & 0xFF)
     if model.reply_format is not ReplyFormat.DAMIAO:
-        if not 0 <= reply.servo_id <= 0xFF:
-            raise ValueError(f"servo id {reply.servo_id} does not fit a byte")
+        if not 0 <= servo_id <= 0xFF:
+            raise ValueError(f"servo id {servo_id} does not fit a byte")
         if model.reply_format is ReplyFormat.CLASSIC:
-            return bytes((reply.servo_id, *body))
-        code = reply.error_code or 0
+            return bytes((servo_id, *body))
+        code = error_code or 0
         if not 0 <= code <= 0xFF:
             raise ValueError(f"error code {code} does not fit a byte")
-        return bytes((reply.servo_id, *body, _clamp_temperature(reply.t_rotor), code))
-    status = 0 if reply.status is ServoStatus.UNKNOWN else int(reply.status)
-    head = (status << 4) | (reply.servo_id & 0xF)
-    return bytes((head, *body, _clamp_temperature(reply.t_mos), _clamp_temperature(reply.t_rotor)))
+        return bytes((servo_id, *body, _clamp_temperature(t_rotor), code))
+    head = ((0 if status is ServoStatus.UNKNOWN else int(status)) << 4) | (servo_id & 0xF)
+    return bytes((head, *body, _clamp_temperature(t_mos), _clamp_temperature(t_rotor)))
 
 
 def decode_reply(data: bytes | bytearray, model: ServoModel) -> MitReply:

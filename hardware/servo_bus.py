@@ -653,12 +653,14 @@ class ServoBus:
         stats = self._stats
         late_frames, late_replies = self._drain()
         errors: list[ServoError] = []
-        fresh = np.zeros(self._n, dtype=bool)
-        expected = np.zeros(self._n, dtype=bool)
-        paid = np.zeros(self._n, dtype=bool)  # consumed a presumed-late reply during this exchange
+        # Per-joint flags as Python lists (indexed once per frame, twice a tick: numpy's per-element access
+        # costs more than the work), arrays again at the end.
+        fresh = [False] * self._n
+        expected = [False] * self._n
+        paid = [False] * self._n  # consumed a presumed-late reply during this exchange
         registers: dict[int, regs.RegisterFrame] = {}
         sent = send_errors = 0
-        asked = np.zeros(self._n, dtype=bool)
+        asked = [False] * self._n
         for i, data in payloads:
             joint = self._joints[i]
             asked[i] = True
@@ -688,8 +690,10 @@ class ServoBus:
         real_deadline = None if self._real_wait_s is None else time.monotonic() + self._real_wait_s
         # Joints whose late-reply window closed before this exchange: any reply of theirs from now on
         # answers this exchange's command, however late the host reads it.
-        owes_nothing = self._owed_until < deadline - timeout
-        while (expected & ~fresh).any():
+        owes_nothing = (self._owed_until < deadline - timeout).tolist()
+        owed_until = self._owed_until.tolist()
+        pending = sent  # joints sent a command and not yet answered
+        while pending:
             if real_deadline is None:
                 remaining = deadline - self._clock()
             else:
@@ -715,6 +719,7 @@ class ServoBus:
                     if i is not None:
                         fresh[i] = True
                         replies += 1
+                        pending -= 1
                     continue
                 i, reply = self._route(msg)
             except MalformedFrame as exc:
@@ -730,10 +735,10 @@ class ServoBus:
                     # cannot be told from that one (no sequence number); consumed, not trusted.
                     late_replies += 1
                     paid[i] = True
-                    self._owed_until[i] = -math.inf
+                    self._owed_until[i] = owed_until[i] = -math.inf
                     continue
                 read_late += 1  # the host read it late (it was waiting): it answers this command
-            if now <= self._owed_until[i]:
+            if now <= owed_until[i]:
                 # The joint missed a reply and that reply may still be on its way. The MIT protocol carries
                 # no sequence number, so no reply of this joint is trusted until the window has passed.
                 late_replies += 1
@@ -745,7 +750,9 @@ class ServoBus:
             self._store(i, reply, errors)
             fresh[i] = True
             replies += 1
-        missing = expected & ~fresh
+            pending -= 1
+        fresh_joints = np.array(fresh)
+        missing = np.array(expected) & ~fresh_joints
         owe_until = deadline + self.config.bus.late_reply_window_s
         for i in np.flatnonzero(missing):
             j = self._joints[i]
@@ -757,7 +764,7 @@ class ServoBus:
                 )
             )
         # A joint asked and not answered (no reply, a late or malformed one, a failed send) misses one more.
-        self._missed = np.where(fresh, 0, self._missed + asked)
+        self._missed = np.where(fresh_joints, 0, self._missed + np.array(asked))
         self._log.flush()
         self._stats = BusStats(
             exchanges=stats.exchanges + 1,
@@ -770,7 +777,7 @@ class ServoBus:
             send_errors=stats.send_errors + send_errors,
             read_late=stats.read_late + read_late,
         )
-        return _Exchange(fresh, errors, time.perf_counter() - frames_out, registers)
+        return _Exchange(fresh_joints, errors, time.perf_counter() - frames_out, registers)
 
     def _drain(self) -> tuple[int, int]:
         """Read and drop frames that arrived between exchanges (late replies): they would otherwise be
@@ -834,7 +841,7 @@ class ServoBus:
         self,
         msg: can.Message,
         request: tuple[regs.RegisterOp, int | None],
-        expected: np.ndarray,
+        expected: list[bool],
         registers: dict[int, regs.RegisterFrame],
     ) -> int | None:
         """Credit a register reply to the joint that asked; other frames (state replies) are ignored."""

@@ -56,6 +56,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import queue
 import threading
 import time
 from collections import deque
@@ -65,6 +66,7 @@ from typing import Literal, Protocol
 
 import can
 import numpy as np
+from can.interfaces.virtual import channels_lock as virtual_channels_lock
 
 from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
@@ -258,7 +260,12 @@ class SimServos:
     configured gains). ``watchdog_timeout_s``: the firmware watchdog (s) until the host writes a Damiao
     servo's TIMEOUT register (the start-up does), which then rules; None: off, whatever is written.
     ``clock``: seconds, monotonic; pass a fake one to run the physics in lockstep with something else.
-    Starts on construction; :meth:`shutdown` (or the with-block) stops it.
+    ``threaded``: True (default), a thread answers the bus as real servos would, asynchronously; it starts
+    on construction. False (lockstep runs on a stepped clock, where nothing happens between the host's
+    calls): every frame is answered inside the host's ``send`` by the thread that sent it, and
+    :meth:`poll` does the thread's periodic work (physics up to the clock, watchdog, delayed replies). The
+    replies are the same; the thread hand-offs and their scheduling delays are gone. Needs a python-can
+    virtual bus. :meth:`shutdown` (or the with-block) stops either.
     """
 
     def __init__(
@@ -271,6 +278,7 @@ class SimServos:
         max_catch_up_s: float = 0.05,
         bus: can.BusABC | None = None,
         clock: Callable[[], float] = time.monotonic,
+        threaded: bool = True,
     ) -> None:
         self.config = config
         self.can_ids = tuple(j.can_id for j in config.joints)
@@ -293,6 +301,7 @@ class SimServos:
         self._states = self.dynamics.state()
         self._sim_time = self._clock()
         self._delayed: list[tuple[float, can.Message]] = []
+        self._watchdog_at = -math.inf
         self.overruns = 0
         """How many times the physics fell more than ``max_catch_up_s`` behind the wall clock."""
         self.frames_received = 0
@@ -304,8 +313,12 @@ class SimServos:
         self._error: BaseException | None = None
         self._stop = threading.Event()
         self._closed = False
-        self._thread = threading.Thread(target=self._run, name="sim-servos", daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        if threaded:
+            self._thread = threading.Thread(target=self._run, name="sim-servos", daemon=True)
+            self._thread.start()
+        else:
+            self._answer_inline()
 
     # ---------------------------------------------------------------- inspection
 
@@ -406,9 +419,10 @@ class SimServos:
             return
         self._closed = True
         self._stop.set()
-        self._thread.join(timeout)
-        if self._thread.is_alive():
-            log.warning("sim-servos thread did not stop within %s s", timeout)
+        if self._thread is not None:
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                log.warning("sim-servos thread did not stop within %s s", timeout)
         if self._owns_bus:
             self._bus.shutdown()
 
@@ -418,30 +432,64 @@ class SimServos:
     def __exit__(self, *exc_info: object) -> None:
         self.shutdown()
 
-    # ---------------------------------------------------------------- the servo thread
+    # ---------------------------------------------------------------- answering the bus
+
+    def poll(self) -> None:
+        """Unthreaded servos only: what the thread does between frames, now: step the physics up to the
+        clock, run the firmware watchdog, send the delayed replies that are due."""
+        if self._thread is not None:
+            raise RuntimeError("poll() is for SimServos(threaded=False); a thread polls these servos")
+        self._serve(None)
 
     def _run(self) -> None:
-        try:
-            while not self._stop.is_set():
-                timeout = self._poll_s
-                if self._delayed:
-                    timeout = max(0.0, min(timeout, min(t for t, _ in self._delayed) - self._clock()))
+        while not self._stop.is_set() and self._error is None:
+            timeout = self._poll_s
+            if self._delayed:
+                timeout = max(0.0, min(timeout, min(t for t, _ in self._delayed) - self._clock()))
+            try:
                 msg = self._bus.recv(timeout=timeout)
-                now = self._clock()
-                with self._lock:
-                    self._advance(now)
-                    # Every frame already waiting (a tick's commands come in a burst) is answered at once,
-                    # not one per pass, so the last servo of a tick does not wait for the others' passes.
-                    handled = 0
-                    while msg is not None:
-                        self._handle(msg, now)
-                        handled += 1
-                        msg = self._bus.recv(timeout=0.0) if handled < _MAX_BURST else None
-                    self._watchdog(now)
-                self._send_due(now)
+            except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo
+                self._died(exc)
+                return
+            self._serve(msg)
+
+    def _serve(self, msg: can.Message | None) -> None:
+        """Physics up to now, answer ``msg`` (and, threaded, every frame already waiting: a tick's commands
+        come in a burst, and the last servo of a tick should not wait for the others' passes), watchdog,
+        due delayed replies. An error stops the servos for good (:meth:`check` re-raises it)."""
+        if self._error is not None or (self._thread is None and self._stop.is_set()):
+            return
+        try:
+            now = self._clock()
+            with self._lock:
+                self._advance(now)
+                handled = 0
+                while msg is not None:
+                    self._handle(msg, now)
+                    handled += 1
+                    more = self._thread is not None and handled < _MAX_BURST
+                    msg = self._bus.recv(timeout=0.0) if more else None
+                self._watchdog(now)
+            self._send_due(now)
         except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo
-            log.exception("simulated servos stopped")
-            self._error = exc
+            self._died(exc)
+
+    def _died(self, exc: BaseException) -> None:
+        log.error("simulated servos stopped", exc_info=exc)
+        self._error = exc
+
+    def _answer_inline(self) -> None:
+        """Put an inbox that answers each frame at once in place of this bus's receive queue on its
+        virtual channel (python-can's VirtualBus delivers a frame by ``put`` on each receiver's queue)."""
+        bus = self._bus
+        if not (hasattr(bus, "channel") and hasattr(bus, "queue")):
+            raise ValueError(
+                f"SimServos(threaded=False) needs a python-can virtual bus, not {type(bus).__name__}"
+            )
+        inbox = _InlineInbox(self._serve)
+        with virtual_channels_lock:
+            bus.channel[bus.channel.index(bus.queue)] = inbox
+            bus.queue = inbox  # so that the servos' own replies are not delivered back to them
 
     def _advance(self, now: float) -> None:
         """Step the physics until simulated time reaches ``now``."""
@@ -478,8 +526,11 @@ class SimServos:
         return self.watchdog_timeout_s
 
     def _watchdog(self, now: float) -> None:
-        if self.watchdog_timeout_s is None:
+        # Once per clock value: unthreaded servos on a stepped clock are served once per frame, all at the
+        # same time, and a second pass at the same time finds nothing new (a commanded joint is not late).
+        if self.watchdog_timeout_s is None or now == self._watchdog_at:
             return
+        self._watchdog_at = now
         for node in self._nodes:
             limit = self._watchdog_s(node)
             if limit is not None and node.active and now - node.last_command_s > limit:
@@ -535,17 +586,18 @@ class SimServos:
         if node.drop > 0:
             node.drop -= 1
             return
-        reply = mit.MitReply(
-            servo_id=node.can_id if node.is_damiao else node.can_id & 0xFF,
-            position=float(self._states.position_rad[i]) - node.zero_rad,
-            velocity=float(self._states.velocity_rad_s[i]),
-            torque=float(self._states.torque_nm[i]),
-            status=node.status,
-            t_mos=node.t_mos,
-            t_rotor=node.t_rotor,
-            error_code=node.error_code,
+        states = self._states
+        data = mit.encode_reply_values(
+            node.can_id if node.is_damiao else node.can_id & 0xFF,
+            float(states.position_rad[i]) - node.zero_rad,
+            float(states.velocity_rad_s[i]),
+            float(states.torque_nm[i]),
+            node.status,
+            node.t_mos,
+            node.t_rotor,
+            node.error_code,
+            node.model,
         )
-        data = mit.encode_reply(reply, node.model)
         arbitration_id = node.reply_id if node.reply_on is None else node.reply_on
         if node.malformed is not None and node.malformed_count > 0:
             node.malformed_count -= 1
@@ -645,6 +697,20 @@ class SimServos:
             self.replies_sent += 1
         except can.CanError as exc:
             log.warning("simulated servo could not reply: %s", exc)
+
+
+class _InlineInbox:
+    """Stands in a virtual channel's list of receive queues for unthreaded :class:`SimServos`: a frame put
+    on it is answered before ``put`` returns, in the sender's thread."""
+
+    def __init__(self, answer: Callable[[can.Message], None]) -> None:
+        self._answer = answer
+
+    def put(self, msg: can.Message, block: bool = True, timeout: float | None = None) -> None:
+        self._answer(msg)
+
+    def get(self, block: bool = True, timeout: float | None = None) -> can.Message:
+        raise queue.Empty  # everything was answered on arrival: there is nothing to read
 
 
 class FlakyBus:

@@ -2,9 +2,9 @@
 
 - :class:`SimBackend` owns the robot, the servos (on the virtual bus the loop's ServoBus talks to, moved by
   :class:`~snaketrack.sim.servo_dynamics.MuJoCoServoDynamics`) and the target's pacer. It runs on the
-  loop's clock: with ``realtime=False`` that is a stepped clock the loop and the servos share, so the servo
-  thread advances the physics exactly to each tick's time, a run goes as fast as the CPU allows and is
-  deterministic.
+  loop's clock: with ``realtime=False`` that is a stepped clock the loop and the servos share, the servos
+  answer each frame inside the loop's send and the physics advances exactly to each tick's time in
+  :meth:`SimBackend.before_tick`, so a run goes as fast as the CPU allows and is deterministic.
 - :class:`SimCamera`: the head camera of the simulated robot, rendered at a real camera's resolution
   (default 640 x 400, 16:10 like the policy's 32 x 20 grid) so that the deploy path runs the same area
   resize and colour extraction as on the robot.
@@ -19,7 +19,6 @@ robot.
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,28 +85,29 @@ class SimBackend:
         # a physics step, so that float rounding never leaves a step undone.
         servo_clock = self.clock.now if realtime else (lambda: self.clock.now() + self._lead)
         # Firmware watchdog: three control periods (the real servos' setting must exceed one period too).
+        # Realtime: a thread answers the bus, as the robot's servos would. Lockstep: nothing happens between
+        # the loop's calls, so the servos answer each frame inside the loop's send and the physics steps in
+        # before_tick (no thread hand-offs, no polling).
         self.servos = SimServos(config, dynamics=self.dynamics, poll_s=0.001, clock=servo_clock, max_catch_up_s=0.25,
-                                watchdog_timeout_s=3 * TASK.control_period_s)  # fmt: skip
+                                watchdog_timeout_s=3 * TASK.control_period_s, threaded=realtime)  # fmt: skip
         self._lead = self.dynamics.dt_s / 2
         self._moves = 0
         self._held_target: np.ndarray | None = None
 
-    def wait_physics(self, t: float, timeout_s: float = 2.0) -> None:
-        """Block until the physics reached simulated time `t` (s) (lockstep only). Raises TimeoutError."""
+    def step_physics(self, t: float) -> None:
+        """Lockstep only: step the physics (and the servos' watchdog and delayed replies) up to the loop's
+        time `t` (s). Raises ServoError if the simulated servos stopped, RuntimeError if the physics did not
+        reach `t`."""
         if self.realtime:
             return
-        deadline = time.monotonic() + timeout_s
-        while self.robot.time < t - self.dynamics.dt_s / 2:
-            self.servos.check()
-            if time.monotonic() > deadline:
-                raise TimeoutError(
-                    f"simulated servos did not advance the physics to t={t:.3f} s within {timeout_s} s"
-                )
-            time.sleep(0.0002)
+        self.servos.poll()
+        self.servos.check()
+        if self.robot.time < t - self.dynamics.dt_s / 2:
+            raise RuntimeError(f"the physics is at t={self.robot.time:.4f} s, behind the loop's t={t:.4f} s")
 
     def before_tick(self, t: float, move_target: bool) -> None:
         """Called by the loop at each tick's time `t` (loop clock, s) before the camera is read."""
-        self.wait_physics(t)
+        self.step_physics(t)
         if move_target and self._held_target is None:
             with self.lock:
                 self.pacer.advance(TASK.control_period_s, self.robot.head_xy())

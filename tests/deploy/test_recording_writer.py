@@ -53,3 +53,45 @@ def test_loop_logs_off_its_thread(tmp_path):
     tick, compute = cols["/loop/tick_ms"][run, 0], cols["/loop/compute_ms"][run, 0]
     np.testing.assert_allclose(tick - compute, cols["/loop/reply_wait_ms"][run, 0], atol=1e-6)
     assert np.all(cols["/loop/reply_wait_ms"][run, 0] > 0)
+
+
+def test_writer_waits_while_held_and_goes_on_when_released(tmp_path, monkeypatch):
+    rec = Recorder(tmp_path / "held.rrd", {"what": "test"}, simulated=False, drain_timeout_s=60)
+    written = []
+    write_tick = rec._write_tick
+    wrote = threading.Event()
+
+    def recording_write(*args):
+        written.append(args[0])
+        write_tick(*args)
+        wrote.set()
+
+    monkeypatch.setattr(rec, "_write_tick", recording_write)
+    monkeypatch.setattr("snaketrack.deploy.recording.HOLD_MAX_S", 60.0)
+    rec.hold()
+    rec.log_tick(0, 0.0, {"/loop/phase": 1.0})
+    assert not wrote.wait(0.3) and written == []  # held: the item waits in the queue
+    rec.release()
+    assert wrote.wait(30) and written == [0]
+    rec.close({})
+
+
+def test_a_hold_never_released_delays_the_writer_by_at_most_hold_max(tmp_path, monkeypatch):
+    monkeypatch.setattr("snaketrack.deploy.recording.HOLD_MAX_S", 0.05)
+    rec = Recorder(tmp_path / "stuck.rrd", {"what": "test"}, simulated=False, drain_timeout_s=60)
+    rec.hold()
+    for k in range(3):
+        rec.log_tick(k, 0.05 * k, {"/loop/phase": 1.0})
+    rec.close({})  # drains: each item waited at most HOLD_MAX_S
+    _, cols, _, _ = read_recording(tmp_path / "stuck.rrd")
+    assert list(cols["tick"]) == [0, 1, 2]
+
+
+def test_loop_records_collection_in_the_slack(tmp_path):
+    args = fast_args(tmp_path, duration=2.0, policy="baseline")
+    summary, code = build_and_run(args)
+    assert code == 0
+    _, cols, _, _ = read_recording(args.recording)
+    run = cols["/loop/phase"][:, 0] == 1
+    gc_ms = cols["/loop/gc_ms"][run, 0]
+    assert gc_ms[0] == 0 and np.all(gc_ms[1:] > 0)  # tick k logs the collection after tick k - 1
