@@ -31,32 +31,34 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
 
 # Reproduces the shipped policy snaketrack/policies/default.onnx and its reports (reports/policy/TRAINING.md
-# says why each step is there). The row became target coverage (issue 14), so the policy is the previous
-# red-intensity policy (commit 00360de, 6.1M steps: how it was made is in TRAINING.md) carried over and
-# fine-tuned on it:
-#  1. the row gain that zeroes its distance bias on validation tracks 2001-2004 (~1 min);
-#  2. 150k DART demonstrations of that policy acting on the coverage row (~4 min), for the anchor;
-#  3. PPO started from its weights (train --init-onnx: actor and normalisation; fresh critic, warmed up
-#     for 60k steps), anchored to those demonstrations, 1M steps with perception randomization (~25 min);
-#  4. the best checkpoint on 20 validation tracks (seeds 2001-2020, never the report's) is shipped;
-#  5. the reports: test tracks, randomized tracks, the lights, the perception terms.
-PREVIOUS_POLICY_COMMIT := 00360de
-FINAL_SEEDS := $(shell seq 2001 2020)
+# says why each step is there). The shipped file is a fifth self-anchored round on the coverage-row policy of
+# commit 16a0f9f (how that one was made from the red-intensity policy of 00360de: TRAINING.md, and this
+# target in 16a0f9f):
+#  1. 150k DART demonstrations of the coverage-row policy (~3 min), for the anchor;
+#  2. PPO started from its weights (train --init-onnx: actor and normalisation; fresh critic, warmed up for
+#     60k steps), anchored to those demonstrations, keep weight 0.04, 800k steps with perception
+#     randomization, a checkpoint every 50k (~45 min here beside other work, ~15 min alone);
+#  3. every checkpoint and the starting file on 16 mixed validation tracks (seeds 2001-2016: random
+#     polylines, sines and zigzags of other shapes than the test tracks') in the test protocol; the one with
+#     the most runs within the policy bar (mean 4 +- 0.15 m, std <= 0.3 m), then the lowest ATE, is shipped;
+#  4. the reports: test tracks, randomized tracks, the lights, the perception terms.
+COVERAGE_POLICY_COMMIT := 16a0f9f
+SELECTION_SEEDS := $(shell seq 2001 2016)
 FINETUNE_FLAGS := --learning-rate 3e-5 --log-std-init -2.5 --freeze-log-std --target-kl 0.01 --n-epochs 5 \
-  --keep-weight 0.02 --bearing-weight 0.02 --pace authors --eval-every 40000 --checkpoint-every 100000 \
+  --keep-weight 0.04 --bearing-weight 0.02 --pace authors --eval-every 50000 --checkpoint-every 50000 \
   --critic-warmup-steps 60000 --max-episode-steps 600 --no-progress-bar
 
 policy: $(STAMP)
 	mkdir -p runs
-	git show $(PREVIOUS_POLICY_COMMIT):snaketrack/policies/default.onnx > runs/red_intensity_policy.onnx
-	$(BIN)/python -m snaketrack.train.row_gain runs/red_intensity_policy.onnx --out runs/teacher.onnx
-	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/teacher_demo --samples 150000 --epochs 10 --batch-size 1024 \
-	  --seed 7 --teacher-policy runs/teacher.onnx --teacher-retired-interface --train.max-episode-steps 600
-	$(BIN)/snaketrack train --init-onnx runs/teacher.onnx --bc-demonstrations runs/teacher_demo/demonstrations.npz \
-	  --run-dir runs/coverage --overwrite --total-steps 1000000 --seed 8 $(FINETUNE_FLAGS)
-	for c in runs/coverage/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
-	$(BIN)/python -m snaketrack.train.select_policy runs/coverage/checkpoints/ppo_*_steps.onnx --seeds $(FINAL_SEEDS) \
-	  --copy-to snaketrack/policies/default.onnx --with-baseline --report reports/policy/selection.json
+	git show $(COVERAGE_POLICY_COMMIT):snaketrack/policies/default.onnx > runs/r5_start.onnx
+	$(BIN)/python -m snaketrack.train.pretrain --run-dir runs/r5_demo --samples 150000 --epochs 10 --batch-size 1024 \
+	  --seed 11 --teacher-policy runs/r5_start.onnx --train.max-episode-steps 600
+	$(BIN)/snaketrack train --init-onnx runs/r5_start.onnx --bc-demonstrations runs/r5_demo/demonstrations.npz \
+	  --run-dir runs/r5 --overwrite --total-steps 800000 --seed 12 $(FINETUNE_FLAGS)
+	for c in runs/r5/checkpoints/ppo_*_steps.zip; do $(BIN)/snaketrack export $$c --out $${c%.zip}.onnx || exit 1; done
+	$(BIN)/python -m snaketrack.train.select_policy runs/r5_start.onnx runs/r5/checkpoints/ppo_*_steps.onnx \
+	  --rule bar --track mixed --steps 3000 --seeds $(SELECTION_SEEDS) \
+	  --copy-to snaketrack/policies/default.onnx --report reports/policy/selection_round5.json
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 2 --out reports/policy
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized
 	$(BIN)/python -m snaketrack.train.lighting --out reports/policy/lighting.md
