@@ -447,16 +447,17 @@ class SimServos:
             if self._delayed:
                 timeout = max(0.0, min(timeout, min(t for t, _ in self._delayed) - self._clock()))
             try:
-                msg = self._bus.recv(timeout=timeout)
+                self._serve(self._bus.recv(timeout=timeout))
             except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo
                 self._died(exc)
                 return
-            self._serve(msg)
 
     def _serve(self, msg: can.Message | None) -> None:
         """Physics up to now, answer ``msg`` (and, threaded, every frame already waiting: a tick's commands
         come in a burst, and the last servo of a tick should not wait for the others' passes), watchdog,
-        due delayed replies. An error stops the servos for good (:meth:`check` re-raises it)."""
+        due delayed replies. An error stops the servos for good (:meth:`check` re-raises it). Unthreaded,
+        this runs in the loop's thread, where a signal handler's SystemExit or a KeyboardInterrupt may arrive
+        mid-frame: those are the loop's, and pass through (the frame goes unanswered, as a lost reply)."""
         if self._error is not None or (self._thread is None and self._stop.is_set()):
             return
         try:
@@ -471,7 +472,7 @@ class SimServos:
                     msg = self._bus.recv(timeout=0.0) if more else None
                 self._watchdog(now)
             self._send_due(now)
-        except BaseException as exc:  # noqa: BLE001 - surface through check(), like a dead servo
+        except Exception as exc:  # noqa: BLE001 - surface through check(), like a dead servo
             self._died(exc)
 
     def _died(self, exc: BaseException) -> None:

@@ -187,3 +187,31 @@ def test_unthreaded_shutdown_leaves_the_channel(config: ServoConfig) -> None:
 def test_poll_is_for_unthreaded_servos(config: ServoConfig) -> None:
     with SimServos(config) as sim, pytest.raises(RuntimeError, match="threaded=False"):
         sim.poll()
+
+
+def test_unthreaded_servos_let_the_loops_interrupts_through(config: ServoConfig) -> None:
+    # A SIGTERM handler raises SystemExit wherever the main thread is, inside the servos' answer included:
+    # it must reach the loop (a normal stop), and the servos must still answer the torque-off after it.
+    class Interrupting(PDInertiaDynamics):
+        armed = False
+
+        def step(self, commands):
+            if self.armed:
+                self.armed = False
+                raise SystemExit(143)
+            return super().step(commands)
+
+    clock = SteppedClock()
+    dyn = Interrupting.for_config(config)
+    with (
+        SimServos(config, dynamics=dyn, clock=clock, threaded=False) as sim,
+        ServoBus(config, clock=clock) as bus,
+    ):
+        bus.enable()
+        clock.t += 0.01
+        dyn.armed = True
+        with pytest.raises(SystemExit):
+            sim.poll()
+        sim.check()  # not dead
+        fb = bus.disable()
+        assert not fb.missing
