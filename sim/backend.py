@@ -81,8 +81,8 @@ class SimBackend:
         self.clock = clock
         self.dynamics = MuJoCoServoDynamics(self.robot, config, self.lock)
         self._lead = 0.0
-        # The servo thread steps the physics up to its clock; in lockstep it reads the loop's clock plus half
-        # a physics step, so that float rounding never leaves a step undone.
+        # The servos step the physics up to their clock; in lockstep it is the loop's clock plus half a
+        # physics step, so that float rounding never leaves a step undone.
         servo_clock = self.clock.now if realtime else (lambda: self.clock.now() + self._lead)
         # Firmware watchdog: three control periods (the real servos' setting must exceed one period too).
         # Realtime: a thread answers the bus, as the robot's servos would. Lockstep: nothing happens between

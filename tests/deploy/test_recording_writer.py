@@ -87,11 +87,23 @@ def test_a_hold_never_released_delays_the_writer_by_at_most_hold_max(tmp_path, m
     assert list(cols["tick"]) == [0, 1, 2]
 
 
-def test_loop_records_collection_in_the_slack(tmp_path):
+def test_loop_records_collection_in_the_slack(tmp_path, monkeypatch):
+    # The collector's own durations are replaced by a count (no clock in this test): tick k's /loop/gc_ms is
+    # what the collection after tick k - 1 returned, and there is one collection per run tick.
+    from snaketrack.deploy.collector import PacedCollector
+
+    calls = []
+
+    def counted_collect(self):
+        calls.append(len(calls) + 1)
+        return calls[-1] * 1e-3  # "seconds": 1 ms, 2 ms, ...
+
+    monkeypatch.setattr(PacedCollector, "collect", counted_collect)
     args = fast_args(tmp_path, duration=2.0, policy="baseline")
     summary, code = build_and_run(args)
     assert code == 0
     _, cols, _, _ = read_recording(args.recording)
     run = cols["/loop/phase"][:, 0] == 1
     gc_ms = cols["/loop/gc_ms"][run, 0]
-    assert gc_ms[0] == 0 and np.all(gc_ms[1:] > 0)  # tick k logs the collection after tick k - 1
+    assert len(calls) == run.sum() == 40
+    np.testing.assert_allclose(gc_ms, [0.0, *calls[:-1]])  # tick k logs the collection after tick k - 1
