@@ -27,8 +27,13 @@ import numpy as np
 import tyro
 
 from snaketrack.controller import GaitEquationController, GaitParams, Sensed
+from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train.train_cli import TrainConfig
+
+JOINT_POS = POLICY_INTERFACE.obs_slice("joint_pos")
+JOINT_VEL = POLICY_INTERFACE.obs_slice("joint_vel")
+HEAD_SPEED = POLICY_INTERFACE.obs_slice("head_speed").start
 
 
 @dataclass(frozen=True)
@@ -76,13 +81,33 @@ class _Expert:
             else None
         )
 
-    def reset(self) -> None:
+        self._own_head_speed = None
+        """For a teacher policy trained on another head-speed source than the env observes: that source,
+        read off the same simulated robot (None: the env's observation is the teacher's)."""
+
+    def reset(self, env) -> None:
+        """Start an episode in `env` (a :class:`SnakeTrackingEnv` just reset)."""
         if self.baseline is not None:
             self.baseline.reset()
+        source = None if self.policy is None else self.policy.head_speed_source
+        if source is None or source == env.config.head_speed:
+            self._own_head_speed = None
+        elif source == "velocimeter":
+            self._own_head_speed = lambda obs: env.robot.head_speed()
+        else:
+            estimate = KinematicHeadSpeed(env.config.snake)
+            self._own_head_speed = lambda obs: estimate.update(obs[JOINT_POS], obs[JOINT_VEL])
 
     def act(self, obs: np.ndarray, sensed: Sensed) -> np.ndarray:
-        """Joint targets (rad, (8,)) for the env's observation `obs` (49,) and the same step's `sensed`."""
+        """Joint targets (rad, (8,)) for the env's observation `obs` (49,) and the same step's `sensed`.
+
+        A teacher policy trained on another head-speed source is given that source's value in place of the
+        env's (the student learns the teacher's actions from the env's observation: how a policy trained on
+        the simulator's velocimeter is carried over to the robot's kinematic estimate)."""
         if self.policy is not None:
+            if self._own_head_speed is not None:
+                obs = obs.copy()
+                obs[HEAD_SPEED] = self._own_head_speed(obs)
             return self.policy.act_on_observation(obs)
         return self.baseline.act(sensed)
 
@@ -101,9 +126,10 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     n, episodes, lengths = 0, 0, []
     while n < cfg.samples:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
-        expert.reset()
+        expert.reset(env)
         for k in range(cfg.train.max_episode_steps):
-            sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame, env.last_mask)
+            sensed = Sensed(k * env.dt, obs[JOINT_POS], obs[JOINT_VEL], float(obs[HEAD_SPEED]), env.last_frame,
+                            env.last_mask)  # fmt: skip
             label = expert.act(obs, sensed) / scale
             obs_buf[n], act_buf[n] = obs, label
             n += 1

@@ -113,10 +113,29 @@ def score_policy_bar(
     }
 
 
+def add_pace_runs(row: dict, paces: tuple[float, ...], seeds: tuple[int, ...], steps: int) -> dict:
+    """`row` (from :func:`score_policy_bar`) with the policy's pace runs: random tracks `seeds`, the target
+    at each constant pace in `paces` (m/s), `steps` steps, each run judged by the pace bar (kept, mean after
+    the start 4 +- 0.2 m, std <= 0.3 m; :func:`snaketrack.train.recipe.within_pace_bar`)."""
+    from snaketrack.train.recipe import pace_runs, within_pace_bar
+
+    runs = pace_runs(Path(row["policy"]), seeds, paces, steps)
+    return {**row, "pace_runs": len(runs), "pace_kept": int(sum(r["kept"] for r in runs)),
+            "pace_within": int(sum(within_pace_bar(r) for r in runs)), "per_pace_run": runs}  # fmt: skip
+
+
 def rank_by_bar(rows: list[dict]) -> list[dict]:
-    """`rows` (from :func:`score_policy_bar`) best first: every run kept, then the most runs within the bar,
-    then the lowest mean ATE."""
-    return sorted(rows, key=lambda r: (r["kept"] < r["runs"], -r["within_bar"], r["ate"]))
+    """`rows` (from :func:`score_policy_bar`, perhaps with :func:`add_pace_runs`) best first: every run kept,
+    then the most runs within their bar (the policy bar's and the pace bar's counted together), then the
+    lowest mean ATE of the bar's runs."""
+    return sorted(
+        rows,
+        key=lambda r: (
+            r["kept"] < r["runs"] or r.get("pace_kept", 0) < r.get("pace_runs", 0),
+            -(r["within_bar"] + r.get("pace_within", 0)),
+            r["ate"],
+        ),
+    )
 
 
 def rank(rows: list[dict], max_distance_bias_m: float = MAX_DISTANCE_BIAS_M) -> list[dict]:
@@ -155,6 +174,12 @@ class SelectArgs:
     std <= 0.3 m over the run), then the ATE, on `track` in the test protocol (`steps` 3000 is its length)."""
     track: str = "random"
     """Track kind of the validation runs for rule "bar" ("mixed": every kind the test tracks are)."""
+    paces: tuple[float, ...] = ()
+    """Rule "bar": also run each policy on random tracks `pace_seeds` with the target at each of these
+    constant paces (m/s), judged by the pace bar (mean after the start 4 +- 0.2 m, std <= 0.3 m); the runs
+    within it count beside the policy bar's."""
+    pace_seeds: tuple[int, ...] = VALIDATION_SEEDS
+    pace_steps: int = 1500
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,9 +195,17 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     if args.rule == "bar":
-        rows = rank_by_bar([score_policy_bar(p, args.steps, args.seeds, args.track) for p in args.policies])
+        leaked = sorted(REPORT_SEEDS.intersection(args.pace_seeds)) if args.paces else []
+        if leaked:
+            print(f"select_policy: --pace-seeds {leaked} are the evaluation report's; choose others")
+            return 2
+        rows = [score_policy_bar(p, args.steps, args.seeds, args.track) for p in args.policies]
+        if args.paces:
+            rows = [add_pace_runs(r, args.paces, args.pace_seeds, args.pace_steps) for r in rows]
+        rows = rank_by_bar(rows)
         for r in rows:
-            print(f"{r['policy']:<40} within bar {r['within_bar']}/{r['runs']}  kept {r['kept']}/{r['runs']}  "
+            pace = f"  pace bar {r['pace_within']}/{r['pace_runs']}" if "pace_runs" in r else ""
+            print(f"{r['policy']:<40} within bar {r['within_bar']}/{r['runs']}{pace}  kept {r['kept']}/{r['runs']}  "
                   f"ATE {r['ate']:.4f}  worst std {r['worst_std_m']:.3f} m  worst |mean - 4| "
                   f"{r['worst_mean_error_m']:.3f} m")  # fmt: skip
         return _finish(args, rows, [])
@@ -207,6 +240,11 @@ def _finish(args: SelectArgs, rows: list[dict], reference: list[dict]) -> int:
                     "track": args.track if args.rule == "bar" else "random",
                     "validation_seeds": args.seeds,
                     "steps": args.steps,
+                    **(
+                        {"paces": args.paces, "pace_seeds": args.pace_seeds, "pace_steps": args.pace_steps}
+                        if args.paces
+                        else {}
+                    ),  # fmt: skip
                     "max_distance_bias_m": args.max_distance_bias_m,
                     "ranking": rows,
                     "reference": reference,

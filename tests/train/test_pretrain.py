@@ -1,10 +1,14 @@
 """Demonstration collection for behaviour cloning: the baseline or a trained policy file as the teacher."""
 
-import numpy as np
+from dataclasses import replace
 
+import numpy as np
+import pytest
+
+from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.onnx_policy import OnnxPolicyController
-from snaketrack.train.pretrain import PretrainConfig, collect
+from snaketrack.train.pretrain import HEAD_SPEED, JOINT_POS, JOINT_VEL, PretrainConfig, _Expert, collect
 from snaketrack.train.train_cli import TrainConfig
 
 SHIPPED = "snaketrack/policies/default.onnx"
@@ -15,7 +19,10 @@ def _config(**kw) -> PretrainConfig:
 
 
 def test_a_policy_teacher_labels_each_observation_with_its_own_action():
-    obs, actions, stats = collect(_config(teacher_policy=SHIPPED))
+    # the env observes the head speed the teacher trained on, so the teacher acts on the observation itself
+    source = OnnxPolicyController(SHIPPED).head_speed_source
+    cfg = _config(teacher_policy=SHIPPED)
+    obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, head_speed=source)))
     assert obs.shape == (120, POLICY_INTERFACE.obs_size) and actions.shape == (
         120,
         POLICY_INTERFACE.num_joints,
@@ -31,3 +38,76 @@ def test_the_baseline_and_a_policy_teacher_give_different_demonstrations():
     _, baseline_actions, _ = collect(_config())
     _, policy_actions, _ = collect(_config(teacher_policy=SHIPPED))
     assert np.abs(baseline_actions - policy_actions).mean() > 0.01
+
+
+class _RecordingPolicy:
+    """Stands in for a teacher policy file: records the observation it is given."""
+
+    def __init__(self, head_speed_source: str):
+        self.head_speed_source = head_speed_source
+        self.seen: list[np.ndarray] = []
+
+    def act_on_observation(self, obs: np.ndarray) -> np.ndarray:
+        self.seen.append(np.array(obs))
+        return np.zeros(POLICY_INTERFACE.num_joints)
+
+
+class _StubRobot:
+    def head_speed(self) -> float:
+        return 0.123
+
+
+def _stub_env(head_speed: str):
+    from types import SimpleNamespace
+
+    from snaketrack.hardware.robot_description import SnakeSpec
+
+    return SimpleNamespace(
+        config=SimpleNamespace(head_speed=head_speed, snake=SnakeSpec()), robot=_StubRobot()
+    )
+
+
+def _expert_with(policy: _RecordingPolicy, env_head_speed: str) -> _Expert:
+    expert = _Expert(_config(teacher_policy=SHIPPED))
+    expert.policy = policy
+    expert.reset(_stub_env(env_head_speed))
+    return expert
+
+
+def _observation(rng: np.random.Generator) -> np.ndarray:
+    return rng.normal(0, 0.5, POLICY_INTERFACE.obs_size).astype(np.float32)
+
+
+def test_a_velocimeter_teacher_in_a_kinematic_env_is_given_the_velocimeter():
+    policy = _RecordingPolicy("velocimeter")
+    expert = _expert_with(policy, "kinematic")
+    obs = _observation(np.random.default_rng(0))
+    expert.act(obs, sensed=None)
+    given = policy.seen[0]
+    assert given[HEAD_SPEED] == np.float32(0.123)
+    mask = np.arange(len(obs)) != HEAD_SPEED
+    np.testing.assert_array_equal(given[mask], obs[mask])  # nothing else changed
+    assert obs[HEAD_SPEED] != np.float32(0.123)  # and the env's observation itself is untouched
+
+
+def test_a_kinematic_teacher_in_a_velocimeter_env_is_given_the_estimate_from_the_same_joints():
+    from snaketrack.hardware.robot_description import SnakeSpec
+
+    policy = _RecordingPolicy("kinematic")
+    expert = _expert_with(policy, "velocimeter")
+    reference = KinematicHeadSpeed(SnakeSpec())
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        obs = _observation(rng)
+        expert.act(obs, sensed=None)
+        want = reference.update(obs[JOINT_POS], obs[JOINT_VEL])
+        assert policy.seen[-1][HEAD_SPEED] == pytest.approx(want, abs=1e-6)
+        assert abs(want - obs[HEAD_SPEED]) > 1e-3
+
+
+def test_a_teacher_on_the_env_s_own_source_is_given_the_env_s_observation():
+    policy = _RecordingPolicy("kinematic")
+    expert = _expert_with(policy, "kinematic")
+    obs = _observation(np.random.default_rng(2))
+    expert.act(obs, sensed=None)
+    np.testing.assert_array_equal(policy.seen[0], obs)

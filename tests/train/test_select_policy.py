@@ -118,3 +118,41 @@ def test_rank_by_bar_puts_lost_runs_last_then_most_within_then_ate():
         row("four", 4, 0.005),
     ]
     assert [r["policy"] for r in select_policy.rank_by_bar(rows)] == ["four", "four_worse", "two", "lost"]
+
+
+def test_bar_rule_with_paces_adds_the_pace_runs_and_counts_them_in_the_ranking(tmp_path):
+    from snaketrack.train.recipe import within_pace_bar
+
+    random_weights = make_policy_file(tmp_path / "random.onnx", seed=3)
+    report = tmp_path / "bar.json"
+    argv = [str(random_weights), str(DEFAULT_POLICY), "--rule", "bar", "--track", "mixed", "--steps", "300",
+            "--seeds", "2001", "--paces", "0", "0.3", "--pace-seeds", "2002", "--pace-steps", "400",
+            "--report", str(report)]  # fmt: skip
+    assert select_policy.main(argv) == 0
+    data = json.loads(report.read_text())
+    assert data["paces"] == [0.0, 0.3] and data["pace_seeds"] == [2002] and data["pace_steps"] == 400
+    best = data["ranking"][0]
+    assert best["policy"] == str(DEFAULT_POLICY) and best["pace_kept"] == 2
+    for row in data["ranking"]:
+        runs = row["per_pace_run"]
+        assert [(r["seed"], r["pace"]) for r in runs] == [(2002, 0.0), (2002, 0.3)]
+        assert row["pace_runs"] == 2 and row["pace_within"] == sum(within_pace_bar(r) for r in runs)
+
+
+def test_pace_seeds_of_the_reports_are_refused(tmp_path, capsys):
+    argv = [str(DEFAULT_POLICY), "--rule", "bar", "--paces", "0.3", "--pace-seeds", "1", "2001"]
+    assert select_policy.main(argv) == 2
+    assert "--pace-seeds [1]" in capsys.readouterr().out
+
+
+def test_rank_by_bar_counts_pace_runs_within_their_bar_and_puts_a_lost_pace_run_last():
+    def row(name, within, pace_within, ate, pace_kept=2):
+        return {"policy": name, "within_bar": within, "ate": ate, "kept": 2, "runs": 2,
+                "pace_within": pace_within, "pace_kept": pace_kept, "pace_runs": 2}  # fmt: skip
+
+    rows = [
+        row("lost_pace", 2, 2, 0.001, pace_kept=1),
+        row("bar_only", 2, 0, 0.001),
+        row("both", 1, 2, 0.004),
+    ]
+    assert [r["policy"] for r in select_policy.rank_by_bar(rows)] == ["both", "bar_only", "lost_pace"]
