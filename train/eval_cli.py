@@ -6,6 +6,7 @@ Examples::
     snaketrack eval --policy default                      # the shipped policy beside the baseline
     snaketrack eval --controllers baseline --policy policies/ppo.onnx --tracks line wave
     snaketrack eval --controllers --policy a.onnx b.onnx --protocols authors
+    snaketrack eval --controllers --policy default --tracks --seeds 1 2 --pace-table 0 0.15 0.3 0.45
 
 Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files and
 for when a run counts as "not tracking" (then no ATE reduction is claimed for it). As in ``snaketrack
@@ -17,6 +18,7 @@ The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pi
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 from dataclasses import dataclass, replace
@@ -29,6 +31,8 @@ from snaketrack.sim.tracks import PACES, TEST_TRACKS, TRACKS
 
 BASELINE_CHOICE = "baseline"
 """Name of the gait-equation baseline on the command line."""
+MAX_PACE_M_S = 1.0
+"""Fastest target pace --pace-table accepts (m/s; the snake's gait reaches about half of it)."""
 DEFAULT_CHOICE = "default"
 """Name of the shipped policy (:data:`snaketrack.policy_file.SHIPPED_POLICY`) on the command line."""
 
@@ -60,6 +64,11 @@ class EvalConfig:
     randomized_tracks: int = 0
     """Also run each controller on this many random tracks (seeds 1001, 1002, ...) with domain randomization
     on and the authors' pace, and report the share of runs that keep the target to the end."""
+    pace_table: tuple[float, ...] = ()
+    """Also run each controller on random tracks --seeds with the target at each of these constant paces
+    (m/s; 0: it stands 4 m ahead), --steps each, and write the pace table (pace_table.md and .json): the
+    mean and std of the distance after the start and the pace bar (4.0 +- 0.2 m, std <= 0.3 m). Issue 15's
+    paces: 0 0.15 0.3 0.45."""
 
 
 def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
@@ -77,8 +86,11 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
         raise UsageError(f"unknown protocol(s) {bad_pace}; choose from {PACES}")
     if cfg.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {cfg.steps}")
-    if not cfg.tracks or not cfg.seeds or not cfg.protocols:
-        raise UsageError("give at least one track, seed and protocol")
+    bad_speed = [v for v in cfg.pace_table if not (math.isfinite(v) and 0.0 <= v <= MAX_PACE_M_S)]
+    if bad_speed:
+        raise UsageError(f"--pace-table speeds must be within 0-{MAX_PACE_M_S:g} m/s, got {bad_speed}")
+    if not cfg.seeds or not cfg.protocols or not (cfg.tracks or cfg.pace_table):
+        raise UsageError("give at least one seed, protocol and track (or --pace-table speeds)")
     entries: list[tuple[str, Path | None]] = []
     paths = []
     for c in (*cfg.controllers, *cfg.policy):
@@ -163,15 +175,20 @@ def run(cfg: EvalConfig, command: str = "") -> dict:
         controller = make_controller(label, path, cfg)
         tr = run_episode(controller, track, seed, pace, steps=cfg.steps)
         trajs.append(replace(tr, controller="gait_equation" if path is None else label))
-    doc = write_report(trajs, cfg.out, command=command)
-    print(terminal_report(doc["runs"]))
+    doc = {"runs": [], "figures": []}
+    if trajs:
+        doc = write_report(trajs, cfg.out, command=command)
+        print(terminal_report(doc["runs"]))
     if cfg.randomized_tracks:
         robustness = run_randomized(cfg, entries)
         doc["robustness"] = robustness
         print(robustness_markdown(robustness, command))
-    print(
-        f"\nreport written to {cfg.out}/ (report.md, report.json, report.txt, {len(doc['figures'])} figures)"
-    )
+    if cfg.pace_table:
+        doc["pace_table"] = run_pace_table(cfg, entries, command)
+    written = ["report.md, report.json, report.txt, {} figures".format(len(doc["figures"]))] if trajs else []
+    written += ["robustness.md, robustness.json"] if cfg.randomized_tracks else []
+    written += ["pace_table.md, pace_table.json"] if cfg.pace_table else []
+    print(f"\nwritten to {cfg.out}/: {'; '.join(written)}")
     return doc
 
 
@@ -211,6 +228,29 @@ def run_randomized(cfg: EvalConfig, entries) -> dict:
     cfg.out.mkdir(parents=True, exist_ok=True)
     (cfg.out / "robustness.json").write_text(json.dumps(result, indent=2))
     (cfg.out / "robustness.md").write_text(robustness_markdown(result, ""))
+    return result
+
+
+def run_pace_table(cfg: EvalConfig, entries, command: str) -> dict:
+    """Each controller's pace table (:mod:`snaketrack.train.pace_table`); writes pace_table.json and
+    pace_table.md into `cfg.out`, prints the markdown and returns the JSON dict."""
+    import functools
+    import json
+
+    from snaketrack.train.pace_table import pace_bar, pace_runs, pace_table_markdown
+
+    tables = {}
+    for label, path in entries:
+        name = "gait_equation" if path is None else label
+        build = functools.partial(make_controller, label, path, cfg)
+        tables[name] = pace_runs(build, cfg.seeds, cfg.pace_table, cfg.steps)
+    result = {"paces": cfg.pace_table, "seeds": cfg.seeds, "steps": cfg.steps, "runs": tables,
+              "bar": {name: pace_bar(rows) for name, rows in tables.items()}}  # fmt: skip
+    md = pace_table_markdown(tables, cfg.steps) + (f"\nCommand: `{command}`\n" if command else "")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "pace_table.json").write_text(json.dumps(result, indent=2))
+    (cfg.out / "pace_table.md").write_text(md)
+    print(md)
     return result
 
 

@@ -40,12 +40,10 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.cli import UsageError, plain_help
-from snaketrack.task import TASK
+from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, policy_pace_runs, within_pace_bar
 
 MANIFEST = "manifest.json"
 POLICY_FILE = "policy.onnx"
-PACE_TABLE_SPEEDS = (0.0, 0.15, 0.3, 0.45)
-"""Constant target paces (m/s) of the pace table (and of the selection's validation runs)."""
 
 
 class RecipeInterrupted(Exception):
@@ -312,48 +310,10 @@ def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int 
             "result": {"best_steps": best["steps"], "best_figures": best["figures"], "end_steps": end}}  # fmt: skip
 
 
-def pace_runs(policy: Path, seeds: tuple[int, ...], paces: tuple[float, ...], steps: int) -> list[dict]:
-    """A policy file on random tracks `seeds`, the target at each constant pace (m/s): one
-    :func:`pace_figures` row per run (the selection's validation runs and the pace table)."""
-    from snaketrack.onnx_policy import OnnxPolicyController
-    from snaketrack.sim.tracks import PaceRule
-    from snaketrack.train.evaluation import run_episode
-
-    rows = []
-    for seed in seeds:
-        for speed in paces:
-            tr = run_episode(OnnxPolicyController(policy), "random", seed, PaceRule("constant", speed=speed),
-                             steps=steps)  # fmt: skip
-            rows.append(
-                {"seed": seed, "pace": speed, **pace_figures(tr.distance, tr.bearing, tr.visible, steps)}
-            )
-    return rows
-
-
 def score_candidate(policy: Path, cfg: SelectStage) -> dict:
     """A policy file on the selection's validation runs, ranked by :func:`ranking`."""
-    runs = pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
+    runs = policy_pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
     return {"policy": str(policy), "runs": runs, **ranking(runs)}
-
-
-def pace_figures(distance: np.ndarray, bearing: np.ndarray, visible: np.ndarray, steps: int) -> dict:
-    """One run's figures: kept to the end, time in view, ATE, and the mean and std of the distance after
-    the first :attr:`TaskSpec.settle_steps` steps (the start from rest)."""
-    from snaketrack.metrics import ate
-
-    settle = min(TASK.settle_steps, max(len(distance) // 2, 0))
-    after = np.asarray(distance[settle:], float)
-    return {"kept": bool(len(distance) == steps and bool(np.all(visible))),
-            "time_in_view": float(np.mean(visible)) if len(visible) else 0.0,
-            "ate": float(ate(distance, bearing)) if len(distance) else math.inf,
-            "mean_after_settle_m": float(after.mean()) if after.size else math.nan,
-            "std_after_settle_m": float(after.std()) if after.size else math.nan}  # fmt: skip
-
-
-def within_pace_bar(row: dict) -> bool:
-    """Issue 15's pace bar for one run: kept, mean after settle 4.0 +- 0.2 m and std <= 0.3 m."""
-    return bool(row["kept"] and abs(row["mean_after_settle_m"] - TASK.desired_distance_m) <= 0.2
-                and row["std_after_settle_m"] <= 0.3)  # fmt: skip
 
 
 def ranking(runs: list[dict]) -> dict:
@@ -403,7 +363,7 @@ def evaluate(recipe: Recipe, run_dir: Path) -> dict:
     if eval_main(argv) != 0:
         raise RuntimeError(f"snaketrack eval {' '.join(argv)} failed")
     report = json.loads((out / "report.json").read_text())
-    pace_rows = pace_runs(policy, cfg.pace_seeds, cfg.paces, cfg.steps)
+    pace_rows = policy_pace_runs(policy, cfg.pace_seeds, cfg.paces, cfg.steps)
     summary = {
         "test_tracks": bar_on_test_tracks(report),
         "pace_table": pace_rows,
@@ -435,12 +395,6 @@ def bar_on_test_tracks(report: dict) -> dict:
                      "time_in_view": r["time_in_view"], "ate": r["ate"], "baseline_ate": b["ate"] if b else None,
                      "ate_ratio": ratio, "met": bool(met)})  # fmt: skip
     return {"runs": rows, "met": all(r["met"] for r in rows)}
-
-
-def pace_bar(rows: list[dict]) -> dict:
-    """Issue 15's pace table bar: every run :func:`within_pace_bar`."""
-    met = [within_pace_bar(r) for r in rows]
-    return {"met": bool(all(met)), "runs_met": int(sum(met)), "runs": len(rows)}
 
 
 # -- the pipeline -----------------------------------------------------------------------------------------

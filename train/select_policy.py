@@ -116,10 +116,10 @@ def score_policy_bar(
 def add_pace_runs(row: dict, paces: tuple[float, ...], seeds: tuple[int, ...], steps: int) -> dict:
     """`row` (from :func:`score_policy_bar`) with the policy's pace runs: random tracks `seeds`, the target
     at each constant pace in `paces` (m/s), `steps` steps, each run judged by the pace bar (kept, mean after
-    the start 4 +- 0.2 m, std <= 0.3 m; :func:`snaketrack.train.recipe.within_pace_bar`)."""
-    from snaketrack.train.recipe import pace_runs, within_pace_bar
+    the start 4 +- 0.2 m, std <= 0.3 m; :func:`snaketrack.train.pace_table.within_pace_bar`)."""
+    from snaketrack.train.pace_table import policy_pace_runs, within_pace_bar
 
-    runs = pace_runs(Path(row["policy"]), seeds, paces, steps)
+    runs = policy_pace_runs(Path(row["policy"]), seeds, paces, steps)
     return {**row, "pace_runs": len(runs), "pace_kept": int(sum(r["kept"] for r in runs)),
             "pace_within": int(sum(within_pace_bar(r) for r in runs)), "per_pace_run": runs}  # fmt: skip
 

@@ -50,6 +50,9 @@ def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
         (["--controllers", "ppo"], "unknown controller 'ppo'"),
         (["--controllers"], "no controller to run"),
         (["--steps", "0"], "--steps must be >= 1"),
+        (["--pace-table", "0.3", "-0.1"], "--pace-table speeds must be within 0-1 m/s, got [-0.1]"),
+        (["--pace-table", "nan"], "--pace-table speeds must be within 0-1 m/s, got [nan]"),
+        (["--tracks"], "give at least one seed, protocol and track (or --pace-table speeds)"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_clear_error(argv, message, tmp_path, capsys):
@@ -180,3 +183,26 @@ def test_corrupt_or_mismatched_onnx_and_an_unwritable_out_exit_2_before_any_run(
     a_file.write_text("x")
     assert eval_cli.main(["--out", str(a_file / "rep"), "--no-progress"]) == 2
     assert f"cannot write the report to --out '{a_file / 'rep'}'" in capsys.readouterr().err
+
+
+def test_pace_table_alone_runs_each_controller_at_each_pace_and_writes_its_bar(tmp_path, capsys):
+    from snaketrack.train.pace_table import within_pace_bar
+
+    out = tmp_path / "rep"
+    argv = ["--controllers", "baseline", "--tracks", "--seeds", "2001", "2002", "--steps", "400",
+            "--pace-table", "0", "0.3", "--baseline-camera", "raycast", "--out", str(out), "--no-progress"]  # fmt: skip
+    assert eval_cli.main(argv) == 0
+    doc = json.loads((out / "pace_table.json").read_text())
+    rows = doc["runs"]["gait_equation"]
+    assert [(r["seed"], r["pace"]) for r in rows] == [(2001, 0.0), (2001, 0.3), (2002, 0.0), (2002, 0.3)]
+    assert all(r["kept"] and 2.0 < r["mean_after_settle_m"] < 6.0 for r in rows)
+    assert doc["bar"]["gait_equation"]["runs_met"] == sum(within_pace_bar(r) for r in rows)
+    assert not (out / "report.json").exists()  # no test-track runs asked for
+    md = (out / "pace_table.md").read_text()
+    assert "| controller | seed | 0 m/s | 0.3 m/s | within the bar |" in md
+    first = rows[0]
+    assert (
+        f"| gait_equation | 2001 | {first['mean_after_settle_m']:.2f} / {first['std_after_settle_m']:.2f}"
+        in md
+    )
+    assert "pace_table.md, pace_table.json" in capsys.readouterr().out

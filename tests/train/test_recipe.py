@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from snaketrack.train import recipe, train_cli
-from snaketrack.train.recipe import RECIPES, bar_on_test_tracks, pace_bar, pace_figures, ranking, run_recipe
+from snaketrack.train.pace_table import pace_bar, pace_figures
+from snaketrack.train.recipe import RECIPES, bar_on_test_tracks, ranking, run_recipe
 
 STAGES = ["clone", "anchored", "self_demos", "refined", "select", "evaluate"]
 

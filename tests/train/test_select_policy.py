@@ -121,7 +121,7 @@ def test_rank_by_bar_puts_lost_runs_last_then_most_within_then_ate():
 
 
 def test_bar_rule_with_paces_adds_the_pace_runs_and_counts_them_in_the_ranking(tmp_path):
-    from snaketrack.train.recipe import within_pace_bar
+    from snaketrack.train.pace_table import within_pace_bar
 
     random_weights = make_policy_file(tmp_path / "random.onnx", seed=3)
     report = tmp_path / "bar.json"
