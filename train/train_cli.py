@@ -151,6 +151,10 @@ class TrainConfig:
     init_policy: str | None = None
     """A model .zip whose policy weights (and beside it, vecnormalize .pkl) start this run, e.g. from
     `snaketrack.train.pretrain`."""
+    freeze_obs_norm: bool = False
+    """Keep the observation normalization's mean and std as the run starts with them instead of updating
+    them while training. For fine-tunes (--init-onnx, --init-policy): new statistics change what the
+    started policy sees, and so its behaviour, before any gradient step (snaketrack.train.frozen_norm)."""
     init_onnx: str | None = None
     """An exported policy file (.onnx) whose actor weights and observation normalization start this run
     (snaketrack.train.onnx_init); the critic starts fresh, so give --critic-warmup-steps."""
@@ -463,6 +467,9 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
             from snaketrack.train.onnx_init import load_into, policy_weights
 
             load_into(model, venv, policy_weights(cfg.init_onnx))
+    from snaketrack.train.frozen_norm import set_observation_statistics_frozen
+
+    set_observation_statistics_frozen(venv, cfg.freeze_obs_norm)
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
     write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind

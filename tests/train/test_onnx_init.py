@@ -50,3 +50,27 @@ def test_a_file_that_is_not_an_exported_graph_is_refused(policy_file):
 
     with pytest.raises(PolicyFileError, match="not a graph written by `snaketrack export`"):
         policy_weights(policy_file)
+
+
+@pytest.mark.parametrize("frozen", [True, False])
+def test_freeze_obs_norm_keeps_the_files_statistics_through_training(exported_policy, tmp_path, frozen):
+    import pickle
+
+    from snaketrack.train import train_cli
+
+    run_dir = tmp_path / "run"
+    argv = ["--init-onnx", str(exported_policy), "--run-dir", str(run_dir), "--total-steps", "128",
+            "--n-envs", "1", "--n-steps", "64", "--batch-size", "32", "--n-epochs", "1", "--max-episode-steps", "30",
+            "--eval-every", "1000", "--checkpoint-every", "100000", "--final-eval-seeds", "--no-progress-bar",
+            *(["--freeze-obs-norm"] if frozen else [])]  # fmt: skip
+    assert train_cli.main(argv) == 0
+    with open(run_dir / "vecnormalize.pkl", "rb") as f:
+        saved = pickle.load(f).obs_rms
+    file_stats = policy_weights(exported_policy)
+    want_std = 1.0 / file_stats["inv_std"].astype(np.float64)
+    got_std = np.sqrt(saved.var + 1e-8)
+    if frozen:
+        np.testing.assert_allclose(saved.mean, file_stats["mean"], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(got_std, want_std, rtol=1e-5)
+    else:  # 128 steps against the file's 1e4: the running update moves them, a little
+        assert np.abs(saved.mean - file_stats["mean"]).max() > 1e-4
