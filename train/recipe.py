@@ -97,6 +97,9 @@ class PPOStage:
     bc_steps: int = 20
     checkpoint_every: int = 250_000
     eval_every: int = 50_000
+    freeze_obs_norm: bool = True
+    """Keep the observation statistics the stage starts with (the clone's, or the previous stage's): running
+    updates change a started policy's behaviour with no gradient step (``train --freeze-obs-norm``)."""
 
 
 @dataclass(frozen=True)
@@ -257,6 +260,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
+        freeze_obs_norm=stage.freeze_obs_norm,
         progress_bar=False, **extra,
     )  # fmt: skip
 

@@ -59,6 +59,7 @@ def test_the_policy_trains_on_the_robots_head_speed_and_a_changing_pace(smoke_ru
     train = json.loads(policy.metadata["train_config"])
     assert train["pace_segment_s"] == [4.0, 12.0] and train["target_speed"] == [0.0, 0.45]
     assert train["stop_share"] == 0.2
+    assert train["freeze_obs_norm"] is True  # a started policy keeps the statistics it was fitted to
 
 
 @pytest.mark.slow
