@@ -41,6 +41,11 @@ def test_a_row_gain_is_the_old_graph_on_the_row_times_the_gain(exported_policy, 
     scaled = obs.copy()
     scaled[:, POLICY_INTERFACE.obs_slice("target_row")] *= 1.04
     np.testing.assert_allclose(run(gained, obs), run(exported_policy, scaled), atol=1e-5)
+    from snaketrack.policy_file import load_policy_metadata
+
+    assert load_policy_metadata(gained)["row_gain"] == "1.04"
+    twice = write_with_row_gain(gained, tmp_path / "twice.onnx", 1.5)
+    assert float(load_policy_metadata(twice)["row_gain"]) == pytest.approx(1.56)
     with pytest.raises(ValueError, match="gain must be > 0"):
         write_with_row_gain(exported_policy, tmp_path / "bad.onnx", 0.0)
 
