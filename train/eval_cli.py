@@ -185,7 +185,7 @@ def run(cfg: EvalConfig, command: str = "") -> dict:
         print(robustness_markdown(robustness, command))
     if cfg.pace_table:
         doc["pace_table"] = run_pace_table(cfg, entries, command)
-    written = ["report.md, report.json, report.txt, {} figures".format(len(doc["figures"]))] if trajs else []
+    written = [f"report.md, report.json, report.txt, {len(doc['figures'])} figures"] if trajs else []
     written += ["robustness.md, robustness.json"] if cfg.randomized_tracks else []
     written += ["pace_table.md, pace_table.json"] if cfg.pace_table else []
     print(f"\nwritten to {cfg.out}/: {'; '.join(written)}")

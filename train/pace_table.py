@@ -55,10 +55,15 @@ def within_pace_bar(row: dict) -> bool:
                 and row["std_after_settle_m"] <= PACE_BAR_MAX_STD_M)  # fmt: skip
 
 
+def pace_counts(rows: list[dict]) -> tuple[int, int]:
+    """(runs that kept the target to the end, runs :func:`within_pace_bar`) of :func:`pace_figures` rows."""
+    return int(sum(r["kept"] for r in rows)), int(sum(within_pace_bar(r) for r in rows))
+
+
 def pace_bar(rows: list[dict]) -> dict:
     """The pace table's bar: every run :func:`within_pace_bar`."""
-    met = [within_pace_bar(r) for r in rows]
-    return {"met": bool(all(met)), "runs_met": int(sum(met)), "runs": len(rows)}
+    _, met = pace_counts(rows)
+    return {"met": met == len(rows), "runs_met": met, "runs": len(rows)}
 
 
 def pace_runs(

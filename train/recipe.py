@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.cli import UsageError, plain_help
-from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, policy_pace_runs, within_pace_bar
+from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, pace_counts, policy_pace_runs
 
 MANIFEST = "manifest.json"
 POLICY_FILE = "policy.onnx"
@@ -322,9 +322,8 @@ def score_candidate(policy: Path, cfg: SelectStage) -> dict:
 
 def ranking(runs: list[dict]) -> dict:
     """Sort key of a candidate: every run kept first, then the number of runs within the pace bar
-    (:func:`within_pace_bar`), then the mean ATE (lower is better)."""
-    kept = sum(r["kept"] for r in runs)
-    within = sum(within_pace_bar(r) for r in runs)
+    (:func:`snaketrack.train.pace_table.within_pace_bar`), then the mean ATE (lower is better)."""
+    kept, within = pace_counts(runs)
     return {"kept": kept, "within_bar": within, "mean_ate": float(np.mean([r["ate"] for r in runs]))}
 
 

@@ -28,9 +28,9 @@ from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.task import TASK
 
 SETTLE_STEPS = TASK.settle_steps
+"""Steps left out of the mean distance: the start from rest."""
 ROW_GAIN_KEY = "row_gain"
 """Metadata key of the gain a file reads its row with (absent: 1)."""
-"""Steps left out of the mean distance: the start from rest."""
 
 
 def write_with_row_gain(source: Path, out: Path, gain: float) -> Path:
@@ -53,9 +53,8 @@ def write_with_row_gain(source: Path, out: Path, gain: float) -> Path:
         raise ValueError(f"{source} has no normalisation (mean, inv_std): not a graph of `snaketrack export`")
     # record it in the metadata, times any gain the source already had, so the file says what it reads
     props = {p.key: p for p in model.metadata_props}
-    earlier = float(props[ROW_GAIN_KEY].value) if ROW_GAIN_KEY in props else 1.0
     if ROW_GAIN_KEY in props:
-        props[ROW_GAIN_KEY].value = repr(earlier * gain)
+        props[ROW_GAIN_KEY].value = repr(float(props[ROW_GAIN_KEY].value) * gain)
     else:
         model.metadata_props.add(key=ROW_GAIN_KEY, value=repr(gain))
     out.parent.mkdir(parents=True, exist_ok=True)

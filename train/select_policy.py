@@ -117,11 +117,11 @@ def add_pace_runs(row: dict, paces: tuple[float, ...], seeds: tuple[int, ...], s
     """`row` (from :func:`score_policy_bar`) with the policy's pace runs: random tracks `seeds`, the target
     at each constant pace in `paces` (m/s), `steps` steps, each run judged by the pace bar (kept, mean after
     the start 4 +- 0.2 m, std <= 0.3 m; :func:`snaketrack.train.pace_table.within_pace_bar`)."""
-    from snaketrack.train.pace_table import policy_pace_runs, within_pace_bar
+    from snaketrack.train.pace_table import pace_counts, policy_pace_runs
 
     runs = policy_pace_runs(Path(row["policy"]), seeds, paces, steps)
-    return {**row, "pace_runs": len(runs), "pace_kept": int(sum(r["kept"] for r in runs)),
-            "pace_within": int(sum(within_pace_bar(r) for r in runs)), "per_pace_run": runs}  # fmt: skip
+    kept, within = pace_counts(runs)
+    return {**row, "pace_runs": len(runs), "pace_kept": kept, "pace_within": within, "per_pace_run": runs}
 
 
 def rank_by_bar(rows: list[dict]) -> list[dict]:
