@@ -93,6 +93,17 @@ def _pace_rule(pace: str | PaceRule) -> PaceRule:
     return pace if isinstance(pace, PaceRule) else PaceRule(mode=pace)
 
 
+def start_seeds(track_seed: int, starts: int) -> list[int]:
+    """`starts` env reset seeds for one track (``run_episode(..., start_seed=...)``): the track's own seed
+    first (what a plain run uses), then ``100000 * j + track_seed``. Each draws other initial joint angles
+    on the same track: the paths a policy takes there part within a few ticks (contact makes the snake's
+    motion chaotic), so one track's ATE varies with the start (up to 4.7x on random track 12 with the
+    round-6 file), and a comparison of one run against another needs several."""
+    if starts < 1:
+        raise ValueError(f"starts must be at least 1, got {starts}")
+    return [track_seed] + [100_000 * j + track_seed for j in range(1, starts)]
+
+
 def run_episode(
     controller: Controller,
     track: str,
@@ -104,6 +115,7 @@ def run_episode(
     scene: SceneSpec | None = None,
     render_size: tuple[int, int] | None = None,
     head_speed: str | None = None,
+    start_seed: int | None = None,
 ) -> Trajectory:
     """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
 
@@ -118,6 +130,8 @@ def run_episode(
         scene: the world's colours and lights (None: the nominal SceneSpec()).
         render_size: (width, height) of the rendered camera's frame (None: the env's default, 128 x 80).
         head_speed: "kinematic" or "velocimeter"; None asks the controller (:func:`snaketrack.controller.controller_head_speed`).
+        start_seed: the env's reset seed, which draws the initial joint angles (None: `seed`); the track
+            stays `seed`'s, so runs that differ only here show how much one track's figures vary with the start.
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """
@@ -144,7 +158,7 @@ def run_episode(
     snaps, bodies, snap_targets = [0], [env.robot.module_xy().copy()], []
     end = END_STEPS
     try:
-        obs, info = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed if start_seed is None else start_seed)
         bodies = [env.robot.module_xy().copy()]
         snap_targets = [np.asarray(info["target_xy"], float).copy()]
         controller.reset()

@@ -1,35 +1,42 @@
-"""Sim-to-sim: the shipped policy tracks at least as well through the deploy loop as in the training env.
+"""Sim-to-sim: the shipped policy tracks no worse through the deploy loop than in the training env.
 
 The deploy path adds everything the training env leaves out: a 640 x 400 render area-averaged to the
-policy's row instead of the ray-cast row, the MIT frames on the (virtual) CAN bus, the simulated servos'
-command/reply timing, the safety layer and the start-up ramp. Both give the policy the head speed it was
-trained on; the shipped file's is the robot's own kinematic estimate from joint motion, computed in the env
-from the simulated joints and in the deploy loop from the servos' feedback.
+policy's row instead of the ray-cast row, the MIT frames on the (virtual) CAN bus with their quantised
+feedback, the simulated servos' command/reply timing, the safety layer and the start-up ramp. Both give
+the policy the head speed it was trained on: the robot's own kinematic estimate from joint motion, computed
+in the env from the simulated joints and in the deploy loop from the servos' feedback.
 
-Checked on three random tracks (seeds 1-3, 1200 steps, authors' pace): the run completes, the mean distance
-is within 0.2 m of the env's, and the deploy loop's ATE is no worse than the env's: per track by at most
-0.0015 (absolute: where the env ATE is small a ratio says little), pooled by at most 20%.
+One run says little about the other. From the same state the two paths part within three ticks:
+feedback quantised to 7e-5 rad grows to 0.007 rad and 0.6 rad/s by tick 3, because contact makes the
+snake chaotic. One track's env ATE also varies with the initial joint angles alone, by 1.6-1.9x between
+the best and worst start on tracks 1-3 (4.7x on track 12). So the env side of each comparison is its mean
+over :data:`STARTS` initial joint-angle draws (:func:`snaketrack.train.evaluation.start_seeds`) on the
+same track.
 
-Measured with the shipped round-6 file (kinematic head speed, row gain 1.03), env vs deploy ATE: seed 1
-0.00373 vs 0.00263, seed 2 0.00594 vs 0.00385, seed 3 0.00580 vs 0.00408, pooled 0.01546 vs 0.01056
-(-32%); mean distance 4.01-4.02 m vs 3.96-3.99 m. The deploy loop tracks better than the env here, a
-mismatch this test no longer bounds from below (it did, within 0.0015 per track, while the shipped file
-observed the velocimeter; issue 15 asks for within 10%): left open, see reports/policy/TRAINING.md. With the
-previous, velocimeter file (round 5) the two agreed: the red-intensity one measured +33%, -16%, -4%, pooled
--1.4%. With MuJoCo's default sphere tessellation the rendered ball gave 3-4% less red than the ray-cast one
-(see ``snaketrack.sim.scene``); with one-period-old joint feedback, before the loop re-read the joints each
-tick, an earlier policy's deploy ATE was twice its env ATE.
+Checked on random tracks 1-3 (1200 steps, authors' pace): the run completes; the mean distance is within
+0.2 m of the env's; on each track the deploy ATE is below the worst of the env's starts; pooled, it is at
+most 10% above the env's mean over starts (issue 15's bound, from the side that matters on a robot) and
+above half of it (both paths measure the same task: a loop that tracks twice as well as the env it was
+trained in would mean a broken comparison).
+
+Measured with the shipped round-6 file: env mean over 8 starts 0.00286, 0.00458, 0.00498 (pooled
+0.01242; worst starts 0.00373, 0.00594, 0.00661); deploy 0.00263, 0.00385, 0.00408 (pooled 0.01056,
+-15%). On 12 tracks (``scripts/sim_to_sim.py``, reports/policy/sim_to_sim.md) the loop is 18% below the
+env's mean over starts, where the pooled env figure itself moves 8.6% (std) with the starts: issue 15's
+"within 10%" is not met, from the good side, and reports/policy/TRAINING.md records what was ruled out.
 """
 
+import numpy as np
 import pytest
 
 from snaketrack.deploy.deploy_cli import DEFAULT_POLICY, DeployArgs, build_and_run
 from snaketrack.metrics import ate
 from snaketrack.onnx_policy import OnnxPolicyController
-from snaketrack.train.evaluation import run_episode
+from snaketrack.train.evaluation import run_episode, start_seeds
 
 STEPS = 1200
 SEEDS = (1, 2, 3)
+STARTS = 8
 
 pytestmark = [
     pytest.mark.slow,
@@ -41,20 +48,30 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def runs() -> dict[int, dict]:
-    """Per seed: the env run's ATE and mean distance, and the deploy loop's summary."""
+    """Per seed: the env's ATE from each start and its mean distance, and the deploy loop's summary."""
     out = {}
     for seed in SEEDS:
-        trajectory = run_episode(
-            OnnxPolicyController(DEFAULT_POLICY), "random", seed, pace="authors", steps=STEPS
-        )
+        env_ates, env_distance = [], None
+        for start in start_seeds(seed, STARTS):
+            trajectory = run_episode(
+                OnnxPolicyController(DEFAULT_POLICY),
+                "random",
+                seed,
+                pace="authors",
+                steps=STEPS,
+                start_seed=start,
+            )
+            assert trajectory.end_reason == "steps", (seed, start)
+            env_ates.append(ate(trajectory.distance, trajectory.bearing))
+            if start == seed:
+                env_distance = float(trajectory.distance.mean())
         summary, code = build_and_run(
             DeployArgs(bus="sim", realtime=False, policy=str(DEFAULT_POLICY), track="random", track_seed=seed,
                        pace="authors", duration=STEPS * 0.05, record=False)
         )  # fmt: skip
         out[seed] = {
-            "env_end": trajectory.end_reason,
-            "env_ate": ate(trajectory.distance, trajectory.bearing),
-            "env_distance_mean": float(trajectory.distance.mean()),
+            "env_ates": env_ates,
+            "env_distance_mean": env_distance,
             "code": code,
             "summary": summary,
         }
@@ -65,17 +82,17 @@ def runs() -> dict[int, dict]:
 def test_deploy_loop_runs_the_whole_track_and_keeps_the_distance(runs, seed: int):
     run = runs[seed]
     summary = run["summary"]
-    assert run["env_end"] == "steps"
     assert run["code"] == 0 and summary["stop_reason"] == "duration reached" and summary["ticks"] == STEPS
     assert summary["tracking"]["distance_mean"] == pytest.approx(run["env_distance_mean"], abs=0.2)
     assert summary["tracking"]["distance_min"] > 2.0 and summary["tracking"]["distance_max"] < 6.5
-    assert summary["tracking"]["ate"] <= run["env_ate"] + 0.0015, (run["env_ate"], summary)
+    assert summary["tracking"]["ate"] <= max(run["env_ates"]), (run["env_ates"], summary["tracking"])
 
 
-def test_shipped_policy_tracks_no_worse_than_20_percent_above_its_env_ate_through_the_deploy_loop(runs):
-    env_ate = sum(r["env_ate"] for r in runs.values())
+def test_shipped_policy_tracks_within_10_percent_above_its_env_ate_through_the_deploy_loop(runs):
+    env_ate = sum(float(np.mean(r["env_ates"])) for r in runs.values())
     deploy_ate = sum(r["summary"]["tracking"]["ate"] for r in runs.values())
     per_seed = {
-        s: (round(r["env_ate"], 5), round(r["summary"]["tracking"]["ate"], 5)) for s, r in runs.items()
+        s: (round(float(np.mean(r["env_ates"])), 5), round(r["summary"]["tracking"]["ate"], 5))
+        for s, r in runs.items()
     }
-    assert deploy_ate <= 1.2 * env_ate, per_seed
+    assert 0.5 * env_ate <= deploy_ate <= 1.1 * env_ate, per_seed

@@ -1,10 +1,11 @@
 """run_episode: what it records, which camera it gives a controller, and that runs repeat exactly."""
 
 import numpy as np
+import pytest
 
 from snaketrack import metrics
 from snaketrack.controller import GaitEquationController
-from snaketrack.train.evaluation import END_STEPS, controller_camera, run_episode
+from snaketrack.train.evaluation import END_STEPS, controller_camera, run_episode, start_seeds
 from snaketrack.train.report import LOST_AFTER_STEPS
 
 
@@ -31,6 +32,24 @@ def test_same_seed_same_run():
     b = run_episode(GaitEquationController(camera="raycast"), "random", seed=5, pace="constant", steps=150)
     for name in ("head_xy", "target_xy", "heading", "distance", "bearing", "visible", "body_xy"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_start_seed_draws_other_initial_joints_on_the_same_track():
+    assert start_seeds(7, 3) == [7, 100_007, 200_007] and start_seeds(7, 1) == [7]
+    with pytest.raises(ValueError, match="starts must be at least 1"):
+        start_seeds(7, 0)
+    runs = {
+        s: run_episode(GaitEquationController(camera="raycast"), "random", seed=5, pace="constant", steps=40,
+                       start_seed=s)
+        for s in (None, 5, 100_005)
+    }  # fmt: skip
+    for name in ("head_xy", "target_xy", "body_xy"):  # the default start is the track's own seed
+        np.testing.assert_array_equal(getattr(runs[None], name), getattr(runs[5], name))
+    # the same track: the target's path along it does not depend on the robot at constant pace
+    np.testing.assert_array_equal(runs[5].target_xy, runs[100_005].target_xy)
+    bend = np.abs(runs[5].body_xy[0] - runs[100_005].body_xy[0]).max()
+    assert 1e-4 < bend < 0.1  # other initial joint angles (within +-0.05 rad), the same place
+    assert not np.array_equal(runs[5].head_xy, runs[100_005].head_xy)
 
 
 class _Spy:
