@@ -1,13 +1,17 @@
 """Sim-to-sim, measured on many tracks: the shipped policy in the training env against the deploy loop.
 
-    python scripts/sim_to_sim.py --seeds 1-12 --starts 8 --jobs 2 --out reports/policy/sim_to_sim
+    python scripts/sim_to_sim.py --seeds 1-12 --starts 8 --ramps 1 0.6 0.8 1.2 1.4 --jobs 2 --out reports/policy/sim_to_sim
 
 Per random track (authors' pace, `--steps` control steps) it runs the policy
 - in the training env as trained: the ray-cast coverage row, from `--starts` initial joint-angle draws
   (the env's reset seed; the track stays the same), to see how much one track's ATE moves with the start;
 - in the training env with the deploy path's camera: the 640 x 400 render through the colour classifier;
 - through the deploy loop on the simulated robot (``--bus sim``, lockstep): the render, the CAN bus, the
-  simulated servos, the safety layer and the start-up ramp, with the robot's kinematic head speed.
+  simulated servos, the safety layer and the start-up ramp, with the robot's kinematic head speed; once
+  per `--ramps` length (the robot holds still that long, then starts straight: each length is another
+  start, as each reset seed is in the env);
+- in the training env from the deploy loop's start: straight joints, held still as long as each ramp
+  (``EnvConfig.settle_s``), which separates what the start does from what the loop does.
 
 It writes ``OUT.json`` (every run's figures) and ``OUT.md`` (the table and the pooled comparison). It sits
 outside the package because it drives both ``snaketrack.train`` and ``snaketrack.deploy``, which never
@@ -40,32 +44,52 @@ def _figures(distance: np.ndarray, bearing: np.ndarray) -> dict:
     }
 
 
-def run_env(policy: str, track_seed: int, start_seed: int, steps: int, camera: str) -> dict:
-    """One training-env run: its figures, the run's kind, seeds and end."""
+def run_env(
+    policy: str, track_seed: int, start_seed: int, steps: int, camera: str, settle_s: float | None = None
+) -> dict:
+    """One training-env run: its figures, the run's kind, seeds and end. `settle_s` given: the deploy loop's
+    start instead of the env's (straight joints, held still `settle_s` seconds, as the loop's ramp)."""
     from snaketrack.onnx_policy import OnnxPolicyController
     from snaketrack.train.evaluation import run_episode
 
+    start = {} if settle_s is None else {"initial_joint_noise": 0.0, "settle_s": settle_s}
     tr = run_episode(OnnxPolicyController(Path(policy)), "random", track_seed, pace="authors", steps=steps,
                      camera=camera, render_size=RENDER_SIZE if camera == "render" else None,
-                     start_seed=start_seed)  # fmt: skip
-    kind = "env_raycast" if camera == "raycast" else "env_render"
-    return {"kind": kind, "track_seed": track_seed, "start_seed": start_seed, "end": tr.end_reason,
-            **_figures(tr.distance, tr.bearing)}  # fmt: skip
+                     start_seed=start_seed, **start)  # fmt: skip
+    if settle_s is not None:
+        run = {"kind": "env_straight", "track_seed": track_seed, "settle_s": settle_s}
+    else:
+        kind = "env_raycast" if camera == "raycast" else "env_render"
+        run = {"kind": kind, "track_seed": track_seed, "start_seed": start_seed}
+    return {**run, "end": tr.end_reason, **_figures(tr.distance, tr.bearing)}
 
 
-def run_deploy(policy: str, track_seed: int, steps: int) -> dict:
-    """One deploy-loop run on the simulated robot (lockstep, no recording)."""
+def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float) -> dict:
+    """One deploy-loop run on the simulated robot (lockstep, no recording), after a start-up ramp of
+    `ramp_s` seconds (the robot holds still meanwhile: its length only changes the state the run starts
+    from, by as little as the physics settles, which is enough for another path)."""
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
     from snaketrack.interface import POLICY_INTERFACE
 
     summary, code = build_and_run(
         DeployArgs(bus="sim", realtime=False, policy=policy, track="random", track_seed=track_seed,
-                   pace="authors", duration=steps * POLICY_INTERFACE.control_period_s, record=False)
+                   pace="authors", duration=steps * POLICY_INTERFACE.control_period_s, record=False,
+                   ramp_s=ramp_s)
     )  # fmt: skip
     t = summary["tracking"]
-    return {"kind": "deploy", "track_seed": track_seed, "exit_code": code, "ticks": summary["ticks"],
+    return {"kind": "deploy", "track_seed": track_seed, "ramp_s": ramp_s, "exit_code": code, "ticks": summary["ticks"],
             "stop_reason": summary["stop_reason"], "ate": t["ate"], "distance_mean": t["distance_mean"],
             "distance_std": t.get("distance_std", float("nan"))}  # fmt: skip
+
+
+def _task_key(task: tuple) -> tuple:
+    """:func:`run_key` of the run a task makes."""
+    fn, a = task
+    if fn is run_deploy:
+        return "deploy", a[1], a[3]
+    if len(a) > 5:
+        return "env_straight", a[1], a[5]
+    return ("env_raycast" if a[4] == "raycast" else "env_render"), a[1], a[2]
 
 
 def _call(task: tuple) -> dict:
@@ -73,13 +97,22 @@ def _call(task: tuple) -> dict:
     return fn(*args)
 
 
-def summarise(runs: list[dict], seeds: list[int]) -> dict:
+def run_key(r: dict) -> tuple:
+    """What identifies a run: its kind, track and start (the env's reset seed, or the loop's ramp)."""
+    return r["kind"], r["track_seed"], r.get("start_seed", r.get("ramp_s", r.get("settle_s")))
+
+
+def summarise(runs: list[dict], seeds: list[int], ramps: list[float]) -> dict:
     """Pooled ATEs (sums over the tracks, as the sim-to-sim test pools them) and the env's spread."""
-    by = {(r["kind"], r["track_seed"], r.get("start_seed")): r for r in runs}
+    by = {run_key(r): r for r in runs}
     starts = sorted({r["start_seed"] - r["track_seed"] for r in runs if r["kind"] == "env_raycast"})
     pooled_starts = [sum(by["env_raycast", s, s + j]["ate"] for s in seeds) for j in starts]
     env_mean = float(np.mean(pooled_starts))
-    deploy = sum(by["deploy", s, None]["ate"] for s in seeds)
+    pooled_ramps = [sum(by["deploy", s, ramp]["ate"] for s in seeds) for ramp in ramps]
+    deploy = pooled_ramps[0]
+    deploy_mean = float(np.mean(pooled_ramps))
+    pooled_straight = [sum(by["env_straight", s, ramp]["ate"] for s in seeds) for ramp in ramps]
+    straight_mean = float(np.mean(pooled_straight))
     render = sum(by["env_render", s, s]["ate"] for s in seeds)
     same_start = pooled_starts[starts.index(0)]
     return {
@@ -90,6 +123,15 @@ def summarise(runs: list[dict], seeds: list[int]) -> dict:
                                            "std": float(np.std(pooled_starts)), "each": pooled_starts},
         "env_render_pooled": render,
         "deploy_pooled": deploy,
+        "deploy_pooled_over_ramps": {"ramps_s": ramps, "mean": deploy_mean, "min": float(np.min(pooled_ramps)),
+                                     "max": float(np.max(pooled_ramps)), "std": float(np.std(pooled_ramps)),
+                                     "each": pooled_ramps},
+        "deploy_mean_over_ramps_vs_env_mean_over_starts": deploy_mean / env_mean - 1,
+        "env_straight_pooled_over_settles": {"settles_s": ramps, "mean": straight_mean,
+                                             "min": float(np.min(pooled_straight)),
+                                             "max": float(np.max(pooled_straight)), "each": pooled_straight},
+        "deploy_vs_env_same_starts": deploy_mean / straight_mean - 1,
+        "env_straight_vs_env_mean_over_starts": straight_mean / env_mean - 1,
         "deploy_vs_env_same_start": deploy / same_start - 1,
         "deploy_vs_env_mean_over_starts": deploy / env_mean - 1,
         "deploy_vs_env_render": deploy / render - 1,
@@ -98,33 +140,46 @@ def summarise(runs: list[dict], seeds: list[int]) -> dict:
 
 
 def markdown(runs: list[dict], seeds: list[int], s: dict, args) -> str:
-    by = {(r["kind"], r["track_seed"], r.get("start_seed")): r for r in runs}
+    by = {run_key(r): r for r in runs}
+    ramps = s["deploy_pooled_over_ramps"]["ramps_s"]
     lines = [
         "# Sim-to-sim on many tracks: training env against the deploy loop",
         "",
-        f"`python scripts/sim_to_sim.py --seeds {args.seeds} --starts {args.starts} --steps {args.steps}` with "
+        f"`python scripts/sim_to_sim.py --seeds {args.seeds} --starts {args.starts} --ramps {' '.join(map(str, ramps))} "
+        f"--steps {args.steps}` with "
         f"`{args.policy}`: random tracks, authors' pace, {args.steps} steps, kinematic head speed on both paths.",
         "",
-        "| track | env ray-cast, same start | env ray-cast over starts (mean, min-max) | env 640x400 render | deploy loop |",
-        "|---|---|---|---|---|",
+        "| track | env ray-cast, same start | env ray-cast over starts (mean, min-max) | env 640x400 render | "
+        f"deploy loop, ramp {ramps[0]:g} s | deploy loop over ramps (mean, min-max) | env from the loop's "
+        "start over the same holds (mean, min-max) |",
+        "|---|---|---|---|---|---|---|",
     ]
     from snaketrack.train.evaluation import start_seeds
 
     for seed in seeds:
         ray = [by["env_raycast", seed, st]["ate"] for st in start_seeds(seed, args.starts)]
+        dep = [by["deploy", seed, ramp]["ate"] for ramp in ramps]
+        st = [by["env_straight", seed, ramp]["ate"] for ramp in ramps]
         lines.append(
             f"| {seed} | {ray[0]:.5f} | {np.mean(ray):.5f} ({min(ray):.5f}-{max(ray):.5f}) | "
-            f"{by['env_render', seed, seed]['ate']:.5f} | {by['deploy', seed, None]['ate']:.5f} |"
+            f"{by['env_render', seed, seed]['ate']:.5f} | {dep[0]:.5f} | {np.mean(dep):.5f} "
+            f"({min(dep):.5f}-{max(dep):.5f}) | {np.mean(st):.5f} ({min(st):.5f}-{max(st):.5f}) |"
         )
-    o = s["env_raycast_pooled_over_starts"]
+    o, d = s["env_raycast_pooled_over_starts"], s["deploy_pooled_over_ramps"]
     lines += [
         "",
         f"Pooled ATE (sum over the {len(seeds)} tracks): env ray-cast same start "
         f"{s['env_raycast_pooled_same_start']:.5f}; over {args.starts} starts mean {o['mean']:.5f} "
         f"(min {o['min']:.5f}, max {o['max']:.5f}, std {o['std'] / o['mean']:.1%} of the mean); env render "
-        f"{s['env_render_pooled']:.5f}; deploy loop {s['deploy_pooled']:.5f}.",
+        f"{s['env_render_pooled']:.5f}; deploy loop {s['deploy_pooled']:.5f} (ramp {ramps[0]:g} s), over "
+        f"{len(ramps)} ramps mean {d['mean']:.5f} (min {d['min']:.5f}, max {d['max']:.5f}).",
         "",
-        f"- deploy vs env ray-cast, mean over starts: {s['deploy_vs_env_mean_over_starts']:+.1%}",
+        f"- **deploy vs env from the same starts (straight, held {', '.join(f'{r:g}' for r in ramps)} s; each "
+        f"the mean over them): {s['deploy_vs_env_same_starts']:+.1%}**",
+        f"- deploy vs env, each its mean over its own starts: "
+        f"{s['deploy_mean_over_ramps_vs_env_mean_over_starts']:+.1%}",
+        f"- env from the loop's starts vs env from its own: {s['env_straight_vs_env_mean_over_starts']:+.1%}",
+        f"- deploy (ramp {ramps[0]:g} s) vs env ray-cast, mean over starts: {s['deploy_vs_env_mean_over_starts']:+.1%}",
         f"- deploy vs env ray-cast, same start only: {s['deploy_vs_env_same_start']:+.1%}",
         f"- deploy vs env with the deploy path's render: {s['deploy_vs_env_render']:+.1%}",
         f"- env render vs env ray-cast (mean over starts): {s['env_render_vs_env_raycast_mean']:+.1%}",
@@ -147,7 +202,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy", default=None, help="ONNX policy (default: the shipped file)")
     p.add_argument("--seeds", default="1-12", help='random-track seeds, "1-12" or "1,2,3"')
     p.add_argument("--starts", type=int, default=8, help="initial joint-angle draws per track in the env")
+    p.add_argument(
+        "--ramps",
+        type=float,
+        nargs="+",
+        default=[1.0],
+        help="start-up ramps (s) of the deploy runs, one run per track each; the first is the reference",
+    )
     p.add_argument("--steps", type=int, default=1200)
+    p.add_argument(
+        "--reuse", action="store_true", help="keep the runs OUT.json already holds and do only the rest"
+    )
     p.add_argument("--jobs", type=int, default=2, help="worker processes")
     p.add_argument("--out", type=Path, default=Path("reports/policy/sim_to_sim"))
     args = p.parse_args(argv)
@@ -164,14 +229,21 @@ def main(argv: list[str] | None = None) -> int:
     from snaketrack.train.evaluation import start_seeds
 
     # the slow runs first, so that the pool's two workers finish together
-    tasks = [(run_deploy, (args.policy, s, args.steps)) for s in seeds]
+    tasks = [(run_deploy, (args.policy, s, args.steps, ramp)) for ramp in args.ramps for s in seeds]
     tasks += [(run_env, (args.policy, s, s, args.steps, "render")) for s in seeds]
+    tasks += [
+        (run_env, (args.policy, s, s, args.steps, "raycast", ramp)) for ramp in args.ramps for s in seeds
+    ]
     tasks += [
         (run_env, (args.policy, s, st, args.steps, "raycast"))
         for s in seeds
         for st in start_seeds(s, args.starts)
     ]
-    runs = []
+    out_json = Path(f"{args.out}.json")
+    runs = json.loads(out_json.read_text())["runs"] if args.reuse and out_json.is_file() else []
+    done = {run_key(r) for r in runs}
+    tasks = [t for t in tasks if _task_key(t) not in done]
+    print(f"sim_to_sim: {len(tasks)} runs to do, {len(runs)} reused", flush=True)
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
         for r in pool.map(_call, tasks):
             runs.append(r)
@@ -179,9 +251,9 @@ def main(argv: list[str] | None = None) -> int:
     bad = [r for r in runs if r.get("end", "steps") != "steps" or r.get("exit_code", 0) != 0]
     if bad:
         print(f"sim_to_sim: {len(bad)} runs did not complete: {bad}", file=sys.stderr)
-    summary = summarise(runs, seeds)
+    summary = summarise(runs, seeds, args.ramps)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    Path(f"{args.out}.json").write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+    out_json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
                                                     "summary": summary, "runs": runs}, indent=1))  # fmt: skip
     Path(f"{args.out}.md").write_text(markdown(runs, seeds, summary, args))
     print(json.dumps(summary, indent=1))

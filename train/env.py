@@ -95,6 +95,10 @@ class EnvConfig:
     robot does not have)."""
     initial_joint_noise: float = 0.05
     """Half-width (rad) of the uniform noise on the initial joint angles."""
+    settle_s: float = 0.0
+    """Seconds the robot holds its initial joint angles, the target still, before the first observation:
+    the deploy loop's start-up ramp holds the robot like this (with ``initial_joint_noise=0``, the loop's
+    straight start). 0: the episode starts at once from the placed robot."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -113,6 +117,8 @@ class EnvConfig:
             )
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if not self.settle_s >= 0.0:
+            raise ValueError(f"settle_s must be >= 0 s, got {self.settle_s}")
 
 
 def reward_terms(
@@ -208,6 +214,8 @@ class SnakeTrackingEnv(gym.Env):
         if self._kinematic_speed is not None:
             self._kinematic_speed.reset()
         self.robot.set_target(self.pacer.pose()[0])
+        for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
+            self.robot.step()
         self._pending = deque([q0] * draw.latency_steps, maxlen=draw.latency_steps + 1)
         self._last_targets = q0.copy()
         self._steps = 0

@@ -116,6 +116,8 @@ def run_episode(
     render_size: tuple[int, int] | None = None,
     head_speed: str | None = None,
     start_seed: int | None = None,
+    initial_joint_noise: float | None = None,
+    settle_s: float = 0.0,
 ) -> Trajectory:
     """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
 
@@ -132,6 +134,9 @@ def run_episode(
         head_speed: "kinematic" or "velocimeter"; None asks the controller (:func:`snaketrack.controller.controller_head_speed`).
         start_seed: the env's reset seed, which draws the initial joint angles (None: `seed`); the track
             stays `seed`'s, so runs that differ only here show how much one track's figures vary with the start.
+        initial_joint_noise: half-width (rad) of the initial joint angles' noise (None: the env's default).
+        settle_s: seconds the robot holds still before the first step (``EnvConfig.settle_s``; the deploy
+            loop's start is ``initial_joint_noise=0`` and its ramp's length).
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """
@@ -148,6 +153,8 @@ def run_episode(
             camera=camera,
             randomization=randomization,
             head_speed=controller_head_speed(controller) if head_speed is None else head_speed,
+            settle_s=settle_s,
+            **({} if initial_joint_noise is None else {"initial_joint_noise": initial_joint_noise}),
             **({} if scene is None else {"scene": scene}),
             **({} if render_size is None else {"render_size": render_size}),
         )

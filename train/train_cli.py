@@ -12,17 +12,19 @@ Usage::
 
 Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINING.md):
 
-- Speed: 1,000-1,100 env steps/s with the 2 default envs alone, 640-750 steps/s each when two runs
-  share the machine: 100k steps take about 2 min, 1M steps 15-25 min, the default 3M 45-75 min.
+- Speed: 517-1,100 env steps/s with the 2 default envs alone (517 on 2026-12-18, 1,000-1,100 on an
+  earlier day: the machine varies), 640-750 steps/s each when two runs shared the faster machine: 100k
+  steps take 2-3 min, 1M steps 15-32 min, the default 3M 45-100 min.
 
 - From scratch (these defaults, the paper's recipe): in this project's runs the deterministic (exported)
   policy did not learn to follow: after 400k-580k steps it barely moves and the pace rule parks the
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
 
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): clone of
-  the baseline, two anchored PPO stages, selection and evaluation in 3.0M env steps (about 45-50 min
-  alone). Its two attempts so far did not reach the shipped policy: best mean |d - 4 m| 0.46 m on the
-  validation track, against the shipped policy's 0.23 m (TRAINING.md, issue 15).
+  the baseline, two anchored PPO stages, selection and evaluation in 3.0M env steps (about 100 min
+  alone at the 517 steps/s measured on 2026-12-18; 45-50 min at 1,000-1,100). Its three attempts so far
+  did not reach the shipped policy: best mean |d - 4 m| 0.46 m on the validation track, against the
+  shipped policy's 0.23 m (TRAINING.md, issue 15).
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about

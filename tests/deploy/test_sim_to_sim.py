@@ -21,9 +21,11 @@ trained in would mean a broken comparison).
 
 Measured with the shipped round-6 file: env mean over 8 starts 0.00286, 0.00458, 0.00498 (pooled
 0.01242; worst starts 0.00373, 0.00594, 0.00661); deploy 0.00263, 0.00385, 0.00408 (pooled 0.01056,
--15%). On 12 tracks (``scripts/sim_to_sim.py``, reports/policy/sim_to_sim.md) the loop is 18% below the
-env's mean over starts, where the pooled env figure itself moves 8.6% (std) with the starts: issue 15's
-"within 10%" is not met, from the good side, and reports/policy/TRAINING.md records what was ruled out.
+-15%). On 12 tracks (``scripts/sim_to_sim.py``, reports/policy/sim_to_sim.md), each side averaged over its
+own starts (the env's 8 draws, the loop's 5 ramp lengths), the loop is 15% below the env, where the pooled
+env figure itself moves 8.6% (std) with the starts, and the env from the loop's straight, settled start is
+within 1% of the env's own: issue 15's "within 10%" is not met, from the good side, and
+reports/policy/TRAINING.md records what was ruled out.
 """
 
 import numpy as np

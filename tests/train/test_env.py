@@ -176,6 +176,32 @@ def test_bad_config_names_the_problem():
         env.step(np.full(8, np.nan, np.float32))
     with pytest.raises(ValueError, match="unknown head-speed source"):
         EnvConfig(head_speed="gps")
+    with pytest.raises(ValueError, match="settle_s must be >= 0 s"):
+        EnvConfig(settle_s=-1.0)
+
+
+def test_settle_holds_the_initial_pose_before_the_first_observation():
+    """settle_s: the robot holds its initial joints with the target standing (the deploy loop's ramp), so
+    the episode starts from a settled robot at rest, the target still at its start distance."""
+    iface = POLICY_INTERFACE
+    placed, settled = (
+        SnakeTrackingEnv(EnvConfig(track="line", initial_joint_noise=0.0, settle_s=s)) for s in (0.0, 1.0)
+    )
+    (_, info0), (obs1, info1) = placed.reset(seed=3), settled.reset(seed=3)
+    assert settled.robot.time == pytest.approx(1.0) and placed.robot.time == 0.0
+    z0, z1 = placed.robot.data.qpos[2], settled.robot.data.qpos[2]
+    assert z1 < z0  # it came down onto its wheels
+    np.testing.assert_allclose(obs1[iface.obs_slice("joint_pos")], 0.0, atol=1e-3)  # held straight
+    np.testing.assert_allclose(obs1[iface.obs_slice("joint_vel")], 0.0, atol=1e-2)  # at rest
+    assert info1["distance"] == pytest.approx(4.0, abs=1e-3) and info0["distance"] == pytest.approx(
+        4.0, abs=1e-3
+    )
+    np.testing.assert_array_equal(info0["target_xy"], info1["target_xy"])
+    # the settled start is the start the deploy loop has: the first step from it differs from a placed one
+    a = np.zeros(8, np.float32)
+    a[0] = 0.5
+    step0, step1 = placed.step(a)[0], settled.step(a)[0]
+    assert np.abs(step1[iface.obs_slice("joint_vel")] - step0[iface.obs_slice("joint_vel")]).max() > 0.1
 
 
 def test_kinematic_head_speed_is_the_deploy_estimate_of_the_observed_joints():

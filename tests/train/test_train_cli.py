@@ -191,8 +191,9 @@ def test_clear_run_removes_the_runs_files_and_keeps_the_rest(tmp_path):
 def test_help_says_what_budget_gives_what(capsys):
     assert train_cli.main(["--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
-    assert "1,000-1,100 env steps/s with the 2 default envs alone" in out
-    assert "1M steps 15-25 min, the default 3M 45-75 min" in out
+    assert "517-1,100 env steps/s with the 2 default envs alone" in out
+    assert "1M steps 15-32 min, the default 3M 45-100 min" in out
+    assert "about 100 min alone at the 517 steps/s measured on 2026-12-18" in out
     assert "the pace rule parks the target at 6 m" in out
     assert "6.1M steps (about 125 min of PPO)" in out
     assert "Ctrl-C saves a checkpoint" in out and "exits 130" in out
