@@ -34,21 +34,12 @@ RENDER_SIZE = (640, 400)
 """The deploy path's simulated camera (``snaketrack.sim.backend.SimCamera``'s default)."""
 
 
-def _figures(distance: np.ndarray, bearing: np.ndarray) -> dict:
-    from snaketrack.metrics import ate
-
-    return {
-        "ate": ate(distance, bearing),
-        "distance_mean": float(np.mean(distance)),
-        "distance_std": float(np.std(distance)),
-    }
-
-
 def run_env(
     policy: str, track_seed: int, start_seed: int, steps: int, camera: str, settle_s: float | None = None
 ) -> dict:
     """One training-env run: its figures, the run's kind, seeds and end. `settle_s` given: the deploy loop's
     start instead of the env's (straight joints, held still `settle_s` seconds, as the loop's ramp)."""
+    from snaketrack.metrics import tracking_summary
     from snaketrack.onnx_policy import OnnxPolicyController
     from snaketrack.train.evaluation import run_episode
 
@@ -61,13 +52,14 @@ def run_env(
     else:
         kind = "env_raycast" if camera == "raycast" else "env_render"
         run = {"kind": kind, "track_seed": track_seed, "start_seed": start_seed}
-    return {**run, "end": tr.end_reason, **_figures(tr.distance, tr.bearing)}
+    # the figures the deploy loop's summary gives its runs (one function, so the two sides cannot disagree)
+    return {**run, "end": tr.end_reason, **tracking_summary(tr.distance, tr.bearing)}
 
 
 def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float) -> dict:
     """One deploy-loop run on the simulated robot (lockstep, no recording), after a start-up ramp of
-    `ramp_s` seconds (the robot holds still meanwhile: its length only changes the state the run starts
-    from, by as little as the physics settles, which is enough for another path)."""
+    `ramp_s` seconds (the robot is held meanwhile, and creeps under the MIT torque feed-forward's
+    quantisation: its length only changes the state the run starts from, which is enough for another path)."""
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
     from snaketrack.interface import POLICY_INTERFACE
 
@@ -76,24 +68,12 @@ def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float) -> dict:
                    pace="authors", duration=steps * POLICY_INTERFACE.control_period_s, record=False,
                    ramp_s=ramp_s)
     )  # fmt: skip
-    t = summary["tracking"]
     return {"kind": "deploy", "track_seed": track_seed, "ramp_s": ramp_s, "exit_code": code, "ticks": summary["ticks"],
-            "stop_reason": summary["stop_reason"], "ate": t["ate"], "distance_mean": t["distance_mean"],
-            "distance_std": t.get("distance_std", float("nan"))}  # fmt: skip
-
-
-def _task_key(task: tuple) -> tuple:
-    """:func:`run_key` of the run a task makes."""
-    fn, a = task
-    if fn is run_deploy:
-        return "deploy", a[1], a[3]
-    if len(a) > 5:
-        return "env_straight", a[1], a[5]
-    return ("env_raycast" if a[4] == "raycast" else "env_render"), a[1], a[2]
+            "stop_reason": summary["stop_reason"], **summary["tracking"]}  # fmt: skip
 
 
 def _call(task: tuple) -> dict:
-    fn, args = task
+    _, fn, args = task
     return fn(*args)
 
 
@@ -228,21 +208,24 @@ def main(argv: list[str] | None = None) -> int:
         p.error("need at least one seed and one start")
     from snaketrack.train.evaluation import start_seeds
 
-    # the slow runs first, so that the pool's two workers finish together
-    tasks = [(run_deploy, (args.policy, s, args.steps, ramp)) for ramp in args.ramps for s in seeds]
-    tasks += [(run_env, (args.policy, s, s, args.steps, "render")) for s in seeds]
+    # (the run's key, what makes it): the slow runs first, so that the pool's two workers finish together
+    pol, n = args.policy, args.steps
+    tasks = [(("deploy", s, ramp), run_deploy, (pol, s, n, ramp)) for ramp in args.ramps for s in seeds]
+    tasks += [(("env_render", s, s), run_env, (pol, s, s, n, "render")) for s in seeds]
     tasks += [
-        (run_env, (args.policy, s, s, args.steps, "raycast", ramp)) for ramp in args.ramps for s in seeds
+        (("env_straight", s, ramp), run_env, (pol, s, s, n, "raycast", ramp))
+        for ramp in args.ramps
+        for s in seeds
     ]
     tasks += [
-        (run_env, (args.policy, s, st, args.steps, "raycast"))
+        (("env_raycast", s, st), run_env, (pol, s, st, n, "raycast"))
         for s in seeds
         for st in start_seeds(s, args.starts)
     ]
     out_json = Path(f"{args.out}.json")
     runs = json.loads(out_json.read_text())["runs"] if args.reuse and out_json.is_file() else []
     done = {run_key(r) for r in runs}
-    tasks = [t for t in tasks if _task_key(t) not in done]
+    tasks = [t for t in tasks if t[0] not in done]
     print(f"sim_to_sim: {len(tasks)} runs to do, {len(runs)} reused", flush=True)
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
         for r in pool.map(_call, tasks):
