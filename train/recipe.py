@@ -70,7 +70,12 @@ class TaskSettings:
     max_episode_steps: int = 600
     keep_weight: float = 0.02
     bearing_weight: float = 0.02
-    n_envs: int = 2
+    n_envs: int = 16
+    """Envs per PPO stage; each stage's ``n_steps`` is per env, so a rollout is ``n_envs x n_steps``."""
+    workers: int = 2
+    """Processes the envs are spread over. 16 envs over 2 collect 2.8x faster on this 2-core machine than
+    2 envs over 2 (the first three attempts' layout): the policy's forward pass is paid once per vector
+    step (``bench/bench_ppo.py``)."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +96,8 @@ class PPOStage:
     """Exploration std exp(-2.5) = 0.08 raw action units, frozen."""
     target_kl: float = 0.01
     n_epochs: int = 5
-    n_steps: int = 1024
+    n_steps: int = 128
+    """Steps per env per update: 2,048 per rollout with the task's 16 envs (attempts 1-3: 1,024 x 2)."""
     batch_size: int = 256
     critic_warmup_steps: int = 60_000
     bc_steps: int = 20
@@ -149,7 +155,7 @@ RECIPES = {
     "default": Recipe("default"),
     "smoke": Recipe(
         "smoke",
-        task=TaskSettings(max_episode_steps=100, n_envs=1),
+        task=TaskSettings(max_episode_steps=100, n_envs=1, workers=1),
         clone=CloneStage(samples=600, epochs=1, batch_size=128),
         anchored=PPOStage(
             steps=512,
@@ -253,7 +259,8 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
 
     t = recipe.task
     return TrainConfig(
-        run_dir=str(run_dir), total_steps=stage.steps, seed=seed, n_envs=t.n_envs, n_steps=stage.n_steps,
+        run_dir=str(run_dir), total_steps=stage.steps, seed=seed, n_envs=t.n_envs, workers=t.workers,
+        n_steps=stage.n_steps,
         batch_size=stage.batch_size, n_epochs=stage.n_epochs, learning_rate=stage.learning_rate,
         critic_warmup_steps=stage.critic_warmup_steps, bc_steps=stage.bc_steps, freeze_log_std=True,
         target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
@@ -320,6 +327,17 @@ def score_candidate(policy: Path, cfg: SelectStage) -> dict:
     return {"policy": str(policy), "runs": runs, **ranking(runs)}
 
 
+def score_candidates(candidates: list[Path], cfg: SelectStage, jobs: int) -> list[dict]:
+    """:func:`score_candidate` for each file, in order, over `jobs` processes (1: in this one)."""
+    if jobs <= 1 or len(candidates) <= 1:
+        return [score_candidate(c, cfg) for c in candidates]
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(min(jobs, len(candidates)), mp_context=get_context("forkserver")) as pool:
+        return list(pool.map(score_candidate, candidates, [cfg] * len(candidates)))
+
+
 def ranking(runs: list[dict]) -> dict:
     """Sort key of a candidate: every run kept first, then the number of runs within the pace bar
     (:func:`snaketrack.train.pace_table.within_pace_bar`), then the mean ATE (lower is better)."""
@@ -331,7 +349,7 @@ def select(recipe: Recipe, run_dir: Path, stages: list[Path]) -> dict:
     from snaketrack.train.export import export_onnx
 
     cfg = recipe.select
-    candidates, scores = [], []
+    candidates = []
     for stage_dir in stages:
         zips = sorted(stage_dir.glob("checkpoints/ppo_*_steps.zip")) + [stage_dir / "best" / "model.zip"]
         for z in zips:
@@ -339,8 +357,7 @@ def select(recipe: Recipe, run_dir: Path, stages: list[Path]) -> dict:
             if not onnx.is_file():
                 export_onnx(z, onnx)
             candidates.append(onnx)
-    for onnx in candidates:
-        scores.append(score_candidate(onnx, cfg))
+    scores = score_candidates(candidates, cfg, recipe.task.workers)
     order = sorted(
         range(len(scores)),
         key=lambda i: (-scores[i]["kept"], -scores[i]["within_bar"], scores[i]["mean_ate"]),

@@ -41,6 +41,7 @@ A folder that holds a run is refused unless --resume or --overwrite is given; ba
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -90,7 +91,12 @@ class TrainConfig:
     seed: int = 1
     """Seeds PPO, the envs and their random tracks."""
     n_envs: int = 2
-    """Parallel envs, each in its own subprocess."""
+    """Parallel envs, spread over --workers subprocesses."""
+    workers: int | None = None
+    """Processes that step the envs, each its share in turn (None: one per env, at most one per core; 1:
+    all in the main process). More envs than cores pay the policy's forward pass once for many env steps:
+    on this 2-core machine 16 envs over 2 workers collect 2.8x faster than 2 envs over 2
+    (``bench/bench_ppo.py``)."""
     n_steps: int = 1024
     """Steps per env per update (the paper: 1024 steps per update)."""
     batch_size: int = 256
@@ -210,14 +216,24 @@ def _make_env(env_cfg, rank: int, seed: int):
     return thunk
 
 
+def worker_count(cfg: TrainConfig) -> int:
+    """The processes that step `cfg`'s envs: --workers, else one per env up to the machine's cores."""
+    if cfg.workers is not None:
+        return min(cfg.workers, cfg.n_envs)
+    return max(1, min(cfg.n_envs, os.cpu_count() or 1))
+
+
 def make_vec_env(cfg: TrainConfig):
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from snaketrack.train.vec_env import GroupedSubprocVecEnv
 
     env_cfg = env_config(cfg)
     thunks = [_make_env(env_cfg, i, cfg.seed) for i in range(cfg.n_envs)]
-    if cfg.n_envs == 1:
+    workers = worker_count(cfg)
+    if workers == 1:
         return DummyVecEnv(thunks)
-    return SubprocVecEnv(thunks, start_method="forkserver")
+    return GroupedSubprocVecEnv(thunks, workers, start_method="forkserver")
 
 
 def new_ppo(cfg: TrainConfig, venv):
@@ -300,6 +316,8 @@ def check_config(cfg: TrainConfig) -> None:
     for option, value in positive.items():
         if value < 1:
             raise UsageError(f"{option} must be >= 1, got {value}")
+    if cfg.workers is not None and cfg.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {cfg.workers} (1 steps every env in the main process)")
     if cfg.n_steps * cfg.n_envs < 2:
         raise UsageError("--n-steps x --n-envs must be >= 2 (PPO normalizes advantages over a rollout)")
     if not cfg.learning_rate > 0 or not math.isfinite(cfg.learning_rate):
@@ -479,7 +497,9 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
     start = model.num_timesteps if cfg.resume else 0
     end = start + cfg.total_steps
     rollout = cfg.n_steps * cfg.n_envs
+    workers = worker_count(cfg)
     say(f"training {run_dir}: steps {start:,} to {end:,} with {cfg.n_envs} env{'s' if cfg.n_envs > 1 else ''} "
+        f"in {workers} process{'es' if workers > 1 else ''} "
         f"({rollout:,} steps per update); Ctrl-C saves a checkpoint and stops")  # fmt: skip
     progress = TerminalProgress(start, end, live=cfg.progress_bar and sys.stderr.isatty(),
                                 every=max(rollout, cfg.total_steps // 50), stream=progress_stream)  # fmt: skip

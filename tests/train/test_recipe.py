@@ -155,3 +155,19 @@ def test_two_trials_run_locally_through_ray(tmp_path, capsys, monkeypatch):
         assert f"seed {seed}: 1,924 env steps (budget 1,924)" in out
     # each trial resumes from its folder: a second run skips every stage
     assert train_cli.main(argv) == 0
+
+
+def test_candidates_scored_over_two_processes_score_as_in_one(tmp_path):
+    """The selection's scoring spread over worker processes gives each file the figures it gets in this
+    process, in the candidates' order."""
+    from testkit import make_policy_file
+
+    from snaketrack.train.recipe import SelectStage, score_candidates
+
+    files = [make_policy_file(tmp_path / f"p{i}.onnx", seed=i) for i in range(3)]
+    cfg = SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=40)
+    serial = score_candidates(files, cfg, jobs=1)
+    spread = score_candidates(files, cfg, jobs=2)
+    assert [s["policy"] for s in spread] == [str(f) for f in files]
+    assert spread == serial
+    assert len({s["mean_ate"] for s in serial}) == 3  # three different policies, three different figures

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import zipfile
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def fake_checkpoint(tmp_path):
             "--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got 0.0 5.0",
         ),
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
+        (["--workers", "0"], "--workers must be >= 1, got 0"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message_and_write_nothing(argv, message, tmp_path, capsys):
@@ -310,6 +312,50 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     assert final["seeds"] == [2001] and final["max_steps"] == 30
     assert 0 <= final["mean"]["time_in_view"] <= 1 and math.isfinite(final["mean"]["ate"])
     assert "best checkpoint (" in out and "on validation tracks 2001:" in out
+
+
+@pytest.mark.slow
+def test_ctrl_c_with_several_envs_per_worker_saves_and_leaves_no_worker_behind(tmp_path):
+    """4 envs over 2 worker processes: the workers ignore the Ctrl-C the whole process group gets, the main
+    process saves and closes them."""
+    run_dir = tmp_path / "run"
+    proc = _train_subprocess(run_dir, "--n-envs", "4", "--workers", "2", "--n-steps", "16")
+    try:
+        before = _wait_for_line(proc, "steps ", timeout_s=300)
+        workers = _descendants(proc.pid)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == train_cli.INTERRUPTED_EXIT, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    lines = before + out.splitlines()
+    assert any("with 4 envs in 2 processes (64 steps per update)" in ln for ln in lines), lines
+    stopped = [ln for ln in lines if ln.startswith("interrupted at ")]
+    steps = int(stopped[0].split()[2].replace(",", ""))
+    assert (run_dir / "checkpoints" / f"ppo_{steps}_steps.zip").is_file()
+    assert len(workers) >= 3  # the forkserver and the two workers it started
+    deadline = time.monotonic() + 30  # generous: only the orphans' reaping is waited for
+    while (alive := [p for p in workers if _running(p)]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert alive == [], f"processes left running after the trainer exited: {alive}"
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid` (children, their children, ...)."""
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    children = [int(c) for c in out]
+    return children + [d for c in children for d in _descendants(c)]
+
+
+def _running(pid: int) -> bool:
+    """`pid` exists and is not a zombie."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
 
 
 @pytest.mark.slow
