@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import os
 import sys
 import threading
@@ -63,6 +64,9 @@ class DeployArgs:
     """Target track of the simulated robot: random, line, wave, zigzag."""
     track_seed: int = 1
     """Seed of the random track."""
+    target_bearing: float = 0.0
+    """Where the simulated target starts: this far (rad, + left) off the robot's heading, 4 m away (another
+    start on the same track; sim-to-sim compares the loop and the env over several)."""
     pace: Literal["authors", "constant"] = "authors"
     """Target pace: authors (moves only while 2-6 m away) or constant (always 0.3 m/s)."""
     duration: float = 60.0
@@ -232,6 +236,10 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
         raise PreflightError("--no-realtime is for the simulated robot (--bus sim) only")
     if args.head_speed == "sim" and args.bus != "sim":
         raise PreflightError("--head-speed sim needs --bus sim")
+    if not math.isfinite(args.target_bearing) or abs(args.target_bearing) > math.pi:
+        raise PreflightError(f"--target-bearing must be within -pi..pi rad, got {args.target_bearing}")
+    if args.target_bearing != 0 and args.bus != "sim":
+        raise PreflightError("--target-bearing places the simulated target: it needs --bus sim")
     colour_model, calibration = load_calibration_file(args.calibration)
     controller = resolve_policy(args.policy, colour_model)
     config = load_servo_map(args.servo_config)
@@ -266,9 +274,8 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             from snaketrack.sim.backend import SimBackend, SimCamera, SimHeadSpeed
 
             clock = RealClock() if args.realtime else SteppedClock()
-            sim = SimBackend(
-                config, args.track, args.track_seed, args.pace, realtime=args.realtime, clock=clock
-            )
+            sim = SimBackend(config, args.track, args.track_seed, args.pace, realtime=args.realtime, clock=clock,
+                             target_start_bearing=args.target_bearing)  # fmt: skip
             closers.append(sim.close)
         elif args.bus == "virtual":
             from snaketrack.hardware.sim_servos import SimServos

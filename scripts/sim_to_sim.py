@@ -11,7 +11,11 @@ Per random track (authors' pace, `--steps` control steps) it runs the policy
   per `--ramps` length (the robot holds still that long, then starts straight: each length is another
   start, as each reset seed is in the env);
 - in the training env from the deploy loop's start: straight joints, held still as long as each ramp
-  (``EnvConfig.settle_s``), which separates what the start does from what the loop does.
+  (``EnvConfig.settle_s``), which separates what the start does from what the loop does;
+- with `--bearings`, both the loop (first ramp) and the env from the loop's start once more per bearing,
+  the target starting that far off the robot's heading (``deploy --target-bearing``,
+  ``EnvConfig.target_start_bearing``): genuinely different starts, the same on both paths. (The ramps
+  are not: every loop run starts straight and held, so they stay close to one draw.)
 
 It writes ``OUT.json`` (every run's figures) and ``OUT.md`` (the table and the pooled comparison). It sits
 outside the package because it drives both ``snaketrack.train`` and ``snaketrack.deploy``, which never
@@ -35,10 +39,17 @@ RENDER_SIZE = (640, 400)
 
 
 def run_env(
-    policy: str, track_seed: int, start_seed: int, steps: int, camera: str, settle_s: float | None = None
+    policy: str,
+    track_seed: int,
+    start_seed: int,
+    steps: int,
+    camera: str,
+    settle_s: float | None = None,
+    bearing: float = 0.0,
 ) -> dict:
     """One training-env run: its figures, the run's kind, seeds and end. `settle_s` given: the deploy loop's
-    start instead of the env's (straight joints, held still `settle_s` seconds, as the loop's ramp)."""
+    start instead of the env's (straight joints, held still `settle_s` seconds, as the loop's ramp).
+    `bearing`: the target starts this far (rad) off the robot's heading."""
     from snaketrack.metrics import tracking_summary
     from snaketrack.onnx_policy import OnnxPolicyController
     from snaketrack.train.evaluation import run_episode
@@ -46,17 +57,19 @@ def run_env(
     start = {} if settle_s is None else {"initial_joint_noise": 0.0, "settle_s": settle_s}
     tr = run_episode(OnnxPolicyController(Path(policy)), "random", track_seed, pace="authors", steps=steps,
                      camera=camera, render_size=RENDER_SIZE if camera == "render" else None,
-                     start_seed=start_seed, **start)  # fmt: skip
+                     start_seed=start_seed, target_start_bearing=bearing, **start)  # fmt: skip
     if settle_s is not None:
         run = {"kind": "env_straight", "track_seed": track_seed, "settle_s": settle_s}
     else:
         kind = "env_raycast" if camera == "raycast" else "env_render"
         run = {"kind": kind, "track_seed": track_seed, "start_seed": start_seed}
+    if bearing:
+        run["target_bearing"] = bearing
     # the figures the deploy loop's summary gives its runs (one function, so the two sides cannot disagree)
     return {**run, "end": tr.end_reason, **tracking_summary(tr.distance, tr.bearing)}
 
 
-def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float) -> dict:
+def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float, bearing: float = 0.0) -> dict:
     """One deploy-loop run on the simulated robot (lockstep, no recording), after a start-up ramp of
     `ramp_s` seconds (the robot is held meanwhile, and creeps under the MIT torque feed-forward's
     quantisation: its length only changes the state the run starts from, which is enough for another path)."""
@@ -66,10 +79,11 @@ def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float) -> dict:
     summary, code = build_and_run(
         DeployArgs(bus="sim", realtime=False, policy=policy, track="random", track_seed=track_seed,
                    pace="authors", duration=steps * POLICY_INTERFACE.control_period_s, record=False,
-                   ramp_s=ramp_s)
+                   ramp_s=ramp_s, target_bearing=bearing)
     )  # fmt: skip
-    return {"kind": "deploy", "track_seed": track_seed, "ramp_s": ramp_s, "exit_code": code, "ticks": summary["ticks"],
-            "stop_reason": summary["stop_reason"], **summary["tracking"]}  # fmt: skip
+    return {"kind": "deploy", "track_seed": track_seed, "ramp_s": ramp_s, **({"target_bearing": bearing} if bearing else {}),
+            "exit_code": code, "ticks": summary["ticks"], "stop_reason": summary["stop_reason"],
+            **summary["tracking"]}  # fmt: skip
 
 
 def _call(task: tuple) -> dict:
@@ -78,22 +92,37 @@ def _call(task: tuple) -> dict:
 
 
 def run_key(r: dict) -> tuple:
-    """What identifies a run: its kind, track and start (the env's reset seed, or the loop's ramp)."""
-    return r["kind"], r["track_seed"], r.get("start_seed", r.get("ramp_s", r.get("settle_s")))
+    """What identifies a run: its kind, track and start (the env's reset seed, or the loop's ramp, and the
+    target's start bearing)."""
+    start = r.get("start_seed", r.get("ramp_s", r.get("settle_s")))
+    return r["kind"], r["track_seed"], start, r.get("target_bearing", 0.0)
 
 
-def summarise(runs: list[dict], seeds: list[int], ramps: list[float]) -> dict:
+def over_bearings(runs: list[dict], seeds: list[int], ramp: float, bearings: list[float]) -> dict:
+    """The loop (ramp `ramp`) against the env from the loop's start (held `ramp`), both from each target
+    start bearing: pooled ATE per bearing on each path, their means, and the loop's relative difference."""
+    by = {run_key(r): r for r in runs}
+    angles = [0.0, *bearings]
+    loop = [sum(by["deploy", s, ramp, b]["ate"] for s in seeds) for b in angles]
+    env = [sum(by["env_straight", s, ramp, b]["ate"] for s in seeds) for b in angles]
+    return {"ramp_s": ramp, "bearings_rad": angles, "deploy_pooled": loop, "env_pooled": env,
+            "deploy_mean": float(np.mean(loop)), "env_mean": float(np.mean(env)),
+            "env_std": float(np.std(env)), "deploy_std": float(np.std(loop)),
+            "deploy_vs_env": float(np.mean(loop) / np.mean(env) - 1)}  # fmt: skip
+
+
+def summarise(runs: list[dict], seeds: list[int], ramps: list[float], bearings: list[float] = ()) -> dict:
     """Pooled ATEs (sums over the tracks, as the sim-to-sim test pools them) and the env's spread."""
     by = {run_key(r): r for r in runs}
     starts = sorted({r["start_seed"] - r["track_seed"] for r in runs if r["kind"] == "env_raycast"})
-    pooled_starts = [sum(by["env_raycast", s, s + j]["ate"] for s in seeds) for j in starts]
+    pooled_starts = [sum(by["env_raycast", s, s + j, 0.0]["ate"] for s in seeds) for j in starts]
     env_mean = float(np.mean(pooled_starts))
-    pooled_ramps = [sum(by["deploy", s, ramp]["ate"] for s in seeds) for ramp in ramps]
+    pooled_ramps = [sum(by["deploy", s, ramp, 0.0]["ate"] for s in seeds) for ramp in ramps]
     deploy = pooled_ramps[0]
     deploy_mean = float(np.mean(pooled_ramps))
-    pooled_straight = [sum(by["env_straight", s, ramp]["ate"] for s in seeds) for ramp in ramps]
+    pooled_straight = [sum(by["env_straight", s, ramp, 0.0]["ate"] for s in seeds) for ramp in ramps]
     straight_mean = float(np.mean(pooled_straight))
-    render = sum(by["env_render", s, s]["ate"] for s in seeds)
+    render = sum(by["env_render", s, s, 0.0]["ate"] for s in seeds)
     same_start = pooled_starts[starts.index(0)]
     return {
         "tracks": len(seeds),
@@ -116,6 +145,7 @@ def summarise(runs: list[dict], seeds: list[int], ramps: list[float]) -> dict:
         "deploy_vs_env_mean_over_starts": deploy / env_mean - 1,
         "deploy_vs_env_render": deploy / render - 1,
         "env_render_vs_env_raycast_mean": render / env_mean - 1,
+        **({"same_starts_over_bearings": over_bearings(runs, seeds, ramps[0], list(bearings))} if bearings else {}),
     }  # fmt: skip
 
 
@@ -137,12 +167,12 @@ def markdown(runs: list[dict], seeds: list[int], s: dict, args) -> str:
     from snaketrack.train.evaluation import start_seeds
 
     for seed in seeds:
-        ray = [by["env_raycast", seed, st]["ate"] for st in start_seeds(seed, args.starts)]
-        dep = [by["deploy", seed, ramp]["ate"] for ramp in ramps]
-        st = [by["env_straight", seed, ramp]["ate"] for ramp in ramps]
+        ray = [by["env_raycast", seed, st, 0.0]["ate"] for st in start_seeds(seed, args.starts)]
+        dep = [by["deploy", seed, ramp, 0.0]["ate"] for ramp in ramps]
+        st = [by["env_straight", seed, ramp, 0.0]["ate"] for ramp in ramps]
         lines.append(
             f"| {seed} | {ray[0]:.5f} | {np.mean(ray):.5f} ({min(ray):.5f}-{max(ray):.5f}) | "
-            f"{by['env_render', seed, seed]['ate']:.5f} | {dep[0]:.5f} | {np.mean(dep):.5f} "
+            f"{by['env_render', seed, seed, 0.0]['ate']:.5f} | {dep[0]:.5f} | {np.mean(dep):.5f} "
             f"({min(dep):.5f}-{max(dep):.5f}) | {np.mean(st):.5f} ({min(st):.5f}-{max(st):.5f}) |"
         )
     o, d = s["env_raycast_pooled_over_starts"], s["deploy_pooled_over_ramps"]
@@ -165,6 +195,24 @@ def markdown(runs: list[dict], seeds: list[int], s: dict, args) -> str:
         f"- env render vs env ray-cast (mean over starts): {s['env_render_vs_env_raycast_mean']:+.1%}",
         "",
     ]
+    if "same_starts_over_bearings" in s:
+        b = s["same_starts_over_bearings"]
+        lines += [
+            f"## The loop and the env from the same {len(b['bearings_rad'])} starts: the target's start bearing",
+            "",
+            f"Both straight and held {b['ramp_s']:g} s, the target starting 4 m away at each bearing (rad) off the "
+            "robot's heading. Pooled ATE over the tracks:",
+            "",
+            "| bearing (rad) | deploy loop | env from the same start | loop vs env |",
+            "|---|---|---|---|",
+            *(f"| {a:+.2f} | {lp:.5f} | {ev:.5f} | {lp / ev - 1:+.1%} |"
+              for a, lp, ev in zip(b["bearings_rad"], b["deploy_pooled"], b["env_pooled"], strict=True)),
+            "",
+            f"- **mean over the starts: loop {b['deploy_mean']:.5f}, env {b['env_mean']:.5f}: "
+            f"{b['deploy_vs_env']:+.1%}** (std over the starts: loop {b['deploy_std'] / b['deploy_mean']:.1%}, "
+            f"env {b['env_std'] / b['env_mean']:.1%} of the mean)",
+            "",
+        ]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -189,6 +237,14 @@ def main(argv: list[str] | None = None) -> int:
         default=[1.0],
         help="start-up ramps (s) of the deploy runs, one run per track each; the first is the reference",
     )
+    p.add_argument(
+        "--bearings",
+        type=float,
+        nargs="*",
+        default=[],
+        help="target start bearings (rad, besides 0): one more loop run (first ramp) and env run from the "
+        "loop's start per track each",
+    )
     p.add_argument("--steps", type=int, default=1200)
     p.add_argument(
         "--reuse", action="store_true", help="keep the runs OUT.json already holds and do only the rest"
@@ -210,15 +266,24 @@ def main(argv: list[str] | None = None) -> int:
 
     # (the run's key, what makes it): the slow runs first, so that the pool's two workers finish together
     pol, n = args.policy, args.steps
-    tasks = [(("deploy", s, ramp), run_deploy, (pol, s, n, ramp)) for ramp in args.ramps for s in seeds]
-    tasks += [(("env_render", s, s), run_env, (pol, s, s, n, "render")) for s in seeds]
+    ramp0 = args.ramps[0]
+    tasks = [(("deploy", s, ramp, 0.0), run_deploy, (pol, s, n, ramp)) for ramp in args.ramps for s in seeds]
     tasks += [
-        (("env_straight", s, ramp), run_env, (pol, s, s, n, "raycast", ramp))
+        (("deploy", s, ramp0, b), run_deploy, (pol, s, n, ramp0, b)) for b in args.bearings for s in seeds
+    ]
+    tasks += [(("env_render", s, s, 0.0), run_env, (pol, s, s, n, "render")) for s in seeds]
+    tasks += [
+        (("env_straight", s, ramp, 0.0), run_env, (pol, s, s, n, "raycast", ramp))
         for ramp in args.ramps
         for s in seeds
     ]
     tasks += [
-        (("env_raycast", s, st), run_env, (pol, s, st, n, "raycast"))
+        (("env_straight", s, ramp0, b), run_env, (pol, s, s, n, "raycast", ramp0, b))
+        for b in args.bearings
+        for s in seeds
+    ]
+    tasks += [
+        (("env_raycast", s, st, 0.0), run_env, (pol, s, st, n, "raycast"))
         for s in seeds
         for st in start_seeds(s, args.starts)
     ]
@@ -234,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     bad = [r for r in runs if r.get("end", "steps") != "steps" or r.get("exit_code", 0) != 0]
     if bad:
         print(f"sim_to_sim: {len(bad)} runs did not complete: {bad}", file=sys.stderr)
-    summary = summarise(runs, seeds, args.ramps)
+    summary = summarise(runs, seeds, args.ramps, args.bearings)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     out_json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
                                                     "summary": summary, "runs": runs}, indent=1))  # fmt: skip

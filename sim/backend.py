@@ -29,7 +29,7 @@ from snaketrack.hardware.sim_servos import SimServos
 from snaketrack.sim.cameras import RenderedCamera
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.servo_dynamics import MuJoCoServoDynamics
-from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track
+from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
 from snaketrack.task import TASK
 
 
@@ -53,7 +53,8 @@ class SimBackend:
         track, track_seed, pace: the target's track ("random", "line", ...) and pace ("authors" or "constant").
         realtime: False: lockstep, `clock` a stepped clock the loop advances (faster than real time).
         clock: the loop's clock (``now()``, ``sleep_until()``); the servos and the physics follow it.
-        target_start_distance: the target starts this far (m) ahead of the head, as in the env.
+        target_start_distance: the target starts this far (m) ahead of the head, as in the env ...
+        target_start_bearing: ... and this far (rad, + left) off the robot's straight heading.
     """
 
     def __init__(
@@ -66,6 +67,7 @@ class SimBackend:
         *,
         clock,
         target_start_distance: float = TASK.desired_distance_m,
+        target_start_bearing: float = 0.0,
     ):
         if config.bus.interface != "virtual":
             raise ValueError(f"the simulated robot answers on a virtual bus, not {config.bus.interface!r}")
@@ -74,7 +76,7 @@ class SimBackend:
         self.robot.reset()
         self.track = make_track(track, track_seed)
         self.track_name, self.track_seed, self.pace = track, track_seed, pace
-        origin = self.robot.head_xy() + np.array([target_start_distance, 0.0])
+        origin = start_point(self.robot.head_xy(), target_start_distance, target_start_bearing)
         self.pacer = TargetPacer(self.track, origin, PaceRule(mode=pace))
         self.robot.set_target(self.pacer.pose()[0])
         self.realtime = realtime

@@ -234,6 +234,12 @@ def draw_speed_profile(
     return SpeedProfile(tuple(starts), tuple(speeds))
 
 
+def start_point(head_xy, distance_m: float, bearing_rad: float = 0.0) -> np.ndarray:
+    """Where the target starts (world xy, m, shape (2,)): `distance_m` from the head `head_xy` and
+    `bearing_rad` off the +x axis, the heading of a straight robot at reset (+ left, counter-clockwise)."""
+    return np.asarray(head_xy, float) + distance_m * np.array([np.cos(bearing_rad), np.sin(bearing_rad)])
+
+
 class TargetPacer:
     """The target's arc-length position along a track, advanced once per control step.
 

@@ -36,7 +36,7 @@ from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
-from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track
+from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
 from snaketrack.task import TASK
 from snaketrack.train.perception_noise import RowCorruptor
 from snaketrack.train.randomization import DomainRandomization, PhysicsRandomizer, nominal_draw, sample
@@ -84,6 +84,8 @@ class EnvConfig:
     """Seconds without any target pixel in view after which the episode terminates."""
     target_start_distance: float = TASK.desired_distance_m
     """The target starts this far (m) ahead of the head."""
+    target_start_bearing: float = 0.0
+    """... and this far (rad, + left) off the +x axis, the straight robot's heading (0: dead ahead)."""
     camera: str = "raycast"
     """"raycast" (fast) or "render" (MuJoCo offscreen render at render_size)."""
     render_size: tuple[int, int] = (128, 80)
@@ -207,7 +209,7 @@ class SnakeTrackingEnv(gym.Env):
         n = self.interface.num_joints
         q0 = rng.uniform(-cfg.initial_joint_noise, cfg.initial_joint_noise, size=n)
         self.robot.reset(joint_pos=q0)
-        origin = self.robot.head_xy() + np.array([cfg.target_start_distance, 0.0])
+        origin = start_point(self.robot.head_xy(), cfg.target_start_distance, cfg.target_start_bearing)
         self.pacer = TargetPacer(
             self.track, origin, replace(cfg.pace, speed=draw.target_speed), profile=draw.speed_profile
         )

@@ -118,6 +118,7 @@ def run_episode(
     start_seed: int | None = None,
     initial_joint_noise: float | None = None,
     settle_s: float = 0.0,
+    target_start_bearing: float = 0.0,
 ) -> Trajectory:
     """Run `controller` for up to `steps` control steps (0.05 s each) on `track` and record it.
 
@@ -137,6 +138,8 @@ def run_episode(
         initial_joint_noise: half-width (rad) of the initial joint angles' noise (None: the env's default).
         settle_s: seconds the robot holds still before the first step (``EnvConfig.settle_s``; the deploy
             loop's start is ``initial_joint_noise=0`` and its ramp's length).
+        target_start_bearing: the target starts this far (rad, + left) off the straight robot's heading
+            (``EnvConfig.target_start_bearing``; the deploy loop's ``--target-bearing``).
     Returns:
         The :class:`Trajectory`; it ends early (``end_reason == END_LOST``) when the env terminates.
     """
@@ -154,6 +157,7 @@ def run_episode(
             randomization=randomization,
             head_speed=controller_head_speed(controller) if head_speed is None else head_speed,
             settle_s=settle_s,
+            target_start_bearing=target_start_bearing,
             **({} if initial_joint_noise is None else {"initial_joint_noise": initial_joint_noise}),
             **({} if scene is None else {"scene": scene}),
             **({} if render_size is None else {"render_size": render_size}),

@@ -73,6 +73,14 @@ CASES = {
         "cannot open camera",
     ),
     "camera sim on virtual bus": (["--bus", "virtual"], "--camera sim needs --bus sim"),
+    "target bearing nan": (
+        ["--target-bearing", "nan"],
+        "--target-bearing must be within -pi..pi rad, got nan",
+    ),
+    "target bearing on virtual bus": (
+        ["--bus", "virtual", "--realtime", "--camera", "missing.avi", "--target-bearing", "0.1"],
+        "--target-bearing places the simulated target: it needs --bus sim",
+    ),
 }
 
 

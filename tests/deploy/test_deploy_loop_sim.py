@@ -103,3 +103,20 @@ def test_non_finite_output_stops(tmp_path, monkeypatch):
     summary, code = build_and_run(args)
     assert code == 1 and "controller" in summary["stop_reason"] and summary["ticks"] == 21
     assert disable_ids(args.can_log) == set(range(1, 9))
+
+
+def test_target_bearing_starts_the_simulated_target_off_the_heading(tmp_path):
+    """--target-bearing 0.2: at the first tick the target is 4 m away, 0.2 rad left of the straight robot
+    (where the training env's target_start_bearing puts it)."""
+    seen = {}
+
+    def first_tick(loop, tick, phase):
+        if not seen:
+            s = loop.sim.state()
+            offset = s.target_xy - s.head_xy
+            seen.update(distance=float(np.hypot(*offset)), angle=float(np.arctan2(offset[1], offset[0])))
+
+    summary, code = build_and_run(fast_args(tmp_path, duration=0.2, target_bearing=0.2), on_tick=first_tick)
+    assert code == 0, summary
+    assert seen["distance"] == pytest.approx(4.0, abs=1e-3)
+    assert seen["angle"] == pytest.approx(0.2, abs=1e-3)

@@ -236,3 +236,18 @@ def test_target_pace_changes_within_an_episode_under_randomization():
         ]
         is None
     )
+
+
+def test_the_target_starts_at_the_configured_distance_and_bearing():
+    """target_start_bearing turns the start point about the head; the env and the deploy loop's simulated
+    robot (SimBackend) place it with the same function."""
+    from snaketrack.sim.tracks import start_point
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+
+    env = SnakeTrackingEnv(EnvConfig(initial_joint_noise=0.0, target_start_bearing=0.2))
+    _, info = env.reset(seed=1)
+    offset = np.asarray(info["target_xy"]) - np.asarray(info["head_xy"])
+    assert np.hypot(*offset) == pytest.approx(4.0, abs=1e-6)
+    assert np.arctan2(offset[1], offset[0]) == pytest.approx(0.2, abs=1e-6)
+    np.testing.assert_allclose(start_point([1.0, 2.0], 4.0, np.pi / 2), [1.0, 6.0], atol=1e-12)
+    env.close()
