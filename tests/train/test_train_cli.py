@@ -270,12 +270,12 @@ def _wait_for_line(proc: subprocess.Popen, prefix: str, timeout_s: float) -> lis
     return seen
 
 
-@pytest.mark.slow
-def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, capsys):
-    run_dir = tmp_path / "run"
-    proc = _train_subprocess(run_dir)
+def _interrupt_after_an_update(proc: subprocess.Popen, at_signal=lambda: None) -> tuple[list[str], object]:
+    """Send SIGINT once `proc` has stepped through one update; assert it exits 130 without a traceback.
+    Returns its stdout lines and what `at_signal()` gave just before the signal."""
     try:
-        before = _wait_for_line(proc, "steps ", timeout_s=300)  # it has stepped through one update
+        before = _wait_for_line(proc, "steps ", timeout_s=300)
+        seen = at_signal()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=300)
     finally:
@@ -283,7 +283,13 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
             proc.kill()
     assert proc.returncode == train_cli.INTERRUPTED_EXIT, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
-    lines = before + out.splitlines()
+    return before + out.splitlines(), seen
+
+
+@pytest.mark.slow
+def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    lines, _ = _interrupt_after_an_update(_train_subprocess(run_dir))
     assert any(ln.startswith("TensorBoard: ") for ln in lines)
     assert any(ln.startswith("eval at step ") and "|d - 4 m|" in ln and "in view" in ln and "ATE" in ln
                for ln in lines)  # fmt: skip
@@ -320,17 +326,7 @@ def test_ctrl_c_with_several_envs_per_worker_saves_and_leaves_no_worker_behind(t
     process saves and closes them."""
     run_dir = tmp_path / "run"
     proc = _train_subprocess(run_dir, "--n-envs", "4", "--workers", "2", "--n-steps", "16")
-    try:
-        before = _wait_for_line(proc, "steps ", timeout_s=300)
-        workers = _descendants(proc.pid)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == train_cli.INTERRUPTED_EXIT, err
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err
-    lines = before + out.splitlines()
+    lines, workers = _interrupt_after_an_update(proc, at_signal=lambda: _descendants(proc.pid))
     assert any("with 4 envs in 2 processes (64 steps per update)" in ln for ln in lines), lines
     stopped = [ln for ln in lines if ln.startswith("interrupted at ")]
     steps = int(stopped[0].split()[2].replace(",", ""))
