@@ -61,6 +61,9 @@ class EvalConfig:
     """Camera of the baseline: "render" (the paper's 128 x 80 frame) or "raycast" (the 32-pixel row, faster)."""
     progress: bool = True
     """Show a progress bar."""
+    jobs: int = 1
+    """Worker processes for the runs (each run is deterministic, so the report is the same for any number;
+    the baseline's rendered runs are the slow ones: about a minute each here)."""
     randomized_tracks: int = 0
     """Also run each controller on this many random tracks (seeds 1001, 1002, ...) with domain randomization
     on and the authors' pace, and report the share of runs that keep the target to the end."""
@@ -86,6 +89,8 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
         raise UsageError(f"unknown protocol(s) {bad_pace}; choose from {PACES}")
     if cfg.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {cfg.steps}")
+    if cfg.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {cfg.jobs}")
     bad_speed = [v for v in cfg.pace_table if not (math.isfinite(v) and 0.0 <= v <= MAX_PACE_M_S)]
     if bad_speed:
         raise UsageError(f"--pace-table speeds must be within 0-{MAX_PACE_M_S:g} m/s, got {bad_speed}")
@@ -159,22 +164,49 @@ def make_controller(label: str, path: Path | None, cfg: EvalConfig):
     return OnnxPolicyController(path)
 
 
-def run(cfg: EvalConfig, command: str = "") -> dict:
-    """Run every (controller, track, seed, protocol) and write the report; return its JSON dict."""
+def run_one(job: tuple, cfg: EvalConfig):
+    """One report run, `job` = ((label, path), track, seed, pace): its Trajectory, named by controller."""
+    from snaketrack.train.evaluation import run_episode
+
+    (label, path), track, seed, pace = job
+    tr = run_episode(make_controller(label, path, cfg), track, seed, pace, steps=cfg.steps)
+    return replace(tr, controller="gait_equation" if path is None else label)
+
+
+def run_all(jobs: list[tuple], cfg: EvalConfig) -> list:
+    """:func:`run_one` for each job, in order, over ``cfg.jobs`` processes, with a progress bar."""
     from tqdm import tqdm
 
-    from snaketrack.train.evaluation import run_episode
+    bar = tqdm(total=len(jobs), desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr)
+    try:
+        if cfg.jobs <= 1 or len(jobs) <= 1:
+            out = []
+            for job in jobs:
+                (label, _), track, seed, pace = job
+                bar.set_postfix_str(f"{label} {track} seed {seed} {pace}")
+                out.append(run_one(job, cfg))
+                bar.update()
+            return out
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+
+        with ProcessPoolExecutor(min(cfg.jobs, len(jobs)), mp_context=get_context("forkserver")) as pool:
+            futures = [pool.submit(run_one, job, cfg) for job in jobs]
+            for f in futures:
+                f.result()
+                bar.update()
+            return [f.result() for f in futures]
+    finally:
+        bar.close()
+
+
+def run(cfg: EvalConfig, command: str = "") -> dict:
+    """Run every (controller, track, seed, protocol) and write the report; return its JSON dict."""
     from snaketrack.train.report import terminal_report, write_report
 
     entries = check_config(cfg)
     jobs = [(e, t, s, p) for p in cfg.protocols for e in entries for t in cfg.tracks for s in cfg.seeds]
-    trajs = []
-    bar = tqdm(jobs, desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr)
-    for (label, path), track, seed, pace in bar:
-        bar.set_postfix_str(f"{label} {track} seed {seed} {pace}")
-        controller = make_controller(label, path, cfg)
-        tr = run_episode(controller, track, seed, pace, steps=cfg.steps)
-        trajs.append(replace(tr, controller="gait_equation" if path is None else label))
+    trajs = run_all(jobs, cfg)
     doc = {"runs": [], "figures": []}
     if trajs:
         doc = write_report(trajs, cfg.out, command=command)

@@ -379,7 +379,7 @@ def evaluate(recipe: Recipe, run_dir: Path) -> dict:
     out = run_dir / "evaluate"
     argv = ["--controllers", "baseline", "--policy", str(policy), "--seeds", *map(str, cfg.test_seeds),
             "--protocols", "authors", "--tracks", *cfg.tracks, "--steps", str(cfg.steps), "--out", str(out),
-            "--no-progress"]  # fmt: skip
+            "--no-progress", "--jobs", str(recipe.task.workers)]  # fmt: skip
     if eval_main(argv) != 0:
         raise RuntimeError(f"snaketrack eval {' '.join(argv)} failed")
     report = json.loads((out / "report.json").read_text())

@@ -50,6 +50,7 @@ def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
         (["--controllers", "ppo"], "unknown controller 'ppo'"),
         (["--controllers"], "no controller to run"),
         (["--steps", "0"], "--steps must be >= 1"),
+        (["--jobs", "0"], "--jobs must be >= 1, got 0"),
         (["--pace-table", "0.3", "-0.1"], "--pace-table speeds must be within 0-1 m/s, got [-0.1]"),
         (["--pace-table", "nan"], "--pace-table speeds must be within 0-1 m/s, got [nan]"),
         (["--tracks"], "give at least one seed, protocol and track (or --pace-table speeds)"),
@@ -104,6 +105,22 @@ def test_an_onnx_policy_runs_beside_the_baseline_on_the_row_camera(tmp_path):
         ("policy:still", "raycast", 60),
     ]
     assert "ATE policy:still" in (out / "report.md").read_text()
+
+
+def test_runs_spread_over_two_processes_give_the_same_report(tmp_path, policy_file):
+    """--jobs 2: the same runs in the same order with the same figures as one process (each run is
+    deterministic); the baseline's rendered camera works in a worker process."""
+    argv = ["--controllers", "baseline", "--policy", str(policy_file), "--tracks", "line", "wave", "--steps", "40",
+            "--protocols", "authors", "--no-progress"]  # fmt: skip
+    reports = {}
+    for jobs in ("1", "2"):
+        assert eval_cli.main([*argv, "--jobs", jobs, "--out", str(tmp_path / jobs)]) == 0
+        reports[jobs] = json.loads((tmp_path / jobs / "report.json").read_text())["runs"]
+    assert [(r["controller"], r["track"], r["camera"]) for r in reports["2"]] == [
+        ("gait_equation", "line", "render"), ("gait_equation", "wave", "render"),
+        ("policy:policy", "line", "raycast"), ("policy:policy", "wave", "raycast"),
+    ]  # fmt: skip
+    assert reports["2"] == reports["1"]
 
 
 def test_randomized_tracks_report_the_share_kept_to_the_end(tmp_path, capsys):
