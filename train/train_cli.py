@@ -14,17 +14,20 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
 
 - Speed: 517-1,100 env steps/s with the 2 default envs alone (517 on 2026-12-18, 1,000-1,100 on an
   earlier day: the machine varies), 640-750 steps/s each when two runs shared the faster machine: 100k
-  steps take 2-3 min, 1M steps 15-32 min, the default 3M 45-100 min.
+  steps take 2-3 min, 1M steps 15-32 min, the default 3M 45-100 min. More envs than processes pay the
+  policy's forward pass once for many env steps: --n-envs 16 --workers 2 --n-steps 128 (the same 2,048-step
+  rollout) ran at 713-921 steps/s on 2026-12-18, where 2 envs ran at 517 (bench/bench_ppo.py: 2.8x).
 
 - From scratch (these defaults, the paper's recipe): in this project's runs the deterministic (exported)
   policy did not learn to follow: after 400k-580k steps it barely moves and the pace rule parks the
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
 
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): clone of
-  the baseline, two anchored PPO stages, selection and evaluation in 3.0M env steps (about 100 min
-  alone at the 517 steps/s measured on 2026-12-18; 45-50 min at 1,000-1,100). Its three attempts so far
-  did not reach the shipped policy: best mean |d - 4 m| 0.46 m on the validation track, against the
-  shipped policy's 0.23 m (TRAINING.md, issue 15).
+  the baseline, two anchored PPO stages (16 envs over 2 workers), selection and evaluation in 3.0M env
+  steps: 74.9 min alone on 2026-12-18, seed 1 (TRAINING.md, issue 15, attempt 4). Its file kept the target
+  in view on all four test tracks, mean 4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3
+  of 8 pace-table runs within 4.0 +- 0.2 m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the
+  validation track, against its 0.23 m).
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about

@@ -195,7 +195,8 @@ def test_help_says_what_budget_gives_what(capsys):
     out = " ".join(capsys.readouterr().out.split())
     assert "517-1,100 env steps/s with the 2 default envs alone" in out
     assert "1M steps 15-32 min, the default 3M 45-100 min" in out
-    assert "about 100 min alone at the 517 steps/s measured on 2026-12-18" in out
+    assert "--n-envs 16 --workers 2 --n-steps 128" in out and "713-921 steps/s" in out
+    assert "3.0M env steps: 74.9 min alone on 2026-12-18, seed 1" in out
     assert "the pace rule parks the target at 6 m" in out
     assert "6.1M steps (about 125 min of PPO)" in out
     assert "Ctrl-C saves a checkpoint" in out and "exits 130" in out
