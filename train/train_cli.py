@@ -99,7 +99,7 @@ class TrainConfig:
     """Processes that step the envs, each its share in turn (None: one per env, at most one per core; 1:
     all in the main process). More envs than cores pay the policy's forward pass once for many env steps:
     on this 2-core machine 16 envs over 2 workers collect 2.8x faster than 2 envs over 2
-    (``bench/bench_ppo.py``)."""
+    (bench/bench_ppo.py)."""
     n_steps: int = 1024
     """Steps per env per update (the paper: 1024 steps per update)."""
     batch_size: int = 256
