@@ -156,7 +156,8 @@ def markdown(runs: list[dict], seeds: list[int], s: dict, args) -> str:
         "# Sim-to-sim on many tracks: training env against the deploy loop",
         "",
         f"`python scripts/sim_to_sim.py --seeds {args.seeds} --starts {args.starts} --ramps {' '.join(map(str, ramps))} "
-        f"--steps {args.steps}` with "
+        + (f"--bearings {' '.join(map(str, args.bearings))} " if args.bearings else "")
+        + f"--steps {args.steps}` with "
         f"`{args.policy}`: random tracks, authors' pace, {args.steps} steps, kinematic head speed on both paths.",
         "",
         "| track | env ray-cast, same start | env ray-cast over starts (mean, min-max) | env 640x400 render | "

@@ -24,8 +24,10 @@ Measured with the shipped round-6 file: env mean over 8 starts 0.00286, 0.00458,
 -15%). On 12 tracks (``scripts/sim_to_sim.py``, reports/policy/sim_to_sim.md), each side averaged over its
 own starts (the env's 8 draws, the loop's 5 ramp lengths), the loop is 15% below the env, where the pooled
 env figure itself moves 8.6% (std) with the starts, and the env from the loop's straight, settled start is
-within 1% of the env's own: issue 15's "within 10%" is not met, from the good side, and
-reports/policy/TRAINING.md records what was ruled out.
+within 1% of the env's own. That start was the loop's best: from 5 starts that are the same on both paths
+(the target's start bearing 0, +-0.1, +-0.2 rad, ``scripts/sim_to_sim.py --bearings``; 60 runs a side) the
+loop is 5.2% below the env (per start -18.5% to +6.2%), within issue 15's 10%. This test keeps the cheaper
+comparison (3 loop runs): the same-start one needs 5 a track. reports/policy/TRAINING.md has the details.
 """
 
 import numpy as np
