@@ -121,35 +121,31 @@ class GroupedSubprocVecEnv(VecEnv):
         try:
             self.remotes[worker].send(message)
         except OSError as err:  # BrokenPipeError, ConnectionResetError: the worker is gone
-            group = self.groups[worker]
-            raise RuntimeError(
-                f"vec-env worker {worker} (envs {group.start}-{group.stop - 1}) died with exit code "
-                f"{self.processes[worker].exitcode}; its traceback, if any, is above"
-            ) from err
+            raise self._gone(worker, "died") from err
+
+    def _name(self, worker: int) -> str:
+        group = self.groups[worker]
+        return f"vec-env worker {worker} (envs {group.start}-{group.stop - 1})"
+
+    def _gone(self, worker: int, how: str) -> RuntimeError:
+        """The error for a worker whose process ended (`how`: "died", "closed its pipe")."""
+        return RuntimeError(f"{self._name(worker)} {how} with exit code {self.processes[worker].exitcode}; "
+                            "its traceback, if any, is above")  # fmt: skip
 
     def _recv(self, worker: int) -> Any:
         """The worker's next reply; RuntimeError when its process died or it stays silent too long."""
-        remote, process, group = self.remotes[worker], self.processes[worker], self.groups[worker]
+        remote, process = self.remotes[worker], self.processes[worker]
         waited = 0.0
         while not remote.poll(LIVENESS_CHECK_S):
             waited += LIVENESS_CHECK_S
             if not process.is_alive() and not remote.poll(0):
-                raise RuntimeError(
-                    f"vec-env worker {worker} (envs {group.start}-{group.stop - 1}) died with exit code "
-                    f"{process.exitcode}; its traceback, if any, is above"
-                )
+                raise self._gone(worker, "died")
             if waited >= REPLY_TIMEOUT_S:
-                raise RuntimeError(
-                    f"vec-env worker {worker} (envs {group.start}-{group.stop - 1}) did not answer within "
-                    f"{REPLY_TIMEOUT_S:.0f} s"
-                )
+                raise RuntimeError(f"{self._name(worker)} did not answer within {REPLY_TIMEOUT_S:.0f} s")
         try:
             return remote.recv()
         except EOFError as err:
-            raise RuntimeError(
-                f"vec-env worker {worker} (envs {group.start}-{group.stop - 1}) closed its pipe (exit code "
-                f"{process.exitcode}); its traceback, if any, is above"
-            ) from err
+            raise self._gone(worker, "closed its pipe") from err
 
     def _local(self, indices: VecEnvIndices) -> list[tuple[int, list[int]]]:
         """(worker, its local indices) for each worker holding one of the global `indices`, in order."""
