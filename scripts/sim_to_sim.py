@@ -28,8 +28,6 @@ import argparse
 import json
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -264,23 +262,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.starts < 1 or not seeds:
         p.error("need at least one seed and one start")
     from snaketrack.train.evaluation import start_seeds
+    from snaketrack.train.parallel import ordered_map
 
     # (the run's key, what makes it): the slow runs first, so that the pool's two workers finish together
     pol, n = args.policy, args.steps
-    ramp0 = args.ramps[0]
-    tasks = [(("deploy", s, ramp, 0.0), run_deploy, (pol, s, n, ramp)) for ramp in args.ramps for s in seeds]
-    tasks += [
-        (("deploy", s, ramp0, b), run_deploy, (pol, s, n, ramp0, b)) for b in args.bearings for s in seeds
+    # the loop's starts (ramp, target bearing): every ramp straight ahead, then the first ramp per bearing
+    loop_starts = [(ramp, 0.0) for ramp in args.ramps] + [(args.ramps[0], b) for b in args.bearings]
+    tasks = [
+        (("deploy", s, ramp, b), run_deploy, (pol, s, n, ramp, b)) for ramp, b in loop_starts for s in seeds
     ]
     tasks += [(("env_render", s, s, 0.0), run_env, (pol, s, s, n, "render")) for s in seeds]
     tasks += [
-        (("env_straight", s, ramp, 0.0), run_env, (pol, s, s, n, "raycast", ramp))
-        for ramp in args.ramps
-        for s in seeds
-    ]
-    tasks += [
-        (("env_straight", s, ramp0, b), run_env, (pol, s, s, n, "raycast", ramp0, b))
-        for b in args.bearings
+        (("env_straight", s, ramp, b), run_env, (pol, s, s, n, "raycast", ramp, b))
+        for ramp, b in loop_starts
         for s in seeds
     ]
     tasks += [
@@ -293,10 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     done = {run_key(r) for r in runs}
     tasks = [t for t in tasks if t[0] not in done]
     print(f"sim_to_sim: {len(tasks)} runs to do, {len(runs)} reused", flush=True)
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-        for r in pool.map(_call, tasks):
-            runs.append(r)
-            print(json.dumps(r), flush=True)
+    for r in ordered_map(_call, tasks, args.jobs, start_method="spawn"):
+        runs.append(r)
+        print(json.dumps(r), flush=True)
     bad = [r for r in runs if r.get("end", "steps") != "steps" or r.get("exit_code", 0) != 0]
     if bad:
         print(f"sim_to_sim: {len(bad)} runs did not complete: {bad}", file=sys.stderr)

@@ -174,30 +174,22 @@ def run_one(job: tuple, cfg: EvalConfig):
 
 
 def run_all(jobs: list[tuple], cfg: EvalConfig) -> list:
-    """:func:`run_one` for each job, in order, over ``cfg.jobs`` processes, with a progress bar."""
+    """:func:`run_one` for each job, in order, over ``cfg.jobs`` processes, with a progress bar (it names
+    the run being waited for)."""
+    from functools import partial
+
     from tqdm import tqdm
 
-    bar = tqdm(total=len(jobs), desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr)
-    try:
-        if cfg.jobs <= 1 or len(jobs) <= 1:
-            out = []
-            for job in jobs:
-                (label, _), track, seed, pace = job
-                bar.set_postfix_str(f"{label} {track} seed {seed} {pace}")
-                out.append(run_one(job, cfg))
-                bar.update()
-            return out
-        from concurrent.futures import ProcessPoolExecutor
-        from multiprocessing import get_context
+    from snaketrack.train.parallel import ordered_map
 
-        with ProcessPoolExecutor(min(cfg.jobs, len(jobs)), mp_context=get_context("forkserver")) as pool:
-            futures = [pool.submit(run_one, job, cfg) for job in jobs]
-            for f in futures:
-                f.result()
-                bar.update()
-            return [f.result() for f in futures]
-    finally:
-        bar.close()
+    results = ordered_map(partial(run_one, cfg=cfg), jobs, cfg.jobs)
+    out = []
+    with tqdm(total=len(jobs), desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr) as bar:
+        for (label, _), track, seed, pace in jobs:
+            bar.set_postfix_str(f"{label} {track} seed {seed} {pace}")
+            out.append(next(results))
+            bar.update()
+    return out
 
 
 def run(cfg: EvalConfig, command: str = "") -> dict:

@@ -329,13 +329,11 @@ def score_candidate(policy: Path, cfg: SelectStage) -> dict:
 
 def score_candidates(candidates: list[Path], cfg: SelectStage, jobs: int) -> list[dict]:
     """:func:`score_candidate` for each file, in order, over `jobs` processes (1: in this one)."""
-    if jobs <= 1 or len(candidates) <= 1:
-        return [score_candidate(c, cfg) for c in candidates]
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from functools import partial
 
-    with ProcessPoolExecutor(min(jobs, len(candidates)), mp_context=get_context("forkserver")) as pool:
-        return list(pool.map(score_candidate, candidates, [cfg] * len(candidates)))
+    from snaketrack.train.parallel import ordered_map
+
+    return list(ordered_map(partial(score_candidate, cfg=cfg), candidates, jobs))
 
 
 def ranking(runs: list[dict]) -> dict:
