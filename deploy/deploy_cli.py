@@ -17,6 +17,7 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 import threading
 from dataclasses import dataclass
@@ -199,10 +200,41 @@ map as it is; a wall-clock bound near a period failed under load, where this hos
 (docs/deploy_bench.md, "Stale feedback")."""
 
 
-def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
+class StartUpInterrupt:
+    """Ctrl-C before the control loop's safety guard owns SIGINT, remembered as well as raised.
+
+    The default handler only raises KeyboardInterrupt, and a library may catch it: PyOpenGL, mid-call in
+    the simulated camera's set-up, turns it into a ``ctypes.ArgumentError`` and retries the call, and the
+    run went on as if no key was pressed. This handler also sets :attr:`received`, which
+    :func:`build_and_run` checks once the guard has taken over the signal and before anything is enabled.
+    Use as a context manager, from the main thread (elsewhere it installs nothing)."""
+
+    def __init__(self) -> None:
+        self.received = False
+        self._previous = None
+
+    def __enter__(self) -> StartUpInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+    def _on_sigint(self, signum: int, frame) -> None:
+        self.received = True
+        raise KeyboardInterrupt
+
+
+def build_and_run(
+    args: DeployArgs, on_tick=None, start_up: StartUpInterrupt | None = None
+) -> tuple[dict, int]:
     """Check the input, open everything, pre-flight, run the loop, close everything. Returns (summary,
     exit code). Raises :class:`~snaketrack.deploy.preflight.PreflightError` (and the file and servo errors
-    of loading) before any servo is enabled."""
+    of loading) before any servo is enabled, and KeyboardInterrupt when ``start_up`` received a Ctrl-C
+    that something on the way swallowed."""
     from snaketrack.controller import controller_head_speed
     from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
     from snaketrack.deploy.clocks import RealClock, SteppedClock
@@ -307,6 +339,8 @@ def build_and_run(args: DeployArgs, on_tick=None) -> tuple[dict, int]:
             bus, clock=clock.now, handle_signals=threading.current_thread() is threading.main_thread()
         )
         closers.append(guard.shutdown)
+        if start_up is not None and start_up.received:  # from here on a Ctrl-C is the guard's
+            raise KeyboardInterrupt
         loop = DeployLoop(controller, camera, guard, head_speed, clock, loop_cfg, sim=sim, on_tick=on_tick)
         loop.preflight()  # raises PreflightError: nothing was enabled, no recording is written
         frame_size = getattr(camera, "frame_size", None) or tuple(args.camera_size)
@@ -433,17 +467,19 @@ def _interrupted(exc: BaseException | None) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    start_up = StartUpInterrupt()
     try:
-        return _main(argv)
-    except (KeyboardInterrupt, ImportError) as exc:  # before the loop (Ctrl-C there is a normal stop)
-        if not _interrupted(exc):
+        with start_up:
+            return _main(argv, start_up)
+    except BaseException as exc:  # before the loop (Ctrl-C there is a normal stop)
+        if not (start_up.received or _interrupted(exc)):
             raise
         print("snaketrack deploy: interrupted (Ctrl-C) outside the control loop; no servo was left enabled",
               file=sys.stderr)  # fmt: skip
         return 2
 
 
-def _main(argv: list[str] | None) -> int:
+def _main(argv: list[str] | None, start_up: StartUpInterrupt) -> int:
     import tyro
 
     args = tyro.cli(DeployArgs, args=argv, prog="snaketrack deploy",
@@ -460,7 +496,7 @@ def _main(argv: list[str] | None) -> int:
     from snaketrack.policy_file import PolicyFileError
 
     try:
-        summary, code = build_and_run(args)
+        summary, code = build_and_run(args, start_up=start_up)
     except (
         UsageError,
         CalibrationFileError,

@@ -44,7 +44,7 @@ from snaketrack.deploy.camera_source import CameraError, CameraSource, EndOfVide
 from snaketrack.deploy.collector import CollectorConfig, PacedCollector
 from snaketrack.deploy.preflight import PreflightError, check_controller
 from snaketrack.deploy.search import MODE_POLICY, MODE_SEARCH, SearchConfig, SearchTimedOut, TargetSearch
-from snaketrack.hardware.servo_errors import ServoError
+from snaketrack.hardware.servo_errors import EmergencyStop, ServoError
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.metrics import tracking_summary
 
@@ -55,6 +55,8 @@ ROW_FIELD = next(f.name for f in POLICY_INTERFACE.fields if f.name.endswith("_ro
 """The observation field holding the camera row (32 values in [0, 1])."""
 LATE_TOLERANCE_S = 0.005
 """A tick that starts more than this after its deadline counts as late (the summary's and inspect's)."""
+_SIGNAL_STOPS = {"SIGINT": "SIGINT (Ctrl-C) received", "SIGTERM": "SIGTERM received"}
+"""The stop reason of a signal the safety guard caught: a request to stop, not a fault."""
 
 
 class NonFiniteOutput(RuntimeError):
@@ -242,11 +244,11 @@ class DeployLoop:
                     self._collector.stop()
             self._stop("duration reached", fault=False)
         except KeyboardInterrupt:
-            self._stop("SIGINT (Ctrl-C) received", fault=False, healthy=False)
+            self._stop(_SIGNAL_STOPS["SIGINT"], fault=False, healthy=False)
         except SystemExit as exc:
             reason = self.guard.estop_reason or ""
             if reason.startswith("SIGTERM"):  # the guard's handler: a request to stop, not a fault
-                self._stop("SIGTERM received", fault=False, healthy=False)
+                self._stop(_SIGNAL_STOPS["SIGTERM"], fault=False, healthy=False)
             else:
                 self._stop(f"{reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False)
                 raise
@@ -258,6 +260,11 @@ class DeployLoop:
             self._stop(f"camera: {exc}", fault=True)
         except NonFiniteOutput as exc:
             self._stop(f"controller: {exc}", fault=True)
+        except EmergencyStop as exc:
+            if self.guard.signal_received:  # its KeyboardInterrupt or SystemExit was swallowed on the way
+                self._stop(_SIGNAL_STOPS[self.guard.signal_received], fault=False, healthy=False)
+            else:
+                self._stop(f"servos: {type(exc).__name__}: {exc}", fault=True, healthy=False)
         except ServoError as exc:
             self._stop(f"servos: {type(exc).__name__}: {exc}", fault=True, healthy=False)
         except BaseException as exc:

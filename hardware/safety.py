@@ -158,6 +158,7 @@ class SafetyGuard:
         self._estop_reason: str | None = None
         self._last_cycle = clock()
         self._shutting_down = False
+        self._signal_received: str | None = None
         self._closed = False
         self._previous_handlers: dict[int, object] = {}
         if handle_signals:
@@ -178,6 +179,13 @@ class SafetyGuard:
     @property
     def estop_reason(self) -> str | None:
         return self._estop_reason
+
+    @property
+    def signal_received(self) -> str | None:
+        """'SIGINT' or 'SIGTERM' once the guard's handler caught one (the first), else None. The exception
+        the handler raised can be swallowed on its way (a library catching it mid-call); the latched stop
+        and this name are not."""
+        return self._signal_received
 
     @property
     def clamp_counts(self) -> dict[str, int]:
@@ -360,6 +368,7 @@ class SafetyGuard:
             if self._estop_reason is None:
                 self._estop_reason = f"{name} received"
         self._shutting_down = True
+        self._signal_received = name
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
         raise SystemExit(128 + signum)

@@ -1,7 +1,9 @@
-"""Helpers of the deploy tests: fast lockstep arguments, the CAN log's disable frames, a bus sniffer."""
+"""Helpers of the deploy tests: fast lockstep arguments, the CAN log's disable frames, a bus sniffer, a
+signal whose exception is swallowed."""
 
 from __future__ import annotations
 
+import signal
 import threading
 import uuid
 
@@ -58,3 +60,12 @@ class BusSniffer:
     @property
     def enable_frames(self) -> int:
         return sum(1 for _, data in self.frames if data == mit.ENABLE_FRAME)
+
+
+def swallowed_signal(signum: int) -> None:
+    """Send ``signum`` to this process and swallow what its handler raises, as PyOpenGL does with one that
+    lands inside a ctypes call (it becomes ctypes.ArgumentError, and the call is retried)."""
+    try:
+        signal.raise_signal(signum)
+    except (KeyboardInterrupt, SystemExit):
+        pass

@@ -13,11 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from deploykit import swallowed_signal
 from testkit import default_sigint
 
 from snaketrack import cli
 from snaketrack.deploy import deploy_cli, inspect_cli
 from snaketrack.deploy.preflight import calibration_camera_warning
+from snaketrack.hardware import mit_protocol as mit
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -77,6 +79,25 @@ def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, (out, err)
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and "interrupted" in err, err
+
+
+def test_a_ctrl_c_swallowed_during_start_up_still_stops_it(tmp_path, capsys, monkeypatch):
+    # the CI failure above, made deterministic: the Ctrl-C landed inside PyOpenGL while the simulated camera
+    # was being made, PyOpenGL swallowed the KeyboardInterrupt, and the run went on to its full duration
+    from snaketrack.sim import backend
+
+    class CameraThatSwallowsCtrlC(backend.SimCamera):
+        def __init__(self, *args, **kwargs):
+            swallowed_signal(signal.SIGINT)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(backend, "SimCamera", CameraThatSwallowsCtrlC)
+    can_log = tmp_path / "can.log"
+    code = deploy_cli.main(["--bus", "sim", "--no-realtime", "--camera-size", "320", "200", "--policy", "baseline",
+                            "--no-record", "--duration", "2", "--can-log", str(can_log)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "interrupted (Ctrl-C)" in err, err
+    assert mit.ENABLE_FRAME.hex().upper() not in can_log.read_text()  # nothing was enabled
 
 
 @pytest.fixture(scope="module")

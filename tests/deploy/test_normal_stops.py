@@ -1,6 +1,7 @@
 """Normal stops exit 0 with the reason logged and the torque off on every joint: duration reached, Ctrl-C
 (SIGINT) and SIGTERM on a run with --duration inf, and the end of a video file used as the camera.
-Signals are sent to this process from inside a lockstep run, so no test depends on the machine's speed."""
+Signals are sent to this process from inside a lockstep run, so no test depends on the machine's speed; a
+signal whose exception a library swallows on its way (PyOpenGL does, mid-call) still stops the run normally."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import signal
 import cv2
 import numpy as np
 import pytest
-from deploykit import disable_ids, fast_args
+from deploykit import disable_ids, fast_args, swallowed_signal
 
 from snaketrack.deploy import deploy_cli
 from snaketrack.deploy.deploy_cli import build_and_run
@@ -49,6 +50,19 @@ def test_signal_on_an_endless_run(tmp_path, signum, reason):
     _check_normal_stop(args, summary, code, reason)
     assert 30 - 10 <= summary["ticks"] <= 30 - 10 + 1  # 10 ramp ticks, then the run until tick 30
     assert signal.getsignal(signal.SIGINT) is before  # handlers restored
+
+
+@pytest.mark.parametrize("signum, reason", [(signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")])
+def test_a_signal_swallowed_in_the_loop_still_stops_it_normally(tmp_path, signum, reason):
+    def on_tick(loop, k, phase):
+        if phase == 1 and k == 30:
+            swallowed_signal(signum)
+
+    args = fast_args(tmp_path, policy="baseline", duration=math.inf)
+    summary, code = build_and_run(args, on_tick=on_tick)
+    _check_normal_stop(args, summary, code, reason)
+    # the tick that lost the exception goes on; the next one meets the guard's latched stop
+    assert summary["ticks"] <= 30 - 10 + 1
 
 
 def test_end_of_video_file(tmp_path, capsys):
