@@ -68,8 +68,13 @@ class TaskSettings:
     deterministic policy learned to hang back: fixed-track mean |d - 4| 0.5 m at 50k steps, 4.3 m at 400k,
     while the training return rose; reports/policy/TRAINING.md.)"""
     max_episode_steps: int = 600
-    keep_weight: float = 0.02
-    bearing_weight: float = 0.02
+    keep_weight: float = 0.1
+    """The per-step distance term. The paper's distance-change term is a difference of |d - d_t| from step
+    to step, so over an episode it sums to the change from the first step to the last: the only term that
+    says where to stay is this one. Attempts 1-4 weighted it 0.02, and the file of attempt 4 halted 2.3 m
+    from a standing target and trailed a 0.45 m/s one at 4.6 m; attempt 5: 0.1."""
+    bearing_weight: float = 0.05
+    """The per-step bearing term (attempts 1-4: 0.02)."""
     n_envs: int = 16
     """Envs per PPO stage; each stage's ``n_steps`` is per env, so a rollout is ``n_envs x n_steps``."""
     workers: int = 2
@@ -139,9 +144,10 @@ class Recipe:
     name: str
     task: TaskSettings = field(default_factory=TaskSettings)
     clone: CloneStage = field(default_factory=CloneStage)
-    anchored: PPOStage = field(default_factory=lambda: PPOStage(steps=1_500_000))
+    anchored: PPOStage = field(default_factory=lambda: PPOStage(steps=1_100_000))
+    """Attempt 4 ran 1.5M here and its best came at 950k; 1.1M (and 1.0M refined) is for the 60-minute budget."""
     self_demos: DemoStage = field(default_factory=DemoStage)
-    refined: PPOStage = field(default_factory=lambda: PPOStage(steps=1_250_000, critic_warmup_steps=0))
+    refined: PPOStage = field(default_factory=lambda: PPOStage(steps=1_000_000, critic_warmup_steps=0))
     select: SelectStage = field(default_factory=SelectStage)
     evaluate: EvaluateStage = field(default_factory=EvaluateStage)
 
