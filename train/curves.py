@@ -4,7 +4,8 @@ A return proves little on this task: a near-motionless random policy can score t
 figure shows, per training run, the episode return, the episode length as a share of the run's episode
 limit (time with the target in view), the mean |d - 4 m| over each episode, and that of the deterministic
 policy (what export ships) on a fixed track at constant pace, next to the same measures for a random
-policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the same training env.
+policy (Gaussian actions, std 0.2 raw units, the runs' initial exploration) in the first run's training
+env (its pace, episode limit and reward terms, from its config.json).
 
 Usage::
 
@@ -13,6 +14,7 @@ Usage::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +26,15 @@ from snaketrack.task import TASK
 from snaketrack.train.train_cli import TrainConfig
 
 
-def random_policy_measures(episodes: int = 6, std: float = 0.2, seed: int = 0) -> dict[str, float]:
-    """Mean return, episode steps and mean |d - 4| of Gaussian random actions in the training env."""
+def random_policy_measures(
+    episodes: int = 6, std: float = 0.2, seed: int = 0, config: TrainConfig | None = None
+) -> dict[str, float]:
+    """Mean return, episode steps and mean |d - 4| of Gaussian random actions in the training env of
+    ``config`` (default: ``snaketrack train``'s defaults): its pace, episode limit and reward terms."""
     from snaketrack.train.env import SnakeTrackingEnv
     from snaketrack.train.train_cli import env_config
 
-    env = SnakeTrackingEnv(env_config(TrainConfig()))
+    env = SnakeTrackingEnv(env_config(config or TrainConfig()))
     rng = np.random.default_rng(seed)
     returns, lengths, errors = [], [], []
     for ep in range(episodes):
@@ -63,13 +68,16 @@ def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
     return out
 
 
-def episode_limit(run_dir: Path) -> int:
-    """The run's episode step limit (``max_episode_steps`` in its config.json; the default if absent)."""
-    default = TrainConfig().max_episode_steps
+def run_train_config(run_dir: Path) -> TrainConfig:
+    """The config a run trained with (the ``train`` table of its config.json; the defaults for what it does
+    not record, or for a folder without one)."""
     path = run_dir / "config.json"
     if not path.is_file():
-        return default
-    return int(json.loads(path.read_text())["train"].get("max_episode_steps", default))
+        return TrainConfig()
+    saved = json.loads(path.read_text())["train"]
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    recorded = {k: tuple(v) if isinstance(v, list) else v for k, v in saved.items() if k in known}
+    return dataclasses.replace(TrainConfig(), **recorded)
 
 
 @dataclass(frozen=True)
@@ -97,15 +105,16 @@ def main(argv: list[str] | None = None) -> int:
         ("tracking/mean_distance_error_m", "distance_error_m", "mean |d - 4 m| per episode (m)"),
         ("eval_deterministic/mean_distance_error_m", None, "deterministic policy:\nmean |d - 4 m| (m)"),
     ]
-    rnd = random_policy_measures(args.random_episodes) if args.random_episodes else None
+    world = run_train_config(Path(args.runs[0]))  # the random policy in the (first) run's own world
+    rnd = random_policy_measures(args.random_episodes, config=world) if args.random_episodes else None
     if rnd is not None:
-        rnd["episode_share"] = rnd["episode_steps"] / TrainConfig().max_episode_steps
+        rnd["episode_share"] = rnd["episode_steps"] / world.max_episode_steps
     fig, axes = plt.subplots(len(panels), 1, figsize=(12, 12), sharex=True)
     for index, run in enumerate(args.runs):
         colour = plt.cm.tab20(index % 20) if len(args.runs) > 10 else f"C{index}"  # one colour per run
         style = "-" if index < 20 else "--"  # past 20 runs the colours repeat: dashed
         df = pd.read_csv(Path(run) / "progress.csv")
-        limit = episode_limit(Path(run))
+        limit = run_train_config(Path(run)).max_episode_steps
         steps = df["time/total_timesteps"].to_numpy() / 1e6
         for ax, (col, _, _) in zip(axes, panels, strict=True):
             if col in df:

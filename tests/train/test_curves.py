@@ -1,5 +1,7 @@
-"""Learning-curve figure: episode lengths are read against each run's own episode limit."""
+"""Learning-curve figure: episode lengths are read against each run's own episode limit, and the random
+policy is measured in the run's own training world."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,10 +11,10 @@ from snaketrack.train import curves
 from snaketrack.train.train_cli import TrainConfig
 
 
-def _fake_run(path, limit: int | None) -> None:
+def _fake_run(path, limit: int | None, **recorded) -> None:
     path.mkdir()
     if limit is not None:
-        (path / "config.json").write_text(json.dumps({"train": {"max_episode_steps": limit}}))
+        (path / "config.json").write_text(json.dumps({"train": {"max_episode_steps": limit, **recorded}}))
     steps = np.arange(1, 21) * 2048
     pd.DataFrame(
         {
@@ -24,11 +26,21 @@ def _fake_run(path, limit: int | None) -> None:
     ).to_csv(path / "progress.csv", index=False)
 
 
-def test_episode_limit_comes_from_the_runs_config(tmp_path):
-    _fake_run(tmp_path / "short", 600)
+def test_the_world_comes_from_the_runs_config(tmp_path):
+    _fake_run(tmp_path / "short", 600, keep_weight=0.1, target_speed=[0.0, 0.45], pace="constant", unknown=1)
     _fake_run(tmp_path / "old", None)
-    assert curves.episode_limit(tmp_path / "short") == 600
-    assert curves.episode_limit(tmp_path / "old") == TrainConfig().max_episode_steps == 1000
+    world = curves.run_train_config(tmp_path / "short")
+    assert (world.max_episode_steps, world.keep_weight, world.target_speed, world.pace) == (
+        600, 0.1, (0.0, 0.45), "constant"
+    )  # fmt: skip
+    assert curves.run_train_config(tmp_path / "old") == TrainConfig()
+    assert TrainConfig().max_episode_steps == 1000
+
+
+def test_the_random_policy_runs_in_the_given_world():
+    short = dataclasses.replace(TrainConfig(), max_episode_steps=30, pace="constant")
+    rnd = curves.random_policy_measures(episodes=2, config=short)
+    assert 0 < rnd["episode_steps"] <= 30 and rnd["distance_error_m"] >= 0
 
 
 def test_the_figure_is_written_for_runs_with_different_episode_limits(tmp_path):
