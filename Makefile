@@ -21,8 +21,10 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/snaketrack deploy --bus sim --track random --duration 60 --no-realtime
 
+# one worker process per core (at most 4), each test module whole on one worker, so that a module-scoped
+# fixture (the sim-to-sim runs: 4 minutes) is made once
 test: $(STAMP)
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest -n auto --maxprocesses 4 --dist loadscope tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
