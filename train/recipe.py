@@ -68,13 +68,13 @@ class TaskSettings:
     deterministic policy learned to hang back: fixed-track mean |d - 4| 0.5 m at 50k steps, 4.3 m at 400k,
     while the training return rose; reports/policy/TRAINING.md.)"""
     max_episode_steps: int = 600
-    keep_weight: float = 0.1
+    keep_weight: float = 0.02
     """The per-step distance term. The paper's distance-change term is a difference of |d - d_t| from step
     to step, so over an episode it sums to the change from the first step to the last: the only term that
-    says where to stay is this one. Attempts 1-4 weighted it 0.02, and the file of attempt 4 halted 2.3 m
-    from a standing target and trailed a 0.45 m/s one at 4.6 m; attempt 5: 0.1."""
-    bearing_weight: float = 0.05
-    """The per-step bearing term (attempts 1-4: 0.02)."""
+    says where to stay is this one. Attempt 5 weighted it 0.1 (and the bearing term 0.05): its file was
+    worse on every test track (ATE 0.72-1.61x the baseline's, against 0.40-0.91x) and on the pace table."""
+    bearing_weight: float = 0.02
+    """The per-step bearing term."""
     n_envs: int = 16
     """Envs per PPO stage; each stage's ``n_steps`` is per env, so a rollout is ``n_envs x n_steps``."""
     workers: int = 2
@@ -97,8 +97,9 @@ class CloneStage:
 class PPOStage:
     steps: int
     learning_rate: float = 3e-5
-    log_std_init: float = -2.5
-    """Exploration std exp(-2.5) = 0.08 raw action units, frozen."""
+    log_std_init: float = -3.0
+    """Exploration std exp(-3) = 0.05 raw action units, frozen (attempts 1-5: exp(-2.5) = 0.08, with which
+    the noise itself could drive the gait while the deterministic mean stood still)."""
     target_kl: float = 0.01
     n_epochs: int = 5
     n_steps: int = 128
