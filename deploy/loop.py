@@ -260,13 +260,13 @@ class DeployLoop:
             self._stop(f"camera: {exc}", fault=True)
         except NonFiniteOutput as exc:
             self._stop(f"controller: {exc}", fault=True)
-        except EmergencyStop as exc:
-            if self.guard.signal_received:  # its KeyboardInterrupt or SystemExit was swallowed on the way
+        except ServoError as exc:
+            if isinstance(exc, EmergencyStop) and self.guard.signal_received:
+                # the guard latched the stop for a signal whose KeyboardInterrupt or SystemExit a library
+                # swallowed on its way: the stop that signal asked for
                 self._stop(_SIGNAL_STOPS[self.guard.signal_received], fault=False, healthy=False)
             else:
                 self._stop(f"servos: {type(exc).__name__}: {exc}", fault=True, healthy=False)
-        except ServoError as exc:
-            self._stop(f"servos: {type(exc).__name__}: {exc}", fault=True, healthy=False)
         except BaseException as exc:
             self._stop(f"unexpected {type(exc).__name__}: {exc}", fault=True, healthy=False)
             raise
