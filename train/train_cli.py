@@ -24,10 +24,11 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
 
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): clone of
   the baseline, two anchored PPO stages (16 envs over 2 workers), selection and evaluation in 3.0M env
-  steps: 74.9 min alone on 2026-12-18, seed 1 (TRAINING.md, issue 15, attempt 4). Its file kept the target
-  in view on all four test tracks, mean 4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3
-  of 8 pace-table runs within 4.0 +- 0.2 m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the
-  validation track, against its 0.23 m).
+  steps: 74.9 min alone on 2026-12-18, seed 1 (TRAINING.md, issue 15, attempt 4; about 69 min with the
+  evaluation since spread over the workers). Its file kept the target in view on all four test tracks, mean
+  4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3 of 8 pace-table runs within 4.0 +- 0.2
+  m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the validation track, against its 0.23 m).
+  With 2.35M env steps it took 44-58 min, and gave worse files (ATE 0.72-2.91x the baseline's).
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about
