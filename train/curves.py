@@ -23,6 +23,7 @@ import numpy as np
 import tyro
 
 from snaketrack.task import TASK
+from snaketrack.train.run_folder import CONFIG_NAME
 from snaketrack.train.train_cli import TrainConfig
 
 
@@ -71,7 +72,7 @@ def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
 def run_train_config(run_dir: Path) -> TrainConfig:
     """The config a run trained with (the ``train`` table of its config.json; the defaults for what it does
     not record, or for a folder without one)."""
-    path = run_dir / "config.json"
+    path = run_dir / CONFIG_NAME
     if not path.is_file():
         return TrainConfig()
     saved = json.loads(path.read_text())["train"]

@@ -20,15 +20,20 @@ def fast_args(tmp_path, **kw) -> DeployArgs:
     return DeployArgs(**{**FAST, "recording": tmp_path / "run.rrd", "can_log": tmp_path / "can.log", **kw})
 
 
-def disable_ids(can_log) -> set[int]:
-    """CAN ids that got a disable (torque off) frame, from the candump log."""
+def ids_sent(can_log, payload: bytes) -> set[int]:
+    """CAN ids that got a frame with `payload`, from the candump log."""
     ids = set()
     for line in can_log.read_text().splitlines():
         frame = line.split()[2]  # "(time) channel 001#FFFFFFFFFFFFFFFD [R|T]"
         cid, data = frame.split("#")
-        if bytes.fromhex(data) == mit.DISABLE_FRAME:
+        if bytes.fromhex(data) == payload:
             ids.add(int(cid, 16))
     return ids
+
+
+def disable_ids(can_log) -> set[int]:
+    """CAN ids that got a disable (torque off) frame, from the candump log."""
+    return ids_sent(can_log, mit.DISABLE_FRAME)
 
 
 class BusSniffer:

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from deploykit import swallowed_signal
+from deploykit import ids_sent, swallowed_signal
 from testkit import default_sigint
 
 from snaketrack import cli
@@ -97,7 +97,7 @@ def test_a_ctrl_c_swallowed_during_start_up_still_stops_it(tmp_path, capsys, mon
                             "--no-record", "--duration", "2", "--can-log", str(can_log)])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and "interrupted (Ctrl-C)" in err, err
-    assert mit.ENABLE_FRAME.hex().upper() not in can_log.read_text()  # nothing was enabled
+    assert ids_sent(can_log, mit.ENABLE_FRAME) == set()  # nothing was enabled
 
 
 @pytest.fixture(scope="module")
