@@ -7,6 +7,9 @@ Every controller in the project has this shape, in training evaluation and in th
 - :class:`GaitEquationController`: the paper's baseline (section 4), a serpentine gait equation whose
   steering bias C comes from a PI controller on the target pixels' horizontal moment and whose wave speed
   comes from the target's pixel count (the distance proxy).
+- :class:`PacedGaitController`: the same gait and steering with the speed loop on the wave's amplitude at a
+  fixed frequency (a PI loop with a stop threshold), which holds 4 m at every target pace from standing to
+  0.45 m/s; the recipe's behaviour-cloning teacher.
 - The ONNX policy (``snaketrack.onnx_policy.OnnxPolicyController``) builds the policy's
   observation from the same bundle.
 """
@@ -132,12 +135,15 @@ class GaitParams:
     0 there; the moment of a ball 1-2 pixels wide is itself noisy)."""
 
 
-def serpentine_wave(params: GaitParams, phase: float, num_joints: int) -> np.ndarray:
+def serpentine_wave(
+    params: GaitParams, phase: float, num_joints: int, amplitude: float | None = None
+) -> np.ndarray:
     """The gait equation's travelling wave at `phase` (rad), without the steering bias C: joint angles (rad),
-    shape (num_joints,), head to tail."""
+    shape (num_joints,), head to tail. `amplitude` (rad) replaces ``params.amplitude`` when given."""
     m = np.arange(num_joints)
     envelope = (m + 1) / num_joints * params.shape_x + params.shape_y
-    return envelope * params.amplitude * np.sin(phase - params.spatial_freq * m)
+    a = params.amplitude if amplitude is None else amplitude
+    return envelope * a * np.sin(phase - params.spatial_freq * m)
 
 
 class GaitEquationController:
@@ -227,9 +233,90 @@ class GaitEquationController:
                 self._distance = raw
             else:
                 self._distance += min(1.0, dt / p.speed_filter_s) * (raw - self._distance)
-            error = self._distance - p.desired_distance
-            self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * error), 0.0, p.omega_max))
+            self._update_speed(self._distance - p.desired_distance, dt)
         self._phase += self._omega * dt
-        targets = serpentine_wave(p, self._phase, self.interface.num_joints) + self._bias
+        targets = serpentine_wave(p, self._phase, self.interface.num_joints, self._amplitude()) + self._bias
         lim = self.interface.joint_limit_rad
         return np.clip(targets, -lim, lim)
+
+    def _update_speed(self, error: float, dt: float) -> None:
+        """The speed loop, given the distance estimate's error (m, + too far) and the tick's `dt` (s): the
+        wave's frequency rises in proportion to the error, from the nominal one."""
+        p = self.params
+        self._omega = float(np.clip(p.omega_nominal * (1 + p.speed_kp * error), 0.0, p.omega_max))
+
+    def _amplitude(self) -> float | None:
+        """The wave's amplitude (rad) this tick; None: ``params.amplitude``."""
+        return None
+
+
+@dataclass(frozen=True)
+class PacedSpeedLoop:
+    """The speed loop of :class:`PacedGaitController`: amplitude A = A0 + kp e + ki * integral(e dt) (rad),
+    e the distance estimate's error (m, + too far), clipped to [0, ``amplitude_max``] and set to 0 below
+    ``amplitude_stop``; the wave's frequency is fixed.
+
+    Why the amplitude: at a fixed frequency the gait's steady speed rises monotonically with its amplitude
+    (open loop on a straight line, 3 rad/s: amplitude 0.2 rad 0.09 m/s, 0.3 rad 0.22, 0.4 rad 0.48), while
+    at the tuned amplitude a higher frequency does not make it faster (0.54 rad: 1.41 m/s at 3 rad/s, 0.77
+    at 4 rad/s), so the tuned baseline's frequency loop cannot keep up at 0.45 m/s. The stop threshold ends
+    the creep of a wave too small to carry the body, so a standing target is held instead of run at.
+
+    The defaults are the best of 72 random settings (``reports/baseline/paced_teacher.md``), scored on
+    validation random tracks 2001-2002 at constant pace 0, 0.15, 0.3 and 0.45 m/s with the ray-cast row.
+    """
+
+    omega: float = 4.268
+    """Temporal frequency of the wave (rad/s), fixed."""
+    amplitude_at_desired: float = 0.121
+    """A0: amplitude (rad) at the desired distance with the integral at 0."""
+    amplitude_kp: float = 0.429
+    """kp: rad of amplitude per metre of distance error."""
+    amplitude_ki: float = 0.013
+    """ki: rad of amplitude per metre-second of distance error."""
+    amplitude_max: float = 0.641
+    """Upper bound of the amplitude (rad); also bounds the integral (anti-windup)."""
+    amplitude_stop: float = 0.186
+    """Below this amplitude (rad) the wave is turned off (the snake halts)."""
+
+
+class PacedGaitController(GaitEquationController):
+    """The gait equation with the steering of :class:`GaitEquationController` and the amplitude speed loop
+    of :class:`PacedSpeedLoop`, for a target at any pace: the recipe's behaviour-cloning teacher. The
+    distance estimate is the perspective-corrected one (``coverage_cos_power`` 1) on the ray-cast row."""
+
+    name = "paced_gait"
+
+    def __init__(
+        self,
+        loop: PacedSpeedLoop = PacedSpeedLoop(),
+        params: GaitParams = GaitParams(coverage_cos_power=1.0),
+        colour_model: ColourModel | None = None,
+        interface: PolicyInterface = POLICY_INTERFACE,
+        camera: str = "raycast",
+    ):
+        self.loop = loop
+        super().__init__(params, colour_model, interface, camera)
+
+    def reset(self) -> None:
+        super().reset()
+        self._omega = self.loop.omega
+        self._integral_amplitude = 0.0
+        self._amplitude_now = self.loop.amplitude_at_desired
+
+    def _update_speed(self, error: float, dt: float) -> None:
+        q = self.loop
+        self._integral_amplitude = float(
+            np.clip(self._integral_amplitude + q.amplitude_ki * error * dt, -q.amplitude_max, q.amplitude_max)
+        )
+        a = float(
+            np.clip(
+                q.amplitude_at_desired + q.amplitude_kp * error + self._integral_amplitude,
+                0.0,
+                q.amplitude_max,
+            )
+        )
+        self._amplitude_now = 0.0 if a < q.amplitude_stop else a
+
+    def _amplitude(self) -> float:
+        return self._amplitude_now

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from snaketrack.controller import GaitEquationController, GaitParams, Sensed
+from snaketrack.controller import GaitEquationController, GaitParams, PacedGaitController, Sensed
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.interface import POLICY_INTERFACE
 from snaketrack.train.train_cli import TrainConfig
@@ -51,7 +51,11 @@ class PretrainConfig:
     seed: int = 1
     teacher_cos_power: float = 0.0
     """The teacher's ``GaitParams.coverage_cos_power``: 0 clones the tuned baseline itself, 1 the baseline
-    with the perspective-corrected distance estimate."""
+    with the perspective-corrected distance estimate (the "tuned" gait only; the "paced" one always uses 1)."""
+    teacher_gait: str = "tuned"
+    """Which gait-equation controller demonstrates (when `teacher_policy` is None): "tuned", the paper's
+    baseline (:class:`GaitEquationController`, speed on the wave's frequency), or "paced"
+    (:class:`PacedGaitController`, speed on the amplitude, for a target at any pace)."""
     teacher_policy: str | None = None
     """An exported policy (.onnx) to demonstrate instead of the baseline: its demonstrations can anchor a
     fine-tune to a trained policy rather than to the baseline (``snaketrack train --bc-demonstrations``)."""
@@ -60,6 +64,18 @@ class PretrainConfig:
     the coverage-row policy was fine-tuned from the red-intensity one (reports/policy/TRAINING.md)."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
+
+
+TEACHER_GAITS = ("tuned", "paced")
+
+
+def teacher_gait(name: str, cos_power: float) -> GaitEquationController:
+    """The gait-equation teacher `name` (one of :data:`TEACHER_GAITS`); raises ValueError naming the choices."""
+    if name == "tuned":
+        return GaitEquationController(replace(GaitParams(), coverage_cos_power=cos_power))
+    if name == "paced":
+        return PacedGaitController()
+    raise ValueError(f"unknown teacher gait {name!r}; choose one of {TEACHER_GAITS}")
 
 
 class _Expert:
@@ -76,9 +92,7 @@ class _Expert:
             )
         )
         self.baseline = (
-            GaitEquationController(replace(GaitParams(), coverage_cos_power=cfg.teacher_cos_power))
-            if self.policy is None
-            else None
+            None if self.policy is not None else teacher_gait(cfg.teacher_gait, cfg.teacher_cos_power)
         )
 
         self._own_head_speed = None

@@ -92,6 +92,11 @@ class CloneStage:
     action_noise: float = 0.15
     teacher_cos_power: float = 1.0
     """1: the baseline with the perspective-corrected distance estimate (its clones scored better)."""
+    teacher_gait: str = "paced"
+    """"paced": the gait equation with its speed loop on the amplitude (:class:`PacedGaitController`), which
+    holds 4 m at every pace of the pace table on validation tracks (7 of 8 runs within the pace bar, against
+    0 of 8 for the tuned baseline; ``reports/baseline/paced_teacher.md``). Attempts 1-6 cloned "tuned", the
+    paper's baseline, whose frequency loop holds 4 m at one pace only."""
 
 
 @dataclass(frozen=True)
@@ -438,7 +443,8 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
     self_dir, refined_dir = run_dir / "self_demos", run_dir / "refined"
     c = recipe.clone
     run_stage(manifest, "clone", say, lambda: demonstrations(recipe, clone_dir, seed, c.samples, c.action_noise,
-                                                              teacher_cos_power=c.teacher_cos_power))  # fmt: skip
+                                                              teacher_cos_power=c.teacher_cos_power,
+                                                              teacher_gait=c.teacher_gait))  # fmt: skip
     run_stage(manifest, "anchored", say, lambda: ppo(
         recipe, recipe.anchored, anchored_dir, seed + 100, init_policy=str(clone_dir / "model.zip"),
         bc_demonstrations=str(clone_dir / "demonstrations.npz")))  # fmt: skip
