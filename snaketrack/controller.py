@@ -278,6 +278,9 @@ class PacedSpeedLoop:
     """Upper bound of the amplitude (rad); also bounds the integral (anti-windup)."""
     amplitude_stop: float = 0.186
     """Below this amplitude (rad) the wave is turned off (the snake halts)."""
+    amplitude_start: float = 0.3
+    """A halted wave starts again when the loop's amplitude reaches this (rad); above ``amplitude_stop``, so
+    that the distance estimate's noise (about 9% per tick) does not kick a halted snake forward."""
 
 
 class PacedGaitController(GaitEquationController):
@@ -306,17 +309,25 @@ class PacedGaitController(GaitEquationController):
 
     def _update_speed(self, error: float, dt: float) -> None:
         q = self.loop
-        self._integral_amplitude = float(
-            np.clip(self._integral_amplitude + q.amplitude_ki * error * dt, -q.amplitude_max, q.amplitude_max)
-        )
-        a = float(
-            np.clip(
-                q.amplitude_at_desired + q.amplitude_kp * error + self._integral_amplitude,
-                0.0,
-                q.amplitude_max,
+        halted = self._amplitude_now == 0.0
+        if not halted:
+            # held while halted: the row's distance estimate is biased at rest (+0.03 to +0.23 m for a ball
+            # 3.9 m away), and integrating that bias restarts a snake that should stay put
+            self._integral_amplitude = float(
+                np.clip(
+                    self._integral_amplitude + q.amplitude_ki * error * dt, -q.amplitude_max, q.amplitude_max
+                )
             )
-        )
-        self._amplitude_now = 0.0 if a < q.amplitude_stop else a
+        a = q.amplitude_at_desired + q.amplitude_kp * error + self._integral_amplitude
+        a = float(np.clip(a, 0.0, q.amplitude_max))
+        if a < (q.amplitude_start if halted else q.amplitude_stop):
+            # Halted: the wave is off and its phase waits at 0, so that every restart from rest begins with
+            # the same joint targets, as the run's start does. A clone sees only the body: were the phase
+            # to run on while the body is straight, the teacher's first targets after a stop would be a wave
+            # of any phase, whose mean (what a clone learns) is no wave at all.
+            self._amplitude_now, self._omega, self._phase = 0.0, 0.0, 0.0
+        else:
+            self._amplitude_now, self._omega = a, q.omega
 
     def _amplitude(self) -> float:
         return self._amplitude_now
