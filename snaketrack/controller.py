@@ -262,8 +262,11 @@ class PacedSpeedLoop:
     at 4 rad/s), so the tuned baseline's frequency loop cannot keep up at 0.45 m/s. The stop threshold ends
     the creep of a wave too small to carry the body, so a standing target is held instead of run at.
 
-    The defaults are the best of 72 random settings (``reports/baseline/paced_teacher.md``), scored on
-    validation random tracks 2001-2002 at constant pace 0, 0.15, 0.3 and 0.45 m/s with the ray-cast row.
+    The gains are the best of 98 random settings, scored on validation random tracks 2001-2002 at constant
+    pace 0, 0.15, 0.3 and 0.45 m/s with the ray-cast row. The halt rules (the phase waits at 0, the
+    integral is held, the restart threshold) were added after the search and measured on the same tracks:
+    7 of 8 runs within the pace bar there, 6 of 8 on the pace table's random tracks 1 and 2, against 0-1
+    of 8 for the tuned baseline (``reports/baseline/paced_teacher.md``).
     """
 
     omega: float = 4.268
