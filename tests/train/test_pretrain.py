@@ -111,3 +111,21 @@ def test_a_teacher_on_the_env_s_own_source_is_given_the_env_s_observation():
     obs = _observation(np.random.default_rng(2))
     expert.act(obs, sensed=None)
     np.testing.assert_array_equal(policy.seen[0], obs)
+
+
+def test_the_paced_teacher_labels_each_observation_with_the_paced_gaits_targets():
+    from snaketrack.controller import PacedGaitController
+    from snaketrack.train.pretrain import teacher_gait
+
+    assert isinstance(teacher_gait("paced", 0.0), PacedGaitController)
+    _, tuned, _ = collect(_config())
+    _, paced, _ = collect(_config(teacher_gait="paced"))
+    # same seeds, same starts: the paced wave (4.27 rad/s, amplitude from the loop) is another gait
+    assert np.abs(tuned - paced).mean() > 0.01
+
+
+def test_an_unknown_teacher_gait_is_refused_naming_the_choices():
+    from snaketrack.train.pretrain import teacher_gait
+
+    with pytest.raises(ValueError, match="'tuned', 'paced'"):
+        teacher_gait("fast", 1.0)
