@@ -350,7 +350,7 @@ def build_and_run(
             "head_speed": head_speed.name, "period_s": period, "duration_s": args.duration,
             "realtime": args.realtime, "colour_model": _jsonable(colour_model),
             "calibration": str(args.calibration) if args.calibration else None,
-            "joint_names": list(config.joint_names), "obs_names": obs_names(), "interface_hash": POLICY_INTERFACE.hash,
+            "joint_names": list(config.joint_names), "obs_names": obs_names(loop.interface), "interface_hash": loop.interface.hash,
             "max_reply_age_s": config.safety.max_reply_age_s,
             "max_missed_replies": config.safety.max_missed_replies, "search": dataclasses.asdict(search),
             "argv": sys.argv, **(sim.describe() if sim is not None else {}),
@@ -387,12 +387,13 @@ def build_and_run(
                 logging.exception("closing failed")
 
 
-def obs_names() -> list[str]:
-    """One name per observation entry, from the interface's fields: joint_pos_1..8, ..., head_speed, ..."""
+def obs_names(interface=None) -> list[str]:
+    """One name per observation entry, from the fields of `interface` (a PolicyInterface; None: the
+    default): joint_pos_1..8, ..., head_speed, ..."""
     from snaketrack.interface import POLICY_INTERFACE
 
     names = []
-    for f in POLICY_INTERFACE.fields:
+    for f in (interface or POLICY_INTERFACE).fields:
         names += [f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)]
     return names
 

@@ -184,6 +184,8 @@ class DeployLoop:
         self._t0 = 0.0
         self._feedback = None
         self._last_cmd = np.zeros(POLICY_INTERFACE.num_joints)
+        self.interface = getattr(controller, "interface", POLICY_INTERFACE)
+        """The controller's policy interface (a policy file's own; :data:`POLICY_INTERFACE` for others)."""
         self._preflight_done = False
         self.search = TargetSearch(config.search)
         self.mode = MODE_POLICY
@@ -334,6 +336,7 @@ class DeployLoop:
                 st.search_ticks += 1
             elif was == MODE_SEARCH:  # found again: the controller starts afresh on this frame
                 self.controller.reset()
+                self._tell_controller()  # a policy that observes its previous command: the search's last
                 targets, row = self._act(sensed)
             self.mode = mode
             t_act = time.perf_counter()
@@ -343,6 +346,7 @@ class DeployLoop:
                 )
             self._feedback = self.guard.cycle(targets)
             self._last_cmd = self.guard.filter.previous
+            self._tell_controller()
             t_bus = time.perf_counter()
             if rec is not None:
                 rec.release()
@@ -364,8 +368,7 @@ class DeployLoop:
                 pre, inf = getattr(self.controller, "last_timing", (t_act - t_start, 0.0))
                 obs = getattr(self.controller, "last_obs", None) if mode == MODE_POLICY else None
                 if obs is None:
-                    obs = POLICY_INTERFACE.pack_observation({"joint_pos": fb.position_rad, "joint_vel": fb.velocity_rad_s,
-                                                             "head_speed": v, ROW_FIELD: row})  # fmt: skip
+                    obs = self._observation_for_the_record(fb, v, row)
                 scalars = {
                     "/loop/phase": PHASE_RUN, "/loop/mode": float(mode), "/policy/obs": obs, "/policy/action": targets,
                     "/joints/commanded": self._last_cmd, "/joints/measured": self._feedback.position_rad,
@@ -390,13 +393,34 @@ class DeployLoop:
             if self._collector is not None:  # in the slack before the next tick; logged with the next tick
                 gc_s = self._collector.collect()
 
+    def _tell_controller(self) -> None:
+        """Give a controller that keeps the previous command (:meth:`OnnxPolicyController.commanded`) the
+        joint targets the servos were last sent: after the command filter, and the search's while it runs."""
+        commanded = getattr(self.controller, "commanded", None)
+        if commanded is not None:
+            commanded(self._last_cmd)
+
+    def _observation_for_the_record(self, fb, head_speed: float, row: np.ndarray) -> np.ndarray:
+        """The observation of a tick the policy did not act on (the search), laid out as the policy's."""
+        parts = {
+            "joint_pos": fb.position_rad,
+            "joint_vel": fb.velocity_rad_s,
+            "head_speed": head_speed,
+            ROW_FIELD: row,
+        }
+        if self.interface.previous_command:
+            parts["previous_command"] = (self._last_cmd / self.interface.action_scale).clip(
+                self.interface.action_low, self.interface.action_high
+            )
+        return self.interface.pack_observation(parts)
+
     def _act(self, sensed: Sensed) -> tuple[np.ndarray, np.ndarray]:
         """The controller's targets (rad, (num_joints,)) and the row it saw (from its observation when it
         keeps one, else extracted here)."""
         targets = np.asarray(self.controller.act(sensed), dtype=np.float64)
         obs = getattr(self.controller, "last_obs", None)
         row = (
-            obs[POLICY_INTERFACE.obs_slice(ROW_FIELD)]
+            obs[self.interface.obs_slice(ROW_FIELD)]
             if obs is not None
             else _row(sensed.frame_bgr, self.controller)
         )

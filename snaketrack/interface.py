@@ -17,6 +17,14 @@ target_row  32     1       share of each cell of the sampled camera row covered 
 
 Action: 8 values in [-1.5, 1.5], mapped linearly to joint targets in [-90 deg, +90 deg].
 
+A policy may also observe its own previous command (:data:`COMMAND_MEMORY_INTERFACE`, 57 values): the
+raw action sent at the previous tick (zeros at the start), after the row. A network of the current
+observation alone cannot carry a gait's phase and amplitude from tick to tick once the body is still, nor
+copy a teacher whose speed loop has state; with its previous command it can (behaviour clones of the paced
+gait: validation MSE 0.0176 -> 0.0022 raw units^2, pace bar 0 -> 3 of 8 runs; reports/policy/TRAINING.md).
+A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
+(the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
+
 The row was red intensity (redness times light) until interface ``9b51e9948cc61453``; it is now target
 coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`), so policies
 made for the old row are refused (:data:`RETIRED_INTERFACES` says why).
@@ -86,6 +94,9 @@ class PolicyInterface:
     """Seconds between policy actions (20 Hz)."""
     physics_timestep_s: float = 0.0125
     """MuJoCo timestep (s) used in simulation; control_period_s must be an integer multiple."""
+    previous_command: bool = False
+    """Observe the policy's previous raw action (``num_joints`` values after the row; zeros at the start).
+    Left out of :meth:`to_dict` when False, so the interface of every file made before it keeps its hash."""
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
@@ -97,6 +108,10 @@ class PolicyInterface:
             ObservationField(
                 "target_row", self.camera.width, "1", "share of each sampled-row cell the target covers"
             ),
+        ) + (
+            (ObservationField("previous_command", n, "1", "the raw action sent at the previous tick"),)
+            if self.previous_command
+            else ()
         )
 
     @functools.cached_property
@@ -163,6 +178,8 @@ class PolicyInterface:
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        if not self.previous_command:
+            del d["previous_command"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -178,7 +195,21 @@ class PolicyInterface:
 
 
 POLICY_INTERFACE = PolicyInterface()
-"""The one interface this version of the code speaks."""
+"""The interface of the paper's 49 observations: the default, and the shipped policy's."""
+
+COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
+""":data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""
+
+SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
+    i.hash: i for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE)
+}
+"""The interfaces this version of the code speaks, by hash: a policy file for one of them runs."""
+
+
+def interface_with(previous_command: bool) -> PolicyInterface:
+    """The supported interface with or without the previous command among its observations."""
+    return COMMAND_MEMORY_INTERFACE if previous_command else POLICY_INTERFACE
+
 
 RETIRED_INTERFACES: dict[str, str] = {
     "9b51e9948cc61453": (

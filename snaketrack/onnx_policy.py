@@ -27,6 +27,7 @@ from snaketrack.policy_file import (
     PolicyFileError,
     check_policy_interface,
     load_policy_metadata,
+    supported_interface,
     trained_head_speed,
 )
 
@@ -53,17 +54,21 @@ class OnnxPolicyController:
         self,
         path: str | Path,
         colour_model: ColourModel | None = None,
-        interface: PolicyInterface = POLICY_INTERFACE,
+        interface: PolicyInterface | None = None,
         allow_retired_interface: bool = False,
     ):
         import onnxruntime as ort
 
         self.path = Path(path)
-        self.interface = interface
         self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.metadata = load_policy_metadata(self.path)
-        if not (allow_retired_interface and self.metadata.get("interface_hash") in RETIRED_INTERFACES):
+        if allow_retired_interface and self.metadata.get("interface_hash") in RETIRED_INTERFACES:
+            interface = POLICY_INTERFACE if interface is None else interface
+        elif interface is None:
+            interface = supported_interface(self.metadata)
+        else:
             check_policy_interface(self.metadata, interface)
+        self.interface = interface
         self.name = f"onnx:{self.path.stem}"
         self.head_speed_source = trained_head_speed(self.metadata)
         """The head-speed source the policy was trained on (:func:`snaketrack.policy_file.trained_head_speed`)."""
@@ -83,6 +88,7 @@ class OnnxPolicyController:
         self._check_signature()
         self.last_obs = np.zeros(interface.obs_size, dtype=np.float32)
         self.last_timing = (0.0, 0.0)
+        self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
@@ -115,12 +121,22 @@ class OnnxPolicyController:
             )
 
     def reset(self) -> None:
-        """The exported MLP has no state."""
+        """Forget the previous command (the exported MLP itself has no state)."""
+        self._previous_command[:] = 0.0
+
+    def commanded(self, joint_targets_rad: np.ndarray) -> None:
+        """Record the joint targets (rad, (num_joints,)) actually sent this tick, when they are not the
+        policy's own (the deploy loop's target search): a policy that observes its previous command is given
+        what the servos were last told. :meth:`act` records its own targets."""
+        raw = np.asarray(joint_targets_rad, dtype=np.float64) / self.interface.action_scale
+        self._previous_command[:] = raw.clip(self.interface.action_low, self.interface.action_high)
 
     def observation(self, sensed: Sensed) -> np.ndarray:
         """The policy's observation from `sensed`, float32 (obs_size,)."""
+        memory = {"previous_command": self._previous_command} if self.interface.previous_command else {}
         return self.interface.pack_observation(
-            {
+            memory
+            | {
                 "joint_pos": sensed.joint_pos,
                 "joint_vel": sensed.joint_vel,
                 "head_speed": sensed.head_speed,
@@ -139,6 +155,7 @@ class OnnxPolicyController:
         t1 = time.perf_counter()
         targets = self.act_on_observation(obs)
         t2 = time.perf_counter()
+        self.commanded(targets)
         self.last_obs = obs
         self.last_timing = (t1 - t0, t2 - t1)
         return targets

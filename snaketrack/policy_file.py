@@ -17,11 +17,12 @@ code_version         snaketrack version (and git commit when known)
 exported_at          ISO 8601 UTC time of export
 ===================  ======================================================================
 
-Graph contract: one input ``obs`` (float32, batch x 49), one output ``actions`` (float32, batch x 8,
-joint targets in radians), with normalization, deterministic mean, clipping and scaling inside.
+Graph contract: one input ``obs`` (float32, batch x obs_size: 49, or 57 for a policy that observes its
+previous command), one output ``actions`` (float32, batch x 8, joint targets in radians), with
+normalization, deterministic mean, clipping and scaling inside.
 
-The deploy loop calls :func:`load_policy_metadata` and :func:`check_policy_interface` and refuses a file
-that does not match this code's interface.
+The deploy loop calls :func:`load_policy_metadata` and :func:`supported_interface` and refuses a file whose
+interface is not one of :data:`snaketrack.interface.SUPPORTED_INTERFACES`.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
+from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, SUPPORTED_INTERFACES, PolicyInterface
 
 FORMAT_VERSION = "1"
 INPUT_NAME = "obs"
@@ -98,6 +99,15 @@ def check_policy_interface(meta: dict[str, str], interface: PolicyInterface = PO
         + ("; ".join(diffs) if diffs else "interface JSON differs")
         + ". Retrain or re-export the policy with this version of snaketrack."
     )
+
+
+def supported_interface(meta: dict[str, str]) -> PolicyInterface:
+    """The interface of :data:`snaketrack.interface.SUPPORTED_INTERFACES` that the file's metadata names;
+    otherwise raises PolicyInterfaceMismatch as :func:`check_policy_interface` does (its differences from the
+    default interface, or why a retired one cannot run)."""
+    interface = SUPPORTED_INTERFACES.get(meta.get("interface_hash", ""))
+    check_policy_interface(meta, POLICY_INTERFACE if interface is None else interface)
+    return interface
 
 
 HEAD_SPEED_SOURCE_DEFAULT = "velocimeter"

@@ -156,9 +156,11 @@ def format_duration(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}"
 
 
-def validation_env(seed: int, max_steps: int, head_speed: str = "velocimeter"):
+def validation_env(
+    seed: int, max_steps: int, head_speed: str = "velocimeter", previous_command: bool = False
+):
     """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
-    the head speed from the source the policy trains on."""
+    the head speed from the source the policy trains on, and its previous command if it observes it."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
@@ -169,6 +171,7 @@ def validation_env(seed: int, max_steps: int, head_speed: str = "velocimeter"):
             pace=PaceRule(mode="constant"),
             max_steps=max_steps,
             head_speed=head_speed,
+            previous_command=previous_command,
         )
     )
 
@@ -198,14 +201,16 @@ def evaluate_saved(
 
     from stable_baselines3 import PPO
 
+    from snaketrack.interface import COMMAND_MEMORY_INTERFACE
     from snaketrack.train.run_folder import vecnormalize_beside
 
     model = PPO.load(str(model_zip), device="cpu")
     with open(vecnormalize_beside(Path(model_zip)), "rb") as f:
         norm = pickle.load(f)
+    memory = model.observation_space.shape[0] == COMMAND_MEMORY_INTERFACE.obs_size
     runs = {}
     for seed in seeds:
-        env = validation_env(seed, max_steps, head_speed)
+        env = validation_env(seed, max_steps, head_speed, memory)
         runs[seed] = run_deterministic(env, model, norm.normalize_obs, seed)
         env.close()
     keys = ("mean_distance_error_m", "distance_std_m", "time_in_view", "ate")
@@ -346,7 +351,9 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
 
     class DeterministicTracking(BaseCallback):
         def _init_callback(self):
-            self._env = validation_env(VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed)
+            self._env = validation_env(
+                VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed, cfg.previous_command
+            )
             self._next = 0
             self._best = None
             if best_dir is not None and (best_dir / "best.json").is_file():

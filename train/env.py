@@ -4,7 +4,9 @@ Observation: the 49 values of :data:`snaketrack.interface.POLICY_INTERFACE` (joi
 velocities, head speed, and the sampled camera row's 32 cells, each the share of it the target covers:
 exact from the ray-cast camera, or the rendered frame through the calibrated colour classifier; under
 domain randomization the row is corrupted by :mod:`snaketrack.train.perception_noise`). Action: 8 values in [-1.5, 1.5],
-mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s.
+mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s. With
+``EnvConfig.previous_command`` the observation has 57 values: the previous action follows the row
+(:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`).
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -101,6 +103,10 @@ class EnvConfig:
     """Seconds the robot holds its initial joint angles, the target still, before the first observation:
     the deploy loop's start-up ramp holds the robot like this (with ``initial_joint_noise=0``, the loop's
     straight start). 0: the episode starts at once from the placed robot."""
+    previous_command: bool = False
+    """Observe the previous raw action as well (:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`, 57
+    observations): the action the env was stepped with, clipped to the action range; at reset the
+    command the servos hold (the initial joint angles)."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -150,6 +156,8 @@ class SnakeTrackingEnv(gym.Env):
         if overrides:
             config = replace(config, **overrides)
         self.config = config
+        if config.previous_command:
+            interface = replace(interface, previous_command=True)
         self.interface = interface
         self.render_mode = render_mode
         self.robot = SimRobot(config.snake, config.scene, interface)
@@ -220,6 +228,7 @@ class SnakeTrackingEnv(gym.Env):
             self.robot.step()
         self._pending = deque([q0] * draw.latency_steps, maxlen=draw.latency_steps + 1)
         self._last_targets = q0.copy()
+        self._previous_command = (q0 / self.interface.action_scale).astype(np.float32)
         self._steps = 0
         self._unseen = 0
         self._last_row = self._target_row()
@@ -244,6 +253,7 @@ class SnakeTrackingEnv(gym.Env):
         targets = self.interface.action_to_joint_targets(action)
         if not np.isfinite(targets).all():
             raise ValueError(f"action has non-finite values: {action}")
+        self._previous_command = (targets / self.interface.action_scale).astype(np.float32)
         self._pending.append(targets)
         if len(self._pending) > self.draw.latency_steps:
             self._last_targets = self._pending.popleft()
@@ -299,9 +309,10 @@ class SnakeTrackingEnv(gym.Env):
             v = self.robot.head_speed()
             if draw.head_speed_noise:
                 v = v + rng.normal(0, draw.head_speed_noise)
-        return self.interface.pack_observation(
-            {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
-        )
+        parts = {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
+        if self.interface.previous_command:
+            parts["previous_command"] = self._previous_command
+        return self.interface.pack_observation(parts)
 
     def _info(self, distance: float, bearing: float) -> dict:
         """The info of the current state, given its :meth:`SimRobot.distance_and_bearing` (m, rad)."""

@@ -2,7 +2,8 @@
 
 Inside the graph (rsl_rl's pattern, with what SB3's export guide leaves out): observation normalization
 with the run's VecNormalize statistics, the deterministic action (the Gaussian's mean), clipping to
-[-1.5, 1.5] and scaling to joint radians. Input ``obs`` (batch x 49), output ``actions`` (batch x 8, rad).
+[-1.5, 1.5] and scaling to joint radians. Input ``obs`` (batch x 49; 57 for a ``--previous-command``
+run), output ``actions`` (batch x 8, rad).
 The metadata (``snaketrack.policy_file``) carries the interface and its hash, the env id, the control
 period, the action mapping, the training config, the steps trained, the code version and the date.
 
@@ -21,7 +22,7 @@ import numpy as np
 import tyro
 
 from snaketrack.cli import plain_help
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import POLICY_INTERFACE, SUPPORTED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
     OUTPUT_NAME,
@@ -43,14 +44,17 @@ def run_config_for(checkpoint: Path) -> dict:
     )
 
 
-def check_run_interface(run_config: dict, interface: PolicyInterface = POLICY_INTERFACE) -> None:
-    """Refuse a run trained against a different policy interface."""
+def check_run_interface(run_config: dict) -> PolicyInterface:
+    """The supported policy interface the run was trained against; refuses any other."""
     theirs = run_config.get("interface_hash")
-    if theirs != interface.hash:
+    interface = SUPPORTED_INTERFACES.get(theirs)
+    if interface is None:
         raise PolicyInterfaceMismatch(
-            f"the checkpoint was trained against policy interface {theirs}, this code speaks {interface.hash}; "
-            "export it with the snaketrack version it was trained with, or retrain"
+            f"the checkpoint was trained against policy interface {theirs}, this code speaks "
+            f"{', '.join(SUPPORTED_INTERFACES)}; export it with the snaketrack version it was trained with, "
+            "or retrain"
         )
+    return interface
 
 
 def normalization_inv_std(vecnormalize) -> np.ndarray:
@@ -99,12 +103,12 @@ def load_checkpoint(checkpoint: Path):
     if not checkpoint.is_file():
         raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
     run_config = run_config_for(checkpoint)
-    check_run_interface(run_config)
+    interface = check_run_interface(run_config)
     model = PPO.load(str(checkpoint), device="cpu")
     n_obs = model.observation_space.shape[0]
-    if n_obs != POLICY_INTERFACE.obs_size:
+    if n_obs != interface.obs_size:
         raise PolicyInterfaceMismatch(
-            f"checkpoint takes {n_obs} observations, the interface has {POLICY_INTERFACE.obs_size}"
+            f"checkpoint takes {n_obs} observations, the interface has {interface.obs_size}"
         )
     with open(vecnormalize_beside(checkpoint), "rb") as f:
         vecnormalize = pickle.load(f)
@@ -118,9 +122,10 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
 
     checkpoint, out = Path(checkpoint), Path(out)
     model, vecnormalize, run_config = load_checkpoint(checkpoint)
-    module = policy_module(model, vecnormalize)
+    interface = check_run_interface(run_config)
+    module = policy_module(model, vecnormalize, interface)
     out.parent.mkdir(parents=True, exist_ok=True)
-    dummy = torch.zeros(1, POLICY_INTERFACE.obs_size, dtype=torch.float32)
+    dummy = torch.zeros(1, interface.obs_size, dtype=torch.float32)
     torch.onnx.export(
         module, (dummy,), str(out), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
         dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}}, opset_version=17, dynamo=False,
@@ -132,7 +137,7 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
     for extra in ("pretrain", "average"):
         if extra in run_config:
             train_config[extra] = run_config[extra]
-    attach_metadata(proto, policy_metadata(POLICY_INTERFACE, train_config, model.num_timesteps))
+    attach_metadata(proto, policy_metadata(interface, train_config, model.num_timesteps))
     onnx.checker.check_model(proto)
     onnx.save(proto, str(out))
     return out

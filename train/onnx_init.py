@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES
+from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import PolicyFileError, check_policy_interface, load_policy_metadata
 
 log = logging.getLogger(__name__)
@@ -28,9 +28,10 @@ ACTOR_LAYERS = ("features.0", "features.2")
 """Initializer name prefixes of the exported actor's hidden layers (torch Sequential indices)."""
 
 
-def policy_weights(path: str | Path) -> dict[str, np.ndarray]:
-    """The exported graph's arrays: ``mean``, ``inv_std`` (49,), each hidden layer's ``.weight`` (out, in)
-    and ``.bias``, and ``action_net.weight`` / ``.bias``. Raises PolicyFileError / PolicyInterfaceMismatch."""
+def policy_weights(path: str | Path, interface: PolicyInterface = POLICY_INTERFACE) -> dict[str, np.ndarray]:
+    """The exported graph's arrays: ``mean``, ``inv_std`` (obs_size,), each hidden layer's ``.weight``
+    (out, in) and ``.bias``, and ``action_net.weight`` / ``.bias``, for a run on `interface`. Raises
+    PolicyFileError / PolicyInterfaceMismatch (a file of another interface than the run's)."""
     import onnx
     from onnx import numpy_helper
 
@@ -38,7 +39,7 @@ def policy_weights(path: str | Path) -> dict[str, np.ndarray]:
     meta = load_policy_metadata(path)
     retired = RETIRED_INTERFACES.get(meta.get("interface_hash", ""))
     if retired is None:
-        check_policy_interface(meta, POLICY_INTERFACE)
+        check_policy_interface(meta, interface)
     else:
         log.warning(
             "%s was made for the retired interface %s (%s); its weights only start this run",
@@ -63,10 +64,8 @@ def policy_weights(path: str | Path) -> dict[str, np.ndarray]:
         weight = init[alias.get(node.input[1], node.input[1])]
         arrays[f"{name}.weight"] = weight if trans_b else weight.T
         arrays[f"{name}.bias"] = init[alias.get(node.input[2], node.input[2])]
-    if arrays["mean"].shape != (POLICY_INTERFACE.obs_size,):
-        raise PolicyFileError(
-            f"{path} takes {arrays['mean'].shape} observations, not {POLICY_INTERFACE.obs_size}"
-        )
+    if arrays["mean"].shape != (interface.obs_size,):
+        raise PolicyFileError(f"{path} takes {arrays['mean'].shape} observations, not {interface.obs_size}")
     return arrays
 
 

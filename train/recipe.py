@@ -62,6 +62,10 @@ class TaskSettings:
     """Share of those segments in which it stands still."""
     head_speed: str = "kinematic"
     """The head-speed observation: the robot's own estimate from joint motion."""
+    previous_command: bool = True
+    """The policy observes its previous command as well (57 inputs): behaviour clones of the paced teacher
+    with it reached a validation MSE of 0.0022 raw units^2 against 0.0176 without, and 3 of 8 validation
+    runs within the pace bar against 0 (reports/policy/TRAINING.md, attempt 8). Attempts 1-7: False."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -282,6 +286,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
+        previous_command=t.previous_command,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
         freeze_obs_norm=stage.freeze_obs_norm,
         progress_bar=False, **extra,

@@ -19,7 +19,7 @@ import json
 import shutil
 from pathlib import Path
 
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import interface_with
 
 CONFIG_NAME = "config.json"
 """The file whose presence marks a folder as holding a run."""
@@ -56,12 +56,13 @@ def clear_run(run_dir: Path) -> list[str]:
 def write_run_config(run_dir: Path, train_config: dict) -> Path:
     """Write ``config.json``: the training config and the policy interface it trains against."""
     path = Path(run_dir) / CONFIG_NAME
+    interface = interface_with(bool(train_config.get("previous_command", False)))
     path.write_text(
         json.dumps(
             {
                 "train": train_config,
-                "interface": POLICY_INTERFACE.to_dict(),
-                "interface_hash": POLICY_INTERFACE.hash,
+                "interface": interface.to_dict(),
+                "interface_hash": interface.hash,
             },
             indent=2,
         )

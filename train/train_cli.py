@@ -153,6 +153,9 @@ class TrainConfig:
     head_speed: str = "velocimeter"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
+    previous_command: bool = False
+    """The policy also observes its previous action (57 observations: snaketrack.interface's
+    COMMAND_MEMORY_INTERFACE); the exported file says so, and the deploy loop supplies it."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
@@ -198,6 +201,7 @@ def env_config(cfg: TrainConfig):
         else None,
         reward=RewardConfig(keep_weight=cfg.keep_weight, bearing_weight=cfg.bearing_weight),
         head_speed=cfg.head_speed,
+        previous_command=cfg.previous_command,
     )
 
 
@@ -254,12 +258,11 @@ def new_ppo(cfg: TrainConfig, venv):
     )  # fmt: skip
 
 
-def _check_checkpoint(option: str, path: Path) -> None:
-    """A model .zip from `snaketrack train` with its vecnormalize .pkl beside it, both readable."""
+def _check_checkpoint(option: str, path: Path, interface) -> None:
+    """A model .zip from `snaketrack train` with its vecnormalize .pkl beside it, both readable, for a run on
+    `interface` (a PolicyInterface)."""
     import pickle
     import zipfile
-
-    from snaketrack.interface import POLICY_INTERFACE
 
     if not zipfile.is_zipfile(path):
         raise UsageError(f"{option} {str(path)!r} is not a stable-baselines3 checkpoint (not a zip file)")
@@ -280,15 +283,18 @@ def _check_checkpoint(option: str, path: Path) -> None:
         raise UsageError(
             f"{option}: {stats} is not a readable VecNormalize file ({type(err).__name__})"
         ) from err
-    if shape != (POLICY_INTERFACE.obs_size,):
-        raise UsageError(f"{option}: {stats} normalizes {shape} observations, this code's policy has "
-                         f"({POLICY_INTERFACE.obs_size},)")  # fmt: skip
+    if shape != (interface.obs_size,):
+        raise UsageError(f"{option}: {stats} normalizes {shape} observations, this run's policy has "
+                         f"({interface.obs_size},)" + _memory_hint(interface))  # fmt: skip
 
 
-def _check_demonstrations(path: Path) -> None:
+def _memory_hint(interface) -> str:
+    """What to pass when a file's observation count is the other supported interface's."""
+    return "; drop --previous-command" if interface.previous_command else "; is it a --previous-command run?"
+
+
+def _check_demonstrations(path: Path, I) -> None:  # noqa: E741 - the interface, as elsewhere
     import numpy as np
-
-    from snaketrack.interface import POLICY_INTERFACE as I
 
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -306,7 +312,7 @@ def _check_demonstrations(path: Path) -> None:
         ) from err
     if len(obs) != 2 or obs[1] != I.obs_size or actions != (obs[0], I.num_joints):
         raise UsageError(f"--bc-demonstrations {str(path)!r} holds obs {obs} and actions {actions}; "
-                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})")  # fmt: skip
+                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})" + _memory_hint(I))  # fmt: skip
 
 
 def check_config(cfg: TrainConfig) -> None:
@@ -369,19 +375,22 @@ def check_config(cfg: TrainConfig) -> None:
             raise UsageError(f"{option} {value!r}: no such file")
         if cfg.overwrite and path.resolve().is_relative_to(run_dir.resolve()):
             raise UsageError(f"{option} {value!r} lies in --run-dir, which --overwrite would clear")
+    from snaketrack.interface import interface_with
+
+    interface = interface_with(cfg.previous_command)
     for option in ("--resume", "--init-policy"):
         if files[option]:
-            _check_checkpoint(option, Path(files[option]))
+            _check_checkpoint(option, Path(files[option]), interface)
     if cfg.init_onnx:
         from snaketrack.policy_file import PolicyFileError
         from snaketrack.train.onnx_init import policy_weights
 
         try:
-            policy_weights(cfg.init_onnx)
+            policy_weights(cfg.init_onnx, interface)
         except PolicyFileError as err:
             raise UsageError(f"--init-onnx: {err}") from err
     if cfg.bc_demonstrations:
-        _check_demonstrations(Path(cfg.bc_demonstrations))
+        _check_demonstrations(Path(cfg.bc_demonstrations), interface)
 
 
 def _load_start(cfg: TrainConfig, venv):
@@ -488,9 +497,10 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
         if cfg.init_onnx:
+            from snaketrack.interface import interface_with
             from snaketrack.train.onnx_init import load_into, policy_weights
 
-            load_into(model, venv, policy_weights(cfg.init_onnx))
+            load_into(model, venv, policy_weights(cfg.init_onnx, interface_with(cfg.previous_command)))
     from snaketrack.train.frozen_norm import set_observation_statistics_frozen
 
     set_observation_statistics_frozen(venv, cfg.freeze_obs_norm)

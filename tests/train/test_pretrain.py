@@ -43,6 +43,8 @@ def test_the_baseline_and_a_policy_teacher_give_different_demonstrations():
 class _RecordingPolicy:
     """Stands in for a teacher policy file: records the observation it is given."""
 
+    interface = POLICY_INTERFACE
+
     def __init__(self, head_speed_source: str):
         self.head_speed_source = head_speed_source
         self.seen: list[np.ndarray] = []
@@ -63,7 +65,9 @@ def _stub_env(head_speed: str):
     from snaketrack.hardware.robot_description import SnakeSpec
 
     return SimpleNamespace(
-        config=SimpleNamespace(head_speed=head_speed, snake=SnakeSpec()), robot=_StubRobot()
+        config=SimpleNamespace(head_speed=head_speed, snake=SnakeSpec()),
+        robot=_StubRobot(),
+        interface=POLICY_INTERFACE,
     )
 
 
@@ -129,3 +133,14 @@ def test_an_unknown_teacher_gait_is_refused_naming_the_choices():
 
     with pytest.raises(ValueError, match="'tuned', 'paced'"):
         teacher_gait("fast", 1.0)
+
+
+def test_with_the_previous_command_observed_each_sample_holds_the_teachers_previous_label():
+    cfg = _config(teacher_gait="paced")
+    obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, previous_command=True)))
+    assert obs.shape == (120, 57) and stats["episodes"] == 3
+    for start in (0, 50, 100):  # 50-step episodes
+        episode_obs, episode_actions = obs[start : start + 20], actions[start : start + 20]
+        # the label, not the noisy action the env executed (DART noise 0.15 raw units)
+        np.testing.assert_array_equal(episode_obs[1:, 49:], episode_actions[:-1])
+        assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start

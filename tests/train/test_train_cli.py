@@ -150,6 +150,30 @@ def test_corrupt_or_foreign_onnx_and_demonstrations_exit_2(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+def test_files_of_the_other_interface_are_refused_with_the_flag_to_check(tmp_path, capsys, policy_file):
+    from testkit import make_policy_file
+
+    from snaketrack.interface import COMMAND_MEMORY_INTERFACE
+
+    run = ["--run-dir", str(tmp_path / "run")]
+    np.savez(tmp_path / "d49.npz", obs=np.zeros((5, 49), np.float32), actions=np.zeros((5, 8), np.float32))
+    err = _bad(
+        ["--previous-command", "--bc-demonstrations", str(tmp_path / "d49.npz"), *run], tmp_path, capsys
+    )
+    assert "expected (N, 57) and (N, 8); drop --previous-command" in err
+    np.savez(tmp_path / "d57.npz", obs=np.zeros((5, 57), np.float32), actions=np.zeros((5, 8), np.float32))
+    err = _bad(["--bc-demonstrations", str(tmp_path / "d57.npz"), *run], tmp_path, capsys)
+    assert "expected (N, 49) and (N, 8); is it a --previous-command run?" in err
+    memory = make_policy_file(tmp_path / "memory.onnx", COMMAND_MEMORY_INTERFACE)
+    assert "--init-onnx: policy interface mismatch" in _bad(
+        ["--init-onnx", str(memory), *run], tmp_path, capsys
+    )
+    assert "--init-onnx: policy interface mismatch" in _bad(
+        ["--previous-command", "--init-onnx", str(policy_file), *run], tmp_path, capsys
+    )
+    assert not (tmp_path / "run").exists()
+
+
 def test_two_starting_points_at_once_are_refused(tmp_path, capsys, fake_checkpoint):
     err = _bad(["--resume", str(fake_checkpoint), "--init-policy", str(fake_checkpoint),
                 "--run-dir", str(tmp_path / "run")], tmp_path, capsys)  # fmt: skip
