@@ -134,17 +134,18 @@ class _Expert:
 
 
 def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(observations (N, 49), expert raw actions (N, 8), stats) from noisy expert rollouts."""
+    """(observations (N, obs_size), expert raw actions (N, 8), stats) from noisy expert rollouts."""
     from snaketrack.train.env import SnakeTrackingEnv
     from snaketrack.train.train_cli import env_config
 
     env = SnakeTrackingEnv(env_config(cfg.train))
     rng = np.random.default_rng(cfg.seed)
     scale = POLICY_INTERFACE.action_scale
-    # with the previous command observed, each sample holds the teacher's own previous label rather than
-    # the noisy action the env executed: a policy that runs sees its own clean previous output (clones of
-    # the paced gait: validation MSE 0.0022 with the label, 0.0047 with the executed action)
-    previous = env.interface.obs_slice("previous_command") if env.interface.previous_command else None
+    # With the previous command observed, each sample holds the action the env executed (the teacher's
+    # label plus the DART noise), as PPO's rollouts hold the sampled action. The clean label makes a closer
+    # clone (side by side on the same demonstrations: validation MSE 0.0022 against 0.0047), but PPO, whose
+    # rollouts feed back the noisy action, took that clone apart: on the fixed track 0.45 m at the start,
+    # 2.45-3.16 m from 150k steps on (attempt 8a, reports/policy/TRAINING.md).
     obs_buf = np.empty((cfg.samples, env.interface.obs_size), np.float32)
     act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
     expert = _Expert(cfg)
@@ -152,10 +153,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     while n < cfg.samples:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         expert.reset(env)
-        label = None
         for k in range(cfg.train.max_episode_steps):
-            if previous is not None and label is not None:
-                obs[previous] = label
             sensed = Sensed(k * env.dt, obs[JOINT_POS], obs[JOINT_VEL], float(obs[HEAD_SPEED]), env.last_frame,
                             env.last_mask)  # fmt: skip
             label = expert.act(obs, sensed) / scale

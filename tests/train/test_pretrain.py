@@ -135,12 +135,14 @@ def test_an_unknown_teacher_gait_is_refused_naming_the_choices():
         teacher_gait("fast", 1.0)
 
 
-def test_with_the_previous_command_observed_each_sample_holds_the_teachers_previous_label():
+def test_with_the_previous_command_observed_each_sample_holds_the_action_the_env_executed():
     cfg = _config(teacher_gait="paced")
     obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, previous_command=True)))
     assert obs.shape == (120, 57) and stats["episodes"] == 3
     for start in (0, 50, 100):  # 50-step episodes
-        episode_obs, episode_actions = obs[start : start + 20], actions[start : start + 20]
-        # the label, not the noisy action the env executed (DART noise 0.15 raw units)
-        np.testing.assert_array_equal(episode_obs[1:, 49:], episode_actions[:-1])
+        episode_obs, episode_labels = obs[start : start + 20], actions[start : start + 20]
+        executed = episode_obs[1:, 49:]
+        # the label plus the DART noise (std 0.15 raw units), clipped: what PPO's rollouts hold too
+        noise = executed - np.clip(episode_labels[:-1], -1.5, 1.5)
+        assert 0.1 < noise.std() < 0.2
         assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start
