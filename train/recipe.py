@@ -62,10 +62,13 @@ class TaskSettings:
     """Share of those segments in which it stands still."""
     head_speed: str = "kinematic"
     """The head-speed observation: the robot's own estimate from joint motion."""
-    previous_command: bool = True
-    """The policy observes its previous command as well (57 inputs): behaviour clones of the paced teacher
-    with it reached a validation MSE of 0.0022 raw units^2 against 0.0176 without, and 3 of 8 validation
-    runs within the pace bar against 0 (reports/policy/TRAINING.md, attempt 8). Attempts 1-7: False."""
+    previous_command: bool = False
+    """True: the policy observes its previous command as well (57 inputs). Behaviour clones of the paced
+    teacher reached a validation MSE of 0.0022 raw units^2 with it against 0.0176 without. Attempt 8 (True,
+    with the paced teacher) took 46.8 min, and its deterministic policy never stalled (0.38-0.69 m on the
+    fixed track at every evaluation), but its file hangs back: test-track means 4.33-4.44 m, ATE 0.86-1.27x
+    the baseline's, 1 of 8 pace runs within the bar, against attempt 4's 4.09-4.22 m, 0.40-0.91x and 3 of 8
+    (reports/policy/TRAINING.md). The defaults stay attempt 4's."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -96,11 +99,12 @@ class CloneStage:
     action_noise: float = 0.15
     teacher_cos_power: float = 1.0
     """1: the baseline with the perspective-corrected distance estimate (its clones scored better)."""
-    teacher_gait: str = "paced"
-    """"paced": the gait equation with its speed loop on the amplitude (:class:`PacedGaitController`), which
-    holds 4 m at every pace of the pace table on validation tracks (7 of 8 runs within the pace bar, against
-    0 of 8 for the tuned baseline; ``reports/baseline/paced_teacher.md``). Attempts 1-6 cloned "tuned", the
-    paper's baseline, whose frequency loop holds 4 m at one pace only."""
+    teacher_gait: str = "tuned"
+    """"tuned": the paper's baseline, whose frequency loop holds 4 m at one pace only (attempts 1-6).
+    "paced": the gait equation with its speed loop on the amplitude (:class:`PacedGaitController`), which
+    holds 12 of 16 validation pace runs within the pace bar against 3 of 16
+    (``reports/baseline/paced_teacher.md``), but which the 49-input policy copies poorly: attempt 7's file
+    (paced, 3.0M env steps) kept 4.81-4.99 m on the test tracks, 0 of 8 pace runs within the bar."""
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,10 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
   evaluation since spread over the workers). Its file kept the target in view on all four test tracks, mean
   4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3 of 8 pace-table runs within 4.0 +- 0.2
   m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the validation track, against its 0.23 m).
-  With 2.35M env steps it took 44-58 min, and gave worse files (ATE 0.72-2.91x the baseline's).
+  With 2.35M env steps it took 44-58 min, and gave worse files (ATE 0.72-2.91x the baseline's). With the
+  paced teacher and --previous-command (attempt 8, 2026-12-21) the 3.0M-step command took 46.8 min alone:
+  its file kept the target in view on all four test tracks at 4.33-4.44 m, std 0.16-0.36 m, ATE
+  0.86-1.27x the baseline's, 1 of 8 pace-table runs within the bar. No setting has met issue 15's bar.
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about
