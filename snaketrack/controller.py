@@ -8,8 +8,8 @@ Every controller in the project has this shape, in training evaluation and in th
   steering bias C comes from a PI controller on the target pixels' horizontal moment and whose wave speed
   comes from the target's pixel count (the distance proxy).
 - :class:`PacedGaitController`: the same gait and steering with the speed loop on the wave's amplitude at a
-  fixed frequency (a PI loop with a stop threshold), which holds 4 m at every target pace from standing to
-  0.45 m/s; the recipe's behaviour-cloning teacher.
+  fixed frequency (a PI loop with a stop threshold), which holds 4 m at most target paces from standing to
+  0.45 m/s; a behaviour-cloning teacher for the recipe (``CloneStage.teacher_gait = "paced"``).
 - The ONNX policy (``snaketrack.onnx_policy.OnnxPolicyController``) builds the policy's
   observation from the same bundle.
 """
@@ -288,8 +288,9 @@ class PacedSpeedLoop:
 
 class PacedGaitController(GaitEquationController):
     """The gait equation with the steering of :class:`GaitEquationController` and the amplitude speed loop
-    of :class:`PacedSpeedLoop`, for a target at any pace: the recipe's behaviour-cloning teacher. The
-    distance estimate is the perspective-corrected one (``coverage_cos_power`` 1) on the ray-cast row."""
+    of :class:`PacedSpeedLoop`, for a target at any pace: a behaviour-cloning teacher (the recipe's
+    ``CloneStage.teacher_gait = "paced"``). The distance estimate is the perspective-corrected one
+    (``coverage_cos_power`` 1) on the ray-cast row."""
 
     name = "paced_gait"
 

@@ -1,10 +1,11 @@
 """The exported ONNX policy as a :class:`~snaketrack.controller.Controller`.
 
-:class:`OnnxPolicyController` checks the file's interface metadata against this code's
-(:func:`snaketrack.policy_file.check_policy_interface`), runs it with onnxruntime (CPU, one thread) and builds
-the observation with :meth:`POLICY_INTERFACE.pack_observation <snaketrack.interface.PolicyInterface.pack_observation>`
-from a :class:`~snaketrack.controller.Sensed` bundle: joint angles and velocities from servo feedback, the
-head speed, and the target row ``coverage_row(sensed.mask(colour_model))`` (the camera frame through the
+:class:`OnnxPolicyController` takes the file's interface from its metadata, one of the interfaces this code
+speaks (:func:`snaketrack.policy_file.supported_interface`), runs it with onnxruntime (CPU, one thread) and
+builds the observation with that interface's
+:meth:`~snaketrack.interface.PolicyInterface.pack_observation` from a :class:`~snaketrack.controller.Sensed`
+bundle: joint angles and velocities from servo feedback, the head speed, the previous command when the
+interface has it, and the target row ``coverage_row(sensed.mask(colour_model))`` (the camera frame through the
 calibrated classifier). The graph's output is already in joint radians (normalisation, clipping and
 scaling are inside the graph), so it is returned as is. The evaluation (``snaketrack eval --policy``)
 passes the ray-cast row's coverage as ``target_mask``.
@@ -38,7 +39,10 @@ class OnnxPolicyController:
     Args:
         path: the .onnx file written by ``snaketrack export``.
         colour_model: the per-pixel target classifier (from the calibration file).
-        interface: the interface this code speaks; a file for another one is refused.
+        interface: the interface the file must speak; None: whichever of
+            :data:`snaketrack.interface.SUPPORTED_INTERFACES` its metadata names (a file of any other is
+            refused). With the previous command among its inputs the runner feeds back its own last output
+            (or what :meth:`commanded` was told) and forgets it at :meth:`reset`.
         allow_retired_interface: run a file of a retired interface (same sizes, other meaning) anyway: only
             for a demonstrator in training whose actions start a fine-tune, never on a robot.
     Raises:
