@@ -409,9 +409,7 @@ class DeployLoop:
             ROW_FIELD: row,
         }
         if self.interface.previous_command:
-            parts["previous_command"] = (self._last_cmd / self.interface.action_scale).clip(
-                self.interface.action_low, self.interface.action_high
-            )
+            parts["previous_command"] = self.interface.joint_targets_to_action(self._last_cmd)
         return self.interface.pack_observation(parts)
 
     def _act(self, sensed: Sensed) -> tuple[np.ndarray, np.ndarray]:

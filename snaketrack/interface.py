@@ -152,6 +152,14 @@ class PolicyInterface:
             np.asarray(action, dtype=np.float64).clip(self.action_low, self.action_high) * self.action_scale
         )
 
+    def joint_targets_to_action(self, targets_rad):
+        """The inverse of :meth:`action_to_joint_targets`: joint targets (rad, (..., num_joints)) as raw
+        actions, clipped to the action range (what the previous-command input holds)."""
+        import numpy as np
+
+        raw = np.asarray(targets_rad, dtype=np.float64) / self.action_scale
+        return raw.clip(self.action_low, self.action_high)
+
     def pack_observation(self, parts: dict):
         """Concatenate named parts into one float32 observation of shape (obs_size,), in the layout's order.
 

@@ -132,8 +132,7 @@ class OnnxPolicyController:
         """Record the joint targets (rad, (num_joints,)) actually sent this tick, when they are not the
         policy's own (the deploy loop's target search): a policy that observes its previous command is given
         what the servos were last told. :meth:`act` records its own targets."""
-        raw = np.asarray(joint_targets_rad, dtype=np.float64) / self.interface.action_scale
-        self._previous_command[:] = raw.clip(self.interface.action_low, self.interface.action_high)
+        self._previous_command[:] = self.interface.joint_targets_to_action(joint_targets_rad)
 
     def observation(self, sensed: Sensed) -> np.ndarray:
         """The policy's observation from `sensed`, float32 (obs_size,)."""

@@ -228,7 +228,7 @@ class SnakeTrackingEnv(gym.Env):
             self.robot.step()
         self._pending = deque([q0] * draw.latency_steps, maxlen=draw.latency_steps + 1)
         self._last_targets = q0.copy()
-        self._previous_command = (q0 / self.interface.action_scale).astype(np.float32)
+        self._previous_command = self.interface.joint_targets_to_action(q0).astype(np.float32)
         self._steps = 0
         self._unseen = 0
         self._last_row = self._target_row()
@@ -253,7 +253,7 @@ class SnakeTrackingEnv(gym.Env):
         targets = self.interface.action_to_joint_targets(action)
         if not np.isfinite(targets).all():
             raise ValueError(f"action has non-finite values: {action}")
-        self._previous_command = (targets / self.interface.action_scale).astype(np.float32)
+        self._previous_command = self.interface.joint_targets_to_action(targets).astype(np.float32)
         self._pending.append(targets)
         if len(self._pending) > self.draw.latency_steps:
             self._last_targets = self._pending.popleft()
