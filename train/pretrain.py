@@ -141,11 +141,15 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     env = SnakeTrackingEnv(env_config(cfg.train))
     rng = np.random.default_rng(cfg.seed)
     scale = POLICY_INTERFACE.action_scale
-    # With the previous command observed, each sample holds the action the env executed (the teacher's
-    # label plus the DART noise), as PPO's rollouts hold the sampled action. The clean label makes a closer
-    # clone (side by side on the same demonstrations: validation MSE 0.0022 against 0.0047), but PPO, whose
-    # rollouts feed back the noisy action, took that clone apart: on the fixed track 0.45 m at the start,
-    # 2.45-3.16 m from 150k steps on (attempt 8a, reports/policy/TRAINING.md).
+    # With the previous command observed, the samples' memory input follows the rule PPO's rollouts will
+    # use (--train.command-memory): "executed", the action the env executed (the teacher's label plus the
+    # DART noise), as rollouts that feed back the sampled action hold; "mean", the teacher's clean label,
+    # as rollouts that feed back the policy's mean action hold (and the deployed policy sees). The clean
+    # label makes a closer clone (side by side on the same demonstrations: validation MSE 0.0022 against
+    # 0.0047), but PPO with rollouts that feed back the noisy sample took that clone apart (attempt 8a,
+    # reports/policy/TRAINING.md).
+    memory = env.interface.obs_slice("previous_command") if env.interface.previous_command else None
+    clean_memory = memory is not None and cfg.train.command_memory == "mean"
     obs_buf = np.empty((cfg.samples, env.interface.obs_size), np.float32)
     act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
     expert = _Expert(cfg)
@@ -161,6 +165,8 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
             n += 1
             executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), -1.5, 1.5)
             obs, _, term, trunc, _ = env.step(executed)
+            if clean_memory:
+                obs[memory] = np.clip(label, -1.5, 1.5)
             if term or trunc or n >= cfg.samples:
                 break
         episodes += 1

@@ -69,6 +69,10 @@ class TaskSettings:
     fixed track at every evaluation), but its file hangs back: test-track means 4.33-4.44 m, ATE 0.86-1.27x
     the baseline's, 1 of 8 pace runs within the bar, against attempt 4's 4.09-4.22 m, 0.40-0.91x and 3 of 8
     (reports/policy/TRAINING.md). The defaults stay attempt 4's."""
+    command_memory: str = "executed"
+    """With ``previous_command``: what that input holds in the demonstrations and PPO's rollouts,
+    "executed" (the noisy action the env was stepped with) or "mean" (the clean label, and the policy's
+    mean action: what the deployed policy is told; ``train --command-memory``)."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -290,7 +294,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
-        previous_command=t.previous_command,
+        previous_command=t.previous_command, command_memory=t.command_memory,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
         freeze_obs_norm=stage.freeze_obs_norm,
         progress_bar=False, **extra,

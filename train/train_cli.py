@@ -159,6 +159,10 @@ class TrainConfig:
     previous_command: bool = False
     """The policy also observes its previous action (57 observations: snaketrack.interface's
     COMMAND_MEMORY_INTERFACE); the exported file says so, and the deploy loop supplies it."""
+    command_memory: str = "executed"
+    """With --previous-command, what that input holds in PPO's rollouts: "executed" (the sampled action
+    the env was stepped with, exploration noise included) or "mean" (the policy's mean action, what the
+    deployed policy is told; snaketrack.train.mean_command)."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
@@ -225,6 +229,11 @@ def _make_env(env_cfg, rank: int, seed: int):
         return env
 
     return thunk
+
+
+COMMAND_MEMORIES = ("executed", "mean")
+"""--command-memory: what the previous-command input holds in PPO's rollouts, the sampled action the env
+executed, or the policy's mean action (what the deployed, deterministic policy is told)."""
 
 
 def worker_count(cfg: TrainConfig) -> int:
@@ -335,6 +344,12 @@ def check_config(cfg: TrainConfig) -> None:
         raise UsageError("--n-steps x --n-envs must be >= 2 (PPO normalizes advantages over a rollout)")
     if not cfg.learning_rate > 0 or not math.isfinite(cfg.learning_rate):
         raise UsageError(f"--learning-rate must be > 0, got {cfg.learning_rate}")
+    if cfg.command_memory not in COMMAND_MEMORIES:
+        raise UsageError(
+            f"unknown --command-memory {cfg.command_memory!r}; known: {', '.join(COMMAND_MEMORIES)}"
+        )
+    if cfg.command_memory != "executed" and not cfg.previous_command:
+        raise UsageError("--command-memory applies only with --previous-command")
     if cfg.track not in TRACKS:
         raise UsageError(f"unknown --track {cfg.track!r}; known tracks: {', '.join(sorted(TRACKS))}")
     if cfg.pace not in PACES:
@@ -507,6 +522,8 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
     from snaketrack.train.frozen_norm import set_observation_statistics_frozen
 
     set_observation_statistics_frozen(venv, cfg.freeze_obs_norm)
+    if cfg.command_memory == "mean":
+        venv = _with_mean_command_memory(model, venv)
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
     write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind
@@ -558,6 +575,17 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
             f"(config: {run_dir / 'config.json'}). Go on with: snaketrack train --resume {model_zip} "
             f"--run-dir {run_dir} --total-steps {left} (and this run's other options)")  # fmt: skip
     return TrainResult(run_dir, int(model.num_timesteps), request.requested, model_zip)
+
+
+def _with_mean_command_memory(model, venv):
+    """`venv` wrapped so that the rollouts' previous-command input is `model`'s mean action."""
+    from snaketrack.interface import COMMAND_MEMORY_INTERFACE as I  # noqa: N811 - the interface, as elsewhere
+    from snaketrack.train.mean_command import MeanCommandMemory
+
+    wrapped = MeanCommandMemory(venv, I.obs_slice("previous_command"), I.action_low, I.action_high)
+    wrapped.attach(model.policy)
+    model.set_env(wrapped)
+    return wrapped
 
 
 def main(argv: list[str] | None = None) -> int:
