@@ -181,6 +181,11 @@ class Recipe:
 
 RECIPES = {
     "default": Recipe("default"),
+    "memory": Recipe(
+        "memory",
+        task=TaskSettings(previous_command=True, command_memory="mean"),
+        clone=CloneStage(teacher_gait="paced"),
+    ),
     "smoke": Recipe(
         "smoke",
         task=TaskSettings(max_episode_steps=100, n_envs=1, workers=1),
@@ -212,7 +217,9 @@ RECIPES = {
         ),
     ),
 }
-"""``default``: the shipped policy's recipe, 3M env steps. ``smoke``: the same pipeline on a few thousand
+"""``default``: the shipped policy's recipe, 3M env steps. ``memory``: the same budget and stages with the
+paced teacher and the previous command observed, the rollouts feeding back the policy's mean action
+(attempt 9, reports/policy/TRAINING.md). ``smoke``: the same pipeline on a few thousand
 steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
 
 
@@ -486,7 +493,8 @@ class RecipeArgs:
     """``snaketrack train --recipe NAME``: the whole pipeline, one folder per seed (RUN_DIR/seed_<n>)."""
 
     recipe: str = "default"
-    """Which recipe: "default" (the shipped policy's, 3M env steps) or "smoke" (a few thousand steps: does
+    """Which recipe: "default" (the shipped policy's, 3M env steps), "memory" (the same with the paced
+    teacher and the previous command as an input, 57 observations) or "smoke" (a few thousand steps: does
     the pipeline run here?)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
