@@ -248,11 +248,11 @@ class DeployLoop:
         except KeyboardInterrupt:
             self._stop(_SIGNAL_STOPS["SIGINT"], fault=False, healthy=False)
         except SystemExit as exc:
-            reason = self.guard.estop_reason or ""
-            if reason.startswith("SIGTERM"):  # the guard's handler: a request to stop, not a fault
+            if self.guard.signal_received == "SIGTERM":  # the guard's handler: a request to stop, not a fault
                 self._stop(_SIGNAL_STOPS["SIGTERM"], fault=False, healthy=False)
             else:
-                self._stop(f"{reason or 'exit'} (exit code {exc.code})", fault=True, healthy=False)
+                reason = self.guard.estop_reason or "exit"
+                self._stop(f"{reason} (exit code {exc.code})", fault=True, healthy=False)
                 raise
         except EndOfVideo as exc:
             self._stop(f"camera: {exc}", fault=False)

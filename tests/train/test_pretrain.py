@@ -146,3 +146,14 @@ def test_with_the_previous_command_observed_each_sample_holds_the_action_the_env
         noise = executed - np.clip(episode_labels[:-1], -1.5, 1.5)
         assert 0.1 < noise.std() < 0.2
         assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start
+
+
+def test_with_the_mean_command_memory_each_sample_holds_the_teachers_previous_clean_label():
+    cfg = _config(teacher_gait="paced")
+    train = replace(cfg.train, previous_command=True, command_memory="mean")
+    obs, actions, _ = collect(replace(cfg, train=train))
+    for start in (0, 50, 100):  # 50-step episodes
+        episode_obs, episode_labels = obs[start : start + 50], actions[start : start + 50]
+        # what PPO's rollouts hold with --command-memory mean, and the deployed policy is told
+        np.testing.assert_allclose(episode_obs[1:, 49:], np.clip(episode_labels[:-1], -1.5, 1.5), atol=1e-6)
+        assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start, as before

@@ -77,6 +77,11 @@ def fake_checkpoint(tmp_path):
         ),
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
         (["--workers", "0"], "--workers must be >= 1, got 0"),
+        (
+            ["--previous-command", "--command-memory", "noisy"],
+            "unknown --command-memory 'noisy'; known: executed, mean",
+        ),
+        (["--command-memory", "mean"], "--command-memory applies only with --previous-command"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message_and_write_nothing(argv, message, tmp_path, capsys):
