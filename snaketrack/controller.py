@@ -216,7 +216,16 @@ class GaitEquationController:
             else max(0.0, sensed.time_s - self._last_t)
         )
         self._last_t = sensed.time_s
-        mask = sensed.mask(self.colour_model)
+        self.sense(sensed.mask(self.colour_model), dt)
+        self._phase += self._omega * dt
+        targets = serpentine_wave(p, self._phase, self.interface.num_joints, self._amplitude()) + self._bias
+        lim = self.interface.joint_limit_rad
+        return np.clip(targets, -lim, lim)
+
+    def sense(self, mask: np.ndarray, dt: float) -> None:
+        """One tick's perception: the steering bias and the speed loop from the target `mask` ((H, W) in
+        [0, 1]; (1, 32) for the row), `dt` (s) after the previous tick. Nothing changes without a target."""
+        p = self.params
         seen = self.perceive(mask)
         if seen is not None:
             moment, coverage = seen
@@ -234,10 +243,6 @@ class GaitEquationController:
             else:
                 self._distance += min(1.0, dt / p.speed_filter_s) * (raw - self._distance)
             self._update_speed(self._distance - p.desired_distance, dt)
-        self._phase += self._omega * dt
-        targets = serpentine_wave(p, self._phase, self.interface.num_joints, self._amplitude()) + self._bias
-        lim = self.interface.joint_limit_rad
-        return np.clip(targets, -lim, lim)
 
     def _update_speed(self, error: float, dt: float) -> None:
         """The speed loop, given the distance estimate's error (m, + too far) and the tick's `dt` (s): the
@@ -335,3 +340,39 @@ class PacedGaitController(GaitEquationController):
 
     def _amplitude(self) -> float:
         return self._amplitude_now
+
+    @property
+    def integral_amplitude(self) -> float:
+        """The speed loop's integral term (rad), ``amplitude_ki`` x the integral of the distance error."""
+        return self._integral_amplitude
+
+
+class PacedLoopIntegral:
+    """The integral term of :class:`PacedGaitController`'s speed loop (rad), run on the target row alone: a
+    policy input (``PolicyInterface.loop_integral``) that the env, the ONNX runner and so the deploy loop
+    compute with this one class.
+
+    Why: a behaviour clone of the paced teacher cannot carry the loop's integral. Its increments are about
+    0.0002 rad per tick (``amplitude_ki`` x error x 0.05 s), two orders below the clone's error per tick, so
+    the clone's amplitude regresses towards the mean and it lags in proportion to the pace: 3.55-3.87 m
+    standing, 4.40-4.50 m at 0.45 m/s. Given this state as an input, the same network on the same
+    demonstrations fitted to a validation MSE of 0.0004 (against 0.0022) and held 3.84-4.05 m at every pace,
+    7 of 8 validation runs within the pace bar against 3 (reports/policy/TRAINING.md, attempt 11). The state
+    depends on the row's history only (the loop's distance estimate, its halt and its restart), not on what
+    the policy commands, so it is the teacher's own integral along the teacher's rollouts.
+    """
+
+    def __init__(
+        self, interface: PolicyInterface = POLICY_INTERFACE, loop: PacedSpeedLoop = PacedSpeedLoop()
+    ):
+        self._controller = PacedGaitController(loop, interface=interface)
+        self._dt = interface.control_period_s
+
+    def reset(self) -> None:
+        self._controller.reset()
+
+    def update(self, row: np.ndarray) -> float:
+        """The integral (rad) after this tick's target `row` ((32,) coverage in [0, 1]), one control period
+        after the previous one."""
+        self._controller.sense(np.asarray(row, dtype=np.float32).reshape(1, -1), self._dt)
+        return self._controller.integral_amplitude

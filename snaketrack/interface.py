@@ -22,6 +22,9 @@ raw action sent at the previous tick (zeros at the start), after the row. A netw
 observation alone cannot carry a gait's phase and amplitude from tick to tick once the body is still, nor
 copy a teacher whose speed loop has state; with its previous command it can (behaviour clones of the paced
 gait: validation MSE 0.0176 -> 0.0022 raw units^2, pace bar 0 -> 3 of 8 runs; reports/policy/TRAINING.md).
+With it, a policy may also observe the paced gait's speed-loop integral, run on the row
+(:data:`LOOP_INTEGRAL_INTERFACE`, 58 values): the state a clone of that teacher cannot carry itself
+(:class:`snaketrack.controller.PacedLoopIntegral`).
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
 
@@ -97,21 +100,37 @@ class PolicyInterface:
     previous_command: bool = False
     """Observe the policy's previous raw action (``num_joints`` values after the row; zeros at the start).
     Left out of :meth:`to_dict` when False, so the interface of every file made before it keeps its hash."""
+    loop_integral: bool = False
+    """Observe the paced gait's speed-loop integral, run on the target row
+    (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous command). Left out
+    of :meth:`to_dict` when False."""
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
         n = self.num_joints
         return (
-            ObservationField("joint_pos", n, "rad", "joint angles, head to tail"),
-            ObservationField("joint_vel", n, "rad/s", "joint angular velocities, head to tail"),
-            ObservationField("head_speed", 1, "m/s", "head module velocity along its heading"),
-            ObservationField(
-                "target_row", self.camera.width, "1", "share of each sampled-row cell the target covers"
-            ),
-        ) + (
-            (ObservationField("previous_command", n, "1", "the raw action sent at the previous tick"),)
-            if self.previous_command
-            else ()
+            (
+                ObservationField("joint_pos", n, "rad", "joint angles, head to tail"),
+                ObservationField("joint_vel", n, "rad/s", "joint angular velocities, head to tail"),
+                ObservationField("head_speed", 1, "m/s", "head module velocity along its heading"),
+                ObservationField(
+                    "target_row", self.camera.width, "1", "share of each sampled-row cell the target covers"
+                ),
+            )
+            + (
+                (ObservationField("previous_command", n, "1", "the raw action sent at the previous tick"),)
+                if self.previous_command
+                else ()
+            )
+            + (
+                (
+                    ObservationField(
+                        "loop_integral", 1, "rad", "the paced speed loop's integral, run on the row"
+                    ),
+                )
+                if self.loop_integral
+                else ()
+            )
         )
 
     @functools.cached_property
@@ -186,8 +205,9 @@ class PolicyInterface:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        if not self.previous_command:
-            del d["previous_command"]
+        for optional in ("previous_command", "loop_integral"):
+            if not d[optional]:
+                del d[optional]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -208,14 +228,22 @@ POLICY_INTERFACE = PolicyInterface()
 COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
 """:data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""
 
+LOOP_INTEGRAL_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True)
+""":data:`COMMAND_MEMORY_INTERFACE` plus the paced speed loop's integral (58 observations)."""
+
 SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
-    i.hash: i for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE)
+    i.hash: i for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE, LOOP_INTEGRAL_INTERFACE)
 }
 """The interfaces this version of the code speaks, by hash: a policy file for one of them runs."""
 
 
-def interface_with(previous_command: bool) -> PolicyInterface:
-    """The supported interface with or without the previous command among its observations."""
+def interface_with(previous_command: bool, loop_integral: bool = False) -> PolicyInterface:
+    """The supported interface with or without the previous command (and the loop integral, which comes
+    only with it) among its observations."""
+    if loop_integral and not previous_command:
+        raise ValueError("the loop integral is observed only together with the previous command")
+    if loop_integral:
+        return LOOP_INTEGRAL_INTERFACE
     return COMMAND_MEMORY_INTERFACE if previous_command else POLICY_INTERFACE
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
-from snaketrack.controller import Sensed
+from snaketrack.controller import PacedLoopIntegral, Sensed
 from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
@@ -93,6 +93,10 @@ class OnnxPolicyController:
         self.last_obs = np.zeros(interface.obs_size, dtype=np.float32)
         self.last_timing = (0.0, 0.0)
         self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
+        self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
+        self.loop_integral = 0.0
+        """The paced speed loop's integral (rad) after the latest observed row (0 unless the interface
+        observes it)."""
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
@@ -125,8 +129,11 @@ class OnnxPolicyController:
             )
 
     def reset(self) -> None:
-        """Forget the previous command (the exported MLP itself has no state)."""
+        """Forget the previous command and the loop integral (the exported MLP itself has no state)."""
         self._previous_command[:] = 0.0
+        self.loop_integral = 0.0
+        if self._loop_integral is not None:
+            self._loop_integral.reset()
 
     def commanded(self, joint_targets_rad: np.ndarray) -> None:
         """Record the joint targets (rad, (num_joints,)) actually sent this tick, when they are not the
@@ -135,21 +142,25 @@ class OnnxPolicyController:
         self._previous_command[:] = self.interface.joint_targets_to_action(joint_targets_rad)
 
     def observation(self, sensed: Sensed) -> np.ndarray:
-        """The policy's observation from `sensed`, float32 (obs_size,)."""
-        memory = {"previous_command": self._previous_command} if self.interface.previous_command else {}
-        return self.interface.pack_observation(
-            memory
-            | {
-                "joint_pos": sensed.joint_pos,
-                "joint_vel": sensed.joint_vel,
-                "head_speed": sensed.head_speed,
-                "target_row": (
-                    coverage_row(sensed.target_mask, self.interface.camera)
-                    if sensed.target_mask is not None
-                    else extract_target_row(sensed.frame_bgr, self.colour_model, self.interface.camera)
-                ),
-            }
+        """The policy's observation from `sensed`, float32 (obs_size,). With the loop integral observed, each
+        call is a tick: it advances the integral on this row."""
+        row = (
+            coverage_row(sensed.target_mask, self.interface.camera)
+            if sensed.target_mask is not None
+            else extract_target_row(sensed.frame_bgr, self.colour_model, self.interface.camera)
         )
+        parts = {
+            "joint_pos": sensed.joint_pos,
+            "joint_vel": sensed.joint_vel,
+            "head_speed": sensed.head_speed,
+            "target_row": row,
+        }
+        if self.interface.previous_command:
+            parts["previous_command"] = self._previous_command
+        if self._loop_integral is not None:
+            self.loop_integral = self._loop_integral.update(row)
+            parts["loop_integral"] = self.loop_integral
+        return self.interface.pack_observation(parts)
 
     def act(self, sensed: Sensed) -> np.ndarray:
         """Joint targets (rad), float64 (num_joints,)."""

@@ -157,10 +157,15 @@ def format_duration(seconds: float) -> str:
 
 
 def validation_env(
-    seed: int, max_steps: int, head_speed: str = "velocimeter", previous_command: bool = False
+    seed: int,
+    max_steps: int,
+    head_speed: str = "velocimeter",
+    previous_command: bool = False,
+    loop_integral: bool = False,
 ):
     """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
-    the head speed from the source the policy trains on, and its previous command if it observes it."""
+    the head speed from the source the policy trains on, and its previous command and loop integral if it
+    observes them."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
@@ -172,6 +177,7 @@ def validation_env(
             max_steps=max_steps,
             head_speed=head_speed,
             previous_command=previous_command,
+            loop_integral=loop_integral,
         )
     )
 
@@ -201,16 +207,17 @@ def evaluate_saved(
 
     from stable_baselines3 import PPO
 
-    from snaketrack.interface import COMMAND_MEMORY_INTERFACE
+    from snaketrack.interface import SUPPORTED_INTERFACES
     from snaketrack.train.run_folder import vecnormalize_beside
 
     model = PPO.load(str(model_zip), device="cpu")
     with open(vecnormalize_beside(Path(model_zip)), "rb") as f:
         norm = pickle.load(f)
-    memory = model.observation_space.shape[0] == COMMAND_MEMORY_INTERFACE.obs_size
+    size = model.observation_space.shape[0]
+    interface = next(i for i in SUPPORTED_INTERFACES.values() if i.obs_size == size)
     runs = {}
     for seed in seeds:
-        env = validation_env(seed, max_steps, head_speed, memory)
+        env = validation_env(seed, max_steps, head_speed, interface.previous_command, interface.loop_integral)
         runs[seed] = run_deterministic(env, model, norm.normalize_obs, seed)
         env.close()
     keys = ("mean_distance_error_m", "distance_std_m", "time_in_view", "ate")
@@ -352,8 +359,9 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
     class DeterministicTracking(BaseCallback):
         def _init_callback(self):
             self._env = validation_env(
-                VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed, cfg.previous_command
-            )
+                VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed, cfg.previous_command,
+                cfg.loop_integral,
+            )  # fmt: skip
             self._next = 0
             self._best = None
             if best_dir is not None and (best_dir / "best.json").is_file():

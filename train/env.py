@@ -6,7 +6,9 @@ exact from the ray-cast camera, or the rendered frame through the calibrated col
 domain randomization the row is corrupted by :mod:`snaketrack.train.perception_noise`). Action: 8 values in [-1.5, 1.5],
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s. With
 ``EnvConfig.previous_command`` the observation has 57 values: the previous action follows the row
-(:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`).
+(:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`); with ``EnvConfig.loop_integral`` as well, 58: the
+paced gait's speed-loop integral, run on the observed row, comes last
+(:data:`snaketrack.interface.LOOP_INTEGRAL_INTERFACE`).
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -33,6 +35,7 @@ import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, target_mask
+from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
@@ -107,6 +110,9 @@ class EnvConfig:
     """Observe the previous raw action as well (:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`, 57
     observations): the action the env was stepped with, clipped to the action range; at reset the
     command the servos hold (the initial joint angles)."""
+    loop_integral: bool = False
+    """With ``previous_command``: observe the paced gait's speed-loop integral as well, run on the observed
+    row (:data:`snaketrack.interface.LOOP_INTEGRAL_INTERFACE`, 58 observations)."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -158,6 +164,10 @@ class SnakeTrackingEnv(gym.Env):
         self.config = config
         if config.previous_command:
             interface = replace(interface, previous_command=True)
+        if config.loop_integral:
+            if not interface.previous_command:
+                raise ValueError("EnvConfig.loop_integral needs previous_command as well")
+            interface = replace(interface, loop_integral=True)
         self.interface = interface
         self.render_mode = render_mode
         self.robot = SimRobot(config.snake, config.scene, interface)
@@ -176,6 +186,7 @@ class SnakeTrackingEnv(gym.Env):
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._lost_limit = max(1, round(config.lost_after_s / self.dt))
         self._kinematic_speed = KinematicHeadSpeed(config.snake) if config.head_speed == "kinematic" else None
+        self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
 
     # -- camera -------------------------------------------------------------------------------------
     def _make_camera(self):
@@ -223,6 +234,8 @@ class SnakeTrackingEnv(gym.Env):
         )
         if self._kinematic_speed is not None:
             self._kinematic_speed.reset()
+        if self._loop_integral is not None:
+            self._loop_integral.reset()
         self.robot.set_target(self.pacer.pose()[0])
         for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
             self.robot.step()
@@ -312,6 +325,8 @@ class SnakeTrackingEnv(gym.Env):
         parts = {"joint_pos": q, "joint_vel": qd, "head_speed": v, "target_row": self._last_row}
         if self.interface.previous_command:
             parts["previous_command"] = self._previous_command
+        if self._loop_integral is not None:
+            parts["loop_integral"] = self._loop_integral.update(self._last_row)
         return self.interface.pack_observation(parts)
 
     def _info(self, distance: float, bearing: float) -> dict:

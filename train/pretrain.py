@@ -239,7 +239,7 @@ def pretrain(cfg: PretrainConfig, fit_clone: bool = True) -> dict:
         model.save(run_dir / "model.zip")
         venv.save(str(run_dir / "vecnormalize.pkl"))
     train_cfg = replace(cfg.train, run_dir=str(run_dir))
-    interface = interface_with(cfg.train.previous_command)
+    interface = interface_with(cfg.train.previous_command, cfg.train.loop_integral)
     record = {
         "train": asdict(train_cfg), "pretrain": asdict(cfg), "interface": interface.to_dict(),
         "interface_hash": interface.hash, "collect": stats, "validation_mse": history,

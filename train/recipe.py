@@ -73,6 +73,10 @@ class TaskSettings:
     """With ``previous_command``: what that input holds in the demonstrations and PPO's rollouts,
     "executed" (the noisy action the env was stepped with) or "mean" (the clean label, and the policy's
     mean action: what the deployed policy is told; ``train --command-memory``)."""
+    loop_integral: bool = False
+    """With ``previous_command``: the policy also observes the paced gait's speed-loop integral, run on the
+    row (58 inputs; ``train --loop-integral``). Behaviour clones of the paced teacher with it held 7 of 8
+    validation pace runs within the bar, against 3 without (reports/policy/TRAINING.md, attempt 11)."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -186,6 +190,11 @@ RECIPES = {
         task=TaskSettings(previous_command=True, command_memory="mean"),
         clone=CloneStage(teacher_gait="paced"),
     ),
+    "integral": Recipe(
+        "integral",
+        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
+        clone=CloneStage(teacher_gait="paced"),
+    ),
     "smoke": Recipe(
         "smoke",
         task=TaskSettings(max_episode_steps=100, n_envs=1, workers=1),
@@ -219,7 +228,8 @@ RECIPES = {
 }
 """``default``: the shipped policy's recipe, 3M env steps. ``memory``: the same budget and stages with the
 paced teacher and the previous command observed, the rollouts feeding back the policy's mean action
-(attempt 9, reports/policy/TRAINING.md). ``smoke``: the same pipeline on a few thousand
+(attempt 9, reports/policy/TRAINING.md). ``integral``: ``memory`` with the paced loop's integral as an
+input too (58 observations; attempt 11). ``smoke``: the same pipeline on a few thousand
 steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
 
 
@@ -301,7 +311,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
-        previous_command=t.previous_command, command_memory=t.command_memory,
+        previous_command=t.previous_command, command_memory=t.command_memory, loop_integral=t.loop_integral,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
         freeze_obs_norm=stage.freeze_obs_norm,
         progress_bar=False, **extra,
@@ -494,8 +504,9 @@ class RecipeArgs:
 
     recipe: str = "default"
     """Which recipe: "default" (the shipped policy's, 3M env steps), "memory" (the same with the paced
-    teacher and the previous command as an input, 57 observations) or "smoke" (a few thousand steps: does
-    the pipeline run here?)."""
+    teacher and the previous command as an input, 57 observations), "integral" ("memory" with the paced
+    speed loop's integral as an input too, 58) or "smoke" (a few thousand steps: does the pipeline run
+    here?)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
     seeds: tuple[int, ...] = (1,)

@@ -56,7 +56,9 @@ def clear_run(run_dir: Path) -> list[str]:
 def write_run_config(run_dir: Path, train_config: dict) -> Path:
     """Write ``config.json``: the training config and the policy interface it trains against."""
     path = Path(run_dir) / CONFIG_NAME
-    interface = interface_with(bool(train_config.get("previous_command", False)))
+    interface = interface_with(
+        bool(train_config.get("previous_command", False)), bool(train_config.get("loop_integral", False))
+    )
     path.write_text(
         json.dumps(
             {

@@ -163,6 +163,10 @@ class TrainConfig:
     """With --previous-command, what that input holds in PPO's rollouts: "executed" (the sampled action
     the env was stepped with, exploration noise included) or "mean" (the policy's mean action, what the
     deployed policy is told; snaketrack.train.mean_command)."""
+    loop_integral: bool = False
+    """With --previous-command: also observe the paced gait's speed-loop integral, run on the target row
+    (58 observations: snaketrack.interface's LOOP_INTEGRAL_INTERFACE), the state a clone of the paced
+    teacher cannot carry itself."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
@@ -209,6 +213,7 @@ def env_config(cfg: TrainConfig):
         reward=RewardConfig(keep_weight=cfg.keep_weight, bearing_weight=cfg.bearing_weight),
         head_speed=cfg.head_speed,
         previous_command=cfg.previous_command,
+        loop_integral=cfg.loop_integral,
     )
 
 
@@ -301,8 +306,13 @@ def _check_checkpoint(option: str, path: Path, interface) -> None:
 
 
 def _memory_hint(interface) -> str:
-    """What to pass when a file's observation count is the other supported interface's."""
-    return "; drop --previous-command" if interface.previous_command else "; is it a --previous-command run?"
+    """What to pass when a file's observation count is another supported interface's (49 plain, 57 with
+    --previous-command, 58 with --loop-integral too)."""
+    if interface.loop_integral:
+        return "; drop --loop-integral (a 57-input file) or both options (49)"
+    if interface.previous_command:
+        return "; drop --previous-command (or add --loop-integral for a 58-input file)"
+    return "; is it a --previous-command run?"
 
 
 def _check_demonstrations(path: Path, I) -> None:  # noqa: E741 - the interface, as elsewhere
@@ -350,6 +360,8 @@ def check_config(cfg: TrainConfig) -> None:
         )
     if cfg.command_memory != "executed" and not cfg.previous_command:
         raise UsageError("--command-memory applies only with --previous-command")
+    if cfg.loop_integral and not cfg.previous_command:
+        raise UsageError("--loop-integral needs --previous-command (the 58-input interface has both)")
     if cfg.track not in TRACKS:
         raise UsageError(f"unknown --track {cfg.track!r}; known tracks: {', '.join(sorted(TRACKS))}")
     if cfg.pace not in PACES:
@@ -395,7 +407,7 @@ def check_config(cfg: TrainConfig) -> None:
             raise UsageError(f"{option} {value!r} lies in --run-dir, which --overwrite would clear")
     from snaketrack.interface import interface_with
 
-    interface = interface_with(cfg.previous_command)
+    interface = interface_with(cfg.previous_command, cfg.loop_integral)
     for option in ("--resume", "--init-policy"):
         if files[option]:
             _check_checkpoint(option, Path(files[option]), interface)
@@ -518,12 +530,16 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
             from snaketrack.interface import interface_with
             from snaketrack.train.onnx_init import load_into, policy_weights
 
-            load_into(model, venv, policy_weights(cfg.init_onnx, interface_with(cfg.previous_command)))
+            load_into(
+                model,
+                venv,
+                policy_weights(cfg.init_onnx, interface_with(cfg.previous_command, cfg.loop_integral)),
+            )
     from snaketrack.train.frozen_norm import set_observation_statistics_frozen
 
     set_observation_statistics_frozen(venv, cfg.freeze_obs_norm)
     if cfg.command_memory == "mean":
-        venv = _with_mean_command_memory(model, venv)
+        venv = _with_mean_command_memory(cfg, model, venv)
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
     write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind
@@ -577,11 +593,12 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
     return TrainResult(run_dir, int(model.num_timesteps), request.requested, model_zip)
 
 
-def _with_mean_command_memory(model, venv):
+def _with_mean_command_memory(cfg: TrainConfig, model, venv):
     """`venv` wrapped so that the rollouts' previous-command input is `model`'s mean action."""
-    from snaketrack.interface import COMMAND_MEMORY_INTERFACE as I  # noqa: N811 - the interface, as elsewhere
+    from snaketrack.interface import interface_with
     from snaketrack.train.mean_command import MeanCommandMemory
 
+    I = interface_with(cfg.previous_command, cfg.loop_integral)  # noqa: E741 - the interface, as elsewhere
     wrapped = MeanCommandMemory(venv, I.obs_slice("previous_command"), I.action_low, I.action_high)
     wrapped.attach(model.policy)
     model.set_env(wrapped)

@@ -106,17 +106,20 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 
 
 @pytest.mark.slow
-def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path):
-    """The ``memory`` recipe's task and teacher on the smoke recipe's sizes: the paced teacher's clean
-    labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input file."""
+@pytest.mark.parametrize("name", ["memory", "integral"])
+def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
+    """The ``memory`` and ``integral`` recipes' task and teacher on the smoke recipe's sizes: the paced
+    teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
+    (58 with the loop integral) file."""
     from dataclasses import replace
 
-    from snaketrack.interface import COMMAND_MEMORY_INTERFACE
+    from snaketrack.interface import interface_with
     from snaketrack.onnx_policy import OnnxPolicyController
 
-    smoke, memory = RECIPES["smoke"], RECIPES["memory"]
+    smoke, memory = RECIPES["smoke"], RECIPES[name]
     task = replace(smoke.task, previous_command=memory.task.previous_command,
-                   command_memory=memory.task.command_memory)  # fmt: skip
+                   command_memory=memory.task.command_memory, loop_integral=memory.task.loop_integral)  # fmt: skip
+    interface = interface_with(True, memory.task.loop_integral)
     run_dir = tmp_path / "seed_3"
     run_recipe(replace(smoke, task=task, clone=replace(smoke.clone, teacher_gait=memory.clone.teacher_gait)),
                run_dir, seed=3, say=lambda _: None)  # fmt: skip
@@ -126,17 +129,18 @@ def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp
         assert train["previous_command"] is True and train["command_memory"] == "mean"
     with np.load(run_dir / "clone" / "demonstrations.npz") as d:
         obs, labels = d["obs"], d["actions"]
-    assert obs.shape[1] == COMMAND_MEMORY_INTERFACE.obs_size
-    memory_slots = COMMAND_MEMORY_INTERFACE.obs_slice("previous_command")
+    assert obs.shape[1] == interface.obs_size
+    memory_slots = interface.obs_slice("previous_command")
     # within the first 100-step episode every sample's memory is the previous clean label
     np.testing.assert_allclose(obs[1:100, memory_slots], np.clip(labels[:99], -1.5, 1.5), atol=1e-6)
     policy = OnnxPolicyController(run_dir / "policy.onnx")
-    assert policy.interface == COMMAND_MEMORY_INTERFACE
+    assert policy.interface == interface
     assert json.loads(policy.metadata["train_config"])["command_memory"] == "mean"
 
 
 def test_the_default_recipe_fits_the_3m_step_budget():
-    assert RECIPES["default"].env_steps == RECIPES["memory"].env_steps <= 3_000_000
+    assert RECIPES["default"].env_steps == RECIPES["memory"].env_steps == RECIPES["integral"].env_steps
+    assert RECIPES["default"].env_steps <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
 

@@ -1,0 +1,95 @@
+"""The paced speed loop's integral as a policy input (LOOP_INTEGRAL_INTERFACE, 58 observations)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from snaketrack.controller import PacedGaitController, PacedLoopIntegral, Sensed
+from snaketrack.interface import (
+    COMMAND_MEMORY_INTERFACE,
+    LOOP_INTEGRAL_INTERFACE,
+    POLICY_INTERFACE,
+    SUPPORTED_INTERFACES,
+    interface_with,
+)
+from snaketrack.sim.tracks import PaceRule
+from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+
+I = LOOP_INTEGRAL_INTERFACE  # noqa: E741 - the interface, as elsewhere
+ROW = I.obs_slice("target_row")
+
+
+def test_the_integral_comes_last_and_the_other_interfaces_keep_their_hashes():
+    assert [f.name for f in I.fields][-3:] == ["target_row", "previous_command", "loop_integral"]
+    assert I.obs_size == 58 and I.obs_slice("loop_integral") == slice(57, 58)
+    assert POLICY_INTERFACE.hash == "a98a7788d53a0970" and COMMAND_MEMORY_INTERFACE.hash == "eaa99ad8361f6fd7"
+    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash, I.hash}
+    assert interface_with(True, True) is I and interface_with(True) is COMMAND_MEMORY_INTERFACE
+    with pytest.raises(ValueError, match="only together with the previous command"):
+        interface_with(False, True)
+
+
+def _teacher_rollout(pace: float, steps: int):
+    """The paced teacher driving the env that observes the integral: (observed, teacher's) integrals."""
+    env = SnakeTrackingEnv(
+        EnvConfig(
+            track="random",
+            track_seed=2001,
+            pace=PaceRule("constant", speed=pace),
+            max_steps=steps,
+            previous_command=True,
+            loop_integral=True,
+        )  # fmt: skip
+    )
+    teacher = PacedGaitController()
+    obs, _ = env.reset(seed=0)
+    teacher.reset()
+    observed, own = [], []
+    for k in range(steps):
+        sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame, env.last_mask)
+        targets = teacher.act(sensed)
+        observed.append(obs[-1])
+        own.append(teacher.integral_amplitude)
+        obs, _, term, trunc, _ = env.step(env.interface.joint_targets_to_action(targets))
+        if term or trunc:
+            break
+    env.close()
+    return np.array(observed), np.array(own)
+
+
+def test_the_env_observes_the_teachers_own_integral_along_its_rollout():
+    observed, own = _teacher_rollout(pace=0.45, steps=300)
+    np.testing.assert_allclose(observed, own, atol=1e-6)  # float32 observation of the teacher's float
+    assert own[-1] > 0.02  # a target at 0.45 m/s pulls away: the integral builds up
+
+
+def test_the_integral_is_held_while_no_target_is_seen_and_reset_with_the_episode():
+    loop = PacedLoopIntegral()
+    far = np.zeros(32, np.float32)
+    far[15:17] = 0.3  # a small ball: far away, the error is positive
+    values = [loop.update(far) for _ in range(20)]
+    assert np.all(np.diff(values) > 0)
+    assert loop.update(np.zeros(32, np.float32)) == values[-1]  # no target: nothing changes
+    loop.reset()
+    assert loop.update(np.zeros(32, np.float32)) == 0.0
+
+
+def test_the_runner_computes_the_integral_from_the_rows_it_is_given(tmp_path):
+    from testkit import make_policy_file
+
+    from snaketrack.onnx_policy import OnnxPolicyController
+
+    runner = OnnxPolicyController(make_policy_file(tmp_path / "p.onnx", I))
+    assert runner.interface == I
+    reference = PacedLoopIntegral()
+    far = np.zeros((1, 32), np.float32)
+    far[0, 15:17] = 0.3
+    for k in range(5):
+        runner.act(Sensed(k * 0.05, np.zeros(8), np.zeros(8), 0.0, None, far))
+        assert runner.last_obs[-1] == pytest.approx(reference.update(far[0]), abs=1e-7)
+    assert runner.loop_integral > 0
+    runner.reset()
+    assert runner.loop_integral == 0.0
+    runner.act(Sensed(0.0, np.zeros(8), np.zeros(8), 0.0, None, np.zeros((1, 32), np.float32)))
+    assert runner.last_obs[-1] == 0.0
