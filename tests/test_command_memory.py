@@ -31,7 +31,7 @@ def test_the_default_interface_keeps_its_hash_and_the_memory_one_adds_eight_inpu
     assert COMMAND_MEMORY_INTERFACE.obs_size == 57
     assert COMMAND_MEMORY_INTERFACE.obs_slice("previous_command") == slice(49, 57)
     assert COMMAND_MEMORY_INTERFACE.obs_slice("target_row") == POLICY_INTERFACE.obs_slice("target_row")
-    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash}
+    assert {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash} <= set(SUPPORTED_INTERFACES)
     assert interface_with(True) is COMMAND_MEMORY_INTERFACE and interface_with(False) is POLICY_INTERFACE
 
 

@@ -139,3 +139,24 @@ def test_a_policy_that_observes_its_previous_command_is_given_what_the_servos_we
     # each tick's observation holds the previous tick's command after the rate limit, in raw action units
     np.testing.assert_allclose(obs[1:, 49:], commanded[:-1] / MEMORY.action_scale, atol=1e-5)
     assert np.abs(obs[1:, 49:]).max() > 0.05  # the random policy moved
+
+
+def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_ticks_row(tmp_path):
+    from testkit import make_policy_file
+
+    from snaketrack.controller import PacedLoopIntegral
+    from snaketrack.interface import LOOP_INTEGRAL_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
+
+    path = make_policy_file(tmp_path / "integral.onnx", I, seed=3)
+    args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)
+    summary, code = build_and_run(args)
+    assert code == 0 and summary["interface_hash"] == I.hash
+    assert summary["obs_names"][-1] == "loop_integral"
+    _, cols, _, _ = read_recording(args.recording)
+    obs = cols["/policy/obs"][cols["/loop/phase"][:, 0] == 1]
+    assert obs.shape[1] == 58
+    # the recorded input is the paced loop replayed on the recorded rows, tick by tick, from a reset
+    replay = PacedLoopIntegral(I)
+    want = [replay.update(row) for row in obs[:, I.obs_slice("target_row")]]
+    np.testing.assert_allclose(obs[:, -1], want, atol=1e-6)
+    assert obs[-1, -1] > 0.01  # the target drew away from the random policy: the integral built up
