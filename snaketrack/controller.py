@@ -357,9 +357,10 @@ class PacedLoopIntegral:
     the clone's amplitude regresses towards the mean and it lags in proportion to the pace: 3.55-3.87 m
     standing, 4.40-4.50 m at 0.45 m/s. Given this state as an input, the same network on the same
     demonstrations fitted to a validation MSE of 0.0004 (against 0.0022) and held 3.84-4.05 m at every pace,
-    7 of 8 validation runs within the pace bar against 3 (reports/policy/TRAINING.md, attempt 11). The state
-    depends on the row's history only (the loop's distance estimate, its halt and its restart), not on what
-    the policy commands, so it is the teacher's own integral along the teacher's rollouts.
+    7 of 8 validation runs within the pace bar against 3 (reports/policy/TRAINING.md, "Why the clone
+    lags"). The state depends on the row's history only (the loop's distance estimate, its halt and its
+    restart), not on what the policy commands, so it is the teacher's own integral along the teacher's
+    rollouts.
     """
 
     def __init__(
