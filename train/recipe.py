@@ -194,7 +194,7 @@ RECIPES = {
     "integral": Recipe(
         "integral",
         task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
-        clone=CloneStage(teacher_gait="paced"),
+        clone=CloneStage(teacher_gait="paced", epochs=30),
     ),
     "smoke": Recipe(
         "smoke",
