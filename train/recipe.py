@@ -7,7 +7,7 @@ Stages, each a function of a frozen config whose result is recorded in RUN_DIR/m
 2. ``anchored``: PPO from the clone, anchored to those demonstrations (DAPG-like);
 3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
 4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
-5. ``select``: every checkpoint of the PPO stages scored on validation tracks (random tracks 2001-2004,
+5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks (random tracks 2001-2004,
    the target at constant pace 0, 0.15, 0.3 and 0.45 m/s), the best exported to RUN_DIR/policy.onnx;
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline
    (``snaketrack eval``'s report) and on random tracks at each constant pace (the pace table).
@@ -390,18 +390,21 @@ def ranking(runs: list[dict]) -> dict:
     return {"kept": kept, "within_bar": within, "mean_ate": float(np.mean([r["ate"] for r in runs]))}
 
 
-def select(recipe: Recipe, run_dir: Path, stages: list[Path]) -> dict:
+def select(recipe: Recipe, run_dir: Path, stages: list[Path], clone: Path | None = None) -> dict:
+    """Score every checkpoint of the PPO `stages` (and the `clone` model .zip, if given: a PPO stage that
+    only made it worse must not cost the warm start) on the validation runs; the best becomes the policy."""
     from snaketrack.train.export import export_onnx
 
     cfg = recipe.select
-    candidates = []
+    zips = [] if clone is None else [clone]
     for stage_dir in stages:
-        zips = sorted(stage_dir.glob("checkpoints/ppo_*_steps.zip")) + [stage_dir / "best" / "model.zip"]
-        for z in zips:
-            onnx = z.with_suffix(".onnx")
-            if not onnx.is_file():
-                export_onnx(z, onnx)
-            candidates.append(onnx)
+        zips += sorted(stage_dir.glob("checkpoints/ppo_*_steps.zip")) + [stage_dir / "best" / "model.zip"]
+    candidates = []
+    for z in zips:
+        onnx = z.with_suffix(".onnx")
+        if not onnx.is_file():
+            export_onnx(z, onnx)
+        candidates.append(onnx)
     scores = score_candidates(candidates, cfg, recipe.task.workers)
     order = sorted(
         range(len(scores)),
@@ -493,7 +496,8 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
     run_stage(manifest, "refined", say, lambda: ppo(
         recipe, recipe.refined, refined_dir, seed + 300, start_steps=best_steps,
         resume=str(anchored_dir / "best" / "model.zip"), bc_demonstrations=str(self_dir / "demonstrations.npz")))  # fmt: skip
-    run_stage(manifest, "select", say, lambda: select(recipe, run_dir, [anchored_dir, refined_dir]))
+    run_stage(manifest, "select", say, lambda: select(recipe, run_dir, [anchored_dir, refined_dir],
+                                                      clone=clone_dir / "model.zip"))  # fmt: skip
     run_stage(manifest, "evaluate", say, lambda: evaluate(recipe, run_dir))
     return manifest.data
 

@@ -43,6 +43,10 @@ def test_smoke_recipe_runs_every_stage_and_records_it(smoke_run):
         selection["chosen"] == chosen
         and len(selection["scores"]) == manifest["stages"]["select"]["result"]["candidates"]
     )
+    # the clone is a candidate too, beside every checkpoint of both PPO stages
+    scored = [s["policy"] for s in selection["scores"]]
+    assert scored[0] == str(run_dir / "clone" / "model.onnx")
+    assert sum("/anchored/" in p for p in scored) >= 2 and sum("/refined/" in p for p in scored) >= 2
     summary = manifest["stages"]["evaluate"]["result"]
     assert [(r["seed"], r["pace"]) for r in summary["pace_table"]] == [(1, 0.0), (1, 0.3)]
     assert [(r["track"], r["seed"]) for r in summary["test_tracks"]["runs"]] == [("line", 1)]
