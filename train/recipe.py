@@ -68,7 +68,8 @@ class TaskSettings:
     with the paced teacher) took 46.8 min, and its deterministic policy never stalled (0.38-0.69 m on the
     fixed track at every evaluation), but its file hangs back: test-track means 4.33-4.44 m, ATE 0.86-1.27x
     the baseline's, 1 of 8 pace runs within the bar, against attempt 4's 4.09-4.22 m, 0.40-0.91x and 3 of 8
-    (reports/policy/TRAINING.md). The defaults stay attempt 4's."""
+    (reports/policy/TRAINING.md). The field's default is False (the ``tuned`` recipe); the ``default``
+    recipe sets it, with ``command_memory`` "mean" and ``loop_integral``."""
     command_memory: str = "executed"
     """With ``previous_command``: what that input holds in the demonstrations and PPO's rollouts,
     "executed" (the noisy action the env was stepped with) or "mean" (the clean label, and the policy's
@@ -185,17 +186,17 @@ class Recipe:
 
 
 RECIPES = {
-    "default": Recipe("default"),
+    "default": Recipe(
+        "default",
+        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
+        clone=CloneStage(teacher_gait="paced", epochs=30),
+    ),
     "memory": Recipe(
         "memory",
         task=TaskSettings(previous_command=True, command_memory="mean"),
         clone=CloneStage(teacher_gait="paced"),
     ),
-    "integral": Recipe(
-        "integral",
-        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
-        clone=CloneStage(teacher_gait="paced", epochs=30),
-    ),
+    "tuned": Recipe("tuned"),
     "smoke": Recipe(
         "smoke",
         task=TaskSettings(max_episode_steps=100, n_envs=1, workers=1),
@@ -227,10 +228,11 @@ RECIPES = {
         ),
     ),
 }
-"""``default``: the shipped policy's recipe, 3M env steps. ``memory``: the same budget and stages with the
-paced teacher and the previous command observed, the rollouts feeding back the policy's mean action
-(attempt 9, reports/policy/TRAINING.md). ``integral``: ``memory`` with the paced loop's integral as an
-input too (58 observations; attempt 11). ``smoke``: the same pipeline on a few thousand
+"""Every recipe has the same stages and the same 3M env steps (reports/policy/TRAINING.md, attempts 4-11).
+``default``: the paced teacher, and the policy observes its previous command (the rollouts feeding back its
+mean action) and the paced loop's integral, 58 inputs (attempt 11, run as ``integral``: test-track means
+4.00-4.05 m, pace bar 7 of 8). ``memory``: the same without the integral, 57 inputs (attempt 9). ``tuned``:
+the tuned baseline as the teacher, 49 inputs (attempt 4, the default until attempt 11). ``smoke``: the same pipeline on a few thousand
 steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
 
 
@@ -508,10 +510,9 @@ class RecipeArgs:
     """``snaketrack train --recipe NAME``: the whole pipeline, one folder per seed (RUN_DIR/seed_<n>)."""
 
     recipe: str = "default"
-    """Which recipe: "default" (the shipped policy's, 3M env steps), "memory" (the same with the paced
-    teacher and the previous command as an input, 57 observations), "integral" ("memory" with the paced
-    speed loop's integral as an input too, 58) or "smoke" (a few thousand steps: does the pipeline run
-    here?)."""
+    """Which recipe (each 3M env steps): "default" (the paced teacher; the previous command and the paced
+    speed loop's integral as inputs, 58 observations), "memory" (without the integral, 57), "tuned" (the
+    tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline run here?)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
     seeds: tuple[int, ...] = (1,)

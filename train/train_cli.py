@@ -22,16 +22,23 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
   policy did not learn to follow: after 400k-580k steps it barely moves and the pace rule parks the
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
 
-- The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): clone of
-  the baseline, two anchored PPO stages (16 envs over 2 workers), selection and evaluation in 3.0M env
-  steps: 74.9 min alone on 2026-12-18, seed 1 (TRAINING.md, issue 15, attempt 4; about 69 min with the
+- The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): a clone
+  of the paced gait-equation teacher, two anchored PPO stages (16 envs over 2 workers), selection and
+  evaluation in 3.0M env steps, the policy observing its previous command and the paced loop's integral
+  (58 inputs): 47.0 min on 2026-12-21, seed 1 (TRAINING.md, issue 15, attempt 11). Its file kept the target
+  in view on all four test tracks at a mean of 4.00-4.05 m, std 0.24-0.31 m, ATE 0.35-0.64x the
+  baseline's, and 7 of 8 pace-table runs within 4.0 +- 0.2 m (the shipped policy: 2 of 8).
+
+- The recipe with the tuned baseline as the teacher and 49 inputs (``--recipe tuned``): 3.0M env
+  steps: 74.9 min alone on 2026-12-18, seed 1 (attempt 4; about 69 min with the
   evaluation since spread over the workers). Its file kept the target in view on all four test tracks, mean
   4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3 of 8 pace-table runs within 4.0 +- 0.2
   m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the validation track, against its 0.23 m).
   With 2.35M env steps it took 44-58 min, and gave worse files (ATE 0.72-2.91x the baseline's). With the
   paced teacher and --previous-command (attempt 8, 2026-12-21) the 3.0M-step command took 46.8 min alone:
   its file kept the target in view on all four test tracks at 4.33-4.44 m, std 0.16-0.36 m, ATE
-  0.86-1.27x the baseline's, 1 of 8 pace-table runs within the bar. No setting has met issue 15's bar.
+  0.86-1.27x the baseline's, 1 of 8 pace-table runs within the bar. No setting has met issue 15's bar:
+  attempt 11's std and ATE meet it on 1-3 of the 8 test-track runs.
 
 - Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
   --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about

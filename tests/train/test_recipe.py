@@ -99,7 +99,7 @@ def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--recipe", "fast"], "unknown --recipe 'fast'; choose one of default, smoke"),
+        (["--recipe", "fast"], "unknown --recipe 'fast'; choose one of default, memory, tuned, smoke"),
         (["--recipe", "smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
         (["--recipe", "smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
     ],
@@ -110,9 +110,9 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["memory", "integral"])
+@pytest.mark.parametrize("name", ["memory", "default"])
 def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
-    """The ``memory`` and ``integral`` recipes' task and teacher on the smoke recipe's sizes: the paced
+    """The ``memory`` and ``default`` recipes' task and teacher on the smoke recipe's sizes: the paced
     teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
     (58 with the loop integral) file."""
     from dataclasses import replace
@@ -143,7 +143,7 @@ def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp
 
 
 def test_the_default_recipe_fits_the_3m_step_budget():
-    assert RECIPES["default"].env_steps == RECIPES["memory"].env_steps == RECIPES["integral"].env_steps
+    assert RECIPES["default"].env_steps == RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps
     assert RECIPES["default"].env_steps <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0

@@ -226,6 +226,7 @@ def test_help_says_what_budget_gives_what(capsys):
     assert "1M steps 15-32 min, the default 3M 45-100 min" in out
     assert "--n-envs 16 --workers 2 --n-steps 128" in out and "713-921 steps/s" in out
     assert "3.0M env steps: 74.9 min alone on 2026-12-18, seed 1" in out
+    assert "(58 inputs): 47.0 min on 2026-12-21, seed 1" in out and "7 of 8 pace-table runs" in out
     assert "With 2.35M env steps it took 44-58 min, and gave worse files" in out
     assert "the 3.0M-step command took 46.8 min alone" in out and "No setting has met issue 15's bar" in out
     assert "the pace rule parks the target at 6 m" in out
