@@ -93,3 +93,14 @@ def test_the_runner_computes_the_integral_from_the_rows_it_is_given(tmp_path):
     assert runner.loop_integral == 0.0
     runner.act(Sensed(0.0, np.zeros(8), np.zeros(8), 0.0, None, np.zeros((1, 32), np.float32)))
     assert runner.last_obs[-1] == 0.0
+
+
+def test_the_committed_attempt_11_file_speaks_the_loop_integral_interface_and_acts():
+    from snaketrack.onnx_policy import OnnxPolicyController
+
+    policy = OnnxPolicyController("reports/policy/attempt11/policy.onnx")
+    assert policy.interface == I and policy.head_speed_source == "kinematic"
+    row = np.zeros((1, 32), np.float32)
+    row[0, 14:18] = 0.5  # a ball ahead
+    targets = policy.act(Sensed(0.0, np.zeros(8), np.zeros(8), 0.0, None, row))
+    assert targets.shape == (8,) and np.isfinite(targets).all() and np.abs(targets).max() <= np.pi / 2
