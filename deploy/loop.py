@@ -410,9 +410,8 @@ class DeployLoop:
         }
         if self.interface.previous_command:
             parts["previous_command"] = self.interface.joint_targets_to_action(self._last_cmd)
-        if (
-            self.interface.loop_integral
-        ):  # the policy's, as of the last row it saw (the search hides the target)
+        if self.interface.loop_integral:
+            # the policy's, as of the last row it saw (the search runs while the target is out of view)
             parts["loop_integral"] = self.controller.loop_integral
         return self.interface.pack_observation(parts)
 
