@@ -372,8 +372,13 @@ class PacedLoopIntegral:
     def reset(self) -> None:
         self._controller.reset()
 
+    @property
+    def value(self) -> float:
+        """The integral (rad) after the latest row; 0 after :meth:`reset`."""
+        return self._controller.integral_amplitude
+
     def update(self, row: np.ndarray) -> float:
         """The integral (rad) after this tick's target `row` ((32,) coverage in [0, 1]), one control period
         after the previous one."""
         self._controller.sense(np.asarray(row, dtype=np.float32).reshape(1, -1), self._dt)
-        return self._controller.integral_amplitude
+        return self.value

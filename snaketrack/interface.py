@@ -105,6 +105,10 @@ class PolicyInterface:
     (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous command). Left out
     of :meth:`to_dict` when False."""
 
+    def __post_init__(self):
+        if self.loop_integral and not self.previous_command:
+            raise ValueError("the loop integral is observed only together with the previous command")
+
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
         n = self.num_joints
@@ -240,11 +244,8 @@ SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
 def interface_with(previous_command: bool, loop_integral: bool = False) -> PolicyInterface:
     """The supported interface with or without the previous command (and the loop integral, which comes
     only with it) among its observations."""
-    if loop_integral and not previous_command:
-        raise ValueError("the loop integral is observed only together with the previous command")
-    if loop_integral:
-        return LOOP_INTEGRAL_INTERFACE
-    return COMMAND_MEMORY_INTERFACE if previous_command else POLICY_INTERFACE
+    wanted = PolicyInterface(previous_command=previous_command, loop_integral=loop_integral)
+    return next(i for i in SUPPORTED_INTERFACES.values() if i == wanted)
 
 
 RETIRED_INTERFACES: dict[str, str] = {

@@ -94,9 +94,6 @@ class OnnxPolicyController:
         self.last_timing = (0.0, 0.0)
         self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
         self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
-        self.loop_integral = 0.0
-        """The paced speed loop's integral (rad) after the latest observed row (0 unless the interface
-        observes it)."""
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
@@ -131,9 +128,14 @@ class OnnxPolicyController:
     def reset(self) -> None:
         """Forget the previous command and the loop integral (the exported MLP itself has no state)."""
         self._previous_command[:] = 0.0
-        self.loop_integral = 0.0
         if self._loop_integral is not None:
             self._loop_integral.reset()
+
+    @property
+    def loop_integral(self) -> float:
+        """The paced speed loop's integral (rad) after the latest observed row (0 unless the interface
+        observes it)."""
+        return 0.0 if self._loop_integral is None else self._loop_integral.value
 
     def commanded(self, joint_targets_rad: np.ndarray) -> None:
         """Record the joint targets (rad, (num_joints,)) actually sent this tick, when they are not the
@@ -158,8 +160,7 @@ class OnnxPolicyController:
         if self.interface.previous_command:
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
-            self.loop_integral = self._loop_integral.update(row)
-            parts["loop_integral"] = self.loop_integral
+            parts["loop_integral"] = self._loop_integral.update(row)
         return self.interface.pack_observation(parts)
 
     def act(self, sensed: Sensed) -> np.ndarray:

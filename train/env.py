@@ -164,9 +164,7 @@ class SnakeTrackingEnv(gym.Env):
         self.config = config
         if config.previous_command:
             interface = replace(interface, previous_command=True)
-        if config.loop_integral:
-            if not interface.previous_command:
-                raise ValueError("EnvConfig.loop_integral needs previous_command as well")
+        if config.loop_integral:  # PolicyInterface refuses it without the previous command
             interface = replace(interface, loop_integral=True)
         self.interface = interface
         self.render_mode = render_mode

@@ -28,6 +28,15 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 
+def _vecnormalize_below(venv) -> VecNormalize:
+    """`venv` itself, or the VecNormalize it wraps."""
+    while not isinstance(venv, VecNormalize):
+        if not hasattr(venv, "venv"):
+            raise TypeError("MeanCommandMemory needs a VecNormalize below it")
+        venv = venv.venv
+    return venv
+
+
 class MeanCommandMemory(VecEnvWrapper):
     """Overwrite the previous-command slots `memory_slice` of `venv`'s (normalized) observations with the
     policy's clipped mean action. `venv` is a ``VecNormalize`` (or wraps one); attach the policy with
@@ -35,6 +44,7 @@ class MeanCommandMemory(VecEnvWrapper):
 
     def __init__(self, venv, memory_slice: slice, action_low: float, action_high: float):
         super().__init__(venv)
+        self._norm = _vecnormalize_below(venv)
         self.memory_slice = memory_slice
         self.action_low = action_low
         self.action_high = action_high
@@ -46,17 +56,9 @@ class MeanCommandMemory(VecEnvWrapper):
         """Use `policy` (an SB3 ``ActorCriticPolicy``) for the mean actions."""
         self.policy = policy
 
-    def _normalizer(self) -> VecNormalize:
-        venv = self.venv
-        while not isinstance(venv, VecNormalize):
-            if not hasattr(venv, "venv"):
-                raise TypeError("MeanCommandMemory needs a VecNormalize below it")
-            venv = venv.venv
-        return venv
-
     def normalized_command(self, command: np.ndarray) -> np.ndarray:
         """Raw actions (n_envs, num_joints) as VecNormalize would present them in the memory slots."""
-        norm = self._normalizer()
+        norm = self._norm
         if not norm.norm_obs:
             return command.astype(np.float32)
         s = self.memory_slice

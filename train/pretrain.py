@@ -150,6 +150,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     # reports/policy/TRAINING.md).
     memory = env.interface.obs_slice("previous_command") if env.interface.previous_command else None
     clean_memory = memory is not None and cfg.train.command_memory == "mean"
+    low, high = env.interface.action_low, env.interface.action_high
     obs_buf = np.empty((cfg.samples, env.interface.obs_size), np.float32)
     act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
     expert = _Expert(cfg)
@@ -163,10 +164,10 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
             label = expert.act(obs, sensed) / scale
             obs_buf[n], act_buf[n] = obs, label
             n += 1
-            executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), -1.5, 1.5)
+            executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), low, high)
             obs, _, term, trunc, _ = env.step(executed)
             if clean_memory:
-                obs[memory] = np.clip(label, -1.5, 1.5)
+                obs[memory] = np.clip(label, low, high)
             if term or trunc or n >= cfg.samples:
                 break
         episodes += 1
