@@ -276,11 +276,11 @@ class PacedSpeedLoop:
 
     omega: float = 4.268
     """Temporal frequency of the wave (rad/s), fixed."""
-    amplitude_at_desired: float = 0.121
+    amplitude_at_desired: float = 0.123
     """A0: amplitude (rad) at the desired distance with the integral at 0."""
-    amplitude_kp: float = 0.429
+    amplitude_kp: float = 0.478
     """kp: rad of amplitude per metre of distance error."""
-    amplitude_ki: float = 0.013
+    amplitude_ki: float = 0.0122
     """ki: rad of amplitude per metre-second of distance error."""
     amplitude_max: float = 0.641
     """Upper bound of the amplitude (rad); also bounds the integral (anti-windup)."""
@@ -289,6 +289,18 @@ class PacedSpeedLoop:
     amplitude_start: float = 0.3
     """A halted wave starts again when the loop's amplitude reaches this (rad); above ``amplitude_stop``, so
     that the distance estimate's noise (about 9% per tick) does not kick a halted snake forward."""
+    amplitude_kd: float = 0.836
+    """kd: rad of amplitude per m/s of the distance estimate's rate of change (+ the target pulls away), the
+    rate taken from the error low-passed with ``rate_filter_s`` and low-passed again. It answers a target
+    that starts, speeds up or stops before the error has grown, which the PI loop alone cannot: the start
+    from rest fell 1.0-1.2 m behind a target leaving at 0.3 m/s (``reports/baseline/paced_teacher.md``)."""
+    rate_filter_s: float = 0.963
+    """Time constant (s) of both first-order low-passes of the rate term (the error's, then its rate's)."""
+
+
+PACED_GAIT_PARAMS = GaitParams(coverage_cos_power=1.0, steer_kp=0.471, steer_ki=0.0139)
+"""The paced gait's wave and steering: the tuned baseline's, with the perspective-corrected distance estimate
+and the steering gains of the search that gave paced loop 2 (``reports/baseline/paced_teacher.md``)."""
 
 
 class PacedGaitController(GaitEquationController):
@@ -302,7 +314,7 @@ class PacedGaitController(GaitEquationController):
     def __init__(
         self,
         loop: PacedSpeedLoop = PacedSpeedLoop(),
-        params: GaitParams = GaitParams(coverage_cos_power=1.0),
+        params: GaitParams = PACED_GAIT_PARAMS,
         colour_model: ColourModel | None = None,
         interface: PolicyInterface = POLICY_INTERFACE,
         camera: str = "raycast",
@@ -315,9 +327,25 @@ class PacedGaitController(GaitEquationController):
         self._omega = self.loop.omega
         self._integral_amplitude = 0.0
         self._amplitude_now = self.loop.amplitude_at_desired
+        self._smoothed_error: float | None = None
+        self._error_rate = 0.0
+
+    def _update_rate(self, error: float, dt: float) -> None:
+        """The rate term's state: the error low-passed, then its rate of change (m/s) low-passed."""
+        q = self.loop
+        if q.amplitude_kd == 0.0:
+            return
+        if self._smoothed_error is None:
+            self._smoothed_error = error
+        gain = min(1.0, dt / q.rate_filter_s)
+        previous = self._smoothed_error
+        self._smoothed_error += gain * (error - previous)
+        if dt > 0:
+            self._error_rate += gain * ((self._smoothed_error - previous) / dt - self._error_rate)
 
     def _update_speed(self, error: float, dt: float) -> None:
         q = self.loop
+        self._update_rate(error, dt)
         halted = self._amplitude_now == 0.0
         if not halted:
             # held while halted: the row's distance estimate is biased at rest (+0.03 to +0.23 m for a ball
@@ -327,7 +355,7 @@ class PacedGaitController(GaitEquationController):
                     self._integral_amplitude + q.amplitude_ki * error * dt, -q.amplitude_max, q.amplitude_max
                 )
             )
-        a = q.amplitude_at_desired + q.amplitude_kp * error + self._integral_amplitude
+        a = q.amplitude_at_desired + q.amplitude_kp * error + self.memory_amplitude
         a = float(np.clip(a, 0.0, q.amplitude_max))
         if a < (q.amplitude_start if halted else q.amplitude_stop):
             # Halted: the wave is off and its phase waits at 0, so that every restart from rest begins with
@@ -346,6 +374,14 @@ class PacedGaitController(GaitEquationController):
         """The speed loop's integral term (rad), ``amplitude_ki`` x the integral of the distance error."""
         return self._integral_amplitude
 
+    @property
+    def memory_amplitude(self) -> float:
+        """The part of the amplitude (rad) that the current error does not give: the integral term plus the
+        rate term (``amplitude_kd`` x the filtered rate). The amplitude is A0 + kp e + this, clipped."""
+        if self.loop.amplitude_kd == 0.0:
+            return self._integral_amplitude
+        return self._integral_amplitude + self.loop.amplitude_kd * self._error_rate
+
 
 class PacedLoopIntegral:
     """The integral term of :class:`PacedGaitController`'s speed loop (rad), run on the target row alone: a
@@ -361,11 +397,15 @@ class PacedLoopIntegral:
     lags"). The state depends on the row's history only (the loop's distance estimate, its halt and its
     restart), not on what the policy commands, so it is the teacher's own integral along the teacher's
     rollouts.
+
+    Loop 2 (``PolicyInterface.speed_loop`` 2, the teacher's default loop) adds a rate term, whose filters are
+    state too; the input is then the loop's whole memory, the integral plus the rate term, so that the
+    amplitude is still A0 + kp e + the input.
     """
 
-    def __init__(
-        self, interface: PolicyInterface = POLICY_INTERFACE, loop: PacedSpeedLoop = PacedSpeedLoop()
-    ):
+    def __init__(self, interface: PolicyInterface = POLICY_INTERFACE, loop: PacedSpeedLoop | None = None):
+        """`loop` None: the one the interface names (``PACED_LOOPS[interface.speed_loop]``)."""
+        loop = PACED_LOOPS[interface.speed_loop] if loop is None else loop
         self._controller = PacedGaitController(loop, interface=interface)
         self._dt = interface.control_period_s
 
@@ -374,11 +414,29 @@ class PacedLoopIntegral:
 
     @property
     def value(self) -> float:
-        """The integral (rad) after the latest row; 0 after :meth:`reset`."""
-        return self._controller.integral_amplitude
+        """The loop's memory (rad) after the latest row (:attr:`PacedGaitController.memory_amplitude`: the
+        integral, plus the rate term in loop 2); 0 after :meth:`reset`."""
+        return self._controller.memory_amplitude
 
     def update(self, row: np.ndarray) -> float:
-        """The integral (rad) after this tick's target `row` ((32,) coverage in [0, 1]), one control period
-        after the previous one."""
+        """The loop's memory (rad) after this tick's target `row` ((32,) coverage in [0, 1]), one control
+        period after the previous one."""
         self._controller.sense(np.asarray(row, dtype=np.float32).reshape(1, -1), self._dt)
         return self.value
+
+
+PACED_LOOP_1 = PacedSpeedLoop(
+    omega=4.268,
+    amplitude_at_desired=0.121,
+    amplitude_kp=0.429,
+    amplitude_ki=0.013,
+    amplitude_max=0.641,
+    amplitude_stop=0.186,
+    amplitude_start=0.3,
+    amplitude_kd=0.0,
+)
+"""The paced loop before its rate term (the teacher of attempts 7-11; ``reports/policy/attempt11``)."""
+
+PACED_LOOPS: dict[int, PacedSpeedLoop] = {1: PACED_LOOP_1, 2: PacedSpeedLoop()}
+"""The paced loops a policy may observe the memory of, by ``PolicyInterface.speed_loop``: a policy file
+names its loop, so a later teacher does not change what an earlier file is fed."""

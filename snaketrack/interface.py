@@ -22,9 +22,10 @@ raw action sent at the previous tick (zeros at the start), after the row. A netw
 observation alone cannot carry a gait's phase and amplitude from tick to tick once the body is still, nor
 copy a teacher whose speed loop has state; with its previous command it can (behaviour clones of the paced
 gait: validation MSE 0.0176 -> 0.0022 raw units^2, pace bar 0 -> 3 of 8 runs; reports/policy/TRAINING.md).
-With it, a policy may also observe the paced gait's speed-loop integral, run on the row
-(:data:`LOOP_INTEGRAL_INTERFACE`, 58 values): the state a clone of that teacher cannot carry itself
-(:class:`snaketrack.controller.PacedLoopIntegral`).
+With it, a policy may also observe the paced gait's speed-loop memory, run on the row (58 values): the
+state a clone of that teacher cannot carry itself (:class:`snaketrack.controller.PacedLoopIntegral`); of
+loop 1, its integral (:data:`LOOP_INTEGRAL_INTERFACE`), of loop 2, the integral plus the rate term
+(:data:`LOOP_STATE_INTERFACE`).
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
 
@@ -104,10 +105,18 @@ class PolicyInterface:
     """Observe the paced gait's speed-loop integral, run on the target row
     (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous command). Left out
     of :meth:`to_dict` when False."""
+    speed_loop: int = 1
+    """Which paced loop the ``loop_integral`` input runs (``snaketrack.controller.PACED_LOOPS``): 1 the
+    integral of the loop without a rate term, 2 the memory (integral plus rate term) of the loop with one.
+    Left out of :meth:`to_dict` when 1, so the loop-integral interface made before it keeps its hash."""
 
     def __post_init__(self):
         if self.loop_integral and not self.previous_command:
             raise ValueError("the loop integral is observed only together with the previous command")
+        if self.speed_loop != 1 and not self.loop_integral:
+            raise ValueError("a speed loop other than 1 is named only together with the loop integral")
+        if self.speed_loop not in (1, 2):
+            raise ValueError(f"speed_loop is 1 or 2, got {self.speed_loop!r}")
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
@@ -128,8 +137,10 @@ class PolicyInterface:
             )
             + (
                 (
-                    ObservationField(
-                        "loop_integral", 1, "rad", "the paced speed loop's integral, run on the row"
+                    ObservationField("loop_integral", 1, "rad", "the paced speed loop's integral, run on the row")
+                    if self.speed_loop == 1
+                    else ObservationField(
+                        "loop_integral", 1, "rad", "the paced speed loop's memory (integral + rate term), run on the row"
                     ),
                 )
                 if self.loop_integral
@@ -212,6 +223,8 @@ class PolicyInterface:
         for optional in ("previous_command", "loop_integral"):
             if not d[optional]:
                 del d[optional]
+        if d["speed_loop"] == 1:
+            del d["speed_loop"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -233,18 +246,31 @@ COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
 """:data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""
 
 LOOP_INTEGRAL_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True)
-""":data:`COMMAND_MEMORY_INTERFACE` plus the paced speed loop's integral (58 observations)."""
+""":data:`COMMAND_MEMORY_INTERFACE` plus the integral of paced loop 1, without a rate term (58
+observations; attempt 11's file)."""
+
+LOOP_STATE_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True, speed_loop=2)
+""":data:`COMMAND_MEMORY_INTERFACE` plus the memory of paced loop 2, the integral plus the rate term (58
+observations): what ``train --loop-integral`` trains on now."""
 
 SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
-    i.hash: i for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE, LOOP_INTEGRAL_INTERFACE)
+    i.hash: i
+    for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE, LOOP_INTEGRAL_INTERFACE, LOOP_STATE_INTERFACE)
 }
 """The interfaces this version of the code speaks, by hash: a policy file for one of them runs."""
 
+LATEST_SPEED_LOOP = 2
+"""The paced loop a new policy that observes the loop's memory is trained on."""
+
 
 def interface_with(previous_command: bool, loop_integral: bool = False) -> PolicyInterface:
-    """The supported interface with or without the previous command (and the loop integral, which comes
-    only with it) among its observations."""
-    wanted = PolicyInterface(previous_command=previous_command, loop_integral=loop_integral)
+    """The supported interface with or without the previous command (and the loop's memory, which comes
+    only with it, from the :data:`LATEST_SPEED_LOOP`) among its observations."""
+    wanted = PolicyInterface(
+        previous_command=previous_command,
+        loop_integral=loop_integral,
+        speed_loop=LATEST_SPEED_LOOP if loop_integral else 1,
+    )
     return next(i for i in SUPPORTED_INTERFACES.values() if i == wanted)
 
 

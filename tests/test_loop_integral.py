@@ -1,14 +1,18 @@
-"""The paced speed loop's integral as a policy input (LOOP_INTEGRAL_INTERFACE, 58 observations)."""
+"""The paced speed loop's memory as a policy input (58 observations): loop 1's integral
+(LOOP_INTEGRAL_INTERFACE) and loop 2's integral plus rate term (LOOP_STATE_INTERFACE)."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from snaketrack.controller import PacedGaitController, PacedLoopIntegral, Sensed
+from snaketrack.controller import PACED_LOOPS, PacedGaitController, PacedLoopIntegral, Sensed
 from snaketrack.interface import (
     COMMAND_MEMORY_INTERFACE,
     LOOP_INTEGRAL_INTERFACE,
+    LOOP_STATE_INTERFACE,
     POLICY_INTERFACE,
     SUPPORTED_INTERFACES,
     interface_with,
@@ -24,10 +28,32 @@ def test_the_integral_comes_last_and_the_other_interfaces_keep_their_hashes():
     assert [f.name for f in I.fields][-3:] == ["target_row", "previous_command", "loop_integral"]
     assert I.obs_size == 58 and I.obs_slice("loop_integral") == slice(57, 58)
     assert POLICY_INTERFACE.hash == "a98a7788d53a0970" and COMMAND_MEMORY_INTERFACE.hash == "eaa99ad8361f6fd7"
-    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash, I.hash}
-    assert interface_with(True, True) is I and interface_with(True) is COMMAND_MEMORY_INTERFACE
+    assert I.hash == "e4dfb3fe81f6dd60"  # attempt 11's file
+    S = LOOP_STATE_INTERFACE  # noqa: N806
+    assert S.obs_size == 58 and S.fields[-1].name == "loop_integral" and S.hash != I.hash
+    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash, I.hash, S.hash}
+    assert interface_with(True, True) is S and interface_with(True) is COMMAND_MEMORY_INTERFACE
     with pytest.raises(ValueError, match="only together with the previous command"):
         interface_with(False, True)
+    with pytest.raises(ValueError, match="only together with the loop integral"):
+        replace(COMMAND_MEMORY_INTERFACE, speed_loop=2)
+
+
+def test_loop_1_is_the_loop_without_a_rate_term_and_its_memory_is_its_integral():
+    assert PACED_LOOPS[1].amplitude_kd == 0.0 and PACED_LOOPS[2].amplitude_kd > 0.0
+    one, two = PacedLoopIntegral(I), PacedLoopIntegral(LOOP_STATE_INTERFACE)
+    teacher = PacedGaitController(PACED_LOOPS[1])
+    far = np.zeros(32, np.float32)
+    far[15:17] = 0.3
+    for _ in range(10):
+        teacher.sense(far.reshape(1, -1), 0.05)
+        assert one.update(far) == teacher.integral_amplitude == teacher.memory_amplitude
+        two.update(far)
+    # a ball that shrinks (draws away) raises loop 2's rate term above its integral
+    for width in np.linspace(0.3, 0.15, 20):
+        far[15:17] = width
+        two.update(far)
+    assert two.value > two._controller.integral_amplitude + 0.1
 
 
 def _teacher_rollout(pace: float, steps: int):
@@ -50,7 +76,7 @@ def _teacher_rollout(pace: float, steps: int):
         sensed = Sensed(k * env.dt, obs[:8], obs[8:16], float(obs[16]), env.last_frame, env.last_mask)
         targets = teacher.act(sensed)
         observed.append(obs[-1])
-        own.append(teacher.integral_amplitude)
+        own.append(teacher.memory_amplitude)
         obs, _, term, trunc, _ = env.step(env.interface.joint_targets_to_action(targets))
         if term or trunc:
             break

@@ -22,6 +22,7 @@ LOOP = PacedSpeedLoop(
     amplitude_max=0.6,
     amplitude_stop=0.15,
     amplitude_start=0.3,
+    amplitude_kd=0.0,
 )
 DT = 0.05
 

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 
 from snaketrack import metrics
+from snaketrack.interface import POLICY_INTERFACE, PolicyInterface, interface_with
 from snaketrack.task import TASK
 
 if TYPE_CHECKING:
@@ -157,29 +158,17 @@ def format_duration(seconds: float) -> str:
 
 
 def validation_env(
-    seed: int,
-    max_steps: int,
-    head_speed: str = "velocimeter",
-    previous_command: bool = False,
-    loop_integral: bool = False,
+    seed: int, max_steps: int, head_speed: str = "velocimeter", interface: PolicyInterface = POLICY_INTERFACE
 ):
     """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
-    the head speed from the source the policy trains on, and its previous command and loop integral if it
-    observes them."""
+    the head speed from the source the policy trains on, observing the policy's `interface`."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
-    return SnakeTrackingEnv(
-        EnvConfig(
-            track="random",
-            track_seed=seed,
-            pace=PaceRule(mode="constant"),
-            max_steps=max_steps,
-            head_speed=head_speed,
-            previous_command=previous_command,
-            loop_integral=loop_integral,
-        )
+    config = EnvConfig(
+        track="random", track_seed=seed, pace=PaceRule(mode="constant"), max_steps=max_steps, head_speed=head_speed
     )
+    return SnakeTrackingEnv(config, interface=interface)
 
 
 def run_deterministic(env, model, normalize_obs, seed: int) -> dict:
@@ -199,25 +188,33 @@ def run_deterministic(env, model, normalize_obs, seed: int) -> dict:
 
 
 def evaluate_saved(
-    model_zip: Path, seeds: tuple[int, ...], max_steps: int, head_speed: str = "velocimeter"
+    model_zip: Path,
+    seeds: tuple[int, ...],
+    max_steps: int,
+    head_speed: str = "velocimeter",
+    interface: PolicyInterface = POLICY_INTERFACE,
 ) -> dict:
-    """A saved model (its vecnormalize .pkl beside it) on validation tracks `seeds`: per-seed figures and
-    their mean (``mean``; ``steps_kept`` there is the number of runs that kept the target to the end)."""
+    """A saved model (its vecnormalize .pkl beside it) of `interface` on validation tracks `seeds`: per-seed
+    figures and their mean (``mean``; ``steps_kept`` there is the number of runs that kept the target to the
+    end)."""
     import pickle
 
     from stable_baselines3 import PPO
 
-    from snaketrack.interface import SUPPORTED_INTERFACES
     from snaketrack.train.run_folder import vecnormalize_beside
 
     model = PPO.load(str(model_zip), device="cpu")
     with open(vecnormalize_beside(Path(model_zip)), "rb") as f:
         norm = pickle.load(f)
     size = model.observation_space.shape[0]
-    interface = next(i for i in SUPPORTED_INTERFACES.values() if i.obs_size == size)
+    if size != interface.obs_size:
+        raise ValueError(
+            f"{model_zip} observes {size} values, but its interface {interface.hash} has {interface.obs_size}; "
+            "pass the interface the model was trained on (its run folder's config.json names it)"
+        )
     runs = {}
     for seed in seeds:
-        env = validation_env(seed, max_steps, head_speed, interface.previous_command, interface.loop_integral)
+        env = validation_env(seed, max_steps, head_speed, interface)
         runs[seed] = run_deterministic(env, model, norm.normalize_obs, seed)
         env.close()
     keys = ("mean_distance_error_m", "distance_std_m", "time_in_view", "ate")
@@ -359,8 +356,8 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
     class DeterministicTracking(BaseCallback):
         def _init_callback(self):
             self._env = validation_env(
-                VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed, cfg.previous_command,
-                cfg.loop_integral,
+                VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed,
+                interface_with(cfg.previous_command, cfg.loop_integral),
             )  # fmt: skip
             self._next = 0
             self._best = None

@@ -7,8 +7,8 @@ domain randomization the row is corrupted by :mod:`snaketrack.train.perception_n
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s. With
 ``EnvConfig.previous_command`` the observation has 57 values: the previous action follows the row
 (:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`); with ``EnvConfig.loop_integral`` as well, 58: the
-paced gait's speed-loop integral, run on the observed row, comes last
-(:data:`snaketrack.interface.LOOP_INTEGRAL_INTERFACE`).
+paced gait's speed-loop memory, run on the observed row, comes last
+(:data:`snaketrack.interface.LOOP_STATE_INTERFACE`).
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -38,7 +38,7 @@ from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import LATEST_SPEED_LOOP, POLICY_INTERFACE, PolicyInterface
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
@@ -111,8 +111,9 @@ class EnvConfig:
     observations): the action the env was stepped with, clipped to the action range; at reset the
     command the servos hold (the initial joint angles)."""
     loop_integral: bool = False
-    """With ``previous_command``: observe the paced gait's speed-loop integral as well, run on the observed
-    row (:data:`snaketrack.interface.LOOP_INTEGRAL_INTERFACE`, 58 observations)."""
+    """With ``previous_command``: observe the paced gait's speed-loop memory as well, run on the observed
+    row, of the latest loop (:data:`snaketrack.interface.LOOP_STATE_INTERFACE`, 58 observations; an
+    `interface` given to the env that observes it already keeps its own loop)."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -164,8 +165,8 @@ class SnakeTrackingEnv(gym.Env):
         self.config = config
         if config.previous_command:
             interface = replace(interface, previous_command=True)
-        if config.loop_integral:  # PolicyInterface refuses it without the previous command
-            interface = replace(interface, loop_integral=True)
+        if config.loop_integral and not interface.loop_integral:  # refused without the previous command
+            interface = replace(interface, loop_integral=True, speed_loop=LATEST_SPEED_LOOP)
         self.interface = interface
         self.render_mode = render_mode
         self.robot = SimRobot(config.snake, config.scene, interface)

@@ -190,6 +190,8 @@ RECIPES = {
         "default",
         task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
         clone=CloneStage(teacher_gait="paced", epochs=30),
+        anchored=PPOStage(steps=1_000_000),
+        refined=PPOStage(steps=500_000, critic_warmup_steps=0),
     ),
     "memory": Recipe(
         "memory",

@@ -507,7 +507,10 @@ def train(cfg: TrainConfig, progress_stream=None) -> TrainResult:
         return result
     import json
 
-    best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps, cfg.head_speed)
+    from snaketrack.interface import interface_with
+
+    best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps, cfg.head_speed,
+                               interface_with(cfg.previous_command, cfg.loop_integral))  # fmt: skip
     best_eval["checkpoint_steps"] = json.loads((best.parent / "best.json").read_text())["steps"]
     (best.parent / "final_eval.json").write_text(json.dumps(best_eval, indent=1))
     seeds = cfg.final_eval_seeds

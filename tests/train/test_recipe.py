@@ -143,8 +143,8 @@ def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp
 
 
 def test_the_default_recipe_fits_the_3m_step_budget():
-    assert RECIPES["default"].env_steps == RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps
-    assert RECIPES["default"].env_steps <= 3_000_000
+    assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
+    assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
 
