@@ -286,9 +286,11 @@ class PacedSpeedLoop:
     """Upper bound of the amplitude (rad); also bounds the integral (anti-windup)."""
     amplitude_stop: float = 0.186
     """Below this amplitude (rad) the wave is turned off (the snake halts)."""
-    amplitude_start: float = 0.3
+    amplitude_start: float = 0.35
     """A halted wave starts again when the loop's amplitude reaches this (rad); above ``amplitude_stop``, so
-    that the distance estimate's noise (about 9% per tick) does not kick a halted snake forward."""
+    that the distance estimate's noise (about 9% per tick) does not kick a halted snake forward. Loop 1
+    used 0.3; with loop 2's gains, 0.3 let the noise creep a standing target's follower in to 3.63-3.79 m on
+    two of four validation tracks, and 0.35 holds it at 3.83-3.98 m (0.4: the same; ``paced_teacher.md``)."""
     amplitude_kd: float = 0.836
     """kd: rad of amplitude per m/s of the distance estimate's rate of change (+ the target pulls away), the
     rate taken from the error low-passed with ``rate_filter_s`` and low-passed again. It answers a target
