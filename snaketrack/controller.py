@@ -267,11 +267,12 @@ class PacedSpeedLoop:
     at 4 rad/s), so the tuned baseline's frequency loop cannot keep up at 0.45 m/s. The stop threshold ends
     the creep of a wave too small to carry the body, so a standing target is held instead of run at.
 
-    The gains are the best of 98 random settings, scored on validation random tracks 2001-2002 at constant
-    pace 0, 0.15, 0.3 and 0.45 m/s with the ray-cast row. The halt rules (the phase waits at 0, the
-    integral is held, the restart threshold) were added after the search and measured on the same tracks:
-    7 of 8 runs within the pace bar there, 6 of 8 on the pace table's random tracks 1 and 2, against 0-1
-    of 8 for the tuned baseline (``reports/baseline/paced_teacher.md``).
+    The defaults are loop 2 (:data:`PACED_LOOPS`): loop 1 (:data:`PACED_LOOP_1`, the best of 98 random
+    settings on validation random tracks at constant pace) plus the rate term ``amplitude_kd``, with kp, ki,
+    A0 and kd from :mod:`snaketrack.train.paced_search` (validation tracks 2001-2004 only) and the restart
+    threshold scanned after it. On the validation "mixed" tracks in the test report's protocol, loop 2 keeps
+    a std of 0.15-0.21 m and 0.14-0.37x the paper baseline's ATE (loop 1: 0.28-0.41 m). On the validation
+    pace runs it meets the pace bar on 16 of 16 (loop 1: 12; ``reports/baseline/paced_teacher.md``).
     """
 
     omega: float = 4.268

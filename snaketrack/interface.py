@@ -102,13 +102,16 @@ class PolicyInterface:
     """Observe the policy's previous raw action (``num_joints`` values after the row; zeros at the start).
     Left out of :meth:`to_dict` when False, so the interface of every file made before it keeps its hash."""
     loop_integral: bool = False
-    """Observe the paced gait's speed-loop integral, run on the target row
-    (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous command). Left out
+    """Observe the paced gait's speed-loop memory (the integral; in loop 2 plus the rate term), run on the
+    target row (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous
+    command). Left out
     of :meth:`to_dict` when False."""
     speed_loop: int = 1
     """Which paced loop the ``loop_integral`` input runs (``snaketrack.controller.PACED_LOOPS``): 1 the
     integral of the loop without a rate term, 2 the memory (integral plus rate term) of the loop with one.
-    Left out of :meth:`to_dict` when 1, so the loop-integral interface made before it keeps its hash."""
+    Left out of :meth:`to_dict` when 1, so the loop-integral interface made before it keeps its hash. The
+    hash holds the loop's number, not its gains: a loop, once named here, keeps its gains (a test pins them),
+    and a retuned teacher is a new number."""
 
     def __post_init__(self):
         if self.loop_integral and not self.previous_command:
@@ -137,10 +140,15 @@ class PolicyInterface:
             )
             + (
                 (
-                    ObservationField("loop_integral", 1, "rad", "the paced speed loop's integral, run on the row")
+                    ObservationField(
+                        "loop_integral", 1, "rad", "the paced speed loop's integral, run on the row"
+                    )
                     if self.speed_loop == 1
                     else ObservationField(
-                        "loop_integral", 1, "rad", "the paced speed loop's memory (integral + rate term), run on the row"
+                        "loop_integral",
+                        1,
+                        "rad",
+                        "the paced speed loop's memory (integral + rate term), run on the row",
                     ),
                 )
                 if self.loop_integral

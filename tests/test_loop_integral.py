@@ -39,6 +39,21 @@ def test_the_integral_comes_last_and_the_other_interfaces_keep_their_hashes():
         replace(COMMAND_MEMORY_INTERFACE, speed_loop=2)
 
 
+def test_the_paced_teacher_runs_the_loop_that_new_policies_observe():
+    from snaketrack.interface import LATEST_SPEED_LOOP
+
+    assert PacedGaitController().loop == PACED_LOOPS[LATEST_SPEED_LOOP]
+    assert interface_with(True, True).speed_loop == LATEST_SPEED_LOOP
+
+
+def test_the_loops_a_file_may_name_keep_their_gains():
+    """A policy file names its loop by number, and the hash does not hold the gains: they must not move."""
+    from snaketrack.controller import PacedSpeedLoop
+
+    assert PACED_LOOPS[1] == PacedSpeedLoop(4.268, 0.121, 0.429, 0.013, 0.641, 0.186, 0.3, 0.0, 0.963)
+    assert PACED_LOOPS[2] == PacedSpeedLoop(4.268, 0.123, 0.478, 0.0122, 0.641, 0.186, 0.35, 0.836, 0.963)
+
+
 def test_loop_1_is_the_loop_without_a_rate_term_and_its_memory_is_its_integral():
     assert PACED_LOOPS[1].amplitude_kd == 0.0 and PACED_LOOPS[2].amplitude_kd > 0.0
     one, two = PacedLoopIntegral(I), PacedLoopIntegral(LOOP_STATE_INTERFACE)

@@ -37,6 +37,21 @@ def test_the_amplitude_is_a0_plus_kp_e_plus_the_integral_and_is_clipped():
     assert c._amplitude() == pytest.approx(0.6)
 
 
+def test_the_rate_term_adds_kd_times_the_filtered_rate_of_the_error_to_the_amplitude():
+    from dataclasses import replace
+
+    unfiltered = PacedGaitController(replace(LOOP, amplitude_kd=0.05, rate_filter_s=DT))  # filter gain 1
+    unfiltered._update_speed(0.0, DT)
+    unfiltered._update_speed(0.1, DT)  # rate 0.1 m / 0.05 s = 2 m/s; integral 0.1 * 0.1 * 0.05 = 0.0005
+    assert unfiltered.memory_amplitude == pytest.approx(0.0005 + 0.05 * 2.0)
+    assert unfiltered._amplitude() == pytest.approx(0.2 + 0.5 * 0.1 + 0.0005 + 0.1)
+    filtered = PacedGaitController(replace(LOOP, amplitude_kd=0.05, rate_filter_s=2 * DT))  # gain 0.5
+    filtered._update_speed(0.0, DT)
+    filtered._update_speed(0.1, DT)  # error low-passed to 0.05: rate 1 m/s, low-passed to 0.5 m/s
+    assert filtered.memory_amplitude == pytest.approx(0.0005 + 0.05 * 0.5)
+    assert PacedGaitController(LOOP).memory_amplitude == 0.0  # kd 0: the memory is the integral alone
+
+
 def test_a_small_wave_halts_holds_its_integral_and_restarts_only_above_the_start_amplitude():
     c = PacedGaitController(LOOP)
     c._update_speed(0.4, DT)  # integral 0.002

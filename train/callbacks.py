@@ -166,7 +166,11 @@ def validation_env(
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
     config = EnvConfig(
-        track="random", track_seed=seed, pace=PaceRule(mode="constant"), max_steps=max_steps, head_speed=head_speed
+        track="random",
+        track_seed=seed,
+        pace=PaceRule(mode="constant"),
+        max_steps=max_steps,
+        head_speed=head_speed,
     )
     return SnakeTrackingEnv(config, interface=interface)
 

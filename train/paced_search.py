@@ -106,7 +106,11 @@ def score_setting(setting: dict[str, float], cfg: PacedSearchConfig) -> dict:
         tr = run_episode(teacher_of(setting), "mixed", seed, "constant", steps=cfg.mixed_steps)
         d = tr.distance
         kept = tr.end_reason == "steps"
-        within = kept and abs(d.mean() - TASK.desired_distance_m) <= BAR_MEAN_TOLERANCE_M and d.std() <= BAR_MAX_STD_M
+        within = (
+            kept
+            and abs(d.mean() - TASK.desired_distance_m) <= BAR_MEAN_TOLERANCE_M
+            and d.std() <= BAR_MAX_STD_M
+        )
         mixed.append({"seed": seed, "kept": kept, "mean_m": float(d.mean()), "std_m": float(d.std()),
                       "ate": float(ate(d, tr.bearing)), "within_bar": bool(within)})  # fmt: skip
     paced = pace_runs(lambda: teacher_of(setting), cfg.pace_seeds, cfg.paces, cfg.pace_steps)

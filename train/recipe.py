@@ -75,10 +75,10 @@ class TaskSettings:
     "executed" (the noisy action the env was stepped with) or "mean" (the clean label, and the policy's
     mean action: what the deployed policy is told; ``train --command-memory``)."""
     loop_integral: bool = False
-    """With ``previous_command``: the policy also observes the paced gait's speed-loop integral, run on the
-    row (58 inputs; ``train --loop-integral``). Behaviour clones of the paced teacher with it held 7 of 8
-    validation pace runs within the bar, against 3 without (reports/policy/TRAINING.md, "Why the clone
-    lags"); attempt 11 is the recipe with it."""
+    """With ``previous_command``: the policy also observes the paced gait's speed-loop memory, run on the
+    row (58 inputs; ``train --loop-integral``; paced loop 2's integral plus rate term since attempt 12,
+    loop 1's integral in attempt 11). Behaviour clones of the paced teacher with it held 7 of 8 validation
+    pace runs within the bar, against 3 without (reports/policy/TRAINING.md, "Why the clone lags")."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's

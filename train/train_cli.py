@@ -171,9 +171,9 @@ class TrainConfig:
     the env was stepped with, exploration noise included) or "mean" (the policy's mean action, what the
     deployed policy is told; snaketrack.train.mean_command)."""
     loop_integral: bool = False
-    """With --previous-command: also observe the paced gait's speed-loop integral, run on the target row
-    (58 observations: snaketrack.interface's LOOP_INTEGRAL_INTERFACE), the state a clone of the paced
-    teacher cannot carry itself."""
+    """With --previous-command: also observe the paced gait's speed-loop memory (paced loop 2's integral
+    plus rate term), run on the target row (58 observations: snaketrack.interface's LOOP_STATE_INTERFACE),
+    the state a clone of the paced teacher cannot carry itself."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000

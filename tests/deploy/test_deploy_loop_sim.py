@@ -145,7 +145,7 @@ def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_
     from testkit import make_policy_file
 
     from snaketrack.controller import PacedLoopIntegral
-    from snaketrack.interface import LOOP_INTEGRAL_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
+    from snaketrack.interface import LOOP_STATE_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
 
     path = make_policy_file(tmp_path / "integral.onnx", I, seed=3)
     args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)
@@ -159,4 +159,4 @@ def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_
     replay = PacedLoopIntegral(I)
     want = [replay.update(row) for row in obs[:, I.obs_slice("target_row")]]
     np.testing.assert_allclose(obs[:, -1], want, atol=1e-6)
-    assert obs[-1, -1] > 0.01  # the target drew away from the random policy: the integral built up
+    assert obs[-1, -1] > 0.01  # the target drew away from the random policy: the memory built up

@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from snaketrack.controller import PACED_GAIT_PARAMS, PACED_LOOPS
-from snaketrack.train.paced_search import CENTRE, PacedSearchConfig, rank, sample_setting, score_setting, teacher_of
+from snaketrack.train.paced_search import (
+    CENTRE,
+    PacedSearchConfig,
+    rank,
+    sample_setting,
+    score_setting,
+    teacher_of,
+)
 from snaketrack.train.select_policy import REPORT_SEEDS
 
 
@@ -26,7 +33,9 @@ def test_candidate_11_of_seed_1_is_paced_loop_2_and_its_steering():
 def test_the_search_scores_on_validation_tracks_and_ranks_by_the_bars_then_the_ate():
     cfg = PacedSearchConfig()
     assert not set(cfg.mixed_seeds + cfg.pace_seeds) & REPORT_SEEDS
-    small = PacedSearchConfig(mixed_seeds=(2001,), pace_seeds=(2001,), paces=(0.0,), mixed_steps=40, pace_steps=40)
+    small = PacedSearchConfig(
+        mixed_seeds=(2001,), pace_seeds=(2001,), paces=(0.0,), mixed_steps=40, pace_steps=40
+    )
     row = score_setting(CENTRE, small)
     assert row["runs"] == 2 and len(row["mixed"]) == 1 and row["mixed"][0]["kept"]
     m = row["mixed"][0]
