@@ -2,15 +2,17 @@
 
 Stages, each a function of a frozen config whose result is recorded in RUN_DIR/manifest.json:
 
-1. ``clone``: DART demonstrations of the gait-equation baseline (with the perspective-corrected distance
-   estimate) and a behaviour clone of them, the warm start (:mod:`snaketrack.train.pretrain`);
+1. ``clone``: DART demonstrations of a gait-equation teacher (for ``default`` the paced gait,
+   :class:`snaketrack.controller.PacedGaitController`) and a behaviour clone of them, the warm start
+   (:mod:`snaketrack.train.pretrain`);
 2. ``anchored``: PPO from the clone, anchored to those demonstrations (DAPG-like);
 3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
 4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
 5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks (random tracks 2001-2004,
    the target at constant pace 0, 0.15, 0.3 and 0.45 m/s), the best exported to RUN_DIR/policy.onnx;
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline
-   (``snaketrack eval``'s report) and on random tracks at each constant pace (the pace table).
+   (``snaketrack eval``'s report), on random tracks at each constant pace (the pace table), and in view on
+   20 validation tracks.
 
 The environment steps of every stage that simulates for learning (demonstrations and PPO) count against
 the recipe's budget (:attr:`Recipe.env_steps`, 3M for ``default``); the scoring runs of ``select`` and
@@ -162,6 +164,8 @@ class EvaluateStage:
     paces: tuple[float, ...] = PACE_TABLE_SPEEDS
     steps: int = 3000
     tracks: tuple[str, ...] = ("line", "wave", "zigzag", "random")
+    in_view_seeds: tuple[int, ...] = tuple(range(2001, 2021))
+    """Validation "mixed" tracks on which the chosen file must keep the target in view (issue 15: 20)."""
 
 
 @dataclass(frozen=True)
@@ -226,7 +230,7 @@ RECIPES = {
         ),  # fmt: skip
         select=SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=60),
         evaluate=EvaluateStage(
-            test_seeds=(1,), pace_seeds=(1,), paces=(0.0, 0.3), steps=60, tracks=("line",)
+            test_seeds=(1,), pace_seeds=(1,), paces=(0.0, 0.3), steps=60, tracks=("line",), in_view_seeds=(2001, 2002)
         ),
     ),
 }
@@ -436,18 +440,36 @@ def evaluate(recipe: Recipe, run_dir: Path) -> dict:
         raise RuntimeError(f"snaketrack eval {' '.join(argv)} failed")
     report = json.loads((out / "report.json").read_text())
     pace_rows = policy_pace_runs(policy, cfg.pace_seeds, cfg.paces, cfg.steps)
+    in_view = validation_in_view(policy, cfg.in_view_seeds, cfg.steps)
     summary = {
         "test_tracks": bar_on_test_tracks(report),
         "pace_table": pace_rows,
         "pace_bar": pace_bar(pace_rows),
+        "validation_in_view": in_view,
     }
     (out / "recipe_summary.json").write_text(json.dumps(summary, indent=1))
-    scoring = (2 * len(cfg.test_seeds) * len(cfg.tracks) + len(pace_rows)) * cfg.steps
+    scoring = (2 * len(cfg.test_seeds) * len(cfg.tracks) + len(pace_rows) + len(in_view["runs"])) * cfg.steps
     return {
         "outputs": [out / "report.json", out / "recipe_summary.json"],
         "scoring_steps": scoring,
         "result": summary,
     }
+
+
+def validation_in_view(policy: Path, seeds: tuple[int, ...], steps: int) -> dict:
+    """The ONNX `policy` on validation "mixed" tracks `seeds` (every kind the test tracks are, other shapes
+    and seeds), the test report's protocol (the authors' pace, `steps` steps): per run the share of steps
+    with the target in view, whether the run kept it to the end, and the mean and std of the distance (m);
+    ``all_in_view``: every run kept the target in view throughout."""
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.train.evaluation import run_episode
+
+    runs = []
+    for seed in seeds:
+        tr = run_episode(OnnxPolicyController(policy), "mixed", seed, "authors", steps=steps)
+        runs.append({"seed": seed, "kept": tr.end_reason == "steps", "time_in_view": float(np.mean(tr.visible)),
+                     "mean_m": float(tr.distance.mean()), "std_m": float(tr.distance.std())})  # fmt: skip
+    return {"runs": runs, "all_in_view": all(r["kept"] and r["time_in_view"] == 1.0 for r in runs)}
 
 
 def bar_on_test_tracks(report: dict) -> dict:

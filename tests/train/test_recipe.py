@@ -50,6 +50,9 @@ def test_smoke_recipe_runs_every_stage_and_records_it(smoke_run):
     summary = manifest["stages"]["evaluate"]["result"]
     assert [(r["seed"], r["pace"]) for r in summary["pace_table"]] == [(1, 0.0), (1, 0.3)]
     assert [(r["track"], r["seed"]) for r in summary["test_tracks"]["runs"]] == [("line", 1)]
+    in_view = summary["validation_in_view"]
+    assert [r["seed"] for r in in_view["runs"]] == [2001, 2002]
+    assert in_view["all_in_view"] == all(r["kept"] and r["time_in_view"] == 1.0 for r in in_view["runs"])
     assert [ln for ln in logs if ln.endswith("starting")] == [f"[{s}] starting" for s in STAGES]
 
 
@@ -146,6 +149,10 @@ def test_the_default_recipe_fits_the_3m_step_budget():
     assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
+    from snaketrack.train.select_policy import REPORT_SEEDS
+
+    in_view = RECIPES["default"].evaluate.in_view_seeds
+    assert len(set(in_view)) == 20 and not set(in_view) & REPORT_SEEDS
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
 
 
