@@ -17,14 +17,13 @@ from snaketrack.interface import (
 from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.policy_file import PolicyInterfaceMismatch, load_policy_metadata, supported_interface
 
-SHIPPED_HASH = "a98a7788d53a0970"
-"""The shipped policy's interface hash: adding the option must not change the default interface's."""
+PLAIN_HASH = "a98a7788d53a0970"
+"""The 49-input interface's hash (the shipped file's until attempt 12): adding the option must not change it."""
 
 
 def test_the_default_interface_keeps_its_hash_and_the_memory_one_adds_eight_inputs_after_the_row():
-    assert POLICY_INTERFACE.hash == SHIPPED_HASH
-    assert load_policy_metadata("snaketrack/policies/default.onnx")["interface_hash"] == SHIPPED_HASH
-    assert COMMAND_MEMORY_INTERFACE.hash != SHIPPED_HASH
+    assert POLICY_INTERFACE.hash == PLAIN_HASH
+    assert COMMAND_MEMORY_INTERFACE.hash != PLAIN_HASH
     assert [f.name for f in COMMAND_MEMORY_INTERFACE.fields] == [
         "joint_pos", "joint_vel", "head_speed", "target_row", "previous_command"
     ]  # fmt: skip

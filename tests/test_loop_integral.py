@@ -136,11 +136,16 @@ def test_the_runner_computes_the_integral_from_the_rows_it_is_given(tmp_path):
     assert runner.last_obs[-1] == 0.0
 
 
-def test_the_committed_attempt_11_file_speaks_the_loop_integral_interface_and_acts():
+@pytest.mark.parametrize(
+    "path, interface",
+    [("reports/policy/attempt11/policy.onnx", I), ("snaketrack/policies/default.onnx", LOOP_STATE_INTERFACE)],
+)
+def test_the_committed_loop_files_speak_their_loops_interface_and_act(path, interface):
+    """Attempt 11's file observes loop 1's integral; the shipped one (attempt 12) loop 2's memory."""
     from snaketrack.onnx_policy import OnnxPolicyController
 
-    policy = OnnxPolicyController("reports/policy/attempt11/policy.onnx")
-    assert policy.interface == I and policy.head_speed_source == "kinematic"
+    policy = OnnxPolicyController(path)
+    assert policy.interface == interface and policy.head_speed_source == "kinematic"
     row = np.zeros((1, 32), np.float32)
     row[0, 14:18] = 0.5  # a ball ahead
     targets = policy.act(Sensed(0.0, np.zeros(8), np.zeros(8), 0.0, None, row))

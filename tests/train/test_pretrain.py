@@ -11,7 +11,8 @@ from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.train.pretrain import HEAD_SPEED, JOINT_POS, JOINT_VEL, PretrainConfig, _Expert, collect
 from snaketrack.train.train_cli import TrainConfig
 
-SHIPPED = "snaketrack/policies/default.onnx"
+SHIPPED = "reports/policy/round6/policy.onnx"
+"""A 49-input teacher: the round-6 file (shipped until attempt 12)."""
 
 
 def _config(**kw) -> PretrainConfig:
