@@ -230,7 +230,12 @@ RECIPES = {
         ),  # fmt: skip
         select=SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=60),
         evaluate=EvaluateStage(
-            test_seeds=(1,), pace_seeds=(1,), paces=(0.0, 0.3), steps=60, tracks=("line",), in_view_seeds=(2001, 2002)
+            test_seeds=(1,),
+            pace_seeds=(1,),
+            paces=(0.0, 0.3),
+            steps=60,
+            tracks=("line",),
+            in_view_seeds=(2001, 2002),
         ),
     ),
 }

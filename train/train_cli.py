@@ -23,26 +23,23 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
 
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): a clone
-  of the paced gait-equation teacher, two anchored PPO stages (16 envs over 2 workers), selection and
-  evaluation in 3.0M env steps, the policy observing its previous command and the paced loop's integral
-  (58 inputs): 47.0 min on 2026-12-21, seed 1 (TRAINING.md, issue 15, attempt 11). Its file kept the target
-  in view on all four test tracks at a mean of 4.00-4.05 m, std 0.24-0.31 m, ATE 0.35-0.64x the
-  baseline's, and 7 of 8 pace-table runs within 4.0 +- 0.2 m (the shipped policy: 2 of 8).
+  of the paced gait-equation teacher (loop 2), anchored PPO stages of 1.0M and 0.5M steps (16 envs over 2
+  workers), selection on validation tracks and evaluation, 1.75M env steps, the policy observing its
+  previous command and the paced loop's memory (58 inputs): 27.7 min alone on 2026-12-21, seed 1
+  (TRAINING.md, issue 15, attempt 12); seeds 2 and 3: 39.8 min beside other work and 25.8 min alone.
+  Seed 1's file (the shipped one) met issue 15's bar on all 8 test-track runs (mean 3.99-4.01 m, std
+  0.15-0.18 m, ATE 0.22-0.34x the baseline's) and the pace table on 8 of 8. The selection kept the
+  behaviour clone: PPO did not improve on it. Seeds 2 and 3 met the pace table on 8 of 8 and the bar on 7
+  of 8 test-track runs each, with a PPO checkpoint.
 
-- The recipe with the tuned baseline as the teacher and 49 inputs (``--recipe tuned``): 3.0M env
-  steps: 74.9 min alone on 2026-12-18, seed 1 (attempt 4; about 69 min with the
-  evaluation since spread over the workers). Its file kept the target in view on all four test tracks, mean
-  4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, and 3 of 8 pace-table runs within 4.0 +- 0.2
-  m: short of the shipped policy (best mean |d - 4 m| 0.32 m on the validation track, against its 0.23 m).
-  With 2.35M env steps it took 44-58 min, and gave worse files (ATE 0.72-2.91x the baseline's). With the
-  paced teacher and --previous-command (attempt 8, 2026-12-21) the 3.0M-step command took 46.8 min alone:
-  its file kept the target in view on all four test tracks at 4.33-4.44 m, std 0.16-0.36 m, ATE
-  0.86-1.27x the baseline's, 1 of 8 pace-table runs within the bar. No setting has met issue 15's bar:
-  attempt 11's std and ATE meet it on 1-3 of the 8 test-track runs.
+- Earlier recipes, 3.0M env steps each: with the tuned baseline as the teacher and 49 inputs
+  (``--recipe tuned``, attempt 4) 74.9 min alone on 2026-12-18, seed 1; its file kept the target in view
+  on all four test tracks, mean 4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, 3 of 8
+  pace-table runs within 4.0 +- 0.2 m. With 2.35M env steps it took 44-58 min, and gave worse files (ATE
+  0.72-2.91x the baseline's). With paced loop 1 and its integral as an input (attempt 11) 47.0 min: std
+  0.24-0.31 m, ATE 0.35-0.64x, 7 of 8 pace-table runs.
 
-- Warm start (what works here): `make policy` fine-tunes a trained policy (--init-onnx, anchored with
-  --bc-demonstrations) for 1M steps, about 25 min of PPO; the shipped policy took 6.1M steps (about
-  125 min of PPO) from a behaviour clone of the baseline.
+- ``make policy`` is the recipe for seed 1 and the shipped file's reports.
 
 On the terminal: steps, steps/s and ETA, and every --eval-every steps the deterministic policy on a
 validation track (mean |d - 4 m|, time in view, ATE). The best evaluation's checkpoint is kept in

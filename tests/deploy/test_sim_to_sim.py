@@ -23,7 +23,8 @@ Measured with the shipped file (attempt 12, 58 inputs: the runner computes its p
 paced loop's memory on both paths): env mean over 8 starts 0.00500, 0.00587, 0.00590 (pooled 0.01676;
 worst starts 0.00555, 0.00628, 0.00623); deploy 0.00452, 0.00551, 0.00566 (pooled 0.01569, -6.4%); mean
 distance within 0.02 m of the env's on each track. With the round-6 file it replaced: env pooled 0.01242,
-deploy 0.01056 (-15%). With the round-6 file, on 12 tracks (``scripts/sim_to_sim.py``, reports/policy/sim_to_sim.md), each side averaged over its
+deploy 0.01056 (-15%). With the round-6 file, on 12 tracks (``scripts/sim_to_sim.py``,
+reports/policy/sim_to_sim.md), each side averaged over its
 own starts (the env's 8 draws, the loop's 5 ramp lengths), the loop is 15% below the env, where the pooled
 env figure itself moves 8.6% (std) with the starts, and the env from the loop's straight, settled start is
 within 1% of the env's own. That start was the loop's best: from 5 starts that are the same on both paths

@@ -11,7 +11,7 @@ from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.train.pretrain import HEAD_SPEED, JOINT_POS, JOINT_VEL, PretrainConfig, _Expert, collect
 from snaketrack.train.train_cli import TrainConfig
 
-SHIPPED = "reports/policy/round6/policy.onnx"
+ROUND6 = "reports/policy/round6/policy.onnx"
 """A 49-input teacher: the round-6 file (shipped until attempt 12)."""
 
 
@@ -21,15 +21,15 @@ def _config(**kw) -> PretrainConfig:
 
 def test_a_policy_teacher_labels_each_observation_with_its_own_action():
     # the env observes the head speed the teacher trained on, so the teacher acts on the observation itself
-    source = OnnxPolicyController(SHIPPED).head_speed_source
-    cfg = _config(teacher_policy=SHIPPED)
+    source = OnnxPolicyController(ROUND6).head_speed_source
+    cfg = _config(teacher_policy=ROUND6)
     obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, head_speed=source)))
     assert obs.shape == (120, POLICY_INTERFACE.obs_size) and actions.shape == (
         120,
         POLICY_INTERFACE.num_joints,
     )
     assert stats["episodes"] == 3  # 50-step episodes
-    policy = OnnxPolicyController(SHIPPED)
+    policy = OnnxPolicyController(ROUND6)
     want = np.stack([policy.act_on_observation(o) for o in obs]) / POLICY_INTERFACE.action_scale
     np.testing.assert_allclose(actions, want, atol=1e-6)
     assert 0.1 < np.abs(actions).max() <= 1.5  # raw action units, as the anchor's MSE compares them
@@ -37,7 +37,7 @@ def test_a_policy_teacher_labels_each_observation_with_its_own_action():
 
 def test_the_baseline_and_a_policy_teacher_give_different_demonstrations():
     _, baseline_actions, _ = collect(_config())
-    _, policy_actions, _ = collect(_config(teacher_policy=SHIPPED))
+    _, policy_actions, _ = collect(_config(teacher_policy=ROUND6))
     assert np.abs(baseline_actions - policy_actions).mean() > 0.01
 
 
@@ -73,7 +73,7 @@ def _stub_env(head_speed: str):
 
 
 def _expert_with(policy: _RecordingPolicy, env_head_speed: str) -> _Expert:
-    expert = _Expert(_config(teacher_policy=SHIPPED))
+    expert = _Expert(_config(teacher_policy=ROUND6))
     expert.policy = policy
     expert.reset(_stub_env(env_head_speed))
     return expert
