@@ -381,14 +381,12 @@ class PacedGaitController(GaitEquationController):
     def memory_amplitude(self) -> float:
         """The part of the amplitude (rad) that the current error does not give: the integral term plus the
         rate term (``amplitude_kd`` x the filtered rate). The amplitude is A0 + kp e + this, clipped."""
-        if self.loop.amplitude_kd == 0.0:
-            return self._integral_amplitude
         return self._integral_amplitude + self.loop.amplitude_kd * self._error_rate
 
 
 class PacedLoopIntegral:
-    """The integral term of :class:`PacedGaitController`'s speed loop (rad), run on the target row alone: a
-    policy input (``PolicyInterface.loop_integral``) that the env, the ONNX runner and so the deploy loop
+    """The memory of :class:`PacedGaitController`'s speed loop (rad; loop 1: its integral term), run on the
+    target row alone: a policy input (``PolicyInterface.loop_integral``) that the env, the ONNX runner and so the deploy loop
     compute with this one class.
 
     Why: a behaviour clone of the paced teacher cannot carry the loop's integral. Its increments are about

@@ -53,6 +53,13 @@ class ObservationField:
     description: str
 
 
+LOOP_INPUT_DESCRIPTIONS = {
+    1: "the paced speed loop's integral, run on the row",
+    2: "the paced speed loop's memory (integral + rate term), run on the row",
+}
+"""The ``loop_integral`` field's description per ``PolicyInterface.speed_loop`` (part of the hash)."""
+
+
 @dataclass(frozen=True)
 class CameraGrid:
     """The low-resolution camera image the policy sees one row of."""
@@ -104,8 +111,7 @@ class PolicyInterface:
     loop_integral: bool = False
     """Observe the paced gait's speed-loop memory (the integral; in loop 2 plus the rate term), run on the
     target row (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous
-    command). Left out
-    of :meth:`to_dict` when False."""
+    command). Left out of :meth:`to_dict` when False."""
     speed_loop: int = 1
     """Which paced loop the ``loop_integral`` input runs (``snaketrack.controller.PACED_LOOPS``): 1 the
     integral of the loop without a rate term, 2 the memory (integral plus rate term) of the loop with one.
@@ -118,8 +124,10 @@ class PolicyInterface:
             raise ValueError("the loop integral is observed only together with the previous command")
         if self.speed_loop != 1 and not self.loop_integral:
             raise ValueError("a speed loop other than 1 is named only together with the loop integral")
-        if self.speed_loop not in (1, 2):
-            raise ValueError(f"speed_loop is 1 or 2, got {self.speed_loop!r}")
+        if self.speed_loop not in LOOP_INPUT_DESCRIPTIONS:
+            raise ValueError(
+                f"speed_loop is one of {sorted(LOOP_INPUT_DESCRIPTIONS)}, got {self.speed_loop!r}"
+            )
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
@@ -139,18 +147,7 @@ class PolicyInterface:
                 else ()
             )
             + (
-                (
-                    ObservationField(
-                        "loop_integral", 1, "rad", "the paced speed loop's integral, run on the row"
-                    )
-                    if self.speed_loop == 1
-                    else ObservationField(
-                        "loop_integral",
-                        1,
-                        "rad",
-                        "the paced speed loop's memory (integral + rate term), run on the row",
-                    ),
-                )
+                (ObservationField("loop_integral", 1, "rad", LOOP_INPUT_DESCRIPTIONS[self.speed_loop]),)
                 if self.loop_integral
                 else ()
             )

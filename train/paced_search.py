@@ -27,6 +27,7 @@ import numpy as np
 
 from snaketrack.controller import PACED_LOOP_1, GaitParams, PacedGaitController
 from snaketrack.task import TASK
+from snaketrack.train.select_policy import BAR_MEAN_TOLERANCE_M, TEST_BAR_MAX_STD_M
 
 CENTRE = {
     "amplitude_kd": 1.0,
@@ -38,11 +39,6 @@ CENTRE = {
     "steer_ki": GaitParams().steer_ki,
 }
 """Candidate 0: loop 1 and the tuned baseline's steering, with a rate term added by hand."""
-
-BAR_MEAN_TOLERANCE_M = 0.15
-"""The policy bar on a test track: mean within 4 m +- this (m) ..."""
-BAR_MAX_STD_M = 0.25
-"""... and the std over the whole run at most this (m)."""
 
 
 @dataclass(frozen=True)
@@ -97,29 +93,28 @@ def teacher_of(setting: dict[str, float]) -> PacedGaitController:
 
 def score_setting(setting: dict[str, float], cfg: PacedSearchConfig) -> dict:
     """`setting`'s runs and counts (see the module docstring)."""
-    from snaketrack.metrics import ate
-    from snaketrack.train.evaluation import run_episode
     from snaketrack.train.pace_table import pace_counts, pace_runs
+    from snaketrack.train.select_policy import score_controller_bar
 
-    mixed = []
-    for seed in cfg.mixed_seeds:
-        tr = run_episode(teacher_of(setting), "mixed", seed, "constant", steps=cfg.mixed_steps)
-        d = tr.distance
-        kept = tr.end_reason == "steps"
-        within = (
-            kept
-            and abs(d.mean() - TASK.desired_distance_m) <= BAR_MEAN_TOLERANCE_M
-            and d.std() <= BAR_MAX_STD_M
-        )
-        mixed.append({"seed": seed, "kept": kept, "mean_m": float(d.mean()), "std_m": float(d.std()),
-                      "ate": float(ate(d, tr.bearing)), "within_bar": bool(within)})  # fmt: skip
+    scored = score_controller_bar(lambda: teacher_of(setting), "paced gait", cfg.mixed_steps, cfg.mixed_seeds)
+    mixed = [
+        {
+            **r,
+            "within_bar": bool(
+                r["kept"]
+                and abs(r["mean_m"] - TASK.desired_distance_m) <= BAR_MEAN_TOLERANCE_M
+                and r["std_m"] <= TEST_BAR_MAX_STD_M
+            ),
+        }  # fmt: skip
+        for r in scored["per_run"]
+    ]
     paced = pace_runs(lambda: teacher_of(setting), cfg.pace_seeds, cfg.paces, cfg.pace_steps)
     return {
         "setting": setting,
         "within_bar": int(sum(r["within_bar"] for r in mixed)),
         "pace_within": pace_counts(paced)[1],
         "runs": len(mixed) + len(paced),
-        "mean_ate": float(np.mean([r["ate"] for r in mixed])),
+        "mean_ate": scored["ate"],
         "mixed": mixed,
         "pace": paced,
     }

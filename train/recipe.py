@@ -239,10 +239,11 @@ RECIPES = {
         ),
     ),
 }
-"""Every recipe has the same stages and the same 3M env steps (reports/policy/TRAINING.md, attempts 4-11).
-``default``: the paced teacher, and the policy observes its previous command (the rollouts feeding back its
-mean action) and the paced loop's integral, 58 inputs (attempt 11, run as ``integral``: test-track means
-4.00-4.05 m, pace bar 7 of 8). ``memory``: the same without the integral, 57 inputs (attempt 9). ``tuned``:
+"""Every recipe has the same stages; ``default`` runs 1.75M env steps, the others 3M (reports/policy/TRAINING.md, attempts 4-12).
+``default``: the paced teacher (loop 2), and the policy observes its previous command (the rollouts feeding
+back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1
+meets issue 15's bar on all 8 test-track runs, seeds 2 and 3 on 7; the pace table 8 of 8 each; attempt 11
+was the same with loop 1 and 3.0M steps). ``memory``: the same without the integral, 57 inputs (attempt 9). ``tuned``:
 the tuned baseline as the teacher, 49 inputs (attempt 4, the default until attempt 11). ``smoke``: the same pipeline on a few thousand
 steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
 
@@ -467,19 +468,24 @@ def validation_in_view(policy: Path, seeds: tuple[int, ...], steps: int) -> dict
     with the target in view, whether the run kept it to the end, and the mean and std of the distance (m);
     ``all_in_view``: every run kept the target in view throughout."""
     from snaketrack.onnx_policy import OnnxPolicyController
-    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.select_policy import score_controller_bar
 
-    runs = []
-    for seed in seeds:
-        tr = run_episode(OnnxPolicyController(policy), "mixed", seed, "authors", steps=steps)
-        runs.append({"seed": seed, "kept": tr.end_reason == "steps", "time_in_view": float(np.mean(tr.visible)),
-                     "mean_m": float(tr.distance.mean()), "std_m": float(tr.distance.std())})  # fmt: skip
+    scored = score_controller_bar(
+        lambda: OnnxPolicyController(policy), str(policy), steps, seeds, "mixed", "authors"
+    )
+    runs = [{k: r[k] for k in ("seed", "kept", "time_in_view", "mean_m", "std_m")} for r in scored["per_run"]]
     return {"runs": runs, "all_in_view": all(r["kept"] and r["time_in_view"] == 1.0 for r in runs)}
 
 
 def bar_on_test_tracks(report: dict) -> dict:
     """Per test-track run, the bar of issue 15: kept in view, mean 4.0 +- 0.15 m, std <= 0.25 m, ATE <= 0.4x
     the baseline's on the same track and seed."""
+    from snaketrack.train.select_policy import (
+        BAR_MEAN_TOLERANCE_M,
+        TEST_BAR_MAX_ATE_RATIO,
+        TEST_BAR_MAX_STD_M,
+    )
+
     base = {(r["track"], r["seed"]): r for r in report["runs"] if r["controller"] == "gait_equation"}
     rows = []
     for r in report["runs"]:
@@ -488,8 +494,8 @@ def bar_on_test_tracks(report: dict) -> dict:
         b = base.get((r["track"], r["seed"]))
         ratio = r["ate"] / b["ate"] if b and b["ate"] > 0 else math.nan
         d = r["distance"]
-        met = (not r["target_lost"] and r["time_in_view"] == 1.0 and abs(d["mean"] - 4.0) <= 0.15
-               and d["std"] <= 0.25 and ratio <= 0.4)  # fmt: skip
+        met = (not r["target_lost"] and r["time_in_view"] == 1.0 and abs(d["mean"] - 4.0) <= BAR_MEAN_TOLERANCE_M
+               and d["std"] <= TEST_BAR_MAX_STD_M and ratio <= TEST_BAR_MAX_ATE_RATIO)  # fmt: skip
         rows.append({"track": r["track"], "seed": r["seed"], "mean_m": d["mean"], "std_m": d["std"],
                      "time_in_view": r["time_in_view"], "ate": r["ate"], "baseline_ate": b["ate"] if b else None,
                      "ate_ratio": ratio, "met": bool(met)})  # fmt: skip

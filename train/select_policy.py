@@ -74,26 +74,46 @@ BAR_MEAN_TOLERANCE_M = 0.15
 """The policy bar on each test track (issue 4): mean distance within 4 m +- this (m) ..."""
 BAR_MAX_STD_M = 0.30
 """... and its std (m) at most this, over the whole 3000-step run, as the report computes them."""
+TEST_BAR_MAX_STD_M = 0.25
+"""Issue 15's stricter bar on each test track: the same mean, the std at most this (m) ..."""
+TEST_BAR_MAX_ATE_RATIO = 0.4
+"""... and the ATE at most this times the baseline's on the same track and seed."""
 
 
 def score_policy_bar(
     path: Path, steps: int = 3000, seeds: tuple[int, ...] = VALIDATION_SEEDS, track: str = "mixed"
 ) -> dict:
     """The policy bar's measures of one ONNX policy on validation tracks `track` with `seeds`, in the test
-    report's protocol (no randomization, constant pace, `steps` steps): per run the mean and std of the
-    distance over the whole run and the ATE; ``within_bar`` counts the runs that keep the target with the
-    mean within 4 m +- BAR_MEAN_TOLERANCE_M and the std at most BAR_MAX_STD_M. ``mixed`` tracks are of every
-    kind the test tracks are (polylines, sines, zigzags, lines) with other shapes and seeds."""
-    from snaketrack.metrics import DESIRED_DISTANCE, ate
+    report's protocol (no randomization, constant pace, `steps` steps): :func:`score_controller_bar`."""
     from snaketrack.onnx_policy import OnnxPolicyController
+
+    return score_controller_bar(lambda: OnnxPolicyController(path), str(path), steps, seeds, track)
+
+
+def score_controller_bar(
+    make_controller,
+    name: str,
+    steps: int = 3000,
+    seeds: tuple[int, ...] = VALIDATION_SEEDS,
+    track: str = "mixed",
+    pace: str = "constant",
+) -> dict:
+    """The policy bar's measures of the controller `make_controller()` builds (a fresh one per run) on
+    validation tracks `track` with `seeds`, no randomization, the target at `pace`, `steps` steps: per run
+    the mean and std of the distance over the whole run, the ATE and the share of steps with the target in
+    view; ``within_bar`` counts the runs that keep the target with the mean within 4 m +-
+    BAR_MEAN_TOLERANCE_M and the std at most BAR_MAX_STD_M. ``mixed`` tracks are of every kind the test
+    tracks are (polylines, sines, zigzags, lines) with other shapes and seeds."""
+    from snaketrack.metrics import DESIRED_DISTANCE, ate
     from snaketrack.train.evaluation import run_episode
 
     runs = []
     for seed in seeds:
-        tr = run_episode(OnnxPolicyController(path), track, seed, "constant", steps=steps)
+        tr = run_episode(make_controller(), track, seed, pace, steps=steps)
         d = tr.distance
         runs.append({"seed": seed, "kept": tr.end_reason == "steps", "mean_m": float(d.mean()),
-                     "std_m": float(d.std()), "ate": ate(d, tr.bearing)})  # fmt: skip
+                     "std_m": float(d.std()), "ate": ate(d, tr.bearing),
+                     "time_in_view": float(np.mean(tr.visible))})  # fmt: skip
     within = [
         r["kept"]
         and abs(r["mean_m"] - DESIRED_DISTANCE) <= BAR_MEAN_TOLERANCE_M
@@ -101,7 +121,7 @@ def score_policy_bar(
         for r in runs
     ]
     return {
-        "policy": str(path),
+        "policy": name,
         "track": track,
         "kept": int(sum(r["kept"] for r in runs)),
         "runs": len(runs),
