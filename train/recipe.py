@@ -8,22 +8,26 @@ Stages, each a function of a frozen config whose result is recorded in RUN_DIR/m
 2. ``anchored``: PPO from the clone, anchored to those demonstrations (DAPG-like);
 3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
 4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
-5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks (random tracks 2001-2004,
-   the target at constant pace 0, 0.15, 0.3 and 0.45 m/s), the best exported to RUN_DIR/policy.onnx;
+5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks only: random
+   tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar), and the test
+   tracks' four kinds with seeds 2001-2010 in the test report's protocol (issue 15's per-run bar, against
+   the baseline on the same track); the one with the most runs within their bar, then the lowest ATE
+   ratio, becomes RUN_DIR/policy.onnx;
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline
    (``snaketrack eval``'s report), on random tracks at each constant pace (the pace table), and in view on
    20 validation tracks.
 
 The environment steps of every stage that simulates for learning (demonstrations and PPO) count against
-the recipe's budget (:attr:`Recipe.env_steps`, 3M for ``default``); the scoring runs of ``select`` and
+the recipe's budget (:attr:`Recipe.env_steps`: at most 3M; 1.75M for ``default``); the scoring runs of ``select`` and
 ``evaluate`` are counted apart (``scoring_steps`` in the manifest). The target changes pace within every
 training episode (0 to 0.45 m/s, with stops), and the head speed the policy sees is the kinematic
 estimate the robot's deploy loop computes.
 
 A stage is skipped when the manifest records it done and its outputs exist, so a failure or a Ctrl-C in
 a later stage does not redo the earlier ones: run the same command again to go on. An interrupted PPO
-stage resumes from its last checkpoint. The manifest also refuses a run folder made by another recipe or
-seed (pass ``--overwrite`` to start again).
+stage resumes from its last checkpoint. A stage whose config has changed since it ran runs again, with
+every stage after it. The manifest refuses a run folder made by another recipe or seed (pass
+``--overwrite`` to start again).
 
 Several seeds go through Ray (:mod:`snaketrack.train.recipe_ray`): one trial per seed, each in its own
 folder RUN_DIR/seed_<n>, locally by default or on a cluster with ``--address`` (or ``RAY_ADDRESS``).
@@ -37,15 +41,20 @@ import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from snaketrack.cli import UsageError, plain_help
+from snaketrack.task import TASK
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, pace_counts, policy_pace_runs
 
+DESIRED_DISTANCE_M = TASK.desired_distance_m
 MANIFEST = "manifest.json"
 POLICY_FILE = "policy.onnx"
+BASELINE_CACHE = "baseline_bar_ates.json"
+"""The baseline's ATE on the selection's bar runs, in the folder above the seeds' (every seed reads it)."""
 
 
 class RecipeInterrupted(Exception):
@@ -151,8 +160,17 @@ class DemoStage:
 @dataclass(frozen=True)
 class SelectStage:
     seeds: tuple[int, ...] = (2001, 2002, 2003, 2004)
+    """Random tracks of the pace runs: the target at each constant pace in `paces` (m/s), `steps` steps."""
     paces: tuple[float, ...] = PACE_TABLE_SPEEDS
     steps: int = 1500
+    bar_tracks: tuple[str, ...] = ("line", "wave", "zigzag", "random")
+    """Track kinds of the bar runs: the test tracks' kinds, on validation seeds `bar_seeds`, in the test
+    report's protocol (the authors' pace, `bar_steps` steps), each judged by issue 15's per-run bar against
+    the baseline on the same track (:func:`meets_test_bar`). Attempt 12 ranked on the pace runs alone and
+    chose, for seeds 2 and 3, PPO checkpoints 17-18% better there than their clones; on these 40 runs they
+    were within the bar on 37 and 39 (ATE up to 0.53x the baseline's), and each missed one test run."""
+    bar_seeds: tuple[int, ...] = tuple(range(2001, 2011))
+    bar_steps: int = 3000
 
 
 @dataclass(frozen=True)
@@ -228,7 +246,9 @@ RECIPES = {
             checkpoint_every=256,
             eval_every=256,
         ),  # fmt: skip
-        select=SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=60),
+        select=SelectStage(
+            seeds=(2001,), paces=(0.0, 0.3), steps=60, bar_tracks=("line",), bar_seeds=(2001,), bar_steps=60
+        ),
         evaluate=EvaluateStage(
             test_seeds=(1,),
             pace_seeds=(1,),
@@ -250,16 +270,17 @@ steps, to check that it runs end to end (tests, a new machine); its policy does 
 
 # -- the manifest ----------------------------------------------------------------------------------------
 class Manifest:
-    """RUN_DIR/manifest.json: the recipe, the seed, and per stage its outputs, steps, wall time and result."""
+    """RUN_DIR/manifest.json: the recipe, the seed, and per stage its config, outputs, steps, wall time and
+    result.
+
+    A folder made by another recipe (by name) or seed is refused. Within the same recipe a stage whose
+    config (or the task's) has changed since it ran is run again, and so is every stage after it: a change
+    to the selection reruns ``select`` and ``evaluate`` only."""
 
     def __init__(self, run_dir: Path, recipe: Recipe, seed: int):
         self.path = run_dir / MANIFEST
-        self.data = {
-            "recipe": json.loads(json.dumps(asdict(recipe))),  # as it reads back: tuples are lists
-            "seed": seed,
-            "budget_env_steps": recipe.env_steps,
-            "stages": {},
-        }
+        self.recipe = json.loads(json.dumps(asdict(recipe)))  # as it reads back: tuples are lists
+        self.data = {"recipe": self.recipe, "seed": seed, "budget_env_steps": recipe.env_steps, "stages": {}}
         if self.path.is_file():
             try:
                 old = json.loads(self.path.read_text())
@@ -267,18 +288,32 @@ class Manifest:
                 raise UsageError(
                     f"{self.path} is not a readable manifest ({err}); give --overwrite to start again"
                 ) from err
-            if old.get("recipe") != self.data["recipe"] or old.get("seed") != seed:
+            old_recipe = old.get("recipe", {})
+            if old_recipe.get("name") != recipe.name or old.get("seed") != seed:
                 raise UsageError(
-                    f"{run_dir} holds a run of another recipe or seed (recipe {old.get('recipe', {}).get('name')!r}, "
+                    f"{run_dir} holds a run of another recipe or seed (recipe {old_recipe.get('name')!r}, "
                     f"seed {old.get('seed')}); give another --run-dir, or --overwrite to replace it"
                 )
             self.data["stages"] = old.get("stages", {})
+            for name, rec in self.data["stages"].items():
+                # manifests written before stages recorded their config: every stage ran with the old recipe
+                rec.setdefault("config", self.stage_config(name, old_recipe))
         self.ran_a_stage = False
 
+    @staticmethod
+    def stage_config(name: str, recipe: dict) -> dict:
+        """What stage `name` depends on in `recipe` (as JSON): the task's settings and its own config."""
+        return {"task": recipe.get("task"), name: recipe.get(name)}
+
+    def changed(self, name: str) -> bool:
+        """Whether stage `name` is recorded with another config than the recipe's."""
+        rec = self.data["stages"].get(name)
+        return rec is not None and rec["config"] != self.stage_config(name, self.recipe)
+
     def done(self, name: str) -> dict | None:
-        """The stage's record when it finished and its outputs are still there, else None. Once a stage
-        has run again, every later one runs again too (its inputs changed)."""
-        if self.ran_a_stage:
+        """The stage's record when it finished with the recipe's config and its outputs are still there,
+        else None. Once a stage has run again, every later one runs again too (its inputs changed)."""
+        if self.ran_a_stage or self.changed(name):
             return None
         rec = self.data["stages"].get(name)
         if rec is None or not all(Path(p).exists() for p in rec["outputs"]):
@@ -287,7 +322,7 @@ class Manifest:
 
     def record(self, name: str, rec: dict) -> None:
         self.ran_a_stage = True
-        self.data["stages"][name] = rec
+        self.data["stages"][name] = {"config": self.stage_config(name, self.recipe), **rec}
         stages = self.data["stages"].values()
         self.data["env_steps"] = sum(r.get("env_steps", 0) for r in stages)
         self.data["scoring_steps"] = sum(r.get("scoring_steps", 0) for r in stages)
@@ -303,7 +338,7 @@ def run_stage(manifest: Manifest, name: str, say, work: Callable[[], dict]) -> d
     if rec is not None:
         say(f"[{name}] done before ({rec['wall_s']:.0f} s), skipped")
         return rec
-    say(f"[{name}] starting")
+    say(f"[{name}] starting" + (" (its config changed)" if manifest.changed(name) else ""))
     t0 = time.monotonic()
     rec = work()
     rec["wall_s"] = round(time.monotonic() - t0, 1)
@@ -382,26 +417,95 @@ def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int 
             "result": {"best_steps": best["steps"], "best_figures": best["figures"], "end_steps": end}}  # fmt: skip
 
 
-def score_candidate(policy: Path, cfg: SelectStage) -> dict:
-    """A policy file on the selection's validation runs, ranked by :func:`ranking`."""
+def score_candidate(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[str, int], float]) -> dict:
+    """A policy file on the selection's validation runs (the pace runs and the bar runs), ranked by
+    :func:`ranking`; `baseline_ates` from :func:`baseline_bar_ates`."""
     runs = policy_pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
-    return {"policy": str(policy), "runs": runs, **ranking(runs)}
+    bar = bar_runs(policy, cfg, baseline_ates)
+    return {"policy": str(policy), "runs": runs, "bar_runs": bar, **ranking(runs, bar)}
 
 
-def score_candidates(candidates: list[Path], cfg: SelectStage, jobs: int) -> list[dict]:
-    """:func:`score_candidate` for each file, in order, over `jobs` processes (1: in this one)."""
-    from functools import partial
+def bar_runs(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[str, int], float]) -> list[dict]:
+    """The ONNX `policy` on the selection's bar runs, each with its ATE ratio to the baseline's and whether
+    it meets issue 15's per-run bar."""
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.train.select_policy import score_controller_bar
 
+    rows = []
+    for track in cfg.bar_tracks:
+        scored = score_controller_bar(lambda: OnnxPolicyController(policy), str(policy), cfg.bar_steps,
+                                      cfg.bar_seeds, track, "authors")  # fmt: skip
+        for r in scored["per_run"]:
+            ratio = r["ate"] / baseline_ates[(track, r["seed"])]
+            rows.append({"track": track, **r, "ate_ratio": ratio,
+                         "met": meets_test_bar(r["kept"], r["time_in_view"], r["mean_m"], r["std_m"], ratio)})  # fmt: skip
+    return rows
+
+
+def baseline_bar_ates(cfg: SelectStage, jobs: int, cache: Path | None = None) -> dict[tuple[str, int], float]:
+    """The tuned baseline's ATE on each bar run (track, seed), as ``snaketrack eval`` runs it (the paper's
+    128 x 80 frame: about 10-20 ms a step here, so 40 runs of 3000 steps take minutes). The runs are the
+    same for every seed of a recipe, so they are kept in `cache` (JSON) and read back from it when its
+    steps match; runs missing from it are made and added."""
     from snaketrack.train.parallel import ordered_map
 
-    return list(ordered_map(partial(score_candidate, cfg=cfg), candidates, jobs))
+    runs = [(track, seed) for track in cfg.bar_tracks for seed in cfg.bar_seeds]
+    known: dict[tuple[str, int], float] = {}
+    if cache is not None and cache.is_file():
+        try:
+            data = json.loads(cache.read_text())
+            if data.get("steps") == cfg.bar_steps and data.get("protocol") == "authors":
+                known = {(r["track"], r["seed"]): float(r["ate"]) for r in data["runs"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            known = {}  # unreadable: made again and written over
+    missing = [run for run in runs if run not in known]
+    known.update(
+        zip(missing, ordered_map(partial(baseline_ate, steps=cfg.bar_steps), missing, jobs), strict=True)
+    )
+    if cache is not None and missing:
+        rows = [{"track": t, "seed": s, "ate": a} for (t, s), a in sorted(known.items())]
+        tmp = cache.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"controller": "gait_equation", "protocol": "authors", "steps": cfg.bar_steps,
+                                   "runs": rows}, indent=1))  # fmt: skip
+        tmp.replace(cache)
+    return {run: known[run] for run in runs}
 
 
-def ranking(runs: list[dict]) -> dict:
-    """Sort key of a candidate: every run kept first, then the number of runs within the pace bar
-    (:func:`snaketrack.train.pace_table.within_pace_bar`), then the mean ATE (lower is better)."""
+def baseline_ate(run: tuple[str, int], steps: int) -> float:
+    from snaketrack.metrics import ate
+    from snaketrack.train.eval_cli import EvalConfig, make_controller
+    from snaketrack.train.evaluation import run_episode
+
+    track, seed = run
+    tr = run_episode(make_controller("baseline", None, EvalConfig()), track, seed, "authors", steps=steps)
+    return ate(tr.distance, tr.bearing)
+
+
+def score_candidates(
+    candidates: list[Path], cfg: SelectStage, jobs: int, baseline_ates: dict[tuple[str, int], float]
+) -> list[dict]:
+    """:func:`score_candidate` for each file, in order, over `jobs` processes (1: in this one)."""
+    from snaketrack.train.parallel import ordered_map
+
+    return list(ordered_map(partial(score_candidate, cfg=cfg, baseline_ates=baseline_ates), candidates, jobs))
+
+
+def ranking(runs: list[dict], bar: list[dict] = ()) -> dict:
+    """Sort key of a candidate from its pace runs and its `bar` runs: every run kept first, then the number
+    of runs within their bar (the pace bar, :func:`snaketrack.train.pace_table.within_pace_bar`, and issue
+    15's per-run bar, :func:`meets_test_bar`), then the mean ATE ratio to the baseline on the bar runs, then
+    the mean ATE of the pace runs (lower is better)."""
     kept, within = pace_counts(runs)
-    return {"kept": kept, "within_bar": within, "mean_ate": float(np.mean([r["ate"] for r in runs]))}
+    return {
+        "kept": kept + sum(r["kept"] for r in bar),
+        "within_bar": within + sum(r["met"] for r in bar),
+        "mean_ate_ratio": float(np.mean([r["ate_ratio"] for r in bar])) if bar else 0.0,
+        "mean_ate": float(np.mean([r["ate"] for r in runs])),
+    }
+
+
+def ranking_key(score: dict) -> tuple:
+    return (-score["kept"], -score["within_bar"], score["mean_ate_ratio"], score["mean_ate"])
 
 
 def select(recipe: Recipe, run_dir: Path, stages: list[Path], clone: Path | None = None) -> dict:
@@ -419,17 +523,19 @@ def select(recipe: Recipe, run_dir: Path, stages: list[Path], clone: Path | None
         if not onnx.is_file():
             export_onnx(z, onnx)
         candidates.append(onnx)
-    scores = score_candidates(candidates, cfg, recipe.task.workers)
-    order = sorted(
-        range(len(scores)),
-        key=lambda i: (-scores[i]["kept"], -scores[i]["within_bar"], scores[i]["mean_ate"]),
-    )
+    baseline_ates = baseline_bar_ates(cfg, recipe.task.workers, run_dir.parent / BASELINE_CACHE)
+    scores = score_candidates(candidates, cfg, recipe.task.workers, baseline_ates)
+    order = sorted(range(len(scores)), key=lambda i: ranking_key(scores[i]))
     chosen = candidates[order[0]]
     shutil.copyfile(chosen, run_dir / POLICY_FILE)
     (run_dir / "selection.json").write_text(json.dumps({"chosen": str(chosen), "scores": scores}, indent=1))
-    runs = len(cfg.seeds) * len(cfg.paces)
-    return {"outputs": [run_dir / POLICY_FILE, run_dir / "selection.json"], "scoring_steps": runs * cfg.steps * len(candidates),
-            "result": {"chosen": str(chosen), **{k: scores[order[0]][k] for k in ("kept", "within_bar", "mean_ate")},
+    pace_steps = len(cfg.seeds) * len(cfg.paces) * cfg.steps
+    bar_steps = len(cfg.bar_tracks) * len(cfg.bar_seeds) * cfg.bar_steps
+    keys = ("kept", "within_bar", "mean_ate_ratio", "mean_ate")
+    return {"outputs": [run_dir / POLICY_FILE, run_dir / "selection.json"],
+            "scoring_steps": (pace_steps + bar_steps) * len(candidates) + bar_steps,
+            "result": {"chosen": str(chosen), **{k: scores[order[0]][k] for k in keys},
+                       "runs": len(scores[order[0]]["runs"]) + len(scores[order[0]]["bar_runs"]),
                        "candidates": len(candidates)}}  # fmt: skip
 
 
@@ -477,15 +583,22 @@ def validation_in_view(policy: Path, seeds: tuple[int, ...], steps: int) -> dict
     return {"runs": runs, "all_in_view": all(r["kept"] and r["time_in_view"] == 1.0 for r in runs)}
 
 
-def bar_on_test_tracks(report: dict) -> dict:
-    """Per test-track run, the bar of issue 15: kept in view, mean 4.0 +- 0.15 m, std <= 0.25 m, ATE <= 0.4x
-    the baseline's on the same track and seed."""
+def meets_test_bar(kept: bool, time_in_view: float, mean_m: float, std_m: float, ate_ratio: float) -> bool:
+    """Issue 15's bar on one run: the target kept and in view at every step, the mean distance 4.0 +- 0.15 m
+    and its std <= 0.25 m over the run, the ATE <= 0.4x the baseline's on the same track and seed (a NaN
+    ratio, no baseline, fails)."""
     from snaketrack.train.select_policy import (
         BAR_MEAN_TOLERANCE_M,
         TEST_BAR_MAX_ATE_RATIO,
         TEST_BAR_MAX_STD_M,
     )
 
+    return bool(kept and time_in_view == 1.0 and abs(mean_m - DESIRED_DISTANCE_M) <= BAR_MEAN_TOLERANCE_M
+                and std_m <= TEST_BAR_MAX_STD_M and ate_ratio <= TEST_BAR_MAX_ATE_RATIO)  # fmt: skip
+
+
+def bar_on_test_tracks(report: dict) -> dict:
+    """Per test-track run, the bar of issue 15 (:func:`meets_test_bar`)."""
     base = {(r["track"], r["seed"]): r for r in report["runs"] if r["controller"] == "gait_equation"}
     rows = []
     for r in report["runs"]:
@@ -494,8 +607,7 @@ def bar_on_test_tracks(report: dict) -> dict:
         b = base.get((r["track"], r["seed"]))
         ratio = r["ate"] / b["ate"] if b and b["ate"] > 0 else math.nan
         d = r["distance"]
-        met = (not r["target_lost"] and r["time_in_view"] == 1.0 and abs(d["mean"] - 4.0) <= BAR_MEAN_TOLERANCE_M
-               and d["std"] <= TEST_BAR_MAX_STD_M and ratio <= TEST_BAR_MAX_ATE_RATIO)  # fmt: skip
+        met = meets_test_bar(not r["target_lost"], r["time_in_view"], d["mean"], d["std"], ratio)
         rows.append({"track": r["track"], "seed": r["seed"], "mean_m": d["mean"], "std_m": d["std"],
                      "time_in_view": r["time_in_view"], "ate": r["ate"], "baseline_ate": b["ate"] if b else None,
                      "ate_ratio": ratio, "met": bool(met)})  # fmt: skip
@@ -545,9 +657,9 @@ class RecipeArgs:
     """``snaketrack train --recipe NAME``: the whole pipeline, one folder per seed (RUN_DIR/seed_<n>)."""
 
     recipe: str = "default"
-    """Which recipe (each 3M env steps): "default" (the paced teacher; the previous command and the paced
-    speed loop's integral as inputs, 58 observations), "memory" (without the integral, 57), "tuned" (the
-    tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline run here?)."""
+    """Which recipe: "default" (1.75M env steps; the paced teacher, the previous command and the paced speed
+    loop's memory as inputs, 58 observations), "memory" (3M; without the loop's memory, 57), "tuned" (3M;
+    the tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline run here?)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
     seeds: tuple[int, ...] = (1,)

@@ -82,6 +82,39 @@ def test_a_second_run_skips_what_is_done_and_redoes_what_follows_a_missing_outpu
 
 
 @pytest.mark.slow
+def test_a_changed_stage_config_reruns_that_stage_and_those_after_it(smoke_run):
+    from dataclasses import replace
+
+    run_dir, _, _ = smoke_run
+    smoke = RECIPES["smoke"]
+    changed = replace(smoke, select=replace(smoke.select, bar_steps=61))
+    logs: list[str] = []
+    run_recipe(changed, run_dir, seed=3, say=logs.append)
+    assert [ln for ln in logs if "starting" in ln] == [
+        "[select] starting (its config changed)",
+        "[evaluate] starting",
+    ]
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["stages"]["select"]["config"]["select"]["bar_steps"] == 61
+    assert manifest["recipe"]["select"]["bar_steps"] == 61
+    # back to the recipe: select and evaluate run again, the earlier stages stay
+    logs.clear()
+    run_recipe(smoke, run_dir, seed=3, say=logs.append)
+    assert [ln for ln in logs if "starting" in ln] == [
+        "[select] starting (its config changed)",
+        "[evaluate] starting",
+    ]
+    # a manifest from before stages recorded their config: its stages count as made by its recipe
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    for rec in manifest["stages"].values():
+        del rec["config"]
+    (run_dir / "manifest.json").write_text(json.dumps(manifest))
+    logs.clear()
+    run_recipe(smoke, run_dir, seed=3, say=logs.append)
+    assert not [ln for ln in logs if "starting" in ln]
+
+
+@pytest.mark.slow
 def test_a_folder_of_another_seed_or_recipe_is_refused(smoke_run):
     run_dir, _, _ = smoke_run
     with pytest.raises(train_cli.UsageError, match="another recipe or seed"):
@@ -170,8 +203,43 @@ def test_pace_figures_leave_out_the_start_and_the_bars_count_runs():
     assert ranking([fig, far, lost]) == {
         "kept": 2,
         "within_bar": 1,
+        "mean_ate_ratio": 0.0,
         "mean_ate": pytest.approx(np.mean([fig["ate"], far["ate"], lost["ate"]])),
     }
+    # the bar runs count beside the pace runs; their mean ATE ratio breaks a tie before the pace runs' ATE
+    bar = [{"kept": True, "met": True, "ate_ratio": 0.3}, {"kept": True, "met": False, "ate_ratio": 0.5}]
+    assert ranking([fig, far], bar) == {
+        "kept": 4,
+        "within_bar": 2,
+        "mean_ate_ratio": pytest.approx(0.4),
+        "mean_ate": pytest.approx(np.mean([fig["ate"], far["ate"]])),
+    }
+
+
+def test_candidates_rank_by_runs_kept_then_within_their_bar_then_the_ate_ratio():
+    def score(kept, within, ratio, ate):
+        return {"kept": kept, "within_bar": within, "mean_ate_ratio": ratio, "mean_ate": ate}
+
+    scores = [score(56, 50, 0.30, 0.004), score(55, 56, 0.20, 0.003), score(56, 52, 0.35, 0.005),
+              score(56, 52, 0.33, 0.006)]  # fmt: skip
+    assert sorted(range(4), key=lambda i: recipe.ranking_key(scores[i])) == [3, 2, 0, 1]
+
+
+@pytest.mark.parametrize(
+    ("run", "met"),
+    [
+        ((True, 1.0, 4.0, 0.2, 0.39), True),
+        ((True, 1.0, 4.14, 0.25, 0.4), True),
+        ((False, 1.0, 4.0, 0.2, 0.3), False),
+        ((True, 0.99, 4.0, 0.2, 0.3), False),
+        ((True, 1.0, 3.84, 0.2, 0.3), False),
+        ((True, 1.0, 4.0, 0.26, 0.3), False),
+        ((True, 1.0, 4.0, 0.2, 0.41), False),
+        ((True, 1.0, 4.0, 0.2, math.nan), False),
+    ],
+)
+def test_issue_15s_bar_on_one_run(run, met):
+    assert recipe.meets_test_bar(*run) is met
 
 
 def test_test_track_bar_compares_each_run_with_the_baseline_on_the_same_track_and_seed():
@@ -210,9 +278,46 @@ def test_candidates_scored_over_two_processes_score_as_in_one(tmp_path):
     from snaketrack.train.recipe import SelectStage, score_candidates
 
     files = [make_policy_file(tmp_path / f"p{i}.onnx", seed=i) for i in range(3)]
-    cfg = SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=40)
-    serial = score_candidates(files, cfg, jobs=1)
-    spread = score_candidates(files, cfg, jobs=2)
+    cfg = SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=40, bar_tracks=("line", "zigzag"),
+                      bar_seeds=(2001,), bar_steps=40)  # fmt: skip
+    baseline = {("line", 2001): 0.01, ("zigzag", 2001): 0.02}
+    serial = score_candidates(files, cfg, jobs=1, baseline_ates=baseline)
+    spread = score_candidates(files, cfg, jobs=2, baseline_ates=baseline)
     assert [s["policy"] for s in spread] == [str(f) for f in files]
     assert spread == serial
     assert len({s["mean_ate"] for s in serial}) == 3  # three different policies, three different figures
+    for s in serial:
+        assert [(r["track"], r["seed"]) for r in s["bar_runs"]] == [("line", 2001), ("zigzag", 2001)]
+        line, zigzag = s["bar_runs"]
+        assert line["ate_ratio"] == pytest.approx(line["ate"] / 0.01)
+        assert zigzag["ate_ratio"] == pytest.approx(zigzag["ate"] / 0.02)
+        assert s["kept"] == sum(r["kept"] for r in s["runs"] + s["bar_runs"])
+
+
+def test_the_baselines_ate_on_a_bar_run_is_the_eval_reports(tmp_path):
+    """The selection's ratios divide by the baseline's ATE as ``snaketrack eval`` computes it."""
+    from dataclasses import replace
+
+    from snaketrack.metrics import ate
+    from snaketrack.train.eval_cli import EvalConfig, make_controller
+    from snaketrack.train.evaluation import run_episode
+    from snaketrack.train.recipe import SelectStage, baseline_bar_ates
+
+    cfg = SelectStage(bar_tracks=("wave",), bar_seeds=(2001, 2002), bar_steps=50)
+    cache = tmp_path / "baseline.json"
+    ates = baseline_bar_ates(cfg, jobs=1, cache=cache)
+    assert list(ates) == [("wave", 2001), ("wave", 2002)]
+    tr = run_episode(make_controller("baseline", None, EvalConfig()), "wave", 2002, "authors", steps=50)
+    assert ates[("wave", 2002)] == pytest.approx(ate(tr.distance, tr.bearing), rel=1e-12)
+    assert ates[("wave", 2001)] != ates[("wave", 2002)]
+    # a second seed reads the cache: a value written there is what it gets back, and a new run is added
+    data = json.loads(cache.read_text())
+    data["runs"][0]["ate"] = 0.5
+    cache.write_text(json.dumps(data))
+    more = baseline_bar_ates(replace(cfg, bar_seeds=(2001, 2003)), jobs=1, cache=cache)
+    assert more[("wave", 2001)] == 0.5 and ("wave", 2003) in more
+    assert len(json.loads(cache.read_text())["runs"]) == 3
+    # other steps, or an unreadable file: made again
+    assert baseline_bar_ates(replace(cfg, bar_steps=40), jobs=1, cache=cache)[("wave", 2001)] != 0.5
+    cache.write_text("{not json")
+    assert baseline_bar_ates(cfg, jobs=1, cache=cache) == ates
