@@ -9,7 +9,7 @@ Stages, each a function of a frozen config whose result is recorded in RUN_DIR/m
 3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
 4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
 5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks only: random
-   tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar), and the test
+   tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar, 3000 steps as in the pace table), and the test
    tracks' four kinds with seeds 2001-2010 in the test report's protocol (issue 15's per-run bar, against
    the baseline on the same track); the one with the most runs within their bar, then the lowest ATE
    ratio, becomes RUN_DIR/policy.onnx;
@@ -162,7 +162,10 @@ class SelectStage:
     seeds: tuple[int, ...] = (2001, 2002, 2003, 2004)
     """Random tracks of the pace runs: the target at each constant pace in `paces` (m/s), `steps` steps."""
     paces: tuple[float, ...] = PACE_TABLE_SPEEDS
-    steps: int = 1500
+    steps: int = 3000
+    """The pace table's length. At 1500 steps (attempt 12) the selection missed a slow creep towards a
+    standing target: seed 2's file chosen on the bar runs kept 3.75 m after 3000 steps on validation track
+    2002, and 3.79 m on test track 1, outside 4.0 +- 0.2 m."""
     bar_tracks: tuple[str, ...] = ("line", "wave", "zigzag", "random")
     """Track kinds of the bar runs: the test tracks' kinds, on validation seeds `bar_seeds`, in the test
     report's protocol (the authors' pace, `bar_steps` steps), each judged by issue 15's per-run bar against
