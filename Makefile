@@ -35,8 +35,8 @@ bench: $(STAMP)
 # Reproduces the shipped policy snaketrack/policies/default.onnx and its reports. The file is one command,
 # the recipe (train/recipe.py; reports/policy/TRAINING.md, attempt 12), seed 1: 150k DART demonstrations of
 # the paced gait-equation teacher and a behaviour clone of them, 1.0M + 0.5M anchored PPO steps, the clone and
-# every checkpoint scored on validation tracks only, the best exported, and its evaluation (27.7 min alone on
-# this 2-core machine; 1.75M env steps). A run folder that is there is gone on with, stage by stage. The
+# every checkpoint scored on validation tracks only, the best exported, and its evaluation (about 46 min alone
+# on this 2-core machine from an empty folder; 1.75M env steps). A run folder that is there is gone on with, stage by stage. The
 # round-6 file it replaced is reports/policy/round6/policy.onnx (its make policy: commit 9facbe7).
 policy: $(STAMP)
 	$(BIN)/snaketrack train --recipe default --run-dir runs/recipe --seeds 1

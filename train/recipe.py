@@ -9,10 +9,10 @@ Stages, each a function of a frozen config whose result is recorded in RUN_DIR/m
 3. ``self_demos``: demonstrations of the anchored stage's best policy (chosen on its validation track);
 4. ``refined``: PPO resumed from that policy, now anchored to its own demonstrations;
 5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks only: random
-   tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar, 3000 steps as in the pace table), and the test
-   tracks' four kinds with seeds 2001-2010 in the test report's protocol (issue 15's per-run bar, against
-   the baseline on the same track); the one with the most runs within their bar, then the lowest ATE
-   ratio, becomes RUN_DIR/policy.onnx;
+   tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar, 3000 steps
+   as in the pace table), and the test tracks' four kinds with seeds 2001-2010 in the test report's
+   protocol (issue 15's per-run bar, against the baseline on the same track); the one with the most runs
+   within their bar, then the lowest ATE ratio, becomes RUN_DIR/policy.onnx;
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline
    (``snaketrack eval``'s report), on random tracks at each constant pace (the pace table), and in view on
    20 validation tracks.
@@ -265,7 +265,8 @@ RECIPES = {
 """Every recipe has the same stages; ``default`` runs 1.75M env steps, the others 3M (reports/policy/TRAINING.md, attempts 4-12).
 ``default``: the paced teacher (loop 2), and the policy observes its previous command (the rollouts feeding
 back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1
-meets issue 15's bar on all 8 test-track runs, seeds 2 and 3 on 7; the pace table 8 of 8 each; attempt 11
+meets issue 15's bar on all 8 test-track runs and the pace table on 8 of 8; seeds 2 and 3 each miss one run of
+the 16; attempt 11
 was the same with loop 1 and 3.0M steps). ``memory``: the same without the integral, 57 inputs (attempt 9). ``tuned``:
 the tuned baseline as the teacher, 49 inputs (attempt 4, the default until attempt 11). ``smoke``: the same pipeline on a few thousand
 steps, to check that it runs end to end (tests, a new machine); its policy does not track."""

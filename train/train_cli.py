@@ -25,12 +25,13 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): a clone
   of the paced gait-equation teacher (loop 2), anchored PPO stages of 1.0M and 0.5M steps (16 envs over 2
   workers), selection on validation tracks and evaluation, 1.75M env steps, the policy observing its
-  previous command and the paced loop's memory (58 inputs): 27.7 min alone on 2026-12-21, seed 1
-  (TRAINING.md, issue 15, attempt 12); seeds 2 and 3: 39.8 min beside other work and 25.8 min alone.
-  Seed 1's file (the shipped one) met issue 15's bar on all 8 test-track runs (mean 3.99-4.01 m, std
-  0.15-0.18 m, ATE 0.22-0.34x the baseline's) and the pace table on 8 of 8. The selection kept the
-  behaviour clone: PPO did not improve on it. Seeds 2 and 3 met the pace table on 8 of 8 and the bar on 7
-  of 8 test-track runs each, with a PPO checkpoint.
+  previous command and the paced loop's memory (58 inputs): 32.4 min alone on 2026-12-21, seed 1, plus
+  about 14 min the first time for the baseline's validation runs the selection compares with (cached for
+  the other seeds; TRAINING.md, issue 15, attempt 12); seeds 2 and 3: 43.7 min (PPO beside other work) and
+  31.8 min alone. Seed 1's file (the shipped one) met issue 15's bar on all 8 test-track runs (mean
+  3.99-4.01 m, std 0.15-0.18 m, ATE 0.22-0.34x the baseline's) and the pace table on 8 of 8. The selection
+  kept the behaviour clone: PPO did not improve on it. Seeds 2 and 3 each missed one run of 16: seed 2 the
+  pace table on 7 of 8 (a standing target held at 3.79 m), seed 3 the test-track bar on 7 of 8 (ATE 0.42x).
 
 - Earlier recipes, 3.0M env steps each: with the tuned baseline as the teacher and 49 inputs
   (``--recipe tuned``, attempt 4) 74.9 min alone on 2026-12-18, seed 1; its file kept the target in view

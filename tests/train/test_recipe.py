@@ -186,6 +186,11 @@ def test_the_default_recipe_fits_the_3m_step_budget():
 
     in_view = RECIPES["default"].evaluate.in_view_seeds
     assert len(set(in_view)) == 20 and not set(in_view) & REPORT_SEEDS
+    # the selection sees validation tracks only, in the protocols of the reports it is judged by
+    select, evaluate = RECIPES["default"].select, RECIPES["default"].evaluate
+    assert not (set(select.seeds) | set(select.bar_seeds)) & (REPORT_SEEDS | set(evaluate.test_seeds))
+    assert select.bar_tracks == evaluate.tracks and select.bar_steps == evaluate.steps
+    assert select.steps == evaluate.steps and select.paces == evaluate.paces
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
 
 
