@@ -440,7 +440,8 @@ def bar_runs(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[str, int]
         scored = score_controller_bar(lambda: OnnxPolicyController(policy), str(policy), cfg.bar_steps,
                                       cfg.bar_seeds, track, "authors")  # fmt: skip
         for r in scored["per_run"]:
-            ratio = r["ate"] / baseline_ates[(track, r["seed"])]
+            base = baseline_ates[(track, r["seed"])]
+            ratio = r["ate"] / base if base > 0 else math.nan
             rows.append({"track": track, **r, "ate_ratio": ratio,
                          "met": meets_test_bar(r["kept"], r["time_in_view"], r["mean_m"], r["std_m"], ratio)})  # fmt: skip
     return rows
@@ -450,15 +451,17 @@ def baseline_bar_ates(cfg: SelectStage, jobs: int, cache: Path | None = None) ->
     """The tuned baseline's ATE on each bar run (track, seed), as ``snaketrack eval`` runs it (the paper's
     128 x 80 frame: about 10-20 ms a step here, so 40 runs of 3000 steps take minutes). The runs are the
     same for every seed of a recipe, so they are kept in `cache` (JSON) and read back from it when its
-    steps match; runs missing from it are made and added."""
+    protocol, steps, camera and gains match (:func:`baseline_description`); runs missing from it are made
+    and added."""
     from snaketrack.train.parallel import ordered_map
 
     runs = [(track, seed) for track in cfg.bar_tracks for seed in cfg.bar_seeds]
+    made_by = baseline_description(cfg.bar_steps)
     known: dict[tuple[str, int], float] = {}
     if cache is not None and cache.is_file():
         try:
             data = json.loads(cache.read_text())
-            if data.get("steps") == cfg.bar_steps and data.get("protocol") == "authors":
+            if data.get("made_by") == made_by:
                 known = {(r["track"], r["seed"]): float(r["ate"]) for r in data["runs"]}
         except (OSError, ValueError, KeyError, TypeError):
             known = {}  # unreadable: made again and written over
@@ -469,10 +472,18 @@ def baseline_bar_ates(cfg: SelectStage, jobs: int, cache: Path | None = None) ->
     if cache is not None and missing:
         rows = [{"track": t, "seed": s, "ate": a} for (t, s), a in sorted(known.items())]
         tmp = cache.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"controller": "gait_equation", "protocol": "authors", "steps": cfg.bar_steps,
-                                   "runs": rows}, indent=1))  # fmt: skip
+        tmp.write_text(json.dumps({"made_by": made_by, "runs": rows}, indent=1))
         tmp.replace(cache)
     return {run: known[run] for run in runs}
+
+
+def baseline_description(steps: int) -> dict:
+    """What a cached baseline ATE depends on: the protocol, the steps, the baseline's camera and gains."""
+    from snaketrack.controller import GaitParams
+    from snaketrack.train.eval_cli import EvalConfig
+
+    return json.loads(json.dumps({"controller": "gait_equation", "protocol": "authors", "steps": steps,
+                                  "camera": EvalConfig().baseline_camera, "params": asdict(GaitParams())}))  # fmt: skip
 
 
 def baseline_ate(run: tuple[str, int], steps: int) -> float:
@@ -509,6 +520,7 @@ def ranking(runs: list[dict], bar: list[dict] = ()) -> dict:
 
 
 def ranking_key(score: dict) -> tuple:
+    """Sort key of a :func:`ranking` (best first)."""
     return (-score["kept"], -score["within_bar"], score["mean_ate_ratio"], score["mean_ate"])
 
 

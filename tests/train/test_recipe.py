@@ -322,7 +322,13 @@ def test_the_baselines_ate_on_a_bar_run_is_the_eval_reports(tmp_path):
     more = baseline_bar_ates(replace(cfg, bar_seeds=(2001, 2003)), jobs=1, cache=cache)
     assert more[("wave", 2001)] == 0.5 and ("wave", 2003) in more
     assert len(json.loads(cache.read_text())["runs"]) == 3
-    # other steps, or an unreadable file: made again
+    # made with other gains, other steps, or an unreadable file: made again
+    data = json.loads(cache.read_text())
+    data["made_by"]["params"]["steer_kp"] += 0.1
+    cache.write_text(json.dumps(data))
+    assert baseline_bar_ates(cfg, jobs=1, cache=cache) == ates
+    data["runs"][0]["ate"] = 0.5
+    cache.write_text(json.dumps(data))
     assert baseline_bar_ates(replace(cfg, bar_steps=40), jobs=1, cache=cache)[("wave", 2001)] != 0.5
     cache.write_text("{not json")
     assert baseline_bar_ates(cfg, jobs=1, cache=cache) == ates
