@@ -47,10 +47,8 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.cli import UsageError, plain_help
-from snaketrack.task import TASK
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, pace_counts, policy_pace_runs
 
-DESIRED_DISTANCE_M = TASK.desired_distance_m
 MANIFEST = "manifest.json"
 POLICY_FILE = "policy.onnx"
 BASELINE_CACHE = "baseline_bar_ates.json"
@@ -432,13 +430,11 @@ def score_candidate(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[st
 def bar_runs(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[str, int], float]) -> list[dict]:
     """The ONNX `policy` on the selection's bar runs, each with its ATE ratio to the baseline's and whether
     it meets issue 15's per-run bar."""
-    from snaketrack.onnx_policy import OnnxPolicyController
-    from snaketrack.train.select_policy import score_controller_bar
+    from snaketrack.train.select_policy import score_policy_bar
 
     rows = []
     for track in cfg.bar_tracks:
-        scored = score_controller_bar(lambda: OnnxPolicyController(policy), str(policy), cfg.bar_steps,
-                                      cfg.bar_seeds, track, "authors")  # fmt: skip
+        scored = score_policy_bar(policy, cfg.bar_steps, cfg.bar_seeds, track, "authors")
         for r in scored["per_run"]:
             base = baseline_ates[(track, r["seed"])]
             ratio = r["ate"] / base if base > 0 else math.nan
@@ -589,12 +585,9 @@ def validation_in_view(policy: Path, seeds: tuple[int, ...], steps: int) -> dict
     and seeds), the test report's protocol (the authors' pace, `steps` steps): per run the share of steps
     with the target in view, whether the run kept it to the end, and the mean and std of the distance (m);
     ``all_in_view``: every run kept the target in view throughout."""
-    from snaketrack.onnx_policy import OnnxPolicyController
-    from snaketrack.train.select_policy import score_controller_bar
+    from snaketrack.train.select_policy import score_policy_bar
 
-    scored = score_controller_bar(
-        lambda: OnnxPolicyController(policy), str(policy), steps, seeds, "mixed", "authors"
-    )
+    scored = score_policy_bar(policy, steps, seeds, "mixed", "authors")
     runs = [{k: r[k] for k in ("seed", "kept", "time_in_view", "mean_m", "std_m")} for r in scored["per_run"]]
     return {"runs": runs, "all_in_view": all(r["kept"] and r["time_in_view"] == 1.0 for r in runs)}
 
@@ -603,13 +596,14 @@ def meets_test_bar(kept: bool, time_in_view: float, mean_m: float, std_m: float,
     """Issue 15's bar on one run: the target kept and in view at every step, the mean distance 4.0 +- 0.15 m
     and its std <= 0.25 m over the run, the ATE <= 0.4x the baseline's on the same track and seed (a NaN
     ratio, no baseline, fails)."""
+    from snaketrack.metrics import DESIRED_DISTANCE
     from snaketrack.train.select_policy import (
         BAR_MEAN_TOLERANCE_M,
         TEST_BAR_MAX_ATE_RATIO,
         TEST_BAR_MAX_STD_M,
     )
 
-    return bool(kept and time_in_view == 1.0 and abs(mean_m - DESIRED_DISTANCE_M) <= BAR_MEAN_TOLERANCE_M
+    return bool(kept and time_in_view == 1.0 and abs(mean_m - DESIRED_DISTANCE) <= BAR_MEAN_TOLERANCE_M
                 and std_m <= TEST_BAR_MAX_STD_M and ate_ratio <= TEST_BAR_MAX_ATE_RATIO)  # fmt: skip
 
 

@@ -81,13 +81,17 @@ TEST_BAR_MAX_ATE_RATIO = 0.4
 
 
 def score_policy_bar(
-    path: Path, steps: int = 3000, seeds: tuple[int, ...] = VALIDATION_SEEDS, track: str = "mixed"
+    path: Path,
+    steps: int = 3000,
+    seeds: tuple[int, ...] = VALIDATION_SEEDS,
+    track: str = "mixed",
+    pace: str = "constant",
 ) -> dict:
     """The policy bar's measures of one ONNX policy on validation tracks `track` with `seeds`, in the test
-    report's protocol (no randomization, constant pace, `steps` steps): :func:`score_controller_bar`."""
+    report's protocol (no randomization, the target at `pace`, `steps` steps): :func:`score_controller_bar`."""
     from snaketrack.onnx_policy import OnnxPolicyController
 
-    return score_controller_bar(lambda: OnnxPolicyController(path), str(path), steps, seeds, track)
+    return score_controller_bar(lambda: OnnxPolicyController(path), str(path), steps, seeds, track, pace)
 
 
 def score_controller_bar(
