@@ -40,7 +40,7 @@ import functools
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,18 @@ class PolicyInterface:
     hash holds the loop's number, not its gains: a loop, once named here, keeps its gains (a test pins them),
     and a retuned teacher is a new number."""
 
+    wave_deadband_rad: float = 0.0
+    """Joint targets whose shape, their std about their mean across the joints, is below this (rad) are sent
+    as that mean alone: the straight body, bent only by the steering. The paced teacher never commands a
+    wave that small (it halts instead: its smallest moving wave, at ``amplitude_stop`` 0.186 rad, has a std
+    of 0.065-0.12 rad whatever its phase), but a clone of it leaves a residual shape of 0.005-0.008 rad
+    where the teacher is halted, and on wheels that creeps the body in on a standing target (to 3.45 m in
+    3000 steps on validation track 2002). Applied by :meth:`action_to_joint_targets` (the env) and inside
+    the exported ONNX graph (the ONNX runner, the deploy loop). Left out of :meth:`to_dict` when 0."""
+
     def __post_init__(self):
+        if self.wave_deadband_rad < 0:
+            raise ValueError(f"wave_deadband_rad must be >= 0, got {self.wave_deadband_rad!r}")
         if self.loop_integral and not self.previous_command:
             raise ValueError("the loop integral is observed only together with the previous command")
         if self.speed_loop != 1 and not self.loop_integral:
@@ -184,12 +195,18 @@ class PolicyInterface:
         return substeps
 
     def action_to_joint_targets(self, action):
-        """Map raw actions (..., num_joints) to joint targets in radians, clipping to the action range."""
+        """Map raw actions (..., num_joints) to joint targets in radians, clipping to the action range (and
+        with a :attr:`wave_deadband_rad`, sending a shape below it as its mean)."""
         import numpy as np
 
-        return (
+        targets = (
             np.asarray(action, dtype=np.float64).clip(self.action_low, self.action_high) * self.action_scale
         )
+        if self.wave_deadband_rad > 0:
+            mean = targets.mean(axis=-1, keepdims=True)
+            spread = np.sqrt(((targets - mean) ** 2).mean(axis=-1, keepdims=True))
+            targets = np.where(spread < self.wave_deadband_rad, mean, targets)
+        return targets
 
     def joint_targets_to_action(self, targets_rad):
         """The inverse of :meth:`action_to_joint_targets`: joint targets (rad, (..., num_joints)) as raw
@@ -230,6 +247,8 @@ class PolicyInterface:
                 del d[optional]
         if d["speed_loop"] == 1:
             del d["speed_loop"]
+        if not d["wave_deadband_rad"]:
+            del d["wave_deadband_rad"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -258,9 +277,23 @@ LOOP_STATE_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True
 """:data:`COMMAND_MEMORY_INTERFACE` plus the memory of paced loop 2, the integral plus the rate term (58
 observations): what ``train --loop-integral`` trains on now."""
 
+WAVE_DEADBAND_RAD = 0.04
+"""The deadband a new policy with the loop's memory is trained with: half the paced teacher's smallest
+moving shape (0.081 rad std with the recipe's 0.55-rad wave), five times a clone's residual shape."""
+
+DEADBAND_INTERFACE = replace(LOOP_STATE_INTERFACE, wave_deadband_rad=WAVE_DEADBAND_RAD)
+""":data:`LOOP_STATE_INTERFACE` with the :data:`WAVE_DEADBAND_RAD` on its joint targets (58 observations):
+the shipped policy's since attempt 13."""
+
 SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
     i.hash: i
-    for i in (POLICY_INTERFACE, COMMAND_MEMORY_INTERFACE, LOOP_INTEGRAL_INTERFACE, LOOP_STATE_INTERFACE)
+    for i in (
+        POLICY_INTERFACE,
+        COMMAND_MEMORY_INTERFACE,
+        LOOP_INTEGRAL_INTERFACE,
+        LOOP_STATE_INTERFACE,
+        DEADBAND_INTERFACE,
+    )
 }
 """The interfaces this version of the code speaks, by hash: a policy file for one of them runs."""
 
@@ -268,15 +301,27 @@ LATEST_SPEED_LOOP = 2
 """The paced loop a new policy that observes the loop's memory is trained on."""
 
 
-def interface_with(previous_command: bool, loop_integral: bool = False) -> PolicyInterface:
+def interface_with(
+    previous_command: bool, loop_integral: bool = False, wave_deadband_rad: float = 0.0
+) -> PolicyInterface:
     """The supported interface with or without the previous command (and the loop's memory, which comes
-    only with it, from the :data:`LATEST_SPEED_LOOP`) among its observations."""
+    only with it, from the :data:`LATEST_SPEED_LOOP`) among its observations, and with the deadband
+    `wave_deadband_rad` (rad) on its joint targets. Raises ValueError for a combination no supported
+    interface has."""
     wanted = PolicyInterface(
         previous_command=previous_command,
         loop_integral=loop_integral,
         speed_loop=LATEST_SPEED_LOOP if loop_integral else 1,
+        wave_deadband_rad=wave_deadband_rad,
     )
-    return next(i for i in SUPPORTED_INTERFACES.values() if i == wanted)
+    found = next((i for i in SUPPORTED_INTERFACES.values() if i == wanted), None)
+    if found is None:
+        raise ValueError(
+            f"no supported policy interface has previous_command={previous_command}, "
+            f"loop_integral={loop_integral} and wave_deadband_rad={wave_deadband_rad}; the deadband comes "
+            f"with the loop's memory, at {WAVE_DEADBAND_RAD} rad"
+        )
+    return found
 
 
 RETIRED_INTERFACES: dict[str, str] = {

@@ -11,6 +11,7 @@ import pytest
 from snaketrack.controller import PACED_LOOPS, PacedGaitController, PacedLoopIntegral, Sensed
 from snaketrack.interface import (
     COMMAND_MEMORY_INTERFACE,
+    DEADBAND_INTERFACE,
     LOOP_INTEGRAL_INTERFACE,
     LOOP_STATE_INTERFACE,
     POLICY_INTERFACE,
@@ -31,7 +32,8 @@ def test_the_integral_comes_last_and_the_other_interfaces_keep_their_hashes():
     assert I.hash == "e4dfb3fe81f6dd60"  # attempt 11's file
     S = LOOP_STATE_INTERFACE  # noqa: N806
     assert S.obs_size == 58 and S.fields[-1].name == "loop_integral" and S.hash != I.hash
-    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash, I.hash, S.hash}
+    assert set(SUPPORTED_INTERFACES) == {POLICY_INTERFACE.hash, COMMAND_MEMORY_INTERFACE.hash, I.hash, S.hash,
+                                         DEADBAND_INTERFACE.hash}  # fmt: skip
     assert interface_with(True, True) is S and interface_with(True) is COMMAND_MEMORY_INTERFACE
     with pytest.raises(ValueError, match="only together with the previous command"):
         interface_with(False, True)

@@ -361,7 +361,7 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
         def _init_callback(self):
             self._env = validation_env(
                 VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed,
-                interface_with(cfg.previous_command, cfg.loop_integral),
+                interface_with(cfg.previous_command, cfg.loop_integral, cfg.wave_deadband_rad),
             )  # fmt: skip
             self._next = 0
             self._best = None

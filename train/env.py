@@ -114,6 +114,10 @@ class EnvConfig:
     """With ``previous_command``: observe the paced gait's speed-loop memory as well, run on the observed
     row, of the latest loop (:data:`snaketrack.interface.LOOP_STATE_INTERFACE`, 58 observations; an
     `interface` given to the env that observes it already keeps its own loop)."""
+    wave_deadband_rad: float = 0.0
+    """Joint targets whose shape is below this (rad) are sent as their mean
+    (:attr:`snaketrack.interface.PolicyInterface.wave_deadband_rad`); 0: an `interface` given to the env
+    keeps its own."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -167,6 +171,8 @@ class SnakeTrackingEnv(gym.Env):
             interface = replace(interface, previous_command=True)
         if config.loop_integral and not interface.loop_integral:  # refused without the previous command
             interface = replace(interface, loop_integral=True, speed_loop=LATEST_SPEED_LOOP)
+        if config.wave_deadband_rad:
+            interface = replace(interface, wave_deadband_rad=config.wave_deadband_rad)
         self.interface = interface
         self.render_mode = render_mode
         self.robot = SimRobot(config.snake, config.scene, interface)

@@ -83,11 +83,17 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = POLICY_INTER
                 interface.action_high,
                 interface.action_scale,
             )
+            self.deadband = interface.wave_deadband_rad
 
         def forward(self, obs):
             x = torch.clamp((obs - self.mean) * self.inv_std, -self.clip_obs, self.clip_obs)
             mean_action = self.action_net(self.features(x))
-            return torch.clamp(mean_action, self.low, self.high) * self.scale
+            targets = torch.clamp(mean_action, self.low, self.high) * self.scale
+            if self.deadband > 0:  # as PolicyInterface.action_to_joint_targets does
+                mean = targets.mean(dim=-1, keepdim=True)
+                spread = torch.sqrt(((targets - mean) ** 2).mean(dim=-1, keepdim=True))
+                targets = torch.where(spread < self.deadband, mean.expand_as(targets), targets)
+            return targets
 
     return CompletePolicy().eval()
 

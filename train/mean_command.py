@@ -42,8 +42,11 @@ class MeanCommandMemory(VecEnvWrapper):
     policy's clipped mean action. `venv` is a ``VecNormalize`` (or wraps one); attach the policy with
     :meth:`attach` before stepping."""
 
-    def __init__(self, venv, memory_slice: slice, action_low: float, action_high: float):
+    def __init__(self, venv, memory_slice: slice, action_low: float, action_high: float, to_command=None):
+        """`to_command` (raw actions (n_envs, num_joints) -> raw actions): what the env is told of a clipped
+        mean action, when that is not the action itself (the interface's deadband); None: the action."""
         super().__init__(venv)
+        self.to_command = to_command
         self._norm = _vecnormalize_below(venv)
         self.memory_slice = memory_slice
         self.action_low = action_low
@@ -81,7 +84,8 @@ class MeanCommandMemory(VecEnvWrapper):
 
         with torch.no_grad():
             mean = self.policy.get_distribution(self.policy.obs_to_tensor(obs)[0]).mode()
-        return np.clip(mean.cpu().numpy(), self.action_low, self.action_high)
+        clipped = np.clip(mean.cpu().numpy(), self.action_low, self.action_high)
+        return clipped if self.to_command is None else self.to_command(clipped)
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -88,6 +88,12 @@ class TaskSettings:
     row (58 inputs; ``train --loop-integral``; paced loop 2's integral plus rate term since attempt 12,
     loop 1's integral in attempt 11). Behaviour clones of the paced teacher with it held 7 of 8 validation
     pace runs within the bar, against 3 without (reports/policy/TRAINING.md, "Why the clone lags")."""
+    wave_deadband_rad: float = 0.0
+    """With ``loop_integral``: joint targets whose shape (std across the joints) is below this (rad) are sent
+    as their mean (:data:`snaketrack.interface.WAVE_DEADBAND_RAD`; ``train --wave-deadband-rad``). A clone
+    of the 0.55-rad teacher, seed 3, crept in on a standing target to 3.45 m after 3000 steps on validation
+    track 2002 with a residual shape of 0.005-0.008 rad where the teacher was halted; with the deadband it
+    held 4.00 m (reports/policy/TRAINING.md, attempt 13)."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -124,6 +130,15 @@ class CloneStage:
     holds 12 of 16 validation pace runs within the pace bar against 3 of 16
     (``reports/baseline/paced_teacher.md``), but which the 49-input policy copies poorly: attempt 7's file
     (paced, 3.0M env steps) kept 4.81-4.99 m on the test tracks, 0 of 8 pace runs within the bar."""
+    teacher_spatial_freq: float | None = None
+    """The paced teacher's wave (rad between neighbouring joints); None: that of
+    :data:`snaketrack.controller.PACED_GAIT_PARAMS` (0.4708), the teacher of attempt 12, which meets 39 of
+    the selection's 40 bar runs with a worst ATE ratio of 0.403; 0.55 meets 40 with a worst of 0.363
+    (reports/policy/TRAINING.md)."""
+    dagger_rounds: int = 0
+    """DAgger rounds after the first fit (:attr:`snaketrack.train.pretrain.PretrainConfig.dagger_rounds`)."""
+    dagger_samples: int = 50_000
+    """Samples per DAgger round (counted in the budget)."""
 
 
 @dataclass(frozen=True)
@@ -205,7 +220,9 @@ class Recipe:
     @property
     def env_steps(self) -> int:
         """Environment steps that learning simulates: demonstrations and PPO, every stage."""
-        return self.clone.samples + self.anchored.steps + self.self_demos.samples + self.refined.steps
+        c = self.clone
+        return (c.samples + c.dagger_rounds * c.dagger_samples + self.anchored.steps + self.self_demos.samples
+                + self.refined.steps)  # fmt: skip
 
 
 RECIPES = {
@@ -364,6 +381,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
         previous_command=t.previous_command, command_memory=t.command_memory, loop_integral=t.loop_integral,
+        wave_deadband_rad=t.wave_deadband_rad,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),
         freeze_obs_norm=stage.freeze_obs_norm,
         progress_bar=False, **extra,
@@ -381,8 +399,9 @@ def demonstrations(recipe: Recipe, out: Path, seed: int, samples: int, noise: fl
     )  # fmt: skip
     record = pretrain(cfg, fit_clone=fit_clone)
     outputs = [out / "demonstrations.npz"] + ([out / "model.zip"] if fit_clone else [])
-    return {"outputs": outputs, "env_steps": samples, "result": {"collect": record["collect"],
-            "validation_mse": record["validation_mse"]}}  # fmt: skip
+    dagger_steps = sum(r["samples"] for r in record["dagger"])
+    return {"outputs": outputs, "env_steps": samples + dagger_steps, "result": {"collect": record["collect"],
+            "dagger": record["dagger"], "validation_mse": record["validation_mse"]}}  # fmt: skip
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
@@ -637,7 +656,10 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
     c = recipe.clone
     run_stage(manifest, "clone", say, lambda: demonstrations(recipe, clone_dir, seed, c.samples, c.action_noise,
                                                               teacher_cos_power=c.teacher_cos_power,
-                                                              teacher_gait=c.teacher_gait))  # fmt: skip
+                                                              teacher_gait=c.teacher_gait,
+                                                              teacher_spatial_freq=c.teacher_spatial_freq,
+                                                              dagger_rounds=c.dagger_rounds,
+                                                              dagger_samples=c.dagger_samples))  # fmt: skip
     run_stage(manifest, "anchored", say, lambda: ppo(
         recipe, recipe.anchored, anchored_dir, seed + 100, init_policy=str(clone_dir / "model.zip"),
         bc_demonstrations=str(clone_dir / "demonstrations.npz")))  # fmt: skip

@@ -57,7 +57,9 @@ def write_run_config(run_dir: Path, train_config: dict) -> Path:
     """Write ``config.json``: the training config and the policy interface it trains against."""
     path = Path(run_dir) / CONFIG_NAME
     interface = interface_with(
-        bool(train_config.get("previous_command", False)), bool(train_config.get("loop_integral", False))
+        bool(train_config.get("previous_command", False)),
+        bool(train_config.get("loop_integral", False)),
+        float(train_config.get("wave_deadband_rad", 0.0)),
     )
     path.write_text(
         json.dumps(

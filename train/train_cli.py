@@ -172,6 +172,10 @@ class TrainConfig:
     """With --previous-command: also observe the paced gait's speed-loop memory (paced loop 2's integral
     plus rate term), run on the target row (58 observations: snaketrack.interface's LOOP_STATE_INTERFACE),
     the state a clone of the paced teacher cannot carry itself."""
+    wave_deadband_rad: float = 0.0
+    """With --loop-integral: joint targets whose shape (std across the joints) is below this (rad) are sent
+    as their mean, in the env and in the exported file (snaketrack.interface's WAVE_DEADBAND_RAD, 0.04, the
+    one supported value; 0: none)."""
     eval_every: int = 50_000
     """Evaluate the deterministic policy every this many env steps (logged under eval_deterministic/)."""
     checkpoint_every: int = 200_000
@@ -219,7 +223,15 @@ def env_config(cfg: TrainConfig):
         head_speed=cfg.head_speed,
         previous_command=cfg.previous_command,
         loop_integral=cfg.loop_integral,
+        wave_deadband_rad=cfg.wave_deadband_rad,
     )
+
+
+def policy_interface(cfg: TrainConfig):
+    """The :class:`snaketrack.interface.PolicyInterface` that `cfg` trains a policy of."""
+    from snaketrack.interface import interface_with
+
+    return interface_with(cfg.previous_command, cfg.loop_integral, cfg.wave_deadband_rad)
 
 
 def _make_env(env_cfg, rank: int, seed: int):
@@ -367,6 +379,14 @@ def check_config(cfg: TrainConfig) -> None:
         raise UsageError("--command-memory applies only with --previous-command")
     if cfg.loop_integral and not cfg.previous_command:
         raise UsageError("--loop-integral needs --previous-command (the 58-input interface has both)")
+    if cfg.wave_deadband_rad:
+        from snaketrack.interface import WAVE_DEADBAND_RAD
+
+        if not cfg.loop_integral or cfg.wave_deadband_rad != WAVE_DEADBAND_RAD:
+            raise UsageError(
+                f"--wave-deadband-rad is {WAVE_DEADBAND_RAD} (the one supported value) or 0, and needs "
+                f"--loop-integral; got {cfg.wave_deadband_rad}"
+            )
     if cfg.track not in TRACKS:
         raise UsageError(f"unknown --track {cfg.track!r}; known tracks: {', '.join(sorted(TRACKS))}")
     if cfg.pace not in PACES:
@@ -410,9 +430,7 @@ def check_config(cfg: TrainConfig) -> None:
             raise UsageError(f"{option} {value!r}: no such file")
         if cfg.overwrite and path.resolve().is_relative_to(run_dir.resolve()):
             raise UsageError(f"{option} {value!r} lies in --run-dir, which --overwrite would clear")
-    from snaketrack.interface import interface_with
-
-    interface = interface_with(cfg.previous_command, cfg.loop_integral)
+    interface = policy_interface(cfg)
     for option in ("--resume", "--init-policy"):
         if files[option]:
             _check_checkpoint(option, Path(files[option]), interface)
@@ -505,10 +523,8 @@ def train(cfg: TrainConfig, progress_stream=None) -> TrainResult:
         return result
     import json
 
-    from snaketrack.interface import interface_with
-
     best_eval = evaluate_saved(best, cfg.final_eval_seeds, cfg.max_episode_steps, cfg.head_speed,
-                               interface_with(cfg.previous_command, cfg.loop_integral))  # fmt: skip
+                               policy_interface(cfg))  # fmt: skip
     best_eval["checkpoint_steps"] = json.loads((best.parent / "best.json").read_text())["steps"]
     (best.parent / "final_eval.json").write_text(json.dumps(best_eval, indent=1))
     seeds = cfg.final_eval_seeds
@@ -535,13 +551,12 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma, clip_obs=10.0)
         model = new_ppo(cfg, venv)
         if cfg.init_onnx:
-            from snaketrack.interface import interface_with
             from snaketrack.train.onnx_init import load_into, policy_weights
 
             load_into(
                 model,
                 venv,
-                policy_weights(cfg.init_onnx, interface_with(cfg.previous_command, cfg.loop_integral)),
+                policy_weights(cfg.init_onnx, policy_interface(cfg)),
             )
     from snaketrack.train.frozen_norm import set_observation_statistics_frozen
 
@@ -603,11 +618,15 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
 
 def _with_mean_command_memory(cfg: TrainConfig, model, venv):
     """`venv` wrapped so that the rollouts' previous-command input is `model`'s mean action."""
-    from snaketrack.interface import interface_with
     from snaketrack.train.mean_command import MeanCommandMemory
 
-    I = interface_with(cfg.previous_command, cfg.loop_integral)  # noqa: E741 - the interface, as elsewhere
-    wrapped = MeanCommandMemory(venv, I.obs_slice("previous_command"), I.action_low, I.action_high)
+    I = policy_interface(cfg)  # noqa: E741 - the interface, as elsewhere
+    to_command = None
+    if I.wave_deadband_rad:  # the memory holds what the env is told: the deadband's output
+        to_command = lambda mean: I.joint_targets_to_action(I.action_to_joint_targets(mean))  # noqa: E731
+    wrapped = MeanCommandMemory(
+        venv, I.obs_slice("previous_command"), I.action_low, I.action_high, to_command=to_command
+    )
     wrapped.attach(model.policy)
     model.set_env(wrapped)
     return wrapped

@@ -158,3 +158,59 @@ def test_with_the_mean_command_memory_each_sample_holds_the_teachers_previous_cl
         # what PPO's rollouts hold with --command-memory mean, and the deployed policy is told
         np.testing.assert_allclose(episode_obs[1:, 49:], np.clip(episode_labels[:-1], -1.5, 1.5), atol=1e-6)
         assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start, as before
+
+
+def test_the_paced_teachers_spatial_frequency_sets_the_lag_between_joints_of_its_wave():
+    from snaketrack.controller import PACED_GAIT_PARAMS
+    from snaketrack.train.pretrain import teacher_gait
+
+    assert teacher_gait("paced", 1.0).params == PACED_GAIT_PARAMS
+    assert teacher_gait("paced", 1.0, 0.55).params.spatial_freq == 0.55
+    _, default_wave, _ = collect(_config(teacher_gait="paced"))
+    _, wider, _ = collect(_config(teacher_gait="paced", teacher_spatial_freq=0.55))
+    assert np.abs(default_wave - wider).mean() > 1e-3
+
+
+class _ConstantStudent:
+    """A student that always commands the same raw action; counts its calls."""
+
+    def __init__(self, action: np.ndarray):
+        self.action, self.calls = action, 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        return self.action
+
+
+def test_in_a_dagger_rollout_the_student_drives_and_the_halted_teacher_labels():
+    cfg = _config(teacher_gait="paced", dagger_action_noise=0.0)
+    cfg = replace(cfg, train=replace(cfg.train, previous_command=True, command_memory="mean"))
+    student = _ConstantStudent(np.full(8, 0.3))
+    obs, labels, stats = collect(cfg, student=student, samples=100, seed=9)
+    assert student.calls == 100 and stats["samples"] == 100  # the student drove every step
+    assert 0 < stats["halted_samples"] == len(obs) == len(labels) < 100
+    # the halted teacher's command is the steering bias alone: the same angle at every joint, and not the
+    # student's constant command
+    np.testing.assert_allclose(labels, labels[:, :1].repeat(8, axis=1), atol=1e-6)
+    assert np.abs(labels - 0.3).min() > 0.05
+    # the previous-command input holds the student's clean action (after the first step of an episode)
+    assert (np.abs(obs[:, 49:] - 0.3).max(axis=1) < 1e-6).sum() >= len(obs) - 2
+
+
+def test_dagger_needs_the_paced_teacher():
+    with pytest.raises(ValueError, match="paced teacher"):
+        collect(_config(), student=_ConstantStudent(np.zeros(8)), samples=10)
+
+
+def test_a_dagger_round_adds_its_samples_to_the_demonstrations_and_refits(tmp_path):
+    from snaketrack.train.pretrain import pretrain
+
+    cfg = replace(_config(teacher_gait="paced"), run_dir=str(tmp_path), epochs=1, batch_size=64,
+                  dagger_rounds=1, dagger_samples=40)  # fmt: skip
+    record = pretrain(cfg)
+    data = np.load(tmp_path / "demonstrations.npz")
+    halted = record["dagger"][0]["halted_samples"]
+    assert data["obs"].shape[0] == data["actions"].shape[0] == 120 + halted
+    assert [r["samples"] for r in record["dagger"]] == [40] and 0 < halted <= 40
+    assert record["dagger"][0]["label_mse_before"] > 0
+    assert (tmp_path / "model.zip").is_file() and (tmp_path / "vecnormalize.pkl").is_file()

@@ -161,9 +161,15 @@ def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp
                    command_memory=memory.task.command_memory, loop_integral=memory.task.loop_integral)  # fmt: skip
     interface = interface_with(True, memory.task.loop_integral)
     run_dir = tmp_path / "seed_3"
-    run_recipe(replace(smoke, task=task, clone=replace(smoke.clone, teacher_gait=memory.clone.teacher_gait)),
-               run_dir, seed=3, say=lambda _: None)  # fmt: skip
+    clone = replace(smoke.clone, teacher_gait=memory.clone.teacher_gait,
+                    teacher_spatial_freq=memory.clone.teacher_spatial_freq,
+                    dagger_rounds=memory.clone.dagger_rounds, dagger_samples=100)  # fmt: skip
+    data = run_recipe(replace(smoke, task=task, clone=clone), run_dir, seed=3, say=lambda _: None)
     assert memory.clone.teacher_gait == "paced" and memory.task.command_memory == "mean"
+    # the DAgger rounds' samples are demonstrations too, counted in the budget
+    assert data["stages"]["clone"]["env_steps"] == 600 + 100 * memory.clone.dagger_rounds
+    config = json.loads((run_dir / "clone" / "config.json").read_text())["pretrain"]
+    assert config["teacher_spatial_freq"] == memory.clone.teacher_spatial_freq
     for stage in ("anchored", "refined"):
         train = json.loads((run_dir / stage / "config.json").read_text())["train"]
         assert train["previous_command"] is True and train["command_memory"] == "mean"

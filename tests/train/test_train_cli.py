@@ -82,6 +82,14 @@ def fake_checkpoint(tmp_path):
             "unknown --command-memory 'noisy'; known: executed, mean",
         ),
         (["--command-memory", "mean"], "--command-memory applies only with --previous-command"),
+        (
+            ["--wave-deadband-rad", "0.04"],
+            "--wave-deadband-rad is 0.04 (the one supported value) or 0, and needs",
+        ),
+        (
+            ["--previous-command", "--loop-integral", "--wave-deadband-rad", "0.03"],
+            "--wave-deadband-rad is 0.04 (the one supported value) or 0, and needs --loop-integral; got 0.03",
+        ),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message_and_write_nothing(argv, message, tmp_path, capsys):
