@@ -378,12 +378,6 @@ class PacedGaitController(GaitEquationController):
         return self._integral_amplitude
 
     @property
-    def halted(self) -> bool:
-        """Whether the latest tick halted the wave (its targets are then the steering bias alone, whatever
-        the clock: the phase waits at 0)."""
-        return self._amplitude_now == 0.0
-
-    @property
     def memory_amplitude(self) -> float:
         """The part of the amplitude (rad) that the current error does not give: the integral term plus the
         rate term (``amplitude_kd`` x the filtered rate). The amplitude is A0 + kp e + this, clipped."""

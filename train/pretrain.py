@@ -71,21 +71,6 @@ class PretrainConfig:
     teacher_retired_interface: bool = False
     """Let `teacher_policy` be a file of a retired interface (its weights on this interface's inputs): how
     the coverage-row policy was fine-tuned from the red-intensity one (reports/policy/TRAINING.md)."""
-    dagger_rounds: int = 0
-    """Rounds of DAgger after the first fit (the paced teacher only): the clone drives (its mean action plus
-    `dagger_action_noise`), the teacher, run on the same rows, labels each step on which it is halted, and
-    the clone is fitted again on every sample so far. Why: on DART samples alone the clone sees its
-    previous-command input only as the teacher's clean command, so its own small errors there are inputs
-    it never saw, and clones of the 0.55-rad teacher crept towards a standing target (3.36-3.74 m after
-    3000 steps) where the teacher stood still. Why only the halted steps: the halted teacher's command is
-    the steering bias alone, a function of the row's history, but a moving teacher's is a wave at the phase
-    of its own clock, which the clone's rollout does not share. Labelling every step (seed 3, two rounds)
-    made the labels contradict each other (the clone's MSE on its own rollout rose from 0.043 to 0.130
-    after the first refit) and the clone fell 14-18 m behind a moving target (reports/policy/TRAINING.md)."""
-    dagger_samples: int = 50_000
-    """Env steps per DAgger round (the samples kept are the halted ones among them)."""
-    dagger_action_noise: float = 0.05
-    """Std (raw action units) of the noise on the clone's action in the DAgger rollouts."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
 
@@ -162,23 +147,13 @@ class _Expert:
         return self.baseline.act(sensed)
 
 
-def collect(
-    cfg: PretrainConfig, student=None, samples: int | None = None, seed: int | None = None
-) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(observations (N, obs_size), expert raw actions (N, 8), stats) from `samples` env steps (default
-    ``cfg.samples``) of noisy rollouts.
-
-    `student` None: the expert drives, its label plus ``cfg.action_noise`` (DART), and every step is a
-    sample (N = `samples`). Else (observations (obs_size,) -> raw action (8,)) the student drives, its action
-    plus ``cfg.dagger_action_noise``, the previous-command input holds the student's own clean action, and
-    the paced teacher labels the steps on which it is halted (DAgger; N <= `samples`): only there does its
-    command not depend on its own clock (see :attr:`PretrainConfig.dagger_rounds`)."""
+def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(observations (N, obs_size), expert raw actions (N, 8), stats) from noisy expert rollouts."""
     from snaketrack.train.env import SnakeTrackingEnv
     from snaketrack.train.train_cli import env_config
 
     env = SnakeTrackingEnv(env_config(cfg.train))
-    samples = cfg.samples if samples is None else samples
-    rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    rng = np.random.default_rng(cfg.seed)
     scale = POLICY_INTERFACE.action_scale
     # With the previous command observed, the samples' memory input follows the rule PPO's rollouts will
     # use (--train.command-memory): "executed", the action the env executed (the teacher's label plus the
@@ -190,40 +165,31 @@ def collect(
     memory = env.interface.obs_slice("previous_command") if env.interface.previous_command else None
     clean_memory = memory is not None and cfg.train.command_memory == "mean"
     low, high = env.interface.action_low, env.interface.action_high
-    obs_buf = np.empty((samples, env.interface.obs_size), np.float32)
-    act_buf = np.empty((samples, POLICY_INTERFACE.num_joints), np.float32)
+    obs_buf = np.empty((cfg.samples, env.interface.obs_size), np.float32)
+    act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
     expert = _Expert(cfg)
-    if student is not None and not isinstance(expert.baseline, PacedGaitController):
-        raise ValueError("DAgger rounds need the paced teacher (--teacher-gait paced, no --teacher-policy)")
-    n, steps, episodes, lengths = 0, 0, 0, []
-    while steps < samples:
+    n, episodes, lengths = 0, 0, []
+    while n < cfg.samples:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         expert.reset(env)
         for k in range(cfg.train.max_episode_steps):
             sensed = Sensed(k * env.dt, obs[JOINT_POS], obs[JOINT_VEL], float(obs[HEAD_SPEED]), env.last_frame,
                             env.last_mask)  # fmt: skip
             label = expert.act(obs, sensed) / scale
-            if student is None or expert.baseline.halted:
-                obs_buf[n], act_buf[n] = obs, label
-                n += 1
-            steps += 1
-            clean = label if student is None else np.asarray(student(obs), dtype=np.float64)
-            noise = cfg.action_noise if student is None else cfg.dagger_action_noise
-            executed = np.clip(clean + rng.normal(0, noise, label.shape), low, high)
+            obs_buf[n], act_buf[n] = obs, label
+            n += 1
+            executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), low, high)
             obs, _, term, trunc, _ = env.step(executed)
-            if clean_memory:  # what the env is told of the clean action: clipped (and the deadband's output)
+            if clean_memory:  # what the env is told of the clean label: clipped (and the deadband's output)
                 obs[memory] = env.interface.joint_targets_to_action(
-                    env.interface.action_to_joint_targets(clean)
+                    env.interface.action_to_joint_targets(label)
                 )
-            if term or trunc or steps >= samples:
+            if term or trunc or n >= cfg.samples:
                 break
         episodes += 1
         lengths.append(k + 1)
     env.close()
-    stats = {"samples": samples, "episodes": episodes, "mean_episode_steps": float(np.mean(lengths))}
-    if student is not None:
-        stats["halted_samples"] = n
-    return obs_buf[:n], act_buf[:n], stats
+    return obs_buf, act_buf, {"episodes": episodes, "mean_episode_steps": float(np.mean(lengths))}
 
 
 def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
@@ -273,21 +239,6 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     return model, venv, history
 
 
-def clone_actor(model, venv):
-    """The clone's deterministic action: observations (obs_size,) or (N, obs_size) -> raw actions (8,) or
-    (N, 8), unclipped, through the observation normalization `venv` holds."""
-    import torch
-
-    policy = model.policy
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        x = torch.as_tensor(venv.normalize_obs(np.asarray(obs, np.float32)), dtype=torch.float32)
-        with torch.no_grad():
-            return policy.action_net(policy.mlp_extractor.policy_net(x)).numpy()
-
-    return act
-
-
 def pretrain(cfg: PretrainConfig, fit_clone: bool = True) -> dict:
     """Collect `cfg.samples` demonstrations into RUN_DIR/demonstrations.npz and (with `fit_clone`) fit
     the clone into RUN_DIR/model.zip with its vecnormalize.pkl; returns what RUN_DIR/config.json records."""
@@ -296,32 +247,19 @@ def pretrain(cfg: PretrainConfig, fit_clone: bool = True) -> dict:
     t0 = time.time()
     data_path = run_dir / "demonstrations.npz"
     obs, actions, stats = collect(cfg)
+    np.savez_compressed(data_path, obs=obs, actions=actions)
     t1 = time.time()
     print(f"collected {len(obs)} samples in {t1 - t0:.0f} s: {stats}", flush=True)
-    history, dagger = [], []
+    history = []
     if fit_clone:
         model, venv, history = fit(cfg, obs, actions)
-        for k in range(cfg.dagger_rounds):
-            more_obs, more_actions, more = collect(
-                cfg,
-                student=clone_actor(model, venv),
-                samples=cfg.dagger_samples,
-                seed=cfg.seed + 1000 * (k + 1),
-            )
-            obs, actions = np.concatenate([obs, more_obs]), np.concatenate([actions, more_actions])
-            error = (clone_actor(model, venv)(more_obs) - more_actions) ** 2 if len(more_obs) else np.zeros(1)
-            dagger.append({**more, "label_mse_before": float(np.mean(error))})
-            print(f"DAgger round {k + 1}: {more}, the clone's MSE on them {dagger[-1]['label_mse_before']:.5f}",
-                  flush=True)  # fmt: skip
-            model, venv, history = fit(cfg, obs, actions)
         model.save(run_dir / "model.zip")
         venv.save(str(run_dir / "vecnormalize.pkl"))
-    np.savez_compressed(data_path, obs=obs, actions=actions)
     train_cfg = replace(cfg.train, run_dir=str(run_dir))
     interface = policy_interface(cfg.train)
     record = {
         "train": asdict(train_cfg), "pretrain": asdict(cfg), "interface": interface.to_dict(),
-        "interface_hash": interface.hash, "collect": stats, "dagger": dagger, "validation_mse": history,
+        "interface_hash": interface.hash, "collect": stats, "validation_mse": history,
         "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1),
     }  # fmt: skip
     (run_dir / "config.json").write_text(json.dumps(record, indent=2))

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.cli import UsageError, plain_help
+from snaketrack.interface import WAVE_DEADBAND_RAD
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, pace_counts, policy_pace_runs
 
 MANIFEST = "manifest.json"
@@ -135,10 +136,6 @@ class CloneStage:
     :data:`snaketrack.controller.PACED_GAIT_PARAMS` (0.4708), the teacher of attempt 12, which meets 39 of
     the selection's 40 bar runs with a worst ATE ratio of 0.403; 0.55 meets 40 with a worst of 0.363
     (reports/policy/TRAINING.md)."""
-    dagger_rounds: int = 0
-    """DAgger rounds after the first fit (:attr:`snaketrack.train.pretrain.PretrainConfig.dagger_rounds`)."""
-    dagger_samples: int = 50_000
-    """Samples per DAgger round (counted in the budget)."""
 
 
 @dataclass(frozen=True)
@@ -220,16 +217,19 @@ class Recipe:
     @property
     def env_steps(self) -> int:
         """Environment steps that learning simulates: demonstrations and PPO, every stage."""
-        c = self.clone
-        return (c.samples + c.dagger_rounds * c.dagger_samples + self.anchored.steps + self.self_demos.samples
-                + self.refined.steps)  # fmt: skip
+        return self.clone.samples + self.anchored.steps + self.self_demos.samples + self.refined.steps
 
 
 RECIPES = {
     "default": Recipe(
         "default",
-        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
-        clone=CloneStage(teacher_gait="paced", epochs=30),
+        task=TaskSettings(
+            previous_command=True,
+            command_memory="mean",
+            loop_integral=True,
+            wave_deadband_rad=WAVE_DEADBAND_RAD,
+        ),
+        clone=CloneStage(teacher_gait="paced", epochs=30, teacher_spatial_freq=0.55),
         anchored=PPOStage(steps=1_000_000),
         refined=PPOStage(steps=500_000, critic_warmup_steps=0),
     ),
@@ -399,9 +399,8 @@ def demonstrations(recipe: Recipe, out: Path, seed: int, samples: int, noise: fl
     )  # fmt: skip
     record = pretrain(cfg, fit_clone=fit_clone)
     outputs = [out / "demonstrations.npz"] + ([out / "model.zip"] if fit_clone else [])
-    dagger_steps = sum(r["samples"] for r in record["dagger"])
-    return {"outputs": outputs, "env_steps": samples + dagger_steps, "result": {"collect": record["collect"],
-            "dagger": record["dagger"], "validation_mse": record["validation_mse"]}}  # fmt: skip
+    return {"outputs": outputs, "env_steps": samples, "result": {"collect": record["collect"],
+            "validation_mse": record["validation_mse"]}}  # fmt: skip
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
@@ -657,9 +656,7 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
     run_stage(manifest, "clone", say, lambda: demonstrations(recipe, clone_dir, seed, c.samples, c.action_noise,
                                                               teacher_cos_power=c.teacher_cos_power,
                                                               teacher_gait=c.teacher_gait,
-                                                              teacher_spatial_freq=c.teacher_spatial_freq,
-                                                              dagger_rounds=c.dagger_rounds,
-                                                              dagger_samples=c.dagger_samples))  # fmt: skip
+                                                              teacher_spatial_freq=c.teacher_spatial_freq))  # fmt: skip
     run_stage(manifest, "anchored", say, lambda: ppo(
         recipe, recipe.anchored, anchored_dir, seed + 100, init_policy=str(clone_dir / "model.zip"),
         bc_demonstrations=str(clone_dir / "demonstrations.npz")))  # fmt: skip

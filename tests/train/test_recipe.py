@@ -158,16 +158,14 @@ def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp
 
     smoke, memory = RECIPES["smoke"], RECIPES[name]
     task = replace(smoke.task, previous_command=memory.task.previous_command,
-                   command_memory=memory.task.command_memory, loop_integral=memory.task.loop_integral)  # fmt: skip
-    interface = interface_with(True, memory.task.loop_integral)
+                   command_memory=memory.task.command_memory, loop_integral=memory.task.loop_integral,
+                   wave_deadband_rad=memory.task.wave_deadband_rad)  # fmt: skip
+    interface = interface_with(True, memory.task.loop_integral, memory.task.wave_deadband_rad)
     run_dir = tmp_path / "seed_3"
     clone = replace(smoke.clone, teacher_gait=memory.clone.teacher_gait,
-                    teacher_spatial_freq=memory.clone.teacher_spatial_freq,
-                    dagger_rounds=memory.clone.dagger_rounds, dagger_samples=100)  # fmt: skip
-    data = run_recipe(replace(smoke, task=task, clone=clone), run_dir, seed=3, say=lambda _: None)
+                    teacher_spatial_freq=memory.clone.teacher_spatial_freq)  # fmt: skip
+    run_recipe(replace(smoke, task=task, clone=clone), run_dir, seed=3, say=lambda _: None)
     assert memory.clone.teacher_gait == "paced" and memory.task.command_memory == "mean"
-    # the DAgger rounds' samples are demonstrations too, counted in the budget
-    assert data["stages"]["clone"]["env_steps"] == 600 + 100 * memory.clone.dagger_rounds
     config = json.loads((run_dir / "clone" / "config.json").read_text())["pretrain"]
     assert config["teacher_spatial_freq"] == memory.clone.teacher_spatial_freq
     for stage in ("anchored", "refined"):
@@ -188,6 +186,14 @@ def test_the_default_recipe_fits_the_3m_step_budget():
     assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
+    # attempt 13: the 0.55-rad teacher, and the deadband on the joint targets (the shipped file's interface)
+    from snaketrack.interface import DEADBAND_INTERFACE, interface_with
+
+    default = RECIPES["default"]
+    assert default.clone.teacher_spatial_freq == 0.55
+    assert (
+        interface_with(True, default.task.loop_integral, default.task.wave_deadband_rad) is DEADBAND_INTERFACE
+    )
     from snaketrack.train.select_policy import REPORT_SEEDS
 
     in_view = RECIPES["default"].evaluate.in_view_seeds
