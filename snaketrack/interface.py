@@ -29,6 +29,12 @@ loop 1, its integral (:data:`LOOP_INTEGRAL_INTERFACE`), of loop 2, the integral 
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
 
+A policy may also send its joint targets through a deadband (:data:`DEADBAND_INTERFACE`, the shipped file's
+since attempt 13): a shape too small to be a gait is sent as its mean, the straight body bent by the
+steering alone, so that a clone's residual shape does not creep the body in on a standing target. The env
+applies it in :meth:`PolicyInterface.action_to_joint_targets` and the exporter writes it into the ONNX
+graph, so the ONNX runner and the deploy loop run it with the network.
+
 The row was red intensity (redness times light) until interface ``9b51e9948cc61453``; it is now target
 coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`), so policies
 made for the old row are refused (:data:`RETIRED_INTERFACES` says why).
@@ -123,9 +129,12 @@ class PolicyInterface:
     """Joint targets whose shape, their std about their mean across the joints, is below this (rad) are sent
     as that mean alone: the straight body, bent only by the steering. The paced teacher never commands a
     wave that small (it halts instead: its smallest moving wave, at ``amplitude_stop`` 0.186 rad, has a std
-    of 0.065-0.12 rad whatever its phase), but a clone of it leaves a residual shape of 0.005-0.008 rad
-    where the teacher is halted, and on wheels that creeps the body in on a standing target (to 3.45 m in
-    3000 steps on validation track 2002). Applied by :meth:`action_to_joint_targets` (the env) and inside
+    of 0.065-0.124 rad with the 0.4708-rad wave and 0.081-0.127 rad with the 0.55-rad one, whatever its
+    phase), but a clone of it leaves a residual shape of about 0.01 rad
+    where the teacher is halted, and on wheels that creeps the body in on a standing target; the nearer it
+    gets, the further it is from anything it was shown, and the shape grows (seed 3's clone of the 0.55-rad
+    teacher on validation track 2001: 0.010 rad and 3.85 m at step 500, 0.05 rad and 3.07 m at step 3000;
+    with this deadband, 3.97 m). Applied by :meth:`action_to_joint_targets` (the env) and inside
     the exported ONNX graph (the ONNX runner, the deploy loop). Left out of :meth:`to_dict` when 0."""
 
     def __post_init__(self):
@@ -278,8 +287,9 @@ LOOP_STATE_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True
 observations): what ``train --loop-integral`` trains on now."""
 
 WAVE_DEADBAND_RAD = 0.04
-"""The deadband a new policy with the loop's memory is trained with: half the paced teacher's smallest
-moving shape (0.081 rad std with the recipe's 0.55-rad wave), five times a clone's residual shape."""
+"""The deadband a new policy with the loop's memory is trained with (rad): half the paced teacher's
+smallest moving shape (0.081 rad std with the recipe's 0.55-rad wave), four times a clone's residual
+shape where the teacher is halted."""
 
 DEADBAND_INTERFACE = replace(LOOP_STATE_INTERFACE, wave_deadband_rad=WAVE_DEADBAND_RAD)
 """:data:`LOOP_STATE_INTERFACE` with the :data:`WAVE_DEADBAND_RAD` on its joint targets (58 observations):

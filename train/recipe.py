@@ -91,10 +91,11 @@ class TaskSettings:
     pace runs within the bar, against 3 without (reports/policy/TRAINING.md, "Why the clone lags")."""
     wave_deadband_rad: float = 0.0
     """With ``loop_integral``: joint targets whose shape (std across the joints) is below this (rad) are sent
-    as their mean (:data:`snaketrack.interface.WAVE_DEADBAND_RAD`; ``train --wave-deadband-rad``). A clone
-    of the 0.55-rad teacher, seed 3, crept in on a standing target to 3.45 m after 3000 steps on validation
-    track 2002 with a residual shape of 0.005-0.008 rad where the teacher was halted; with the deadband it
-    held 4.00 m (reports/policy/TRAINING.md, attempt 13)."""
+    as their mean (:data:`snaketrack.interface.WAVE_DEADBAND_RAD`; ``train --wave-deadband-rad``). Clones
+    of the 0.55-rad teacher crept in on a standing target where the teacher stood still (seeds 2 and 3: 13
+    and 14 of 16 validation pace runs within the bar, means down to 3.36 m), with a residual shape of about
+    0.01 rad where the teacher was halted; with the deadband the same files met 16 of 16, the standing
+    target held at 3.91-3.99 m (reports/policy/TRAINING.md, attempt 13)."""
     pace: str = "constant"
     """Pace rule: the target keeps its pace whatever the robot does, so falling behind loses it and ends
     the episode. (With the authors' rule, which waits for a robot beyond 6 m, the first attempt's
@@ -223,6 +224,13 @@ class Recipe:
 RECIPES = {
     "default": Recipe(
         "default",
+        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
+        clone=CloneStage(teacher_gait="paced", epochs=30),
+        anchored=PPOStage(steps=1_000_000),
+        refined=PPOStage(steps=500_000, critic_warmup_steps=0),
+    ),
+    "deadband": Recipe(
+        "deadband",
         task=TaskSettings(
             previous_command=True,
             command_memory="mean",
@@ -277,14 +285,17 @@ RECIPES = {
         ),
     ),
 }
-"""Every recipe has the same stages; ``default`` runs 1.75M env steps, the others 3M (reports/policy/TRAINING.md, attempts 4-12).
+"""Every recipe has the same stages; ``default`` and ``deadband`` run 1.75M env steps, the others 3M
+(reports/policy/TRAINING.md, attempts 4-13).
 ``default``: the paced teacher (loop 2), and the policy observes its previous command (the rollouts feeding
-back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1
-meets issue 15's bar on all 8 test-track runs and the pace table on 8 of 8; seeds 2 and 3 each miss one run of
-the 16; attempt 11
-was the same with loop 1 and 3.0M steps). ``memory``: the same without the integral, 57 inputs (attempt 9). ``tuned``:
-the tuned baseline as the teacher, 49 inputs (attempt 4, the default until attempt 11). ``smoke``: the same pipeline on a few thousand
-steps, to check that it runs end to end (tests, a new machine); its policy does not track."""
+back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1,
+the shipped file, meets issue 15's bar on all 8 test-track runs and the pace table on 8 of 8; seeds 2 and 3
+each miss one run of the 16; attempt 11 was the same with loop 1 and 3.0M steps). ``deadband``: the same with
+the teacher's wave at 0.55 rad and the deadband on the joint targets (attempt 13: every seed's file within
+the bar on all 8 test-track runs for seeds 1 and 2, ATE 0.15-0.27x the baseline's; seed 2 the whole bar, seed 1 the pace table on 7 of 8). ``memory``: ``default`` without the
+integral, 57 inputs (attempt 9). ``tuned``: the tuned baseline as the teacher, 49 inputs (attempt 4, the
+default until attempt 11). ``smoke``: the same pipeline on a few thousand steps, to check that it runs end to
+end (tests, a new machine); its policy does not track."""
 
 
 # -- the manifest ----------------------------------------------------------------------------------------
@@ -687,8 +698,10 @@ class RecipeArgs:
 
     recipe: str = "default"
     """Which recipe: "default" (1.75M env steps; the paced teacher, the previous command and the paced speed
-    loop's memory as inputs, 58 observations), "memory" (3M; without the loop's memory, 57), "tuned" (3M;
-    the tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline run here?)."""
+    loop's memory as inputs, 58 observations; the shipped file's), "deadband" (1.75M; the same with a wider
+    teacher wave and the deadband on the joint targets), "memory" (3M; without the loop's memory, 57),
+    "tuned" (3M; the tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline
+    run here?)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""
     seeds: tuple[int, ...] = (1,)

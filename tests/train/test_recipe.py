@@ -6,6 +6,7 @@ holds the default recipe's measured figures)."""
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -83,8 +84,6 @@ def test_a_second_run_skips_what_is_done_and_redoes_what_follows_a_missing_outpu
 
 @pytest.mark.slow
 def test_a_changed_stage_config_reruns_that_stage_and_those_after_it(smoke_run):
-    from dataclasses import replace
-
     run_dir, _, _ = smoke_run
     smoke = RECIPES["smoke"]
     changed = replace(smoke, select=replace(smoke.select, bar_steps=61))
@@ -135,7 +134,10 @@ def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--recipe", "fast"], "unknown --recipe 'fast'; choose one of default, memory, tuned, smoke"),
+        (
+            ["--recipe", "fast"],
+            "unknown --recipe 'fast'; choose one of default, deadband, memory, tuned, smoke",
+        ),
         (["--recipe", "smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
         (["--recipe", "smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
     ],
@@ -146,13 +148,11 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["memory", "default"])
+@pytest.mark.parametrize("name", ["memory", "default", "deadband"])
 def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
     """The ``memory`` and ``default`` recipes' task and teacher on the smoke recipe's sizes: the paced
     teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
     (58 with the loop integral) file."""
-    from dataclasses import replace
-
     from snaketrack.interface import interface_with
     from snaketrack.onnx_policy import OnnxPolicyController
 
@@ -186,14 +186,18 @@ def test_the_default_recipe_fits_the_3m_step_budget():
     assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
-    # attempt 13: the 0.55-rad teacher, and the deadband on the joint targets (the shipped file's interface)
-    from snaketrack.interface import DEADBAND_INTERFACE, interface_with
+    # the shipped file's recipe (attempt 12), and attempt 13's beside it: the 0.55-rad teacher and the deadband
+    from snaketrack.interface import DEADBAND_INTERFACE, LOOP_STATE_INTERFACE, interface_with
 
-    default = RECIPES["default"]
-    assert default.clone.teacher_spatial_freq == 0.55
-    assert (
-        interface_with(True, default.task.loop_integral, default.task.wave_deadband_rad) is DEADBAND_INTERFACE
-    )
+    for name, interface, wave in (
+        ("default", LOOP_STATE_INTERFACE, None),
+        ("deadband", DEADBAND_INTERFACE, 0.55),
+    ):
+        r = RECIPES[name]
+        assert r.clone.teacher_spatial_freq == wave and r.env_steps == RECIPES["default"].env_steps
+        assert interface_with(True, r.task.loop_integral, r.task.wave_deadband_rad) is interface
+        assert replace(r, name="x", task=replace(r.task, wave_deadband_rad=0.0),
+                       clone=replace(r.clone, teacher_spatial_freq=None)) == replace(RECIPES["default"], name="x")  # fmt: skip
     from snaketrack.train.select_policy import REPORT_SEEDS
 
     in_view = RECIPES["default"].evaluate.in_view_seeds
@@ -313,8 +317,6 @@ def test_candidates_scored_over_two_processes_score_as_in_one(tmp_path):
 
 def test_the_baselines_ate_on_a_bar_run_is_the_eval_reports(tmp_path):
     """The selection's ratios divide by the baseline's ATE as ``snaketrack eval`` computes it."""
-    from dataclasses import replace
-
     from snaketrack.metrics import ate
     from snaketrack.train.eval_cli import EvalConfig, make_controller
     from snaketrack.train.evaluation import run_episode
