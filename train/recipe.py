@@ -291,8 +291,8 @@ RECIPES = {
 back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1,
 the shipped file, meets issue 15's bar on all 8 test-track runs and the pace table on 8 of 8; seeds 2 and 3
 each miss one run of the 16; attempt 11 was the same with loop 1 and 3.0M steps). ``deadband``: the same with
-the teacher's wave at 0.55 rad and the deadband on the joint targets (attempt 13: every seed's file within
-the bar on all 8 test-track runs for seeds 1 and 2, ATE 0.15-0.27x the baseline's; seed 2 the whole bar, seed 1 the pace table on 7 of 8). ``memory``: ``default`` without the
+the teacher's wave at 0.55 rad and the deadband on the joint targets (attempt 13: seeds 2 and 3 meet the whole
+bar, seed 1 all but one pace-table run; not shipped, seed 1's file being less robust under randomization). ``memory``: ``default`` without the
 integral, 57 inputs (attempt 9). ``tuned``: the tuned baseline as the teacher, 49 inputs (attempt 4, the
 default until attempt 11). ``smoke``: the same pipeline on a few thousand steps, to check that it runs end to
 end (tests, a new machine); its policy does not track."""

@@ -33,6 +33,13 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
   kept the behaviour clone: PPO did not improve on it. Seeds 2 and 3 each missed one run of 16: seed 2 the
   pace table on 7 of 8 (a standing target held at 3.79 m), seed 3 the test-track bar on 7 of 8 (ATE 0.42x).
 
+- ``--recipe deadband`` (attempt 13; TRAINING.md): the same with the teacher's wave at 0.55 rad and the
+  0.04-rad deadband on the joint targets, 1.75M env steps: seed 1 35.2 min alone on 2026-12-23 (the
+  baseline's validation runs already cached), seed 2 52.2 min beside other work, seed 3 37.9 min. Every
+  seed's file met issue 15's bar on all 8 test-track runs (ATE 0.15-0.32x the baseline's); the pace
+  table on 7, 8 and 8 of 8. Not shipped: seed 1's file kept 19 of 20 randomized tracks (ATE
+  0.0410), the shipped file 20 of 20 (0.0155).
+
 - Earlier recipes, 3.0M env steps each: with the tuned baseline as the teacher and 49 inputs
   (``--recipe tuned``, attempt 4) 74.9 min alone on 2026-12-18, seed 1; its file kept the target in view
   on all four test tracks, mean 4.09-4.22 m, std 0.20-0.37 m, ATE 0.40-0.91x the baseline's, 3 of 8
