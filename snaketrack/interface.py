@@ -217,6 +217,11 @@ class PolicyInterface:
             targets = np.where(spread < self.wave_deadband_rad, mean, targets)
         return targets
 
+    def sent_action(self, action):
+        """The raw action (..., num_joints) that the joint targets of `action` amount to: clipped to the action
+        range and, with a :attr:`wave_deadband_rad`, through it. What a previous-command input holds."""
+        return self.joint_targets_to_action(self.action_to_joint_targets(action))
+
     def joint_targets_to_action(self, targets_rad):
         """The inverse of :meth:`action_to_joint_targets`: joint targets (rad, (..., num_joints)) as raw
         actions, clipped to the action range (what the previous-command input holds)."""

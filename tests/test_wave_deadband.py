@@ -30,6 +30,9 @@ def test_a_shape_below_the_deadband_is_sent_as_its_mean_and_a_wave_unchanged():
     np.testing.assert_allclose(D.action_to_joint_targets(WAVE), WAVE * D.action_scale)
     # without the deadband, the small shape is sent as it is
     np.testing.assert_allclose(LOOP_STATE_INTERFACE.action_to_joint_targets(SMALL), SMALL * D.action_scale)
+    # what a previous-command input holds: the raw action of the targets sent
+    np.testing.assert_allclose(D.sent_action(SMALL), np.full(8, SMALL.mean()))
+    np.testing.assert_allclose(D.sent_action(np.append(WAVE[:7], 2.0)), np.append(WAVE[:7], 1.5))
     # batches: row by row
     both = D.action_to_joint_targets(np.stack([SMALL, WAVE]))
     np.testing.assert_allclose(both, np.stack([small, WAVE * D.action_scale]))
@@ -111,11 +114,8 @@ def test_the_mean_command_memory_holds_what_the_deadband_sends():
             mean = torch.as_tensor(np.tile(self.mean, (len(obs), 1)))
             return type("D", (), {"mode": lambda self: mean})()
 
-    def to_command(m):
-        return D.joint_targets_to_action(D.action_to_joint_targets(m))
-
     wrapper = MeanCommandMemory.__new__(MeanCommandMemory)
-    wrapper.action_low, wrapper.action_high, wrapper.to_command = -1.5, 1.5, to_command
+    wrapper.action_low, wrapper.action_high, wrapper.to_command = -1.5, 1.5, D.sent_action
     wrapper.policy = _Policy(SMALL)
     np.testing.assert_allclose(wrapper._mean_action(np.zeros((2, 58))), np.full((2, 8), SMALL.mean()))
     wrapper.policy = _Policy(WAVE)

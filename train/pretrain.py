@@ -84,9 +84,12 @@ def teacher_gait(name: str, cos_power: float, spatial_freq: float | None = None)
     if name == "tuned":
         return GaitEquationController(replace(GaitParams(), coverage_cos_power=cos_power))
     if name == "paced":
-        if spatial_freq is None:
-            return PacedGaitController()
-        return PacedGaitController(params=replace(PACED_GAIT_PARAMS, spatial_freq=spatial_freq))
+        wave = (
+            PACED_GAIT_PARAMS
+            if spatial_freq is None
+            else replace(PACED_GAIT_PARAMS, spatial_freq=spatial_freq)
+        )
+        return PacedGaitController(params=wave)
     raise ValueError(f"unknown teacher gait {name!r}; choose one of {TEACHER_GAITS}")
 
 
@@ -181,9 +184,7 @@ def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
             executed = np.clip(label + rng.normal(0, cfg.action_noise, label.shape), low, high)
             obs, _, term, trunc, _ = env.step(executed)
             if clean_memory:  # what the env is told of the clean label: clipped (and the deadband's output)
-                obs[memory] = env.interface.joint_targets_to_action(
-                    env.interface.action_to_joint_targets(label)
-                )
+                obs[memory] = env.interface.sent_action(label)
             if term or trunc or n >= cfg.samples:
                 break
         episodes += 1

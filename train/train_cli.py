@@ -628,9 +628,8 @@ def _with_mean_command_memory(cfg: TrainConfig, model, venv):
     from snaketrack.train.mean_command import MeanCommandMemory
 
     I = policy_interface(cfg)  # noqa: E741 - the interface, as elsewhere
-    to_command = None
-    if I.wave_deadband_rad:  # the memory holds what the env is told: the deadband's output
-        to_command = lambda mean: I.joint_targets_to_action(I.action_to_joint_targets(mean))  # noqa: E731
+    # with the deadband, the memory holds what the env is told: the deadband's output
+    to_command = I.sent_action if I.wave_deadband_rad else None
     wrapped = MeanCommandMemory(
         venv, I.obs_slice("previous_command"), I.action_low, I.action_high, to_command=to_command
     )
