@@ -11,8 +11,9 @@ Stages, each a function of a frozen config whose result is recorded in RUN_DIR/m
 5. ``select``: the clone and every checkpoint of the PPO stages scored on validation tracks only: random
    tracks 2001-2004 with the target at constant pace 0, 0.15, 0.3 and 0.45 m/s (the pace bar, 3000 steps
    as in the pace table), and the test tracks' four kinds with seeds 2001-2010 in the test report's
-   protocol (issue 15's per-run bar, against the baseline on the same track); the one with the most runs
-   within their bar, then the lowest ATE ratio, becomes RUN_DIR/policy.onnx;
+   protocol (issue 15's per-run bar, against the baseline on the same track), and for ``default`` a target
+   standing 4 m ahead on 16 more random tracks (2005-2020); the one with the most runs within their bar,
+   then the lowest ATE ratio, becomes RUN_DIR/policy.onnx;
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline
    (``snaketrack eval``'s report), on random tracks at each constant pace (the pace table), and in view on
    20 validation tracks.
@@ -185,6 +186,12 @@ class SelectStage:
     were within the bar on 37 and 39 (ATE up to 0.53x the baseline's), and each missed one test run."""
     bar_seeds: tuple[int, ...] = tuple(range(2001, 2011))
     bar_steps: int = 3000
+    standing_seeds: tuple[int, ...] = ()
+    """More random tracks on which the target stands 4 m ahead (pace 0, `steps` steps), judged by the pace
+    bar with the pace runs. Four standing runs cannot tell a file that holds a standing target from one that
+    rolls in: attempt 13's 27 candidates, on 20 standing validation tracks, held 0-7 of them outside
+    4.0 +- 0.2 m each, and seed 1's chosen file, 4 of 4 on the pace runs (2 of the 20 outside), held 3.59 m
+    on test track 2 (reports/policy/TRAINING.md, attempt 14). Empty: the pace runs only (the ``attempt12`` recipe)."""
 
 
 @dataclass(frozen=True)
@@ -224,13 +231,6 @@ class Recipe:
 RECIPES = {
     "default": Recipe(
         "default",
-        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
-        clone=CloneStage(teacher_gait="paced", epochs=30),
-        anchored=PPOStage(steps=1_000_000),
-        refined=PPOStage(steps=500_000, critic_warmup_steps=0),
-    ),
-    "deadband": Recipe(
-        "deadband",
         task=TaskSettings(
             previous_command=True,
             command_memory="mean",
@@ -238,6 +238,14 @@ RECIPES = {
             wave_deadband_rad=WAVE_DEADBAND_RAD,
         ),
         clone=CloneStage(teacher_gait="paced", epochs=30, teacher_spatial_freq=0.55),
+        anchored=PPOStage(steps=1_000_000),
+        refined=PPOStage(steps=500_000, critic_warmup_steps=0),
+        select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
+    ),
+    "attempt12": Recipe(
+        "attempt12",
+        task=TaskSettings(previous_command=True, command_memory="mean", loop_integral=True),
+        clone=CloneStage(teacher_gait="paced", epochs=30),
         anchored=PPOStage(steps=1_000_000),
         refined=PPOStage(steps=500_000, critic_warmup_steps=0),
     ),
@@ -285,14 +293,16 @@ RECIPES = {
         ),
     ),
 }
-"""Every recipe has the same stages; ``default`` and ``deadband`` run 1.75M env steps, the others 3M
-(reports/policy/TRAINING.md, attempts 4-13).
-``default``: the paced teacher (loop 2), and the policy observes its previous command (the rollouts feeding
-back its mean action) and the paced loop's memory, 58 inputs, with 1.0M + 0.5M PPO steps (attempt 12: seed 1,
-the shipped file, meets issue 15's bar on all 8 test-track runs and the pace table on 8 of 8; seeds 2 and 3
-each miss one run of the 16; attempt 11 was the same with loop 1 and 3.0M steps). ``deadband``: the same with
-the teacher's wave at 0.55 rad and the deadband on the joint targets (attempt 13: seeds 2 and 3 meet the whole
-bar, seed 1 all but one pace-table run; not shipped, seed 1's file being less robust under randomization). ``memory``: ``default`` without the
+"""Every recipe has the same stages; ``default`` and ``attempt12`` run 1.75M env steps, the others 3M
+(reports/policy/TRAINING.md, attempts 4-14).
+``default`` (attempt 14, the shipped file's): the paced teacher (loop 2) with its wave at 0.55 rad; the
+policy observes its previous command (the rollouts feeding back its mean action) and the paced loop's
+memory, 58 inputs, and its joint targets pass a 0.04-rad deadband; 1.0M + 0.5M PPO steps; the selection
+holds a standing target on 20 validation tracks. Seeds 1, 2 and 3 each meet issue 15's whole bar.
+``attempt12``: the shipped file's recipe before it: the teacher's wave at 0.4708 rad, no deadband, four
+standing runs in the selection (seed 1 met the whole bar, seeds 2 and 3 each missed one run of 16;
+attempt 11 was the same with loop 1 and 3.0M steps). Attempt 13 was ``default`` with ``attempt12``'s
+selection (seeds 2 and 3 met the whole bar, seed 1 all but one pace-table run). ``memory``: ``attempt12`` without the
 integral, 57 inputs (attempt 9). ``tuned``: the tuned baseline as the teacher, 49 inputs (attempt 4, the
 default until attempt 11). ``smoke``: the same pipeline on a few thousand steps, to check that it runs end to
 end (tests, a new machine); its policy does not track."""
@@ -452,6 +462,7 @@ def score_candidate(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[st
     """A policy file on the selection's validation runs (the pace runs and the bar runs), ranked by
     :func:`ranking`; `baseline_ates` from :func:`baseline_bar_ates`."""
     runs = policy_pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
+    runs += policy_pace_runs(policy, cfg.standing_seeds, (0.0,), cfg.steps)
     bar = bar_runs(policy, cfg, baseline_ates)
     return {"policy": str(policy), "runs": runs, "bar_runs": bar, **ranking(runs, bar)}
 
@@ -570,7 +581,7 @@ def select(recipe: Recipe, run_dir: Path, stages: list[Path], clone: Path | None
     chosen = candidates[order[0]]
     shutil.copyfile(chosen, run_dir / POLICY_FILE)
     (run_dir / "selection.json").write_text(json.dumps({"chosen": str(chosen), "scores": scores}, indent=1))
-    pace_steps = len(cfg.seeds) * len(cfg.paces) * cfg.steps
+    pace_steps = (len(cfg.seeds) * len(cfg.paces) + len(cfg.standing_seeds)) * cfg.steps
     bar_steps = len(cfg.bar_tracks) * len(cfg.bar_seeds) * cfg.bar_steps
     keys = ("kept", "within_bar", "mean_ate_ratio", "mean_ate")
     return {"outputs": [run_dir / POLICY_FILE, run_dir / "selection.json"],
@@ -698,8 +709,9 @@ class RecipeArgs:
 
     recipe: str = "default"
     """Which recipe: "default" (1.75M env steps; the paced teacher, the previous command and the paced speed
-    loop's memory as inputs, 58 observations; the shipped file's), "deadband" (1.75M; the same with a wider
-    teacher wave and the deadband on the joint targets), "memory" (3M; without the loop's memory, 57),
+    loop's memory as inputs, 58 observations, the deadband on the joint targets; the shipped file's),
+    "attempt12" (1.75M; the same with the narrower teacher wave, no deadband and four standing runs in the
+    selection), "memory" (3M; attempt 12's without the loop's memory, 57),
     "tuned" (3M; the tuned baseline as the teacher, 49) or "smoke" (a few thousand steps: does the pipeline
     run here?)."""
     run_dir: str = "runs/recipe"

@@ -136,7 +136,7 @@ def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
     [
         (
             ["--recipe", "fast"],
-            "unknown --recipe 'fast'; choose one of default, deadband, memory, tuned, smoke",
+            "unknown --recipe 'fast'; choose one of default, attempt12, memory, tuned, smoke",
         ),
         (["--recipe", "smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
         (["--recipe", "smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
@@ -148,9 +148,9 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["memory", "default", "deadband"])
+@pytest.mark.parametrize("name", ["memory", "default", "attempt12"])
 def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
-    """The ``memory`` and ``default`` recipes' task and teacher on the smoke recipe's sizes: the paced
+    """The ``memory``, ``default`` and ``attempt12`` recipes' task and teacher on the smoke recipe's sizes: the paced
     teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
     (58 with the loop integral) file."""
     from snaketrack.interface import interface_with
@@ -186,25 +186,29 @@ def test_the_default_recipe_fits_the_3m_step_budget():
     assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
-    # the shipped file's recipe (attempt 12), and attempt 13's beside it: the 0.55-rad teacher and the deadband
+    # the shipped file's recipe (attempt 14), and attempt 12's beside it: attempt 14 adds the 0.55-rad
+    # teacher, the deadband and the standing runs of the selection
     from snaketrack.interface import DEADBAND_INTERFACE, LOOP_STATE_INTERFACE, interface_with
 
     for name, interface, wave in (
-        ("default", LOOP_STATE_INTERFACE, None),
-        ("deadband", DEADBAND_INTERFACE, 0.55),
+        ("default", DEADBAND_INTERFACE, 0.55),
+        ("attempt12", LOOP_STATE_INTERFACE, None),
     ):
         r = RECIPES[name]
         assert r.clone.teacher_spatial_freq == wave and r.env_steps == RECIPES["default"].env_steps
         assert interface_with(True, r.task.loop_integral, r.task.wave_deadband_rad) is interface
-        assert replace(r, name="x", task=replace(r.task, wave_deadband_rad=0.0),
-                       clone=replace(r.clone, teacher_spatial_freq=None)) == replace(RECIPES["default"], name="x")  # fmt: skip
+    d = RECIPES["default"]
+    assert replace(d, name="attempt12", task=replace(d.task, wave_deadband_rad=0.0),
+                   clone=replace(d.clone, teacher_spatial_freq=None),
+                   select=replace(d.select, standing_seeds=())) == RECIPES["attempt12"]  # fmt: skip
     from snaketrack.train.select_policy import REPORT_SEEDS
 
     in_view = RECIPES["default"].evaluate.in_view_seeds
     assert len(set(in_view)) == 20 and not set(in_view) & REPORT_SEEDS
     # the selection sees validation tracks only, in the protocols of the reports it is judged by
     select, evaluate = RECIPES["default"].select, RECIPES["default"].evaluate
-    assert not (set(select.seeds) | set(select.bar_seeds)) & (REPORT_SEEDS | set(evaluate.test_seeds))
+    validation = set(select.seeds) | set(select.bar_seeds) | set(select.standing_seeds)
+    assert not validation & (REPORT_SEEDS | set(evaluate.test_seeds))
     assert select.bar_tracks == evaluate.tracks and select.bar_steps == evaluate.steps
     assert select.steps == evaluate.steps and select.paces == evaluate.paces
     assert RECIPES["default"].task.target_speed == (0.0, 0.45) and RECIPES["default"].task.stop_share > 0
@@ -346,3 +350,35 @@ def test_the_baselines_ate_on_a_bar_run_is_the_eval_reports(tmp_path):
     assert baseline_bar_ates(replace(cfg, bar_steps=40), jobs=1, cache=cache)[("wave", 2001)] != 0.5
     cache.write_text("{not json")
     assert baseline_bar_ates(cfg, jobs=1, cache=cache) == ates
+
+
+def test_the_standing_runs_join_the_pace_runs_and_their_bar(tmp_path):
+    """``SelectStage.standing_seeds`` adds one run per track with the target standing 4 m ahead, scored as
+    the pace table scores it and counted in the candidate's runs within their bar."""
+    from testkit import make_policy_file
+
+    from snaketrack.train.pace_table import pace_counts, policy_pace_runs
+    from snaketrack.train.recipe import SelectStage, score_candidate
+
+    policy = make_policy_file(tmp_path / "p.onnx", seed=1)
+    cfg = SelectStage(seeds=(2001,), paces=(0.3,), steps=40, bar_tracks=("line",), bar_seeds=(2001,),
+                      bar_steps=40, standing_seeds=(2005, 2006))  # fmt: skip
+    scored = score_candidate(policy, cfg, baseline_ates={("line", 2001): 0.01})
+    assert [(r["seed"], r["pace"]) for r in scored["runs"]] == [(2001, 0.3), (2005, 0.0), (2006, 0.0)]
+    assert scored["runs"][1:] == policy_pace_runs(policy, (2005, 2006), (0.0,), 40)
+    kept, within = pace_counts(scored["runs"])
+    assert scored["kept"] == kept + scored["bar_runs"][0]["kept"]
+    assert scored["within_bar"] == within + scored["bar_runs"][0]["met"]
+    without = score_candidate(policy, replace(cfg, standing_seeds=()), baseline_ates={("line", 2001): 0.01})
+    assert without["runs"] == scored["runs"][:1]
+
+
+def test_the_default_recipe_scores_twenty_standing_tracks():
+    """The ``default`` recipe's selection holds a standing target on 20 validation tracks (2001-2020):
+    four in the pace runs, sixteen more; ``attempt12`` kept the four."""
+    for name, standing in (("default", set(range(2001, 2021))), ("attempt12", {2001, 2002, 2003, 2004})):
+        cfg = RECIPES[name].select
+        assert 0.0 in cfg.paces
+        assert set(cfg.seeds) | set(cfg.standing_seeds) == standing
+        assert not set(cfg.seeds) & set(cfg.standing_seeds)
+        assert not set(cfg.standing_seeds) & {1, 2}  # never the test tracks
