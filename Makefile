@@ -33,11 +33,12 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_env.py
 
 # Reproduces the shipped policy snaketrack/policies/default.onnx and its reports. The file is one command,
-# the recipe (train/recipe.py; reports/policy/TRAINING.md, attempt 12), seed 1: 150k DART demonstrations of
+# the recipe (train/recipe.py; reports/policy/TRAINING.md, attempt 14), seed 1: 150k DART demonstrations of
 # the paced gait-equation teacher and a behaviour clone of them, 1.0M + 0.5M anchored PPO steps, the clone and
-# every checkpoint scored on validation tracks only, the best exported, and its evaluation (about 46 min alone
-# on this 2-core machine from an empty folder; 1.75M env steps). A run folder that is there is gone on with, stage by stage. The
-# round-6 file it replaced is reports/policy/round6/policy.onnx (its make policy: commit 9facbe7).
+# every checkpoint scored on validation tracks only, the best exported (for seed 1 the clone), and its
+# evaluation (about 51 min alone on this 2-core machine from an empty folder; 1.75M env steps). A run folder
+# that is there is gone on with, stage by stage. The attempt-12 file it replaced is
+# reports/policy/recipe12/seed_1/policy.onnx (snaketrack train --recipe attempt12).
 policy: $(STAMP)
 	$(BIN)/snaketrack train --recipe default --run-dir runs/recipe --seeds 1
 	cp runs/recipe/seed_1/policy.onnx snaketrack/policies/default.onnx

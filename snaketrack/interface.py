@@ -29,11 +29,11 @@ loop 1, its integral (:data:`LOOP_INTEGRAL_INTERFACE`), of loop 2, the integral 
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
 
-A policy may also send its joint targets through a deadband (:data:`DEADBAND_INTERFACE`, the shipped file's
-since attempt 13): a shape too small to be a gait is sent as its mean, the straight body bent by the
-steering alone, so that a clone's residual shape does not creep the body in on a standing target. The env
-applies it in :meth:`PolicyInterface.action_to_joint_targets` and the exporter writes it into the ONNX
-graph, so the ONNX runner and the deploy loop run it with the network.
+A policy may also send its joint targets through a deadband (:data:`DEADBAND_INTERFACE`, the recipe's since
+attempt 13 and the shipped file's since attempt 14): a shape too small to be a gait is sent as its mean,
+the straight body bent by the steering alone, so that a clone's residual shape does not creep the body in
+on a standing target. The env applies it in :meth:`PolicyInterface.action_to_joint_targets` and the
+exporter writes it into the ONNX graph, so the ONNX runner and the deploy loop run it with the network.
 
 The row was red intensity (redness times light) until interface ``9b51e9948cc61453``; it is now target
 coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`), so policies
@@ -278,7 +278,7 @@ class PolicyInterface:
 
 
 POLICY_INTERFACE = PolicyInterface()
-"""The interface of the paper's 49 observations: the default (the shipped policy observes LOOP_STATE_INTERFACE)."""
+"""The interface of the paper's 49 observations: the default (the shipped policy observes DEADBAND_INTERFACE)."""
 
 COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
 """:data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""
@@ -298,7 +298,7 @@ shape where the teacher is halted."""
 
 DEADBAND_INTERFACE = replace(LOOP_STATE_INTERFACE, wave_deadband_rad=WAVE_DEADBAND_RAD)
 """:data:`LOOP_STATE_INTERFACE` with the :data:`WAVE_DEADBAND_RAD` on its joint targets (58 observations):
-the shipped policy's since attempt 13."""
+the shipped policy's since attempt 14."""
 
 SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
     i.hash: i

@@ -140,10 +140,15 @@ def test_the_runner_computes_the_integral_from_the_rows_it_is_given(tmp_path):
 
 @pytest.mark.parametrize(
     "path, interface",
-    [("reports/policy/attempt11/policy.onnx", I), ("snaketrack/policies/default.onnx", LOOP_STATE_INTERFACE)],
+    [
+        ("reports/policy/attempt11/policy.onnx", I),
+        ("reports/policy/recipe12/seed_1/policy.onnx", LOOP_STATE_INTERFACE),
+        ("snaketrack/policies/default.onnx", DEADBAND_INTERFACE),
+    ],
 )
 def test_the_committed_loop_files_speak_their_loops_interface_and_act(path, interface):
-    """Attempt 11's file observes loop 1's integral; the shipped one (attempt 12) loop 2's memory."""
+    """Attempt 11's file observes loop 1's integral; attempt 12's loop 2's memory; the shipped one (attempt
+    14) loop 2's memory too, and its joint targets pass the deadband."""
     from snaketrack.onnx_policy import OnnxPolicyController
 
     policy = OnnxPolicyController(path)

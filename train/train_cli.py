@@ -23,22 +23,19 @@ Budgets on this 2-core machine (README "Measured figures", reports/policy/TRAINI
   target at 6 m (TRAINING.md, ppo_plain). Longer runs from scratch were not tried.
 
 - The one-command recipe (``snaketrack train --recipe default``, :mod:`snaketrack.train.recipe`): a clone
-  of the paced gait-equation teacher (loop 2), anchored PPO stages of 1.0M and 0.5M steps (16 envs over 2
-  workers), selection on validation tracks and evaluation, 1.75M env steps, the policy observing its
-  previous command and the paced loop's memory (58 inputs): 32.4 min alone on 2026-12-21, seed 1, plus
-  about 14 min the first time for the baseline's validation runs the selection compares with (cached for
-  the other seeds; TRAINING.md, issue 15, attempt 12); seeds 2 and 3: 43.7 min (PPO beside other work) and
-  31.8 min alone. Seed 1's file (the shipped one) met issue 15's bar on all 8 test-track runs (mean
-  3.99-4.01 m, std 0.15-0.18 m, ATE 0.22-0.34x the baseline's) and the pace table on 8 of 8. The selection
-  kept the behaviour clone: PPO did not improve on it. Seeds 2 and 3 each missed one run of 16: seed 2 the
-  pace table on 7 of 8 (a standing target held at 3.79 m), seed 3 the test-track bar on 7 of 8 (ATE 0.42x).
+  of the paced gait-equation teacher (loop 2, its wave at 0.55 rad), anchored PPO stages of 1.0M and 0.5M
+  steps (16 envs over 2 workers), selection on validation tracks (72 runs a candidate) and evaluation,
+  1.75M env steps; the policy observes its previous command and the paced loop's memory (58 inputs), and
+  its joint targets pass a 0.04-rad deadband. Seeds 1-3 (TRAINING.md, attempt 14; 2026-12-23): 36.9, 56.8
+  (PPO beside other work) and 36.0 min, with the baseline's validation runs that the selection compares
+  with already cached (about 14 min more the first time). **Each seed's file met issue 15's whole bar**:
+  all 8 test-track runs (mean 3.94-4.01 m, std 0.13-0.17 m, ATE 0.16-0.34x the baseline's), the pace
+  table on 8 of 8, 20 of 20 validation tracks in view. Seed 1's is the shipped file (the selection kept
+  its behaviour clone).
 
-- ``--recipe deadband`` (attempt 13; TRAINING.md): the same with the teacher's wave at 0.55 rad and the
-  0.04-rad deadband on the joint targets, 1.75M env steps: seed 1 35.2 min alone on 2026-12-23 (the
-  baseline's validation runs already cached), seed 2 52.2 min beside other work, seed 3 37.9 min. Every
-  seed's file met issue 15's bar on all 8 test-track runs (ATE 0.15-0.32x the baseline's); the pace
-  table on 7, 8 and 8 of 8. Not shipped: seed 1's file kept 19 of 20 randomized tracks (ATE
-  0.0410), the shipped file 20 of 20 (0.0155).
+- ``--recipe attempt12`` (TRAINING.md, attempt 12): the shipped file's recipe before, with the teacher's
+  wave at 0.4708 rad, no deadband and four standing runs in the selection: 32.4 min alone on 2026-12-21,
+  seed 1, whose file met the whole bar; seeds 2 and 3 each missed one run of 16.
 
 - Earlier recipes, 3.0M env steps each: with the tuned baseline as the teacher and 49 inputs
   (``--recipe tuned``, attempt 4) 74.9 min alone on 2026-12-18, seed 1; its file kept the target in view

@@ -233,9 +233,13 @@ def test_help_says_what_budget_gives_what(capsys):
     assert "517-1,100 env steps/s with the 2 default envs alone" in out
     assert "1M steps 15-32 min, the default 3M 45-100 min" in out
     assert "--n-envs 16 --workers 2 --n-steps 128" in out and "713-921 steps/s" in out
-    assert "(58 inputs): 32.4 min alone on 2026-12-21, seed 1" in out
-    assert "met issue 15's bar on all 8 test-track runs" in out and "the pace table on 8 of 8" in out
-    assert "The selection kept the behaviour clone: PPO did not improve on it" in out
+    assert "(58 inputs), and its joint targets pass a 0.04-rad deadband" in out
+    assert "Each seed's file met issue 15's whole bar" in out and "the pace table on 8 of 8" in out
+    assert "Seed 1's is the shipped file (the selection kept its behaviour clone)" in out
+    assert (
+        "--recipe attempt12" in out
+        and "32.4 min alone on 2026-12-21, seed 1, whose file met the whole bar" in out
+    )
     assert "(--recipe tuned, attempt 4) 74.9 min alone on 2026-12-18, seed 1" in out
     assert "With 2.35M env steps it took 44-58 min, and gave worse files" in out
     assert "the pace rule parks the target at 6 m" in out
