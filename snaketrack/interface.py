@@ -278,7 +278,8 @@ class PolicyInterface:
 
 
 POLICY_INTERFACE = PolicyInterface()
-"""The interface of the paper's 49 observations: the default (the shipped policy observes DEADBAND_INTERFACE)."""
+"""The interface of the paper's 49 observations: the default (the shipped policy observes
+DEADBAND_INTERFACE)."""
 
 COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
 """:data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""

@@ -191,7 +191,8 @@ class SelectStage:
     bar with the pace runs. Four standing runs cannot tell a file that holds a standing target from one that
     rolls in: attempt 13's 27 candidates, on 20 standing validation tracks, held 0-7 of them outside
     4.0 +- 0.2 m each, and seed 1's chosen file, 4 of 4 on the pace runs (2 of the 20 outside), held 3.59 m
-    on test track 2 (reports/policy/TRAINING.md, attempt 14). Empty: the pace runs only (the ``attempt12`` recipe)."""
+    on test track 2 (reports/policy/TRAINING.md, attempt 14). Empty: the pace runs only (the ``attempt12``
+    recipe)."""
 
 
 @dataclass(frozen=True)
@@ -302,10 +303,10 @@ holds a standing target on 20 validation tracks. Seeds 1, 2 and 3 each meet issu
 ``attempt12``: the shipped file's recipe before it: the teacher's wave at 0.4708 rad, no deadband, four
 standing runs in the selection (seed 1 met the whole bar, seeds 2 and 3 each missed one run of 16;
 attempt 11 was the same with loop 1 and 3.0M steps). Attempt 13 was ``default`` with ``attempt12``'s
-selection (seeds 2 and 3 met the whole bar, seed 1 all but one pace-table run). ``memory``: ``attempt12`` without the
-integral, 57 inputs (attempt 9). ``tuned``: the tuned baseline as the teacher, 49 inputs (attempt 4, the
-default until attempt 11). ``smoke``: the same pipeline on a few thousand steps, to check that it runs end to
-end (tests, a new machine); its policy does not track."""
+selection (seeds 2 and 3 met the whole bar, seed 1 all but one pace-table run). ``memory``: ``attempt12``
+without the integral, 57 inputs (attempt 9). ``tuned``: the tuned baseline as the teacher, 49 inputs
+(attempt 4, the default until attempt 11). ``smoke``: the same pipeline on a few thousand steps, to check
+that it runs end to end (tests, a new machine); its policy does not track."""
 
 
 # -- the manifest ----------------------------------------------------------------------------------------

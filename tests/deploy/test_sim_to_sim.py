@@ -23,8 +23,8 @@ Measured with the shipped file (attempt 14, 58 inputs: the runner computes its p
 paced loop's memory on both paths, and the graph holds the deadband): env mean over 8 starts 0.00444,
 0.00516, 0.00491 (pooled 0.01451; worst starts 0.00475, 0.00577, 0.00538); deploy 0.00455, 0.00501,
 0.00518 (pooled 0.01474, +1.6%); mean distance within 0.02 m of the env's on each track. With attempt 12's
-file (shipped before it): env pooled 0.01676, deploy 0.01569 (-6.4%). With the round-6 file before that: env pooled
-0.01242, deploy 0.01056 (-15%). With the round-6 file, on 12 tracks (``scripts/sim_to_sim.py``,
+file (shipped before it): env pooled 0.01676, deploy 0.01569 (-6.4%). With the round-6 file before that:
+env pooled 0.01242, deploy 0.01056 (-15%). With the round-6 file, on 12 tracks (``scripts/sim_to_sim.py``,
 reports/policy/sim_to_sim.md), each side averaged over its
 own starts (the env's 8 draws, the loop's 5 ramp lengths), the loop is 15% below the env, where the pooled
 env figure itself moves 8.6% (std) with the starts, and the env from the loop's straight, settled start is

@@ -150,8 +150,8 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["memory", "default", "attempt12"])
 def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
-    """The ``memory``, ``default`` and ``attempt12`` recipes' task and teacher on the smoke recipe's sizes: the paced
-    teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
+    """The ``memory``, ``default`` and ``attempt12`` recipes' task and teacher on the smoke recipe's sizes:
+    the paced teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
     (58 with the loop integral) file."""
     from snaketrack.interface import interface_with
     from snaketrack.onnx_policy import OnnxPolicyController
