@@ -460,8 +460,8 @@ def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int 
 
 
 def score_candidate(policy: Path, cfg: SelectStage, baseline_ates: dict[tuple[str, int], float]) -> dict:
-    """A policy file on the selection's validation runs (the pace runs and the bar runs), ranked by
-    :func:`ranking`; `baseline_ates` from :func:`baseline_bar_ates`."""
+    """A policy file on the selection's validation runs (the pace runs, the standing runs and the bar runs),
+    ranked by :func:`ranking`; `baseline_ates` from :func:`baseline_bar_ates`."""
     runs = policy_pace_runs(policy, cfg.seeds, cfg.paces, cfg.steps)
     runs += policy_pace_runs(policy, cfg.standing_seeds, (0.0,), cfg.steps)
     bar = bar_runs(policy, cfg, baseline_ates)

@@ -376,9 +376,11 @@ def test_the_standing_runs_join_the_pace_runs_and_their_bar(tmp_path):
 def test_the_default_recipe_scores_twenty_standing_tracks():
     """The ``default`` recipe's selection holds a standing target on 20 validation tracks (2001-2020):
     four in the pace runs, sixteen more; ``attempt12`` kept the four."""
+    from snaketrack.train.select_policy import REPORT_SEEDS
+
     for name, standing in (("default", set(range(2001, 2021))), ("attempt12", {2001, 2002, 2003, 2004})):
         cfg = RECIPES[name].select
         assert 0.0 in cfg.paces
         assert set(cfg.seeds) | set(cfg.standing_seeds) == standing
         assert not set(cfg.seeds) & set(cfg.standing_seeds)
-        assert not set(cfg.standing_seeds) & {1, 2}  # never the test tracks
+        assert not set(cfg.standing_seeds) & (REPORT_SEEDS | set(RECIPES[name].evaluate.test_seeds))
