@@ -39,7 +39,7 @@ from snaketrack.calibration_file import (
     now_utc,
     save_calibration,
 )
-from snaketrack.cli import UsageError, plain_help
+from snaketrack.usage import UsageError, plain_help
 
 MAX_OVERLAY_TILES = 16
 """Most frames drawn in the overlay: those that miss the bar or show no target first, then evenly spread."""

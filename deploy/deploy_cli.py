@@ -491,7 +491,7 @@ def _main(argv: list[str] | None, start_up: StartUpInterrupt) -> int:
     import can
 
     from snaketrack.calibration_file import CalibrationFileError
-    from snaketrack.cli import UsageError
+    from snaketrack.usage import UsageError
     from snaketrack.deploy.camera_source import CameraError
     from snaketrack.hardware.servo_errors import ServoError
     from snaketrack.policy_file import PolicyFileError

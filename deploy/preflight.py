@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from snaketrack.cli import UsageError
+from snaketrack.usage import UsageError
 from snaketrack.controller import Sensed
 from snaketrack.interface import POLICY_INTERFACE
 

@@ -7,22 +7,7 @@ Subcommand modules are imported only when run, so the robot-side install (no tor
 from __future__ import annotations
 
 import importlib
-import re
 import sys
-
-
-class UsageError(ValueError):
-    """A command's arguments are wrong; the message says what to do. Each verb exits 2 on it."""
-
-
-def plain_help(doc: str) -> str:
-    """A module docstring as terminal help: its reStructuredText markup removed (``x`` and :mod:`x` become
-    x, a closing "::" becomes ":", "Usage::" becomes "examples:")."""
-    text = re.sub(r":\w+:`~?([^`]+)`", r"\1", doc)
-    text = text.replace("``", "")
-    text = re.sub(r"^([ \t]*)Usage::[ \t]*$", r"\1examples:", text, flags=re.M)
-    return re.sub(r"::[ \t]*$", ":", text, flags=re.M)
-
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "deploy": ("snaketrack.deploy.deploy_cli", "run the control loop on the robot or the simulated robot"),

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from snaketrack import cli
+from snaketrack import cli, usage
 
 MARKUP = re.compile(r"``|::\s*$|:(mod|class|func|meth|attr|data):`", re.M)
 
@@ -25,4 +25,4 @@ def test_help_names_the_verb_and_has_no_markup(argv, capsys):
 
 def test_plain_help_removes_the_markup():
     doc = "Usage::\n\n    snaketrack x\n\nSee :mod:`snaketrack.sim` and ``--seed``; a list::\n"
-    assert cli.plain_help(doc) == "examples:\n\n    snaketrack x\n\nSee snaketrack.sim and --seed; a list:\n"
+    assert usage.plain_help(doc) == "examples:\n\n    snaketrack x\n\nSee snaketrack.sim and --seed; a list:\n"

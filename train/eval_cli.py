@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-from snaketrack.cli import UsageError
+from snaketrack.usage import UsageError
 from snaketrack.policy_file import SHIPPED_POLICY
 from snaketrack.sim.tracks import PACES, TEST_TRACKS, TRACKS
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from snaketrack.cli import plain_help
+from snaketrack.usage import plain_help
 from snaketrack.interface import POLICY_INTERFACE, SUPPORTED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,

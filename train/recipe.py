@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.cli import UsageError, plain_help
+from snaketrack.usage import UsageError, plain_help
 from snaketrack.interface import WAVE_DEADBAND_RAD
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS, pace_bar, pace_counts, policy_pace_runs
 

@@ -65,7 +65,7 @@ from pathlib import Path
 
 import tyro
 
-from snaketrack.cli import UsageError, plain_help
+from snaketrack.usage import UsageError, plain_help
 from snaketrack.task import TASK
 from snaketrack.train.callbacks import (
     InterruptRequest,

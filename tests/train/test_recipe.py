@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from snaketrack.train import recipe, train_cli
+from snaketrack.usage import UsageError
 from snaketrack.train.pace_table import pace_bar, pace_figures
 from snaketrack.train.recipe import RECIPES, bar_on_test_tracks, ranking, run_recipe
 
@@ -116,9 +117,9 @@ def test_a_changed_stage_config_reruns_that_stage_and_those_after_it(smoke_run):
 @pytest.mark.slow
 def test_a_folder_of_another_seed_or_recipe_is_refused(smoke_run):
     run_dir, _, _ = smoke_run
-    with pytest.raises(train_cli.UsageError, match="another recipe or seed"):
+    with pytest.raises(UsageError, match="another recipe or seed"):
         run_recipe(RECIPES["smoke"], run_dir, seed=4)
-    with pytest.raises(train_cli.UsageError, match="another recipe or seed"):
+    with pytest.raises(UsageError, match="another recipe or seed"):
         run_recipe(RECIPES["default"], run_dir, seed=3)
 
 
