@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from snaketrack.hardware.servo_errors import InvalidCommand
+
 log = logging.getLogger(__name__)
 
 FIELDS = ("kp", "kd", "velocity_rad_s", "torque_nm")
@@ -73,28 +75,52 @@ class CommandLimits:
         """All clamps counted so far."""
         return sum(self.counts.values())
 
-    def apply(self, **fields: np.ndarray | None) -> dict[str, np.ndarray | None]:
-        """``fields`` (any of :data:`FIELDS`; None passes through) with every value limited. NaN/inf are
-        left for ``ServoBus.cycle`` to refuse (nothing is sent)."""
+    def check(self, **fields: np.ndarray | None) -> dict[str, np.ndarray | None]:
+        """``fields`` as float arrays, unchanged; raises :class:`InvalidCommand` (naming the field and the
+        joints) for an unknown field, a wrong shape or a NaN/inf value. Counts and logs nothing: a refused
+        command leaves no trace in any state."""
         out: dict[str, np.ndarray | None] = {}
-        events: list[ClampEvent] = []
         for name, values in fields.items():
             if name not in self.limits:
                 raise KeyError(f"unknown command field {name!r}; limited fields: {FIELDS}")
             if values is None:
                 out[name] = None
                 continue
-            a = np.asarray(values, dtype=float)
-            limit = self.limits[name]
-            if a.shape != limit.shape:
-                out[name] = a  # the bus raises InvalidCommand with the joint order
+            n = len(self.joint_names)
+            try:
+                a = np.asarray(values, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InvalidCommand(f"{name} must be {n} numbers in joint order: {exc}") from exc
+            if a.shape != (n,):
+                raise InvalidCommand(
+                    f"{name} must have shape ({n},) in joint order {self.joint_names}, got {a.shape}; "
+                    f"nothing was sent"
+                )
+            finite = np.isfinite(a)
+            if not finite.all():
+                bad = [j for j, ok in zip(self.joint_names, finite, strict=True) if not ok]
+                raise InvalidCommand(
+                    f"{name} is NaN or inf for {', '.join(bad)}; nothing was sent", joint=bad[0]
+                )
+            out[name] = a
+        return out
+
+    def apply(self, **fields: np.ndarray | None) -> dict[str, np.ndarray | None]:
+        """``fields`` (any of :data:`FIELDS`; None passes through) with every value limited. Raises
+        :class:`InvalidCommand` as :meth:`check` does, before anything is counted."""
+        checked = self.check(**fields)
+        out: dict[str, np.ndarray | None] = {}
+        events: list[ClampEvent] = []
+        for name, a in checked.items():
+            if a is None:
+                out[name] = None
                 continue
+            limit = self.limits[name]
             low = np.zeros_like(limit) if name in ("kp", "kd") else -limit
             clamped = np.clip(a, low, limit)
-            changed = np.isfinite(a) & (clamped != a)
-            for i in np.flatnonzero(changed):
+            for i in np.flatnonzero(clamped != a):
                 events.append(ClampEvent(self.joint_names[i], name, float(a[i]), float(clamped[i])))
-            out[name] = np.where(np.isfinite(a), clamped, a)
+            out[name] = clamped
         for e in events:
             self.counts[e.field] += 1
             key = (e.joint, e.field)

@@ -30,7 +30,9 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from types import FrameType
+from typing import NoReturn
 
 import numpy as np
 
@@ -92,8 +94,17 @@ class TargetFilter:
         self._invalid_ticks[:] = 0
 
     def apply(self, targets_rad: np.ndarray) -> np.ndarray:
-        """The safe targets (rad) for this tick. Raises :class:`InvalidCommand` for a wrong shape, or when a
-        joint's target has been NaN/inf for more than ``max_invalid_ticks`` ticks in a row."""
+        """The safe targets (rad) for this tick, taken as sent (:meth:`propose` then :meth:`commit`).
+        Raises :class:`InvalidCommand` for a wrong shape, or when a joint's target has been NaN/inf for more
+        than ``max_invalid_ticks`` ticks in a row."""
+        step = self.propose(targets_rad)
+        self.commit(step)
+        return step.targets_rad.copy()
+
+    def propose(self, targets_rad: np.ndarray) -> FilterStep:
+        """What :meth:`apply` would send this tick, without changing the filter: nothing moves until
+        :meth:`commit`, so a command refused after this (nothing sent) leaves the rate limiter and the
+        NaN counts as they were. Raises as :meth:`apply` does."""
         if self._previous is None:
             raise ServoError("TargetFilter.apply() before reset(): start from the measured positions")
         try:
@@ -103,13 +114,10 @@ class TargetFilter:
         if t.shape != self._previous.shape:
             raise InvalidCommand(f"targets must have shape {self._previous.shape}, got {t.shape}")
         bad = ~np.isfinite(t)
-        self.last_invalid = bad
-        self._invalid_ticks = np.where(bad, self._invalid_ticks + 1, 0)
-        if (self._invalid_ticks > self.max_invalid_ticks).any():
+        invalid_ticks = np.where(bad, self._invalid_ticks + 1, 0)
+        if (invalid_ticks > self.max_invalid_ticks).any():
             names = [
-                n
-                for n, c in zip(self.joint_names, self._invalid_ticks, strict=True)
-                if c > self.max_invalid_ticks
+                n for n, c in zip(self.joint_names, invalid_ticks, strict=True) if c > self.max_invalid_ticks
             ]
             raise InvalidCommand(
                 f"targets NaN/inf for more than {self.max_invalid_ticks} ticks in a row: {', '.join(names)}",
@@ -118,8 +126,25 @@ class TargetFilter:
         t = np.where(bad, self._previous, t)
         t = np.clip(t, self.lower_rad, self.upper_rad)
         t = self._previous + np.clip(t - self._previous, -self.max_step_rad, self.max_step_rad)
-        self._previous = t
-        return t.copy()
+        return FilterStep(t, bad, invalid_ticks)
+
+    def commit(self, step: FilterStep) -> None:
+        """Take ``step`` (from :meth:`propose`) as sent: it becomes the previous target."""
+        self._previous = step.targets_rad.copy()
+        self._invalid_ticks = step.invalid_ticks.copy()
+        self.last_invalid = step.invalid.copy()
+
+
+@dataclass(frozen=True)
+class FilterStep:
+    """One tick of :class:`TargetFilter`, proposed and not yet sent. Arrays: shape (num_joints,)."""
+
+    targets_rad: np.ndarray
+    """The safe targets (rad)."""
+    invalid: np.ndarray
+    """Where the requested target was NaN/inf (bool; the previous target is held there)."""
+    invalid_ticks: np.ndarray
+    """Ticks in a row each joint's target has been NaN/inf, this one included."""
 
 
 class SafetyGuard:
@@ -218,19 +243,25 @@ class SafetyGuard:
         gains and feed-forwards (kp N m/rad, kd N m s/rad, velocity rad/s, torque N m; shape (num_joints,);
         None: the config's gains, no feed-forward) to each joint's limits, exchange, check. On a fault, stale
         feedback, a send error, a failed feedback check or persistent NaN targets the torque goes off, the
-        stop latches, and the error is raised."""
+        stop latches, and the error is raised.
+
+        A command refused with :class:`InvalidCommand` (a NaN/inf or wrongly shaped gain or feed-forward:
+        nothing is sent) changes none of the guard's state: the rate limiter, the NaN counts, the clamp
+        counts and the host watchdog are as they were before the call."""
         self._check_estop()
-        self._last_cycle = self._clock()
+        fields = self.limits.check(kp=kp, kd=kd, velocity_rad_s=velocity_rad_s, torque_nm=torque_nm)
         try:
-            safe = self.filter.apply(targets_rad)
+            step = self.filter.propose(targets_rad)
         except InvalidCommand as exc:
             self._trip(exc)
-        limited = self.limits.apply(kp=kp, kd=kd, velocity_rad_s=velocity_rad_s, torque_nm=torque_nm)
+        limited = self.limits.apply(**fields)
+        self._last_cycle = self._clock()
         try:
-            fb = self.bus.cycle(safe, timeout=timeout, **limited)
+            fb = self.bus.cycle(step.targets_rad, timeout=timeout, **limited)
         except NotEnabled:
             self._check_estop()  # disabled by the watchdog thread since the check above: say so
             raise
+        self.filter.commit(step)
         self._last_cycle = self._clock()
         self._check_estop()  # the watchdog thread may have stopped us during the exchange
         self._check_feedback(fb)
@@ -293,7 +324,7 @@ class SafetyGuard:
                 f"Fix the cause, then reset_estop() and enable()"
             )
 
-    def _trip(self, error: ServoError) -> None:
+    def _trip(self, error: ServoError) -> NoReturn:
         self.estop(f"{type(error).__name__}: {error}")
         raise error
 

@@ -13,6 +13,7 @@ from snaketrack.hardware.command_limits import CommandLimits
 from snaketrack.hardware.safety import SafetyGuard
 from snaketrack.hardware.servo_bus import ServoBus
 from snaketrack.hardware.servo_config import ServoConfig, load_servo_config
+from snaketrack.hardware.servo_errors import InvalidCommand
 from snaketrack.hardware.sim_servos import SimServos
 
 DM8009 = mit.SERVO_MODELS["DM8009"]
@@ -49,10 +50,14 @@ def test_limits_clamp_each_field_and_count(caplog) -> None:
     assert [(e.joint, e.field) for e in limits.last_events] == [("a", "kp")]
 
 
-def test_non_finite_values_are_left_for_the_bus_to_refuse() -> None:
-    limits = CommandLimits(("a",), [50.0], [2.0], [8.0], [20.0])
-    out = limits.apply(kp=np.array([np.nan]), kd=None, velocity_rad_s=None, torque_nm=None)
-    assert np.isnan(out["kp"][0]) and limits.total == 0
+def test_non_finite_values_are_refused_before_anything_is_counted() -> None:
+    limits = CommandLimits(("a", "b"), [50.0, 50.0], [2.0, 2.0], [8.0, 8.0], [20.0, 20.0])
+    with pytest.raises(InvalidCommand, match="torque_nm is NaN or inf for b"):
+        # kp is beyond its limit on joint a: a refused command must not count that clamp either
+        limits.apply(kp=np.array([1e4, 1.0]), torque_nm=np.array([0.0, np.inf]))
+    with pytest.raises(InvalidCommand, match=r"kd must have shape \(2,\)"):
+        limits.apply(kd=np.array([1.0]))
+    assert limits.total == 0 and limits.last_events == ()
 
 
 def test_the_issue_command_goes_out_at_the_configured_limits(config: ServoConfig, caplog) -> None:

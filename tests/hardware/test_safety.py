@@ -189,3 +189,66 @@ def test_an_unconfirmed_torque_off_is_sent_again_on_exit(config: ServoConfig) ->
         guard.shutdown()  # tries again: j4 never confirmed
         assert bus.stats.frames_sent == sent + 8
         assert not any(sim.is_enabled(i) for i in sim.can_ids)
+
+
+def _wire_positions(path, config: ServoConfig) -> list[np.ndarray]:
+    """The joint-space targets of every full tick of command frames in the CAN log at ``path`` (rad)."""
+    import can
+
+    by_id = {j.can_id: j for j in config.joints}
+    ticks, current = [], {}
+    for msg in can.LogReader(path):
+        joint = by_id.get(msg.arbitration_id)
+        if msg.is_rx or joint is None or mit.classify_frame(bytes(msg.data)) is not mit.FrameKind.COMMAND:
+            continue
+        cmd = mit.decode_command(bytes(msg.data), joint.model)
+        current[joint.name] = joint.sign * (cmd.position - joint.offset_rad)
+        if len(current) == config.num_joints:
+            ticks.append(np.array([current[n] for n in config.joint_names]))
+            current = {}
+    return ticks
+
+
+@pytest.mark.parametrize("field", ["kp", "kd", "velocity_rad_s", "torque_nm"])
+def test_a_refused_command_moves_no_state(config: ServoConfig, tmp_path, field: str) -> None:
+    # 20 calls refused for a NaN/inf gain or feed-forward, then one accepted tick: the accepted tick moves
+    # each joint at most max_step_rad on the wire (it moved one from -0.0002 to 1.0496 rad, 0.05 allowed).
+    cfg = config.replace(safety={"max_step_rad": 0.05})
+    path = tmp_path / "wire.log"
+    with SimServos(cfg), ServoBus(cfg, log_path=path) as bus:
+        guard = SafetyGuard(bus, handle_signals=False, watchdog=False)
+        start = guard.enable().position_rad.copy()
+        before = guard.filter.previous
+        bad = np.full(8, 1.0)
+        bad[2] = np.nan if field in ("kp", "kd") else np.inf
+        over = np.full(8, 1e4)  # beyond every limit: a clamp a refused command must not count
+        for _ in range(20):
+            with pytest.raises(InvalidCommand, match=f"{field} is NaN or inf for j3; nothing was sent"):
+                guard.cycle(np.full(8, 1.05), **{field: bad}, **({"kp": over} if field != "kp" else {}))
+        assert np.array_equal(guard.filter.previous, before)
+        assert guard.clamp_counts == {} and guard.filter.last_invalid.tolist() == [False] * 8
+        guard.cycle(np.full(8, 1.05))
+        guard.shutdown()
+    wire = _wire_positions(path, cfg)
+    step = np.abs(wire[-1] - np.clip(start, cfg.lower_rad, cfg.upper_rad))
+    assert len(wire) == 1 and step.max() <= 0.05 + 2 * cfg.joints[0].model.position.resolution
+
+
+def test_refused_commands_do_not_feed_the_host_watchdog(config: ServoConfig) -> None:
+    import time
+
+    cfg = config.replace(safety={"host_watchdog_s": 0.3})
+    now = [0.0]  # the guard's clock (s), moved by hand: 20 refused calls over 1 s
+    with SimServos(cfg) as sim, ServoBus(cfg) as bus:
+        guard = SafetyGuard(bus, handle_signals=False, clock=lambda: now[0])
+        guard.enable()
+        for _ in range(20):
+            now[0] += 0.05
+            with pytest.raises((InvalidCommand, EmergencyStop)):
+                guard.cycle(np.zeros(8), kd=np.full(8, np.nan))
+        give_up = time.monotonic() + 5.0
+        while not guard.estopped and time.monotonic() < give_up:
+            time.sleep(0.01)
+        assert guard.estopped and guard.estop_reason.startswith("host watchdog: no cycle() for")
+        assert not any(sim.is_enabled(i) for i in sim.can_ids)
+        guard.shutdown()
