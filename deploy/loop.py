@@ -13,7 +13,8 @@ Sequence (:meth:`DeployLoop.run`):
 4. **run**: every ``period_s`` (POLICY_INTERFACE.control_period_s): read the camera, build
    :class:`~snaketrack.controller.Sensed` from the last servo feedback and the head-speed source, ask the
    controller (or, while the target is lost, the search gait of :mod:`snaketrack.deploy.search`), check its
-   output is finite, send it through the safety guard, log the tick;
+   output is finite, send it through the safety guard, log the tick, then (in the slack before the next
+   tick) let the guard re-read a scaling register (:meth:`SafetyGuard.check_registers`);
 5. **stop**, on every exit path: hold the measured pose for ``hold_ticks``
    ticks (``stop_mode="hold"``, only when the bus is still healthy) or go limp at once (``"limp"``), then
    torque off; the reason is logged to the recording's /faults and returned in the summary. *Normal* stops
@@ -387,6 +388,8 @@ class DeployLoop:
                 log_s = time.perf_counter() - t_bus  # charged to the next tick's compute
             if self.sim is not None:
                 self._track(world)
+            # In the slack before the next tick: a Damiao scaling register changed mid-run stops the run.
+            self.guard.check_registers()
             st.ticks += 1
             run_k += 1
             self._k += 1

@@ -8,7 +8,8 @@
   of motor mode, stale replies: more than ``max_missed_replies`` exchanges in a row without a valid reply,
   and a generous wall-clock backstop, ``max_reply_age_s``; send errors, and
   :mod:`~snaketrack.hardware.feedback_checks`: position beyond the limits, torque held at its limit,
-  temperature), keeps a host watchdog thread that turns the
+  temperature), re-reads the Damiao scaling registers between ticks (:meth:`SafetyGuard.check_registers`,
+  :mod:`~snaketrack.hardware.register_watch`), keeps a host watchdog thread that turns the
   torque off when the control loop stops calling ``cycle()``, latches an emergency stop, and turns the
   torque off on every exit path: leaving the with-block normally or by exception, Ctrl-C (SIGINT), SIGTERM,
   and interpreter exit (``ServoBus`` registers its shutdown with ``atexit``).
@@ -39,6 +40,7 @@ import numpy as np
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.command_limits import CommandLimits
 from snaketrack.hardware.feedback_checks import FeedbackMonitor
+from snaketrack.hardware.register_watch import ScalingWatch
 from snaketrack.hardware.servo_bus import Feedback, ServoBus
 from snaketrack.hardware.servo_config import SafetyConfig
 from snaketrack.hardware.servo_errors import (
@@ -48,6 +50,7 @@ from snaketrack.hardware.servo_errors import (
     NotEnabled,
     ServoError,
     ServoFault,
+    ServoTimeout,
     StaleFeedback,
 )
 
@@ -178,6 +181,8 @@ class SafetyGuard:
             self.config, bus.config.lower_rad, bus.config.upper_rad, bus.config.limit_array("torque_limit_nm")
         )
         """The position / torque-saturation / temperature checks on every feedback."""
+        self.scaling = ScalingWatch(bus.config, self.config.register_check_every)
+        """The schedule of :meth:`check_registers` (Damiao PMAX/VMAX/TMAX re-read during a run)."""
         self._clock = clock
         self._lock = threading.Lock()
         self._estop_reason: str | None = None
@@ -266,6 +271,28 @@ class SafetyGuard:
         self._check_estop()  # the watchdog thread may have stopped us during the exchange
         self._check_feedback(fb)
         return fb
+
+    def check_registers(self, timeout: float | None = None) -> bool:
+        """Between ticks: every ``safety.register_check_every`` calls, re-read one scaling register (PMAX,
+        VMAX, TMAX in turn) of every Damiao joint (:mod:`~snaketrack.hardware.register_watch`) and stop on a
+        value that differs from the joint map: torque off, the stop latches, :class:`ConfigMismatch` is
+        raised naming the joint and register. ``timeout``: seconds to wait for the replies (default the
+        tick's ``bus.reply_timeout_s``); a batch that misses a reply is asked again at the next check.
+        Does nothing while the servos are not enabled. Returns True when a batch was read and matched."""
+        if not self.scaling.due() or not self.bus.enabled:
+            return False
+        self._check_estop()
+        wait = self.bus.config.bus.reply_timeout_s if timeout is None else timeout
+        try:
+            values = self.bus.read_registers(self.scaling.joint_names, self.scaling.register, timeout=wait)
+        except ServoTimeout as exc:
+            self.scaling.missed_reply()
+            log.debug("scaling register check: %s", exc)
+            return False
+        problem = self.scaling.compare(values)
+        if problem is not None:
+            self._trip(problem)
+        return True
 
     def estop(self, reason: str = "emergency stop requested") -> None:
         """Turn the torque off and latch the stop. Thread-safe, idempotent; never raises."""

@@ -73,6 +73,7 @@ from snaketrack.hardware.servo_errors import (
     ServoTimeout,
     UnknownServoId,
 )
+from snaketrack.hardware.startup_check import run_start_up
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +104,8 @@ class Feedback:
     status: tuple[mit.ServoStatus, ...]
     """Each servo's last reported status (``UNKNOWN`` for layouts without one, or before any reply)."""
     age_s: np.ndarray
-    """Seconds since each joint's last valid reply (inf if it never answered)."""
+    """Seconds since each joint's last valid state reply (inf if it never answered; register replies do not
+    count)."""
     fresh: np.ndarray
     """True where the joint answered the command of this exchange (bool). A reply presumed to answer an
     earlier command (see ``BusConfig.late_reply_s``) does not count."""
@@ -124,7 +126,8 @@ class Feedback:
     """Per joint: how many exchanges in a row, up to and including this one, asked the joint and got no
     valid reply from it (0 where it answered this one). Counted in exchanges, not seconds, so a host that
     stalls between ticks does not look like a silent servo (the safety guard's stale check,
-    ``SafetyConfig.max_missed_replies``). Exchanges that did not ask the joint leave its count as it was.
+    ``SafetyConfig.max_missed_replies``). Exchanges that did not ask the joint, and register exchanges
+    (which ask for no state), leave its count as it was.
     None in a Feedback not made by a :class:`ServoBus`."""
 
     @property
@@ -319,8 +322,6 @@ class ServoBus:
         write the servo-side watchdog and read back each servo's settings. Raises
         :class:`~snaketrack.hardware.servo_errors.ConfigMismatch` naming the joint and register that differ
         (the servos are disabled first). Returns what was read, by joint name and register name."""
-        from snaketrack.hardware.startup_check import run_start_up
-
         with self._lock:
             self._check_open()
             chosen = self._select(joints)
@@ -756,7 +757,10 @@ class ServoBus:
         owe_until = deadline + self.config.bus.late_reply_window_s
         for i in np.flatnonzero(missing):
             j = self._joints[i]
-            if register is None and not paid[i]:
+            # A register reply missed while enabled (the scaling re-read between ticks) may still come,
+            # on the reply id the state replies use: no reply of that joint is trusted until the window
+            # has passed, as after a missed state reply.
+            if (register is None or self._enabled) and not paid[i]:
                 self._owed_until[i] = owe_until
             errors.append(
                 ServoTimeout(
@@ -764,7 +768,10 @@ class ServoBus:
                 )
             )
         # A joint asked and not answered (no reply, a late or malformed one, a failed send) misses one more.
-        self._missed = np.where(fresh_joints, 0, self._missed + np.array(asked))
+        # Register exchanges ask for no state: a servo that answers them says nothing about its state
+        # replies, so they leave the count (and the reply ages) as they were.
+        if register is None:
+            self._missed = np.where(fresh_joints, 0, self._missed + np.array(asked))
         self._log.flush()
         self._stats = BusStats(
             exchanges=stats.exchanges + 1,
@@ -860,7 +867,6 @@ class ServoBus:
                         joint=joint.name,
                     )
                 registers[i] = frame
-                self._last_reply[i] = self._clock()
                 return i
         raise UnknownServoId(
             f"register reply for servo id {frame.can_id} on 0x{msg.arbitration_id:X}, which no joint that asked "

@@ -8,7 +8,8 @@ File layout (every table but ``[[joints]]`` is optional; ``[defaults]`` fills fi
 
     [bus]       interface, channel, bitrate, host_id, reply_timeout_s, late_reply_s
     [safety]    max_step_rad, max_missed_replies, max_reply_age_s, host_watchdog_s, max_invalid_ticks, position_margin_rad,
-                max_velocity_rad_s, max_saturation_s, saturation_fraction, temperature_warn_c, temperature_stop_c, servo_timeout_s
+                max_velocity_rad_s, max_saturation_s, saturation_fraction, temperature_warn_c, temperature_stop_c, servo_timeout_s,
+                register_check_every
     [models.NAME]  p_max, v_max, t_max, kp_max, kd_max, reply_format, kp_limit, kd_limit, v_limit, t_limit
                 (adds or overrides a preset)
     [defaults]  model, sign, offset_rad, lower_rad, upper_rad, kp, kd, reply_id, kp_limit, kd_limit,
@@ -122,6 +123,11 @@ class SafetyConfig:
     servo_timeout_s: float = 0.1
     """The servos' own watchdog, written at start-up where the family has one (Damiao TIMEOUT register): a
     servo that hears no command for this long (s) goes limp by itself, even if the host died."""
+    register_check_every: int = 1
+    """Damiao servos: re-read one scaling register (PMAX, VMAX, TMAX in turn) of every joint once every this
+    many control ticks, in the slack after the tick's command, and stop on a value that differs from the
+    joint map (:mod:`~snaketrack.hardware.register_watch`); 0: never. 1 reads a changed register within 3
+    ticks for 16 more frames a tick. An integer >= 0."""
 
 
 @dataclass(frozen=True)
@@ -294,6 +300,15 @@ def _validate(cfg: ServoConfig) -> None:
         raise ConfigError(
             f"safety.max_missed_replies must be in 0..{MAX_MISSED_REPLIES_LIMIT} exchanges, got "
             f"{s.max_missed_replies} (0: any missed reply stops; 2: one tick of the deploy loop)"
+        )
+    if (
+        isinstance(s.register_check_every, bool)
+        or not isinstance(s.register_check_every, int | np.integer)
+        or s.register_check_every < 0
+    ):
+        raise ConfigError(
+            f"safety.register_check_every must be a whole number of ticks (an integer >= 0; 0: never), got "
+            f"{s.register_check_every!r}"
         )
     if s.max_reply_age_s <= cfg.bus.reply_timeout_s:
         raise ConfigError(

@@ -77,8 +77,9 @@ class OverTemperature(ServoError):
 
 
 class ConfigMismatch(ServoError):
-    """A servo's own settings (a register read back at start-up) differ from the joint map; enabling is
-    refused because every frame would be mis-scaled or mis-routed. The message names the register."""
+    """A servo's own settings (a register read back at start-up, or a scaling register re-read during a run)
+    differ from the joint map; enabling is refused, or the run stops, because every frame would be
+    mis-scaled or mis-routed. The message names the register."""
 
     def __init__(self, message: str, *, joint: str | None = None, register: str | None = None) -> None:
         super().__init__(message, joint=joint)

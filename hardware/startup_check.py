@@ -25,16 +25,15 @@ from __future__ import annotations
 import logging
 import math
 import struct
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
 from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
+from snaketrack.hardware.servo_config import ServoConfig
 from snaketrack.hardware.servo_errors import ConfigMismatch, ServoError, ServoFault, ServoTimeout
-
-if TYPE_CHECKING:
-    from snaketrack.hardware.servo_bus import ServoBus
 
 log = logging.getLogger(__name__)
 
@@ -44,12 +43,37 @@ def _f32(x: float) -> float:
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
-def expected_registers(bus: ServoBus, index: int) -> dict[regs.Register, int | float]:
+class StartUpBus(Protocol):
+    """What the handshake needs of a servo bus (:class:`~snaketrack.hardware.servo_bus.ServoBus` has it):
+    the joint map, torque-off with the feedback it got, and Damiao register access. A Protocol, so that this
+    module does not import the bus that runs it."""
+
+    config: ServoConfig
+
+    @property
+    def joint_names(self) -> tuple[str, ...]: ...
+
+    def disable(self, timeout: float | None = None, *, joints: Sequence[str | int] | None = None): ...
+
+    def read_registers(
+        self, joints: Sequence[str | int] | None, register: int, timeout: float | None = None
+    ) -> dict[str, int | float]: ...
+
+    def write_registers(
+        self,
+        joints: Sequence[str | int] | None,
+        register: int,
+        value: int | float,
+        timeout: float | None = None,
+    ) -> dict[str, int | float]: ...
+
+
+def expected_registers(config: ServoConfig, index: int) -> dict[regs.Register, int | float]:
     """What joint ``index``'s Damiao servo must hold, by register."""
-    joint = bus.config.joints[index]
+    joint = config.joints[index]
     return {
         regs.Register.ESC_ID: joint.can_id,
-        regs.Register.MST_ID: bus.config.reply_id_of(joint),
+        regs.Register.MST_ID: config.reply_id_of(joint),
         regs.Register.CTRL_MODE: regs.CTRL_MODE_MIT,
         regs.Register.PMAX: _f32(joint.model.p_max),
         regs.Register.VMAX: _f32(joint.model.v_max),
@@ -57,13 +81,13 @@ def expected_registers(bus: ServoBus, index: int) -> dict[regs.Register, int | f
     }
 
 
-def _matches(expected: int | float, got: int | float) -> bool:
+def matches(expected: int | float, got: int | float) -> bool:
     if isinstance(expected, int):
         return int(got) == expected
     return math.isclose(float(got), expected, rel_tol=1e-6, abs_tol=1e-6)
 
 
-def _fix_hint(register: regs.Register, name: str, expected: int | float) -> str:
+def fix_hint(register: regs.Register, name: str, expected: int | float) -> str:
     if register in (regs.Register.PMAX, regs.Register.VMAX, regs.Register.TMAX):
         return (
             f"set the model's ranges in servos.toml ([models.NAME]) to the servo's, or write the servo's "
@@ -75,7 +99,7 @@ def _fix_hint(register: regs.Register, name: str, expected: int | float) -> str:
 
 
 def run_start_up(
-    bus: ServoBus, timeout: float, joints: list[int] | None = None
+    bus: StartUpBus, timeout: float, joints: list[int] | None = None
 ) -> dict[str, dict[str, float | int]]:
     """The handshake of the module docstring for the joints at indices ``joints`` (None: all). Returns
     what was read, by joint name and register name. Raises :class:`ConfigMismatch`,
@@ -94,7 +118,7 @@ def run_start_up(
 
 
 def _damiao(
-    bus: ServoBus, timeout: float, report: dict[str, dict[str, float | int]], chosen: list[int]
+    bus: StartUpBus, timeout: float, report: dict[str, dict[str, float | int]], chosen: list[int]
 ) -> None:
     joints = [i for i in chosen if bus.config.joints[i].model.reply_format is mit.ReplyFormat.DAMIAO]
     if not joints:
@@ -116,19 +140,19 @@ def _damiao(
         for i, name in zip(joints, names, strict=True):
             got = values[name]
             report[name][register.name] = got
-            expected = expected_registers(bus, i)[register]
-            if not _matches(expected, got):
+            expected = expected_registers(bus.config, i)[register]
+            if not matches(expected, got):
                 raise ConfigMismatch(
                     f"joint {name}: register {register.name} is {got} in the servo but {expected} in the joint "
                     f"map ({bus.config.joints[i].model.name}); refusing to enable: "
-                    f"{_fix_hint(register, name, expected)}",
+                    f"{fix_hint(register, name, expected)}",
                     joint=name,
                     register=register.name,
                 )
 
 
 def _status_only(
-    bus: ServoBus, timeout: float, report: dict[str, dict[str, float | int]], chosen: list[int]
+    bus: StartUpBus, timeout: float, report: dict[str, dict[str, float | int]], chosen: list[int]
 ) -> None:
     joints = [i for i in chosen if bus.config.joints[i].model.reply_format is not mit.ReplyFormat.DAMIAO]
     if not joints:

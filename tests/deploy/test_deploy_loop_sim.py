@@ -160,3 +160,28 @@ def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_
     want = [replay.update(row) for row in obs[:, I.obs_slice("target_row")]]
     np.testing.assert_allclose(obs[:, -1], want, atol=1e-6)
     assert obs[-1, -1] > 0.01  # the target drew away from the random policy: the memory built up
+
+
+@pytest.mark.parametrize("register", ["PMAX", "VMAX", "TMAX"])
+def test_a_scaling_register_changed_mid_run_stops_within_three_ticks(tmp_path, register):
+    # A Damiao PMAX/VMAX/TMAX changed after the start-up check mis-scales every command and reply alike;
+    # the guard re-reads one of the three on every joint after each tick's command, so the change is read
+    # within 3 ticks (safety.register_check_every = 1) and the run stops with the register named.
+    from snaketrack.hardware import damiao_registers as regs
+
+    changed = {}
+
+    def on_tick(loop, k, phase):
+        if phase == 1 and k == 40:
+            loop.sim.servos.set_register(
+                5, regs.Register[register], 2 * loop.sim.servos.register(5, regs.Register[register])
+            )
+            changed["tick"] = k
+
+    args = fast_args(tmp_path, policy="baseline", duration=10.0)
+    summary, code = build_and_run(args, on_tick=on_tick)
+    assert code == 1 and summary["fault"]
+    assert f"ConfigMismatch: joint j5: register {register} changed during the run" in summary["stop_reason"]
+    assert 0 <= summary["stop_tick"] - changed["tick"] <= 3
+    assert summary["torque_off_tick"] - summary["stop_tick"] <= 1
+    assert disable_ids(args.can_log) == set(range(1, 9))
