@@ -79,9 +79,14 @@ class DeployArgs:
     record: bool = True
     """Write a rerun recording (--no-record: none)."""
     recording: Path | None = None
-    """Recording path (.rrd); unset: logs/deploy_<bus>_<track>_<controller>_<UTC time>.rrd."""
+    """Recording path (.rrd); unset: logs/deploy_<bus>_<track>_<controller>_<UTC time>.rrd (with -2, -3, ...
+    added when that name is taken)."""
     can_log: Path | None = None
-    """Also log every CAN frame to this file (candump .log, .asc, .blf)."""
+    """Also log every CAN frame to this file (candump .log, .asc, .blf, .csv, .trc); created once the
+    pre-flight passed, so a refused run leaves no file."""
+    overwrite: bool = False
+    """Replace an existing --recording or --can-log file; without it an existing file is refused (exit 2)
+    and left as it was."""
     ramp_s: float = 1.0
     """Seconds to move slowly to the straight pose before running."""
     stop_mode: Literal["hold", "limp"] = "hold"
@@ -239,6 +244,7 @@ def build_and_run(
     from snaketrack.deploy.camera_source import OpenCVCamera, parse_camera_spec
     from snaketrack.deploy.clocks import RealClock, SteppedClock
     from snaketrack.deploy.loop import DeployLoop, LoopConfig
+    from snaketrack.deploy.output_paths import reserve_unique_path
     from snaketrack.deploy.preflight import PreflightError, calibration_camera_warning, check_arguments
     from snaketrack.deploy.recording import Recorder, default_recording_path
     from snaketrack.deploy.search import SearchConfig
@@ -332,7 +338,8 @@ def build_and_run(
         # Lockstep: the stepped clock stands still while the bus waits, so the wait is bounded in wall-clock
         # seconds, generously (the simulated servos are a thread that a loaded machine may not run for a while).
         lockstep = sim is not None and not args.realtime
-        bus = ServoBus(config, log_path=args.can_log, clock=clock.now,
+        # The CAN log file is created once the pre-flight passed: a refused run leaves no file behind.
+        bus = ServoBus(config, log_path=args.can_log, clock=clock.now, defer_log=True,
                        real_wait_s=LOCKSTEP_REPLY_WAIT_S if lockstep else None)  # fmt: skip
         closers.append(bus.shutdown)
         guard = SafetyGuard(
@@ -360,11 +367,18 @@ def build_and_run(
             if warning:
                 logging.warning("%s", warning)
                 info["calibration_warning"] = warning
+        try:
+            bus.start_log()
+        except OSError as err:
+            raise PreflightError(f"--can-log {args.can_log} cannot be written: {err}; nothing was enabled") from err
         if args.record:
-            path = args.recording or default_recording_path(
-                controller.name, args.bus, args.track if sim else None
+            path = args.recording or reserve_unique_path(
+                default_recording_path(controller.name, args.bus, args.track if sim else None)
             )
-            recorder = Recorder(path, info, simulated=sim is not None)
+            try:
+                recorder = Recorder(path, info, simulated=sim is not None)
+            except (OSError, RuntimeError) as err:  # rerun raises RuntimeError for a file it cannot create
+                raise PreflightError(f"the recording {path} cannot be written: {err}; nothing was enabled") from err
             info["recording"] = str(recorder.path)
             loop.recorder = recorder
         try:
@@ -491,10 +505,10 @@ def _main(argv: list[str] | None, start_up: StartUpInterrupt) -> int:
     import can
 
     from snaketrack.calibration_file import CalibrationFileError
-    from snaketrack.usage import UsageError
     from snaketrack.deploy.camera_source import CameraError
     from snaketrack.hardware.servo_errors import ServoError
     from snaketrack.policy_file import PolicyFileError
+    from snaketrack.usage import UsageError
 
     try:
         summary, code = build_and_run(args, start_up=start_up)

@@ -14,7 +14,6 @@ a killed run's file). View a recording with ``rerun FILE`` (desktop) or
 from __future__ import annotations
 
 import json
-import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -24,19 +23,24 @@ import numpy as np
 import tyro
 
 from snaketrack.deploy.loop import LATE_TOLERANCE_S
+from snaketrack.deploy.output_paths import check_output_path
 from snaketrack.deploy.recording import SCALAR_ENTITIES
 from snaketrack.metrics import tracking_summary
+from snaketrack.usage import UsageError
 
 EXAMPLES = """examples:
   snaketrack inspect logs/deploy_sim_random_gait_equation_20261216T180000.rrd
   snaketrack inspect RUN.rrd --csv run.csv --plot run.png     # one CSV row per tick, a PNG of the run
   snaketrack inspect RUN.rrd --json                           # the summary as JSON
 
-exit codes: 0 read, 2 not a readable recording or an output path that cannot be written.
+exit codes: 0 read, 2 not a readable recording, or an output path that cannot be written or already
+exists (pass --overwrite to replace it).
 
 repair a truncated recording (the disk filled, a copy cut short) for the viewer:
   rerun rrd optimize -o fixed.rrd broken.rrd"""
 
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+"""File types --plot writes (matplotlib picks the format by the suffix)."""
 REPAIR_HINT = "try repairing it with: rerun rrd optimize -o fixed.rrd broken.rrd"
 
 
@@ -57,6 +61,9 @@ class InspectArgs:
     """Save a PNG with timing, joints and (simulated) tracking to this path (needs matplotlib)."""
     json: bool = False
     """Print the summary as JSON."""
+    overwrite: bool = False
+    """Replace an existing --csv or --plot file; without it an existing file is refused (exit 2) and left
+    as it was."""
 
 
 def read_recording(
@@ -268,34 +275,23 @@ def format_report(s: dict, path: Path) -> str:
     return "\n".join(lines)
 
 
-def _writable(path: Path, flag: str) -> str | None:
-    """None if `path` can be written, else why not (checked before reading the recording)."""
-    parent = path.parent if str(path.parent) else Path(".")
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if path.is_dir():
-        return f"{flag} {path} is a directory; give a file name"
-    if (
-        not probe.is_dir()
-        or not os.access(probe, os.W_OK)
-        or (path.exists() and not os.access(path, os.W_OK))
-    ):
-        return f"{flag} {path} cannot be written (no write permission in {probe}); choose another path"
-    return None
-
-
 def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(InspectArgs, args=argv, prog="snaketrack inspect",
                     description=f"{InspectArgs.__doc__}\n\n{EXAMPLES}")  # fmt: skip
     if not args.recording.is_file():
         print(f"snaketrack inspect: no such recording {args.recording}", file=sys.stderr)
         return 2
-    for flag, out in (("--csv", args.csv), ("--plot", args.plot)):
-        problem = None if out is None else _writable(out, flag)
-        if problem:
-            print(f"snaketrack inspect: {problem}", file=sys.stderr)
-            return 2
+    outputs = (("--csv", args.csv, (".csv",)), ("--plot", args.plot, PLOT_SUFFIXES))
+    try:
+        for flag, out, suffixes in outputs:
+            if out is not None:
+                check_output_path(out, flag, overwrite=args.overwrite, suffixes=suffixes)
+    except UsageError as err:
+        print(f"snaketrack inspect: {err}", file=sys.stderr)
+        return 2
+    if args.csv is not None and args.plot is not None and args.csv.resolve() == args.plot.resolve():
+        print("snaketrack inspect: --csv and --plot name the same file; give each its own", file=sys.stderr)
+        return 2
     try:
         import datafusion  # noqa: F401 - rerun's dataframe reader needs it
     except ModuleNotFoundError:

@@ -1,6 +1,7 @@
 """Checks that run before the torque goes on; each failure is a :class:`PreflightError` (exit code 2).
 
-- :func:`check_arguments`: every command-line value in its range (rate, duration, sizes, track, ...).
+- :func:`check_arguments`: every command-line value in its range (rate, duration, sizes, track, ...), and
+  the output files (:func:`check_outputs`: no existing file is replaced without ``--overwrite``).
 - :func:`check_servo_map`: the joint map drives exactly the policy's joints, by count and by name.
 - :func:`check_controller`: the controller, run once on a real observation (a camera frame and the servos'
   answer to a torque-off command, which moves nothing), returns ``num_joints`` finite joint targets.
@@ -12,6 +13,7 @@ Nothing here enables a servo: a run that fails any check has sent no enable fram
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -54,10 +56,27 @@ def check_arguments(args, known_tracks: tuple[str, ...] | None = None) -> None:
         or (math.isfinite(args.search_timeout_s) and args.search_timeout_s > 0)
     ):
         raise PreflightError(f"--search-timeout-s must be > 0 seconds or inf, got {args.search_timeout_s!r}")
+    check_outputs(args)
     if args.bus == "sim" and known_tracks is not None and args.track not in known_tracks:
         raise PreflightError(
             f"unknown --track {args.track!r}; choose one of {', '.join(sorted(known_tracks))}"
         )
+
+
+def check_outputs(args) -> None:
+    """--recording and --can-log: writable, of a known type, and not an existing file unless --overwrite.
+    Checked before anything is opened or sent; nothing is created here."""
+    from snaketrack.deploy.output_paths import check_output_path
+    from snaketrack.hardware.can_log import SUFFIXES
+
+    overwrite = bool(getattr(args, "overwrite", False))
+    if args.record and args.recording is not None:
+        check_output_path(args.recording, "--recording", overwrite=overwrite, suffixes=(".rrd",))
+    if args.can_log is not None:
+        check_output_path(args.can_log, "--can-log", overwrite=overwrite, suffixes=SUFFIXES)
+    if args.record and args.recording is not None and args.can_log is not None:
+        if Path(args.recording).resolve() == Path(args.can_log).resolve():
+            raise PreflightError("--recording and --can-log name the same file; give each its own")
 
 
 def check_servo_map(joint_names: tuple[str, ...], expected: tuple[str, ...], source: str) -> None:

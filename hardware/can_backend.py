@@ -15,7 +15,7 @@ import can
 from can.interfaces.virtual import VirtualBus
 
 from snaketrack.hardware.servo_config import BusConfig
-from snaketrack.hardware.servo_errors import ServoError
+from snaketrack.hardware.servo_errors import BusUnavailable
 
 VIRTUAL_RX_QUEUE = 4096
 """Frames a virtual bus holds before a sender's ``send(timeout=...)`` fails; bounds memory on a flood."""
@@ -57,7 +57,7 @@ class CopyingVirtualBus(VirtualBus):
 def open_bus(config: BusConfig, **overrides: Any) -> can.BusABC:
     """A python-can bus for ``config``. ``overrides`` go to ``can.Bus`` (e.g. ``receive_own_messages``).
 
-    Raises :class:`ServoError` with what to check when the interface cannot be opened.
+    Raises :class:`BusUnavailable` (a ServoError) with what to check when the interface cannot be opened.
     """
     kwargs: dict[str, Any] = {"receive_own_messages": False}
     if config.interface == "virtual":
@@ -74,4 +74,4 @@ def open_bus(config: BusConfig, **overrides: Any) -> can.BusABC:
                 f"; is the interface up? `sudo ip link set {config.channel} up type can "
                 f"bitrate {config.bitrate}`"
             )
-        raise ServoError(f"cannot open CAN bus {config.interface}:{config.channel}: {exc}{hint}") from exc
+        raise BusUnavailable(f"cannot open CAN bus {config.interface}:{config.channel}: {exc}{hint}") from exc

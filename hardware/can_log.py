@@ -17,24 +17,51 @@ import can
 
 log = logging.getLogger(__name__)
 
+SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
+"""The file types a CAN log may have (python-can's writers): candump ``.log``, Vector ``.asc`` and
+``.blf``, ``.csv``, PEAK ``.trc``."""
+MAX_DEFERRED_FRAMES = 100_000
+"""Most frames a deferred log holds before :meth:`FrameLog.start` (the pre-flight sends a few hundred)."""
+
 
 class FrameLog:
     """Collects frames with :meth:`add`, writes them in time order with :meth:`flush`. ``path``: the file,
     in the format of its suffix (``.log`` candump, ``.asc``, ``.blf``, ...; see ``can.Logger``); None keeps
-    nothing. Logging never raises into control: a write error is logged once and logging stops."""
+    nothing. Logging never raises into control: a write error is logged once and logging stops.
 
-    def __init__(self, path: str | Path | None) -> None:
-        self._writer: can.io.generic.MessageWriter | None = None if path is None else can.Logger(str(path))
+    ``deferred``: open nothing yet; frames are kept in memory (at most :data:`MAX_DEFERRED_FRAMES`) until
+    :meth:`start` creates the file and writes them. A log closed before :meth:`start` leaves no file: a run
+    refused before it started touches no file."""
+
+    def __init__(self, path: str | Path | None, *, deferred: bool = False) -> None:
+        self._path = None if path is None else str(path)
+        self._deferred = deferred and path is not None
+        self._writer: can.io.generic.MessageWriter | None = None
+        if self._path is not None and not self._deferred:
+            self._writer = can.Logger(self._path)
         self._pending: list[can.Message] = []
+        self._held: list[can.Message] = []
         self._last = -float("inf")
 
     @property
     def active(self) -> bool:
-        return self._writer is not None
+        return self._writer is not None or self._deferred
+
+    def start(self) -> None:
+        """Create the file of a deferred log and write what was held. Does nothing otherwise. Raises what
+        opening the file raises (OSError); nothing has been written then."""
+        if not self._deferred:
+            return
+        Path(self._path).parent.mkdir(parents=True, exist_ok=True)
+        self._writer = can.Logger(self._path)
+        self._deferred = False
+        self._pending, held = self._held + self._pending, []
+        self._held = held
+        self.flush()
 
     def add(self, msg: can.Message) -> None:
         """Queue ``msg``; a frame without a timestamp is stamped now (s, ``time.time()``)."""
-        if self._writer is None:
+        if self._writer is None and not self._deferred:
             return
         if not msg.timestamp:
             msg.timestamp = time.time()
@@ -42,6 +69,10 @@ class FrameLog:
 
     def flush(self) -> None:
         """Write the queued frames sorted by timestamp (stable: send order for equal stamps)."""
+        if self._deferred:
+            self._held.extend(self._pending[: max(0, MAX_DEFERRED_FRAMES - len(self._held))])
+            self._pending.clear()
+            return
         if self._writer is None or not self._pending:
             self._pending.clear()
             return
@@ -58,7 +89,13 @@ class FrameLog:
             self._writer = None
 
     def close(self) -> None:
-        """Flush and close the file. Safe to call twice."""
+        """Flush and close the file (a deferred log that never started: drop what it held, create nothing).
+        Safe to call twice."""
+        if self._deferred:
+            self._deferred = False
+            self._held.clear()
+            self._pending.clear()
+            return
         self.flush()
         if self._writer is not None:
             writer, self._writer = self._writer, None

@@ -201,6 +201,8 @@ class ServoBus:
     ``clock``: for a lockstep simulation, whose clock stands still during an exchange (deadlines, ages and
     late-reply windows stay on ``clock``). Generous there, so that simulated servos starved of CPU on a
     loaded machine are not taken for silent ones; None (the robot): the exchange's own timeout on ``clock``.
+    ``defer_log``: create the ``log_path`` file only at :meth:`start_log` (the frames before it are kept and
+    written then); a bus shut down before that leaves no file (a run refused in its pre-flight).
     """
 
     def __init__(
@@ -211,6 +213,7 @@ class ServoBus:
         log_path: str | Path | None = None,
         clock: Callable[[], float] = time.monotonic,
         real_wait_s: float | None = None,
+        defer_log: bool = False,
     ) -> None:
         if real_wait_s is not None and not (math.isfinite(real_wait_s) and real_wait_s > 0):
             raise ServoError(f"real_wait_s must be a positive number of seconds or None, got {real_wait_s!r}")
@@ -223,7 +226,7 @@ class ServoBus:
         self._owns_bus = bus is None
         self._bus = open_bus(config.bus) if bus is None else bus
         try:
-            self._log = FrameLog(log_path)
+            self._log = FrameLog(log_path, deferred=defer_log)
         except Exception:
             if self._owns_bus:
                 self._bus.shutdown()
@@ -309,6 +312,12 @@ class ServoBus:
         if not 0 <= joint < self._n:
             raise ServoError(f"joint index {joint} out of range 0..{self._n - 1}")
         return int(joint)
+
+    def start_log(self) -> None:
+        """Create the deferred CAN log file (``defer_log``) and write the frames so far. Raises OSError when
+        the file cannot be created."""
+        with self._lock:
+            self._log.start()
 
     def default_timeout(self, timeout: float | None) -> float:
         """``timeout``, or the default wait of commands and register access: the larger of

@@ -427,6 +427,11 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
 
 _NUMBER_FIELDS = {"can_id", "reply_id"}
 """Joint fields without a numeric default that must still be numbers."""
+_INTEGER_FIELDS = {
+    "can_id", "reply_id", "sign", "host_id", "bitrate", "max_missed_replies", "max_invalid_ticks",
+    "register_check_every",
+}  # fmt: skip
+"""Fields that take whole numbers only (ids, counts)."""
 
 
 def _check_types(table: dict[str, Any], cls: type, where: str) -> None:
@@ -440,6 +445,10 @@ def _check_types(table: dict[str, Any], cls: type, where: str) -> None:
         )
         if wants_number and (isinstance(value, bool) or not isinstance(value, int | float)):
             raise ConfigError(f"{where}: {key} = {value!r} should be a number")
+        if key in _INTEGER_FIELDS and not isinstance(value, bool) and not isinstance(value, int):
+            raise ConfigError(
+                f"{where}: {key} must be a whole number (an integer, e.g. 5 or 0x15), got {value!r}"
+            )
         if isinstance(default, str) and not isinstance(value, str):
             raise ConfigError(f"{where}: {key} = {value!r} should be text")
 
@@ -479,11 +488,18 @@ def parse_servo_config(data: dict[str, Any]) -> ServoConfig:
             joints.append(JointConfig(model=models[model_name], **fields))
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"[[joints]] #{i + 1}: {exc}") from exc
-    return ServoConfig(
-        joints=tuple(joints),
-        bus=BusConfig(**data.get("bus", {})),
-        safety=SafetyConfig(**data.get("safety", {})),
-    )
+    try:
+        return ServoConfig(
+            joints=tuple(joints),
+            bus=BusConfig(**data.get("bus", {})),
+            safety=SafetyConfig(**data.get("safety", {})),
+        )
+    except (TypeError, ValueError, AttributeError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(
+            f"servo map: {type(exc).__name__}: {exc}; check the values' types against servos.toml"
+        ) from exc
 
 
 def load_servo_config(path: str | Path | None = None) -> ServoConfig:
@@ -491,9 +507,33 @@ def load_servo_config(path: str | Path | None = None) -> ServoConfig:
     if path is None:
         text = resources.files("snaketrack.hardware").joinpath(DEFAULT_CONFIG_NAME).read_text()
     else:
-        text = Path(path).read_text()
+        text = _read_text(Path(path))
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path or DEFAULT_CONFIG_NAME}: {exc}") from exc
-    return parse_servo_config(data)
+    if path is None:
+        return parse_servo_config(data)
+    try:
+        return parse_servo_config(data)
+    except ConfigError as exc:  # name the file: the message is about one of its fields
+        raise ConfigError(f"servo map {path}: {exc}") from None
+
+
+def _read_text(path: Path) -> str:
+    """The joint map file's text; :class:`ConfigError` saying what is wrong with the path otherwise."""
+    if path.is_dir():
+        raise ConfigError(f"servo map {path} is a directory; give the path of a servos.toml file")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"servo map {path} does not exist; give the path of a servos.toml file") from None
+    except OSError as exc:
+        raise ConfigError(f"servo map {path} cannot be read: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"servo map {path} is not a text TOML file (byte 0x{data[exc.start]:02X} at offset {exc.start} is "
+            f"not UTF-8); give the path of a servos.toml (`snaketrack servos --help` shows the layout)"
+        ) from None

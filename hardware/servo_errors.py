@@ -99,6 +99,11 @@ class BusSendError(ServoError):
     """The CAN interface refused to send a frame (bus-off, TX buffer full, interface down)."""
 
 
+class BusUnavailable(ServoError):
+    """The CAN interface could not be opened (down, missing, no permission): bad input to a command, nothing
+    was sent (exit code 2). The message says what to check."""
+
+
 class BusClosed(ServoError):
     """The bus was used after :meth:`shutdown`."""
 

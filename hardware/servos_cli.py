@@ -1,9 +1,12 @@
 """``snaketrack servos``: the bench tool for the robot's CAN servos (scan, registers, zero, faults, enable).
 
 Everything goes through :class:`~snaketrack.hardware.servo_bus.ServoBus` with the joint map
-(``servos.toml``, or ``--config``), so routing and decoding are the deploy loop's. Anything that moves a
+(``servos.toml``, or ``--config``), so routing and decoding are the deploy loop's. ``--interface sim``
+starts the simulated servos of :mod:`~snaketrack.hardware.sim_servos` in this process, on a private
+virtual channel, so that every command can be tried without a robot. Anything that moves a
 joint or writes flash asks for confirmation first (``--yes`` answers for you; without a terminal and
-without ``--yes`` it refuses). Exit codes: 0 done, 1 a servo error or a refused confirmation, 2 bad input.
+without ``--yes`` it refuses). Exit codes: 0 done, 1 a servo error or a refused confirmation, 2 bad input (a CAN interface that cannot
+be opened included: nothing was sent).
 
 Register access is Damiao only: CubeMars AK servos in MIT mode have no register protocol over CAN (their
 CAN timeout, ranges and id are set with CubeMars' R-Link tool).
@@ -12,6 +15,8 @@ CAN timeout, ranges and id are set with CubeMars' R-Link tool).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -23,12 +28,13 @@ from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.servo_bus import ServoBus
 from snaketrack.hardware.servo_config import INTERFACES, ServoConfig, load_servo_config
-from snaketrack.hardware.servo_errors import ConfigError, ServoError
+from snaketrack.hardware.servo_errors import BusUnavailable, ConfigError, ServoError
 
 PROG = "snaketrack servos"
 
 EPILOG = """examples:
   snaketrack servos scan                                  who answers (configured ids; torque off, no motion)
+  snaketrack servos --interface sim scan                  the same on simulated servos (no robot needed)
   snaketrack servos --interface socketcan --channel can0 scan --ids 1-32
   snaketrack servos read j3 PMAX                          a Damiao register, by name or number
   snaketrack servos write j3 TIMEOUT 2000                 RAM only (lost at power-off); asks first
@@ -40,8 +46,11 @@ EPILOG = """examples:
 
 JOINT is a joint name from servos.toml (j1..j8), its CAN id (3, 0x13), or "all" where allowed.
 Exit codes: 0 done; 1 a servo error, a configured servo silent in a scan, or a confirmation refused;
-2 bad input.
+2 bad input (a CAN interface that cannot be opened included).
 """
+
+SIM_INTERFACE = "sim"
+"""--interface value that starts the simulated servos in-process (hardware/sim_servos.py)."""
 
 
 class UsageError(Exception):
@@ -52,12 +61,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Scan the CAN bus, read and write servo registers, set zero, clear faults, enable or "
-        "disable one servo. Works on a real bus (socketcan) and on the simulated servos (virtual).",
+        "disable one servo. Works on a real bus (socketcan), on simulated servos started here (sim), and on "
+        "a virtual bus other simulated servos answer (virtual).",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", type=Path, help="joint map TOML (default: the packaged servos.toml)")
-    p.add_argument("--interface", choices=INTERFACES, help="python-can interface (default: the config's)")
+    p.add_argument(
+        "--interface",
+        choices=(*INTERFACES, SIM_INTERFACE),
+        help="python-can interface (default: the config's); sim: start simulated servos in this process",
+    )
     p.add_argument("--channel", help="CAN channel, e.g. can0 (default: the config's)")
     p.add_argument("--timeout", type=float, default=0.5, help="seconds to wait for replies (default 0.5)")
     p.add_argument("--yes", "-y", action="store_true", help="answer yes to every confirmation")
@@ -196,9 +210,13 @@ def run(args: argparse.Namespace, ask: Callable[[str], str] | None = None) -> in
         config = load_servo_config(args.config)
     except (ConfigError, OSError) as exc:
         raise UsageError(str(exc)) from exc
-    changes = {k: v for k, v in (("interface", args.interface), ("channel", args.channel)) if v}
-    if changes:
-        config = config.replace_bus(**changes)
+    simulated = args.interface == SIM_INTERFACE
+    if simulated:  # a private channel: nothing else hears these servos
+        config = config.replace_bus(interface="virtual", channel=args.channel or f"servos-sim-{os.getpid()}")
+    else:
+        changes = {k: v for k, v in (("interface", args.interface), ("channel", args.channel)) if v}
+        if changes:
+            config = config.replace_bus(**changes)
     if not 0 < args.timeout <= 10:
         raise UsageError(f"--timeout must be in (0, 10] s, got {args.timeout}")
     cmd = args.command
@@ -227,38 +245,57 @@ def run(args: argparse.Namespace, ask: Callable[[str], str] | None = None) -> in
         print(f"{PROG}: not confirmed; nothing done", file=sys.stderr)
         return 1
     timeout = args.timeout
-    with ServoBus(config) as bus:
-        if cmd == "scan":
-            return _scan(bus, config, args)
-        if cmd == "read":
-            for name, got in bus.read_registers(names, register, timeout).items():
-                print(f"{name} {register.name} = {got}")
-            return 0
-        if cmd == "write":
-            for name, got in bus.write_registers(names, register, value, timeout).items():
-                print(f"{name} {register.name} = {got} (RAM)")
-            if args.save:
-                for name, ok in bus.save_registers(names, timeout).items():
-                    print(f"{name}: {'saved to flash' if ok == 1 else f'save answered {ok}'}")
-            return 0
-        if cmd == "zero":
-            bus.set_zero(timeout, joints=names)
-        elif cmd == "clear-faults":
-            if args.joint == "all":  # the Damiao servos: the others have no clear-fault frame
-                names = [j.name for j in config.joints if j.model.reply_format is mit.ReplyFormat.DAMIAO]
-            bus.clear_faults(timeout, joints=names)
-        elif cmd == "disable":
-            bus.disable(timeout, joints=names)
-        elif cmd == "enable":
-            bus.enable(timeout, joints=names)
-            _print_feedback(bus, names)
-            if args.hold:
-                time.sleep(args.hold)
-            bus.disable(timeout, joints=names)
-            print(f"disabled {', '.join(names)} again")
-            return 0
+    with contextlib.ExitStack() as stack:
+        if simulated:
+            from snaketrack.hardware.sim_servos import SimServos
+
+            stack.enter_context(SimServos(config))
+        bus = stack.enter_context(ServoBus(config))
+        return _run_command(bus, config, args, names, register, value, timeout)
+
+
+def _run_command(
+    bus: ServoBus,
+    config: ServoConfig,
+    args: argparse.Namespace,
+    names: list[str],
+    register: regs.Register | None,
+    value: int | float,
+    timeout: float,
+) -> int:
+    """Run one parsed command on an open bus; returns the exit code."""
+    cmd = args.command
+    if cmd == "scan":
+        return _scan(bus, config, args)
+    if cmd == "read":
+        for name, got in bus.read_registers(names, register, timeout).items():
+            print(f"{name} {register.name} = {got}")
+        return 0
+    if cmd == "write":
+        for name, got in bus.write_registers(names, register, value, timeout).items():
+            print(f"{name} {register.name} = {got} (RAM)")
+        if args.save:
+            for name, ok in bus.save_registers(names, timeout).items():
+                print(f"{name}: {'saved to flash' if ok == 1 else f'save answered {ok}'}")
+        return 0
+    if cmd == "zero":
+        bus.set_zero(timeout, joints=names)
+    elif cmd == "clear-faults":
+        if args.joint == "all":  # the Damiao servos: the others have no clear-fault frame
+            names = [j.name for j in config.joints if j.model.reply_format is mit.ReplyFormat.DAMIAO]
+        bus.clear_faults(timeout, joints=names)
+    elif cmd == "disable":
+        bus.disable(timeout, joints=names)
+    elif cmd == "enable":
+        bus.enable(timeout, joints=names)
         _print_feedback(bus, names)
-        return 0 if all(bus.feedback.fresh[bus.joint_index(n)] for n in names) else 1
+        if args.hold:
+            time.sleep(args.hold)
+        bus.disable(timeout, joints=names)
+        print(f"disabled {', '.join(names)} again")
+        return 0
+    _print_feedback(bus, names)
+    return 0 if all(bus.feedback.fresh[bus.joint_index(n)] for n in names) else 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -270,9 +307,12 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else 2
     try:
         return run(args)
-    except UsageError as exc:
+    except (UsageError, BusUnavailable) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
+    except can.CanError as exc:
+        print(f"{PROG}: the CAN bus failed: {exc}", file=sys.stderr)
+        return 1
     except ServoError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1

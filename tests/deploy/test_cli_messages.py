@@ -97,7 +97,7 @@ def test_a_ctrl_c_swallowed_during_start_up_still_stops_it(tmp_path, capsys, mon
                             "--no-record", "--duration", "2", "--can-log", str(can_log)])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and "interrupted (Ctrl-C)" in err, err
-    assert ids_sent(can_log, mit.ENABLE_FRAME) == set()  # nothing was enabled
+    assert not can_log.exists()  # stopped before the pre-flight passed: no CAN log, nothing was enabled
 
 
 @pytest.fixture(scope="module")

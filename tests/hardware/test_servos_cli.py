@@ -110,7 +110,7 @@ def test_servo_errors_exit_1(config, sim, capsys) -> None:
         (["scan", "--ids", "0-3"], "CAN ids must be in"),
         (["scan", "--ids", "x"], "use numbers and ranges"),
         (["--timeout", "0", "scan"], "--timeout"),
-        (["--config", "/nonexistent.toml", "scan"], "No such file"),
+        (["--config", "/nonexistent.toml", "scan"], "does not exist"),
     ],
 )
 def test_bad_input_exits_2_with_a_message(config, argv, message, capsys) -> None:
