@@ -25,6 +25,7 @@ import tyro
 from snaketrack.deploy.loop import LATE_TOLERANCE_S
 from snaketrack.deploy.output_paths import check_output_path
 from snaketrack.deploy.recording import SCALAR_ENTITIES
+from snaketrack.deploy.tick_journal import journal_path, read_journal
 from snaketrack.metrics import tracking_summary
 from snaketrack.usage import UsageError
 
@@ -147,7 +148,47 @@ def read_recording(
         ):
             for j, t in enumerate(txt or []):
                 faults.append((int(k), (lv or ["INFO"])[min(j, len(lv or ["INFO"]) - 1)], t))
+    added = _add_journal_ticks(path, columns)
+    if added:
+        faults.append((int(columns["tick"][-1]), "WARN", f"{added} last ticks read from {journal_path(path).name} "
+                       "(the run was killed before the recording had them)"))  # fmt: skip
     return info, columns, faults, summary
+
+
+def _add_journal_ticks(path: Path, columns: dict[str, np.ndarray]) -> int:
+    """Append to ``columns`` the ticks of the recording's write-ahead journal (a killed run's; see
+    :mod:`snaketrack.deploy.tick_journal`) that the recording lacks. Returns how many were added."""
+    jp = journal_path(path)
+    if not jp.is_file():
+        return 0
+    try:
+        records = read_journal(jp)
+    except (OSError, ValueError):
+        return 0
+    last = int(columns["tick"].max()) if columns["tick"].size else -(2**31)
+    new = [r for r in records if r[0] > last]
+    if not new:
+        return 0
+    n_old, n_new = columns["tick"].size, len(new)
+    columns["tick"] = np.concatenate([columns["tick"], np.array([r[0] for r in new], dtype=np.int64)])
+    if "time_s" in columns or n_old == 0:
+        old = columns.get("time_s", np.zeros(0))
+        columns["time_s"] = np.concatenate([old, np.array([r[1] for r in new])])
+    for entity in SCALAR_ENTITIES:
+        widths = [r[2][entity].size for r in new if entity in r[2]]
+        if entity in columns:
+            widths.append(columns[entity].shape[1])
+        if not widths:
+            continue
+        width = max(widths)
+        arr = np.full((n_old + n_new, width), np.nan)
+        if entity in columns:
+            arr[:n_old, : columns[entity].shape[1]] = columns[entity]
+        for i, (_, _, values) in enumerate(new):
+            if entity in values:
+                arr[n_old + i, : values[entity].size] = values[entity]
+        columns[entity] = arr
+    return n_new
 
 
 def summarize_recording(

@@ -27,12 +27,19 @@ calls) in the time the loop sleeps until its next deadline, so logging neither d
 to a tick's compute. Scalars are buffered and sent with ``send_columns`` every ``batch_ticks`` ticks (about
 1 us a row instead of 40 us a call). The first log happens in :meth:`Recorder.__init__`, before the loop.
 Memory stays flat in long runs: the recorder keeps one batch of scalars and a bounded path, and rerun's
-stream writes to the file without keeping what it wrote: the file has no footer (rerun's per-chunk
-manifest, which it would keep in memory until the end of the run; ``rerun rrd optimize`` adds one
-afterwards). A fault is written and flushed to disk in order
-with the ticks before it; :meth:`Recorder.close` waits
-(with a timeout) until the writer has sent everything queued. A run that is killed keeps everything up to
-the last flush (every ``batch_ticks`` ticks, 1 s at 20 Hz, and BATCH_FLUSH_S).
+stream writes to the file without keeping what it wrote: the file is streamed without rerun's footer (a
+per-chunk manifest it would keep in memory until the end of the run). :meth:`Recorder.close` then writes
+the footer on every stop that reaches it (normal stops and faults): ``rerun rrd optimize`` rewrites the
+closed file with its index in a child process (:func:`add_footer`; the loop's memory is not involved), so
+that rerun's own tools (``rerun rrd verify``, the viewer's random access) accept the file. A fault is
+written and flushed to disk in order with the ticks before it; :meth:`Recorder.close` waits (with a
+timeout) until the writer has sent everything queued.
+
+A run that is killed (SIGKILL, a power cut of the computer aside) keeps the recording up to its last flush
+(every ``batch_ticks`` ticks and ``BATCH_FLUSH_S``), and every tick handed to :meth:`Recorder.log_tick`
+in ``<recording>.journal`` (:mod:`~snaketrack.deploy.tick_journal`, written ahead in the loop's thread),
+which ``snaketrack inspect`` reads beside it: the loss is bounded by about one tick. The journal is deleted
+when the recording is closed.
 """
 
 from __future__ import annotations
@@ -43,11 +50,15 @@ import logging
 import os
 import queue
 import re
+import subprocess
+import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from snaketrack.deploy.tick_journal import TickJournal, journal_path
 
 TIMING_ENTITIES = (
     "/loop/compute_ms", "/loop/preprocess_ms", "/loop/inference_ms", "/loop/bus_ms", "/loop/log_ms",
@@ -66,6 +77,28 @@ HOLD_MAX_S = 0.1
 """Longest (s) the writer waits for the loop's :meth:`Recorder.release` before writing anyway."""
 
 log = logging.getLogger(__name__)
+
+FOOTER_TIMEOUT_S = 600.0
+"""Longest wait (s) for ``rerun rrd optimize`` to add the footer at close (about 10 s per 20,000 ticks)."""
+
+
+def add_footer(path: str | Path, timeout_s: float = FOOTER_TIMEOUT_S) -> str | None:
+    """Rewrite the closed recording at ``path`` with rerun's footer (``rerun rrd optimize``, a child
+    process; also compacts the chunks, data unchanged), replacing the file only once the new one is
+    complete. Returns None on success, else why not (the streamed file is kept as it was)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.footer")
+    cmd = [sys.executable, "-m", "rerun", "rrd", "optimize", str(path), "-o", str(tmp)]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        tmp.unlink(missing_ok=True)
+        return f"{type(exc).__name__}: {exc}"
+    if done.returncode != 0 or not tmp.is_file() or tmp.stat().st_size == 0:
+        tmp.unlink(missing_ok=True)
+        return f"rerun rrd optimize exited {done.returncode}: {done.stderr.strip()[-300:]}"
+    os.replace(tmp, path)
+    return None
 
 
 def default_recording_path(
@@ -148,6 +181,7 @@ class Recorder:
         image_size=(80, 50),
         background: bool = True,
         drain_timeout_s: float = 2.0,
+        write_footer: bool = True,
     ):
         """
         Args:
@@ -155,6 +189,7 @@ class Recorder:
             image_size: (width, height) (px) the camera image is downscaled to.
             background: write from a thread (the loop's default); False writes in the caller's thread.
             drain_timeout_s: longest wait (s) in :meth:`close` for the writer to catch up.
+            write_footer: add rerun's footer at :meth:`close` (:func:`add_footer`).
         """
         # rerun warns on every footer-less file (see save() below); that is this recorder's choice, not a fault.
         os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
@@ -176,8 +211,12 @@ class Recorder:
         # No footer: with one, rerun keeps a manifest entry for every chunk written (about 3.5 KiB a tick
         # here) until the file is closed, so RSS grows for the whole run. Without it the file is streamed and
         # nothing is kept; it is still a complete recording (every reader here streams it, as it does a killed
-        # run's file). `rerun rrd optimize run.rrd -o indexed.rrd` adds the manifest afterwards if wanted.
+        # run's file). close() adds the manifest afterwards (add_footer: `rerun rrd optimize`, a child process).
         self.rec.save(str(self.path), default_blueprint=blueprint(simulated), write_footer=False)
+        self.journal = TickJournal(journal_path(self.path), SCALAR_ENTITIES)
+        """Every tick's scalars written ahead (:mod:`~snaketrack.deploy.tick_journal`); deleted at close."""
+        self.footer_error: str | None = None
+        """Why the footer could not be added at close (None: it was, or close has not run)."""
         self.rec.log("/run/info", rr.TextDocument(json.dumps(info, indent=1, default=str)), static=True)
         self._buf: dict[str, tuple[list, list, list]] = {}
         """Per entity: (ticks, times (s), values) not yet sent."""
@@ -211,6 +250,7 @@ class Recorder:
         warm.disconnect()
         self.rec.flush()
         self.drain_timeout_s = drain_timeout_s
+        self.write_footer = write_footer
         self.write_errors = 0
         """Items the writer failed to log (each also logged as an exception)."""
         self._queue: queue.SimpleQueue | None = None
@@ -307,6 +347,13 @@ class Recorder:
             for name, value in scalars.items()
         }
         row = None if red_row is None else np.array(red_row, dtype=np.float32)
+        ahead = copied
+        if world is not None:  # what log_world records for this tick (the running ATE is recomputed)
+            import math
+
+            ahead = {**copied, "/sim/distance": float(world.distance),
+                     "/sim/bearing_deg": math.degrees(world.bearing)}  # fmt: skip
+        self.journal.append(k, t, ahead)
         self._submit(self._write_tick, k, t, copied, frame_bgr, row, world)
 
     def _write_tick(self, k, t, scalars, frame_bgr, red_row, world) -> None:
@@ -424,3 +471,10 @@ class Recorder:
             )
         self.rec.flush()
         self.rec.disconnect()
+        self.journal.close()
+        if self.write_footer:
+            self.footer_error = add_footer(self.path)
+            if self.footer_error:
+                log.warning("recording %s: no footer added (%s); the file is complete, `rerun rrd optimize -o "
+                            "indexed.rrd %s` adds one", self.path, self.footer_error, self.path)  # fmt: skip
+        self.journal.remove()  # everything is in the recording

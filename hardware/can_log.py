@@ -4,11 +4,13 @@ Frames are stamped when they are handed to the interface (sent) or when the inte
 bus's own timestamp: the kernel's for SocketCAN, the sender's ``send`` for the virtual bus), collected for
 one exchange and written sorted by that stamp, so a candump ``.log`` never goes backwards even though the
 replies to the first commands arrive while the last commands are still being sent. A stamp earlier than
-the last one written (a clock step) is raised to it.
+the last one written (a clock step) is raised to it. Text logs are flushed to the kernel after every
+exchange, so a killed process keeps its log up to the last exchange.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import time
 from pathlib import Path
@@ -84,6 +86,11 @@ class FrameLog:
                     msg.timestamp = self._last
                 self._last = msg.timestamp
                 self._writer.on_message_received(msg)
+            # Text logs (candump .log, .asc, .csv, .trc) go to the kernel at every exchange: a process that
+            # is killed keeps its CAN log up to its last exchange (one write a tick; .blf buffers blocks).
+            file = getattr(self._writer, "file", None)
+            if isinstance(file, io.TextIOBase):
+                file.flush()
         except Exception:  # noqa: BLE001 - logging must never stop control
             log.exception("writing the CAN log failed; logging stops")
             self._writer = None

@@ -31,6 +31,28 @@ def ids_sent(can_log, payload: bytes) -> set[int]:
     return ids
 
 
+def command_frames(can_log, can_id: int = 1) -> int:
+    """MIT command frames (not enable, disable, zero or clear) sent to `can_id`, from the candump log; a
+    last line cut short by a kill is skipped."""
+    n = 0
+    for line in can_log.read_text(errors="replace").splitlines():
+        parts = line.split()
+        if len(parts) < 3 or "#" not in parts[2]:
+            continue
+        cid, data = parts[2].split("#", 1)
+        try:
+            payload = bytes.fromhex(data)
+        except ValueError:
+            continue
+        if (
+            int(cid, 16) == can_id
+            and len(payload) == 8
+            and mit.classify_frame(payload) is mit.FrameKind.COMMAND
+        ):
+            n += 1
+    return n
+
+
 def disable_ids(can_log) -> set[int]:
     """CAN ids that got a disable (torque off) frame, from the candump log."""
     return ids_sent(can_log, mit.DISABLE_FRAME)

@@ -13,13 +13,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from deploykit import ids_sent, swallowed_signal
+from deploykit import swallowed_signal
 from testkit import default_sigint
 
 from snaketrack import cli
 from snaketrack.deploy import deploy_cli, inspect_cli
 from snaketrack.deploy.preflight import calibration_camera_warning
-from snaketrack.hardware import mit_protocol as mit
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from deploykit import disable_ids
+from deploykit import command_frames, disable_ids
 
 from snaketrack.deploy.inspect_cli import read_recording, summarize_recording
 
@@ -48,16 +48,25 @@ def test_sigterm_is_a_normal_stop_with_the_torque_off(tmp_path):
     assert stored["torque_off_tick"] - stored["stop_tick"] <= 2
     assert any("SIGTERM" in t for _, _, t in faults)
     assert any("torque off" in t for _, _, t in faults)
+    assert not (tmp_path / "term.rrd.journal").exists()  # a closed recording holds everything
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(rec)], capture_output=True, text=True,
+                            timeout=300)  # fmt: skip
+    assert verify.returncode == 0, verify.stderr[-2000:]  # rerun's own check: the footer is there
 
 
 def test_killed_recording_is_inspectable(tmp_path):
-    proc, rec, _ = _start(tmp_path, "kill")
+    proc, rec, can_log = _start(tmp_path, "kill")
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=120)
     info, cols, faults, stored = read_recording(rec)
     s = summarize_recording(info, cols, faults, stored)
     assert stored is None and not s["complete"]
-    assert s["what"]["controller"] == "gait_equation" and s["ticks"] >= 10  # flushed every 10 ticks
+    assert s["what"]["controller"] == "gait_equation" and s["ticks"] >= 10
+    # nothing lost but the tick being written: the write-ahead journal holds what rerun had not flushed.
+    # The CAN log (flushed every exchange) is the reference: 2 commands to j1 a run tick, 1 a ramp tick.
+    can_ticks = (command_frames(can_log) - s["ramp_ticks"]) // 2
+    assert 0 <= can_ticks - s["ticks"] <= 1, (can_ticks, s["ticks"])
+    assert any("read from kill.rrd.journal" in t for _, _, t in faults)
     assert s["latency_ms_p50"] > 0 and "tracking" in s
     out = subprocess.run([sys.executable, "-m", "snaketrack.cli", "inspect", str(rec)], cwd=ROOT, capture_output=True,
                          text=True, timeout=300)  # fmt: skip
