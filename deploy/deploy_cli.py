@@ -34,6 +34,7 @@ EXAMPLES = """examples:
   snaketrack deploy --bus sim --track zigzag --duration inf                # until Ctrl-C (a normal stop)
   snaketrack deploy --bus socketcan --channel can0 --camera 0 --calibration my_camera.toml --duration 120
   snaketrack deploy --bus virtual --camera clip.mp4 --no-record            # simulated servos, a video as camera
+  snaketrack deploy --bus sim --viewer spawn                               # also watch it live in rerun's viewer
 
 exit codes: 0 normal stop (duration reached, Ctrl-C or SIGTERM, end of the video file, search timed out),
 1 fault (servo, camera, controller output; the torque went off), 2 bad input (nothing was enabled)."""
@@ -84,6 +85,10 @@ class DeployArgs:
     can_log: Path | None = None
     """Also log every CAN frame to this file (candump .log, .asc, .blf, .csv, .trc); created once the
     pre-flight passed, so a refused run leaves no file."""
+    viewer: str | None = None
+    """Also stream the recording to a live rerun viewer: 'spawn' starts one on this machine, or give the
+    gRPC URL of a running one (rerun+http://HOST:9876/proxy: `rerun` on a desktop, `rerun --serve-web` for
+    a browser). The file is written as well."""
     overwrite: bool = False
     """Replace an existing --recording or --can-log file; without it an existing file is refused (exit 2)
     and left as it was."""
@@ -106,7 +111,7 @@ class DeployArgs:
     json: bool = False
     """Print the summary as JSON instead of text."""
     quiet: bool = False
-    """Log warnings and errors only, and print one summary line."""
+    """Log warnings and errors only, print one summary line, and no live status line."""
 
 
 def resolve_policy(spec: str, colour_model):
@@ -248,6 +253,7 @@ def build_and_run(
     from snaketrack.deploy.preflight import PreflightError, calibration_camera_warning, check_arguments
     from snaketrack.deploy.recording import Recorder, default_recording_path
     from snaketrack.deploy.search import SearchConfig
+    from snaketrack.deploy.status_line import StatusLine
     from snaketrack.hardware.head_speed import KinematicHeadSpeed
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
@@ -348,7 +354,9 @@ def build_and_run(
         closers.append(guard.shutdown)
         if start_up is not None and start_up.received:  # from here on a Ctrl-C is the guard's
             raise KeyboardInterrupt
-        loop = DeployLoop(controller, camera, guard, head_speed, clock, loop_cfg, sim=sim, on_tick=on_tick)
+        status = None if args.quiet else StatusLine(period, realtime=args.realtime)
+        loop = DeployLoop(controller, camera, guard, head_speed, clock, loop_cfg, sim=sim, on_tick=on_tick,
+                          status=status)  # fmt: skip
         loop.preflight()  # raises PreflightError: nothing was enabled, no recording is written
         frame_size = getattr(camera, "frame_size", None) or tuple(args.camera_size)
         info = {
@@ -376,8 +384,8 @@ def build_and_run(
                 default_recording_path(controller.name, args.bus, args.track if sim else None)
             )
             try:
-                recorder = Recorder(path, info, simulated=sim is not None)
-            except (OSError, RuntimeError) as err:  # rerun raises RuntimeError for a file it cannot create
+                recorder = Recorder(path, info, simulated=sim is not None, viewer=args.viewer)
+            except (OSError, RuntimeError, ValueError) as err:  # rerun: RuntimeError for a file it cannot create
                 raise PreflightError(f"the recording {path} cannot be written: {err}; nothing was enabled") from err
             info["recording"] = str(recorder.path)
             loop.recorder = recorder
@@ -387,7 +395,11 @@ def build_and_run(
         except SystemExit as exc:
             stats = loop.stats
             code = int(exc.code) if isinstance(exc.code, int) else 1
-        summary = {**info, **stats.summary(), "exit_code": code}
+        finally:
+            if status is not None:
+                status.close()
+        summary = {**info, **stats.summary(), "exit_code": code,
+                   "period_warnings": 0 if status is None else status.warnings}  # fmt: skip
         if sim is not None:
             summary["servo_sim_overruns"] = sim.servos.overruns
         return summary, code
@@ -423,6 +435,11 @@ def wall_clock_words(s: dict) -> str:
     """How the run's simulated time compares with its wall time, in words that are true for this run."""
     sim_s, wall_s = s.get("sim_s", 0.0), s.get("wall_s", 0.0)
     if s.get("realtime"):
+        # wall_s also holds the ramp and the stop: compare the run's own ticks with the wall time they took
+        ramp_s = s.get("ramp_ticks", 0) * s.get("period_s", 0.05)
+        if sim_s > 0 and wall_s > ramp_s and (wall_s - ramp_s) / sim_s >= 1.1:
+            return (f"paced by the wall clock, but {(wall_s - ramp_s) / sim_s:.1f}x slower than real time: the loop "
+                    "could not keep its period")  # fmt: skip
         return "paced by the wall clock"
     if not (sim_s > 0 and wall_s > 0):
         return "lockstep"
@@ -438,9 +455,14 @@ def format_summary(s: dict) -> str:
     """The printed end-of-run summary."""
     nan = float("nan")
     late, ticks = s.get("late_ticks", 0), s.get("ticks", 0)
-    late_text = (f"late ticks {late} of {ticks} (a tick is late when it starts more than "
-                 f"{1000 * s.get('late_tolerance_s', 0.005):.0f} ms after its deadline, e.g. the machine was busy "
-                 "or the camera slow; its command goes out that much later)") if late else "late ticks 0"  # fmt: skip
+    tolerance_ms = 1000 * s.get("late_tolerance_s", 0.005)
+    period_ms = 1000 * s.get("period_s", 0.05)
+    late_text = (f"late ticks {late} of {ticks} (started more than {tolerance_ms:.0f} ms after their deadline: the "
+                 f"machine was busy or the camera slow, and the command went out that much later), skipped "
+                 f"periods {s.get('skipped_periods', 0)} (more than a whole period late), overruns "
+                 f"{s.get('overruns', 0)} (work longer than the {period_ms:.0f} ms period)")  # fmt: skip
+    if late and not s.get("overruns"):
+        late_text += "; the time went elsewhere than the tick's own work (other processes, the camera wait)"
     lines = [
         f"ran        {s.get('controller')} on bus {s.get('bus')} ({s.get('camera')}, head speed {s.get('head_speed')})",
         f"stopped    {s.get('stop_reason')}  ({'fault' if s.get('fault') else 'normal stop'}, exit code "
@@ -449,7 +471,7 @@ def format_summary(s: dict) -> str:
         f"{1 / s.get('period_s', 0.05):.0f} Hz in {s.get('wall_s', 0):.2f} s wall ({wall_clock_words(s)})",
         f"compute    p50 {s.get('compute_ms_p50', nan):.2f} ms, p99 {s.get('compute_ms_p99', nan):.2f} ms, "
         f"max {s.get('compute_ms_max', nan):.2f} ms (frame to CAN frames out); with the reply wait p99 "
-        f"{s.get('tick_ms_p99', nan):.2f} ms; overruns {s.get('overruns')} (ticks longer than the period)",
+        f"{s.get('tick_ms_p99', nan):.2f} ms",
         f"timing     {late_text}; oldest servo reply p99 {s.get('reply_age_ms_p99', nan):.1f} ms; most "
         f"exchanges in a row a servo missed {s.get('missed_replies_max', 0)} (stale above "
         f"{s.get('max_missed_replies', '?')}, or no reply for {s.get('max_reply_age_s', nan):.1f} s)",

@@ -26,7 +26,8 @@ Deadlines: tick k is due at ``t0 + k * period_s``; a tick that starts more than 
 deadline is *late*. A tick's *compute* runs from the camera frame to the command's CAN frames out (the
 fresh-feedback exchange, the controller, the send, and the previous tick's logging hand-off); its *tick*
 time adds the wait for the servos' replies, and a tick time over the period is an *overrun*. A late
-loop does not try to catch up with a burst of ticks: the next deadline is skipped forward. With the
+loop does not try to catch up with a burst of ticks: a deadline more than a period behind is dropped (a
+*skipped period*; :mod:`snaketrack.deploy.status_line` says the words once for every report). With the
 simulated robot and ``realtime=False`` the clock is simulated and the loop runs as fast as the CPU allows.
 """
 
@@ -110,7 +111,11 @@ class LoopStats:
     """Run-phase ticks."""
     ramp_ticks: int = 0
     late_ticks: int = 0
+    """Run ticks that started more than ``late_tolerance_s`` after their deadline."""
     overruns: int = 0
+    """Run ticks whose work (compute and the reply wait) took longer than the period."""
+    skipped_periods: int = 0
+    """Deadlines dropped because the loop was more than a whole period late (no catch-up burst)."""
     stop_reason: str = ""
     fault: bool = False
     stop_tick: int = -1
@@ -166,10 +171,12 @@ class DeployLoop:
         sim: the :class:`snaketrack.sim.backend.SimBackend` when the robot is simulated (its hooks run
             before each camera read; its world state is logged).
         on_tick: optional ``f(loop, tick, phase)`` called at the start of each tick (tests inject faults with it).
+        status: optional :class:`~snaketrack.deploy.status_line.StatusLine` (or anything with
+            ``update(loop)``) told after every run tick, in the slack.
     """
 
     def __init__(self, controller: Controller, camera: CameraSource, guard, head_speed, clock, config: LoopConfig,
-                 recorder=None, sim=None, on_tick=None):  # fmt: skip
+                 recorder=None, sim=None, on_tick=None, status=None):  # fmt: skip
         self.controller = controller
         self.camera = camera
         self.guard = guard
@@ -180,6 +187,7 @@ class DeployLoop:
         self.recorder = recorder
         self.sim = sim
         self.on_tick = on_tick
+        self.status = status
         self.stats = LoopStats()
         self._k = 0
         self._t0 = 0.0
@@ -202,6 +210,7 @@ class DeployLoop:
         late = self.clock.now() - deadline
         if late > cfg.period_s:  # do not burst to catch up: move the schedule
             missed = int(late // cfg.period_s)
+            self.stats.skipped_periods += missed
             self._t0 += missed * cfg.period_s
             late -= missed * cfg.period_s
         return late
@@ -393,6 +402,8 @@ class DeployLoop:
             st.ticks += 1
             run_k += 1
             self._k += 1
+            if self.status is not None:
+                self.status.update(self)
             if self._collector is not None:  # in the slack before the next tick; logged with the next tick
                 gc_s = self._collector.collect()
 

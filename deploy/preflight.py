@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.usage import UsageError
 from snaketrack.controller import Sensed
 from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.usage import UsageError
 
 
 class PreflightError(UsageError):
@@ -57,6 +57,17 @@ def check_arguments(args, known_tracks: tuple[str, ...] | None = None) -> None:
     ):
         raise PreflightError(f"--search-timeout-s must be > 0 seconds or inf, got {args.search_timeout_s!r}")
     check_outputs(args)
+    viewer = getattr(args, "viewer", None)
+    if viewer is not None:
+        from snaketrack.deploy.recording import viewer_url
+
+        if not args.record:
+            raise PreflightError("--viewer streams the recording: drop --no-record to use it")
+        if viewer != "spawn":
+            try:
+                viewer_url(viewer)
+            except ValueError as err:
+                raise PreflightError(str(err)) from None
     if args.bus == "sim" and known_tracks is not None and args.track not in known_tracks:
         raise PreflightError(
             f"unknown --track {args.track!r}; choose one of {', '.join(sorted(known_tracks))}"

@@ -78,6 +78,29 @@ HOLD_MAX_S = 0.1
 
 log = logging.getLogger(__name__)
 
+VIEWER_PORT = 9876
+"""The port a spawned viewer listens on (rerun's default)."""
+
+
+def viewer_url(viewer: str, port: int = VIEWER_PORT) -> str:
+    """The gRPC URL to stream to for ``--viewer``: "spawn" starts rerun's native viewer on this machine
+    (``rr.spawn``; connects to one already listening on ``port``) and returns its URL; a URL is returned as
+    it is. Raises ValueError for anything else."""
+    if viewer == "spawn":
+        import rerun as rr
+
+        rr.spawn(port=port, connect=False)
+        return f"rerun+http://127.0.0.1:{port}/proxy"
+    if viewer.startswith(("rerun://", "rerun+http://", "rerun+https://")) and viewer.rstrip("/").endswith(
+        "/proxy"
+    ):
+        return viewer
+    raise ValueError(
+        f"--viewer {viewer!r}: use 'spawn' or a running viewer's gRPC URL, e.g. rerun+http://127.0.0.1:9876/proxy "
+        "(start one with `rerun`, or `rerun --serve-web` for a browser)"
+    )
+
+
 FOOTER_TIMEOUT_S = 600.0
 """Longest wait (s) for ``rerun rrd optimize`` to add the footer at close (about 10 s per 20,000 ticks)."""
 
@@ -182,6 +205,7 @@ class Recorder:
         background: bool = True,
         drain_timeout_s: float = 2.0,
         write_footer: bool = True,
+        viewer: str | None = None,
     ):
         """
         Args:
@@ -190,6 +214,8 @@ class Recorder:
             background: write from a thread (the loop's default); False writes in the caller's thread.
             drain_timeout_s: longest wait (s) in :meth:`close` for the writer to catch up.
             write_footer: add rerun's footer at :meth:`close` (:func:`add_footer`).
+            viewer: also stream to a live viewer, beside the file: "spawn" (start one on this machine,
+                :func:`viewer_url`) or the gRPC URL of a running one (``rerun+http://HOST:9876/proxy``).
         """
         # rerun warns on every footer-less file (see save() below); that is this recorder's choice, not a fault.
         os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
@@ -212,7 +238,12 @@ class Recorder:
         # here) until the file is closed, so RSS grows for the whole run. Without it the file is streamed and
         # nothing is kept; it is still a complete recording (every reader here streams it, as it does a killed
         # run's file). close() adds the manifest afterwards (add_footer: `rerun rrd optimize`, a child process).
-        self.rec.save(str(self.path), default_blueprint=blueprint(simulated), write_footer=False)
+        if viewer is None:
+            self.rec.save(str(self.path), default_blueprint=blueprint(simulated), write_footer=False)
+        else:  # the file and the viewer: one stream, two sinks
+            self.viewer_url = viewer_url(viewer)
+            self.rec.set_sinks(rr.FileSink(str(self.path), write_footer=False), rr.GrpcSink(self.viewer_url),
+                               default_blueprint=blueprint(simulated))  # fmt: skip
         self.journal = TickJournal(journal_path(self.path), SCALAR_ENTITIES)
         """Every tick's scalars written ahead (:mod:`~snaketrack.deploy.tick_journal`); deleted at close."""
         self.footer_error: str | None = None
