@@ -1,15 +1,24 @@
 """The calibration file: a camera's colour model with where, when and from what it was made (TOML).
 
-Format version 2::
+Format version 3::
 
     format = "snaketrack-colour-calibration"
-    version = 2
+    version = 3
 
-    [colour_model]            # snaketrack.colour_model.ColourModel: the per-pixel target classifier (HSV)
+    [colour_model]            # the per-pixel target classifier (OpenCV HSV units)
+    kind = "hsv-box"          # "hsv-box" (snaketrack.colour_model.ColourModel) or "colour-table" (ColourLut)
     hue_low = 172             # hue window [hue_low, hue_high] in OpenCV units (0-179, 2 deg each);
     hue_high = 8              #   hue_low > hue_high wraps through 0 (red)
     min_saturation = 120      # 0-255
-    min_value = 25            # 0-255
+    min_value = 25            # 0-255; for a colour table these four are its gate
+
+    [colour_table]            # only for kind = "colour-table"
+    sv_step = 8               # saturation and value units per cell
+    cells = 5120              # target cells (a check on data)
+    data = "eJzt..."          # base64 of zlib of the bits of ColourLut.table (numpy.packbits, C order)
+
+    [choice]
+    reason = "the HSV box is enough: ..."   # why this kind (the report's words)
 
     [camera]
     name = "sim head_cam"     # free text: which camera this is
@@ -23,25 +32,32 @@ Format version 2::
     frame_count = 24          # frames given
     sources = ["frames/*.png"]  # paths, globs or device the frames came from
     roi = [10, 20, 40, 30]    # optional: hand-given target region (x, y, w, h), pixels
+    labels = "masks:shots"    # optional: where the ball's labels came from ("masks:DIR", "labels:FILE")
 
     [separation]              # Separation (made by snaketrack.calibration.fit), shares in [0, 1]
+    measured_against = "labels"   # or "detection" (the tool's own), or "labels and detection"
     target_found = 0.99       # of the target's inner pixels, pooled over frames
     background_taken = 0.0    # of the background pixels, pooled
     worst_frame_target_found = 0.97
     worst_frame_background_taken = 0.0004
+    held_out_target_found = 0.98  # cross-validation: each group of frames scored by a fit without it
+    held_out_background_taken = 0.0001
+    held_out_frames = 24
     ...
 
-A reader of version 2 refuses any other version and any unknown field, since a field it does not know
-could change what the colour model means. Version 1 files held a redness threshold and full scale (the row
-was red intensity, which confounds light with distance); they are refused with a message that says how
-to recalibrate.
+A reader of version 3 refuses an unknown version and any unknown field, since a field it does not know
+could change what the colour model means. Version 2 files (an HSV box, no choice, no held-back figures)
+are read as they are. Version 1 files held a redness threshold and full scale (the row was red intensity,
+which confounds light with distance); they are refused with a message that says how to recalibrate.
 """
 
 from __future__ import annotations
 
+import base64
 import dataclasses
 import functools
 import math
+import zlib
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -53,10 +69,16 @@ try:
 except ModuleNotFoundError:  # Python 3.10: same API from the tomli backport
     import tomli as tomllib
 
-from snaketrack.colour_model import ColourModel
+import numpy as np
+
+from snaketrack.colour_model import Classifier, ColourLut, ColourModel
 
 FORMAT = "snaketrack-colour-calibration"
-VERSION = 2
+VERSION = 3
+READS = (2, 3)
+"""Format versions this reader takes."""
+KINDS = ("hsv-box", "colour-table")
+"""The classifier kinds a file may hold: :class:`ColourModel`, :class:`ColourLut`."""
 DEFAULT_SIM_PATH = Path(__file__).resolve().parent / "calibrations" / "default_sim.toml"
 """The shipped calibration of the simulated head camera (made by
 :mod:`snaketrack.sim.make_default_calibration`)."""
@@ -98,14 +120,18 @@ class Provenance:
     """Tool (and command) that made it."""
     roi: tuple[int, int, int, int] | None = None
     """Hand-given target region (x, y, w, h) in pixels, if any."""
+    labels: str | None = None
+    """Where the user's labels of the ball came from ("masks:DIR", "labels:FILE"), if any."""
 
 
 @dataclass(frozen=True)
 class Separation:
-    """How well the classifier separates target from background on the frames it was fitted to.
+    """How well the classifier separates target from background on the frames it was fitted to, and on
+    frames held back from the fit.
 
-    Target pixels are the detected target's inner pixels (fully covered: the ball's edge, which it only
-    partly covers, is left out); background is everything beyond a ring around the target.
+    Target pixels are the target's inner pixels (fully covered: the ball's edge, which it only partly
+    covers, is left out); background is everything beyond a ring around the target. Where the target is
+    comes from the user's labels or from the tool's own detection: ``measured_against`` says which.
     """
 
     target_found: float
@@ -124,17 +150,38 @@ class Separation:
     frames_below_bar: int
     """Frames used that on their own find less of the target or take more of the background than the bar
     (95% and 0.1% by default)."""
+    measured_against: str = "detection"
+    """"labels" (the user's), "detection" (the tool's own: figures only as good as it) or both mixed."""
+    held_out_target_found: float = float("nan")
+    """Cross-validation: share of target pixels found on frames held back from the fit, pooled (NaN: no
+    frame could be held back)."""
+    held_out_background_taken: float = float("nan")
+    """Cross-validation: share of background taken on held-back frames, pooled."""
+    held_out_frames: int = 0
+    """Frames scored held back."""
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """Which kind of classifier a calibration chose and why."""
+
+    kind: str
+    """One of KINDS."""
+    reason: str
+    """In words, with the figures that decided."""
 
 
 @dataclass(frozen=True)
 class Calibration:
     """Contents of one calibration file."""
 
-    colour_model: ColourModel
+    colour_model: Classifier
     camera: CameraInfo
     made: Provenance
     separation: Separation
     version: int = VERSION
+    choice: ModelChoice | None = None
+    """Why this kind of classifier (None in version 2 files)."""
 
 
 def now_utc() -> datetime:
@@ -152,10 +199,22 @@ def to_toml_dict(cal: Calibration) -> dict:
     }
     if cal.made.roi is not None:
         made["roi"] = list(cal.made.roi)
-    return {
-        "format": FORMAT,
-        "version": cal.version,
-        "colour_model": dataclasses.asdict(cal.colour_model),
+    if cal.made.labels is not None:
+        made["labels"] = cal.made.labels
+    model = cal.colour_model
+    gate = model.gate if isinstance(model, ColourLut) else model
+    doc = {"format": FORMAT, "version": VERSION}
+    doc["colour_model"] = {"kind": KINDS[isinstance(model, ColourLut)], **dataclasses.asdict(gate)}
+    if isinstance(model, ColourLut):
+        bits = np.packbits(np.ascontiguousarray(model.table).reshape(-1))
+        doc["colour_table"] = {
+            "sv_step": model.sv_step,
+            "cells": model.cells,
+            "data": base64.b64encode(zlib.compress(bits.tobytes(), 9)).decode("ascii"),
+        }
+    if cal.choice is not None:
+        doc["choice"] = {"reason": cal.choice.reason}
+    doc |= {
         "camera": dataclasses.asdict(cal.camera),
         "made": made,
         "separation": {  # six significant digits are plenty for a score and keep the file readable
@@ -163,6 +222,7 @@ def to_toml_dict(cal: Calibration) -> dict:
             for k, v in dataclasses.asdict(cal.separation).items()
         },
     }
+    return doc
 
 
 def save_calibration(cal: Calibration, path: str | Path, overwrite: bool = False) -> Path:
@@ -230,7 +290,8 @@ class _Reader:
         return _Reader(self.path, table, f"{self.prefix}{key}.")
 
 
-_SEPARATION_FIELDS = {f.name for f in dataclasses.fields(Separation)}
+_SEPARATION_V3 = {"measured_against", "held_out_target_found", "held_out_background_taken", "held_out_frames"}
+"""Separation fields new in format version 3."""
 
 
 def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibration:
@@ -259,26 +320,44 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
             "from pictures of the red ball: `snaketrack calibrate 'shots/*.png' --out "
             f"{path.name} --overwrite`"
         )
-    if version != VERSION:
+    if version not in READS:
         raise CalibrationFileError(
-            f"{path}: calibration format version {version} is not supported (this snaketrack reads version "
-            f"{VERSION}); recalibrate with `snaketrack calibrate`"
+            f"{path}: calibration format version {version} is not supported (this snaketrack reads versions "
+            f"{', '.join(map(str, READS))}); recalibrate with `snaketrack calibrate`"
         )
-    unknown = sorted(set(doc) - {"format", "version", "colour_model", "camera", "made", "separation"})
+    tables = {"format", "version", "colour_model", "camera", "made", "separation"}
+    if version >= 3:
+        tables |= {"colour_table", "choice"}
+    unknown = sorted(set(doc) - tables)
     if unknown:
-        raise CalibrationFileError(f"{path}: unknown top-level fields {unknown} for format version {VERSION}")
+        raise CalibrationFileError(f"{path}: unknown top-level fields {unknown} for format version {version}")
 
-    cm = root.sub("colour_model", {f.name for f in dataclasses.fields(ColourModel)})
+    box_fields = {f.name for f in dataclasses.fields(ColourModel)}
+    cm = root.sub("colour_model", box_fields | ({"kind"} if version >= 3 else set()))
+    kind = cm.text("kind") if version >= 3 else KINDS[0]
+    if kind not in KINDS:
+        raise cm.fail("kind", f"should be one of {list(KINDS)}, got {kind!r}")
     values = {f.name: cm.count(f.name) for f in dataclasses.fields(ColourModel)}
     try:
         model = ColourModel(**values)
     except ValueError as err:
         raise CalibrationFileError(f"{path}: bad [colour_model]: {err}") from None
+    if kind == KINDS[1]:
+        model = _read_table(root, model, path)
+    elif "colour_table" in doc:
+        raise CalibrationFileError(
+            f"{path}: a [colour_table] with kind = {kind!r}; remove one or recalibrate"
+        )
+    choice = None
+    if "choice" in doc:
+        choice = ModelChoice(kind, root.sub("choice", {"reason"}).text("reason"))
 
     cam = root.sub("camera", {"name", "device", "width", "height"})
     camera = CameraInfo(cam.text("name"), cam.text("device"), cam.count("width", 1), cam.count("height", 1))
 
-    made = root.sub("made", {"utc", "by", "frame_count", "sources", "roi"})
+    made = root.sub(
+        "made", {"utc", "by", "frame_count", "sources", "roi"} | ({"labels"} if version >= 3 else set())
+    )
     utc = made.get("utc", (datetime, str), "a UTC date-time such as 2025-01-01T12:00:00Z")
     if isinstance(utc, str):
         try:
@@ -303,14 +382,47 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
         sources=tuple(sources),
         by=made.text("by"),
         roi=None if roi is None else tuple(roi),
+        labels=made.text("labels") if "labels" in made.table else None,
     )
 
-    sep = root.sub("separation", _SEPARATION_FIELDS)
-    sep_values = {
-        f.name: sep.count(f.name) if f.type in ("int", int) else sep.number(f.name, 0.0, 1.0)
-        for f in dataclasses.fields(Separation)
-    }
-    return Calibration(model, camera, provenance, Separation(**sep_values), version)
+    fields = [f for f in dataclasses.fields(Separation) if version >= 3 or f.name not in _SEPARATION_V3]
+    sep = root.sub("separation", {f.name for f in fields})
+    sep_values = {}
+    for f in fields:
+        if f.name == "measured_against":
+            sep_values[f.name] = sep.text(f.name)
+        elif f.type in ("int", int):
+            sep_values[f.name] = sep.count(f.name)
+        elif (
+            f.name.startswith("held_out")
+            and isinstance(sep.table.get(f.name), float)
+            and math.isnan(sep.table[f.name])
+        ):
+            sep_values[f.name] = float("nan")
+        else:
+            sep_values[f.name] = sep.number(f.name, 0.0, 1.0)
+    return Calibration(model, camera, provenance, Separation(**sep_values), version, choice)
+
+
+def _read_table(root: _Reader, gate: ColourModel, path: Path) -> ColourLut:
+    """The [colour_table] of a colour-table file, checked against its gate and its cell count."""
+    t = root.sub("colour_table", {"sv_step", "cells", "data"})
+    step = t.count("sv_step", 1)
+    if step not in (1, 2, 4, 8, 16, 32):
+        raise t.fail("sv_step", f"should be a power of two up to 32, got {step}")
+    bins = 256 // step
+    shape = (gate.hue_width, bins, bins)
+    try:
+        bits = np.frombuffer(zlib.decompress(base64.b64decode(t.text("data"), validate=True)), np.uint8)
+    except (ValueError, zlib.error):
+        raise t.fail("data", "is not base64 of zlib-compressed bits") from None
+    size = int(np.prod(shape))
+    if bits.size != (size + 7) // 8:
+        raise t.fail("data", f"holds {bits.size * 8} bits, the table {shape} needs {size}")
+    table = np.unpackbits(bits)[:size].astype(bool).reshape(shape)
+    if int(table.sum()) != t.count("cells"):
+        raise t.fail("cells", f"says {t.table['cells']} target cells, the data holds {int(table.sum())}")
+    return ColourLut(gate, table, step)
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -345,6 +457,6 @@ def default_calibration() -> Calibration:
 
 
 @functools.cache
-def default_colour_model() -> ColourModel:
+def default_colour_model() -> Classifier:
     """The colour model of the shipped simulated-camera calibration (read once, then cached)."""
     return default_calibration().colour_model

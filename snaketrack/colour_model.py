@@ -1,10 +1,13 @@
 """Frame to the policy's target row: the one path the simulated and the real camera both go through.
 
-1. :func:`target_mask` classifies every pixel: is this the target? The :class:`ColourModel` decides in
-   HSV, which separates hue from brightness: a hue window around red (wrapping through 0/180), a minimum
-   saturation and a minimum value. A dim red ball keeps its hue and saturation, so it stays the target
-   however the scene is lit; an orange box, a wooden floor or skin differ in hue or saturation.
-   Calibration (``snaketrack calibrate``) chooses the bounds for a camera.
+1. :func:`target_mask` classifies every pixel: is this the target? Both classifiers decide in HSV, which
+   separates hue from brightness. The :class:`ColourModel` (the HSV box) takes a hue window around red
+   (wrapping through 0/180), a minimum saturation and a minimum value: a dim red ball keeps its hue and
+   saturation, so it stays the target however the scene is lit; an orange box, a wooden floor or skin
+   differ in hue or saturation. The :class:`ColourLut` (a colour lookup table) takes, inside such a box,
+   only the (hue, saturation, value) cells it learned as the target's: it can keep a ball's pale
+   highlights while leaving out skin of a nearby hue, which no single box does. Calibration
+   (``snaketrack calibrate``) chooses the classifier and its values for a camera.
 2. :func:`coverage_row` area-averages the mask onto the policy's grid and returns the sampled row: each of
    its cells holds the share of the cell's area that the target covers, in [0, 1]. Light does not enter;
    a nearer target covers more of each cell, so distance stays observable.
@@ -75,6 +78,74 @@ class ColourModel:
         return [(self.hue_low, HUE_UNITS - 1), (0, self.hue_high)]
 
 
+@dataclass(frozen=True, eq=False)
+class ColourLut:
+    """The per-pixel target classifier as a lookup table over HSV cells, inside an HSV box (the gate).
+
+    A pixel (h, s, v) is the target when the gate takes it and
+    ``table[(h - gate.hue_low) % 180, s // sv_step, v // sv_step]`` is True. The gate's saturation and
+    value bounds are multiples of sv_step, so the decision is one lookup per pixel in a table over every
+    hue (180 x (256 // sv_step) ** 2 bytes, 184 kB at sv_step 8) with the gate folded in: its cost does not
+    depend on what the frame shows. Made by :func:`snaketrack.calibration.lut_fit.fit_lut` from labelled
+    target and background pixels (the Bayes colour classifier: a cell is the target's where the target's
+    colour density there outweighs the background's, with a margin).
+    """
+
+    gate: ColourModel
+    """The box every target pixel lies in (OpenCV HSV units)."""
+    table: np.ndarray
+    """Target cells, bool, shape (gate.hue_width, 256 // sv_step, 256 // sv_step): hue offset from
+    gate.hue_low (1 unit, 2 deg, a cell), saturation bin, value bin."""
+    sv_step: int = 8
+    """Saturation and value units per cell (a power of two dividing 256)."""
+
+    def __post_init__(self):
+        if self.sv_step not in (1, 2, 4, 8, 16, 32):
+            raise ValueError(f"colour table sv_step must be a power of two up to 32, got {self.sv_step!r}")
+        bins = 256 // self.sv_step
+        shape = (self.gate.hue_width, bins, bins)
+        table = np.asarray(self.table)
+        if table.shape != shape or table.dtype != bool:
+            raise ValueError(
+                f"colour table must be bool of shape {shape} (hue window x saturation x value cells), got "
+                f"{table.dtype} {table.shape}; recalibrate with `snaketrack calibrate`"
+            )
+        g = self.gate
+        if g.min_saturation % self.sv_step or g.min_value % self.sv_step:
+            raise ValueError(
+                f"colour table gate bounds must be multiples of sv_step {self.sv_step}, got saturation "
+                f"{g.min_saturation} and value {g.min_value}; recalibrate with `snaketrack calibrate`"
+            )
+        table = table.copy()
+        table.setflags(write=False)
+        object.__setattr__(self, "table", table)
+        every_hue = np.zeros((HUE_UNITS, bins, bins), np.uint8)
+        gated = table.copy()
+        gated[:, : g.min_saturation // self.sv_step] = False
+        gated[:, :, : g.min_value // self.sv_step] = False
+        every_hue[(g.hue_low + np.arange(g.hue_width)) % HUE_UNITS] = gated
+        object.__setattr__(self, "_flat", every_hue.reshape(-1))
+
+    def __eq__(self, other) -> bool:
+        return (
+            isinstance(other, ColourLut)
+            and self.gate == other.gate
+            and self.sv_step == other.sv_step
+            and np.array_equal(self.table, other.table)
+        )
+
+    __hash__ = None
+
+    @property
+    def cells(self) -> int:
+        """Number of target cells."""
+        return int(self.table.sum())
+
+
+Classifier = ColourModel | ColourLut
+"""Either per-pixel target classifier: what a calibration file holds and :func:`target_mask` takes."""
+
+
 def check_frame_bgr(frame_bgr: np.ndarray) -> None:
     """Raise ValueError unless `frame_bgr` is a uint8 (H, W, 3) array with H, W >= 1."""
     if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
@@ -96,8 +167,10 @@ def hsv_of(frame_bgr: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(frame_bgr), cv2.COLOR_BGR2HSV)
 
 
-def mask_of_hsv(hsv: np.ndarray, model: ColourModel) -> np.ndarray:
+def mask_of_hsv(hsv: np.ndarray, model: Classifier) -> np.ndarray:
     """The classifier on an HSV image (H, W, 3) uint8: 1 where the target is, else 0, shape (H, W) uint8."""
+    if isinstance(model, ColourLut):
+        return _mask_of_lut(hsv, model)
     out = None
     for lo, hi in model.hue_ranges():
         part = cv2.inRange(hsv, (lo, model.min_saturation, model.min_value), (hi, 255, 255))
@@ -105,7 +178,17 @@ def mask_of_hsv(hsv: np.ndarray, model: ColourModel) -> np.ndarray:
     return (out > 0).astype(np.uint8)
 
 
-def target_mask(frame_bgr: np.ndarray, model: ColourModel) -> np.ndarray:
+def _mask_of_lut(hsv: np.ndarray, lut: ColourLut) -> np.ndarray:
+    """The table's decision: one lookup per pixel in the every-hue table (the gate folded in)."""
+    shift = lut.sv_step.bit_length() - 1
+    bits = 8 - shift  # bits of a saturation or value bin
+    cell = hsv[..., 0].astype(np.int32) << (2 * bits)
+    cell |= (hsv[..., 1] >> shift).astype(np.int32) << bits
+    cell |= hsv[..., 2] >> shift
+    return lut._flat.take(cell, mode="wrap")
+
+
+def target_mask(frame_bgr: np.ndarray, model: Classifier) -> np.ndarray:
     """Which pixels of a BGR uint8 frame (H, W, 3) are the target: shape (H, W) uint8, 1 = target."""
     return mask_of_hsv(hsv_of(frame_bgr), model)
 
@@ -135,7 +218,7 @@ def coverage_row(mask: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -
 
 
 def extract_target_row(
-    frame_bgr: np.ndarray, model: ColourModel, grid: CameraGrid = POLICY_INTERFACE.camera
+    frame_bgr: np.ndarray, model: Classifier, grid: CameraGrid = POLICY_INTERFACE.camera
 ) -> np.ndarray:
     """Frame to the policy's target row: (H, W, 3) uint8 BGR -> (grid.width,) float32 coverage in [0, 1].
 

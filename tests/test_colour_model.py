@@ -88,3 +88,56 @@ def test_the_row_from_the_band_equals_the_row_of_the_whole_mask(size):
     np.testing.assert_allclose(
         extract_target_row(frame, model), coverage_row(target_mask(frame, model)), atol=2e-6
     )
+
+
+def random_table(seed: int = 7):
+    from snaketrack.colour_model import ColourLut
+
+    rng = np.random.default_rng(seed)
+    gate = ColourModel(hue_low=170, hue_high=12, min_saturation=40, min_value=24)
+    table = rng.random((gate.hue_width, 32, 32)) < 0.4
+    return ColourLut(gate, table, 8)
+
+
+def test_a_colour_table_takes_exactly_its_cells_inside_its_gate():
+    lut = random_table()
+    rng = np.random.default_rng(8)
+    frame = rng.integers(0, 256, (50, 70, 3), dtype=np.uint8)
+    frame[:25] = cv2.cvtColor(  # half the frame inside the gate's hues
+        np.stack([rng.integers(170, 193, (25, 70)) % 180, rng.integers(0, 256, (25, 70)),
+                  rng.integers(0, 256, (25, 70))], axis=-1).astype(np.uint8), cv2.COLOR_HSV2BGR)  # fmt: skip
+    hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV).reshape(-1, 3).astype(int)
+    expected = []
+    for h, s, v in hsv:
+        offset = (h - 170) % 180
+        inside = offset < lut.gate.hue_width and s >= 40 and v >= 24
+        expected.append(inside and bool(lut.table[offset, s // 8, v // 8]))
+    got = target_mask(frame, lut).reshape(-1).astype(bool)
+    assert got.sum() > 100 and np.array_equal(got, np.array(expected))
+
+
+@pytest.mark.parametrize("size", [(640, 400), (333, 217), (32, 20)])
+def test_the_row_of_a_colour_table_from_the_band_equals_the_row_of_the_whole_mask(size):
+    w, h = size
+    rng = np.random.default_rng(w)
+    frame = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    frame[rng.random((h, w)) < 0.3] = (10, 10, 230)
+    lut = random_table()
+    np.testing.assert_allclose(
+        extract_target_row(frame, lut), coverage_row(target_mask(frame, lut)), atol=2e-6
+    )
+
+
+def test_a_bad_colour_table_is_refused_with_how_to_recalibrate():
+    from snaketrack.colour_model import ColourLut
+
+    gate = ColourModel(hue_low=170, hue_high=12, min_saturation=40, min_value=24)
+    with pytest.raises(
+        ValueError, match=r"colour table must be bool of shape \(23, 32, 32\).*snaketrack calibrate"
+    ):
+        ColourLut(gate, np.zeros((22, 32, 32), bool), 8)
+    with pytest.raises(ValueError, match="sv_step must be a power of two"):
+        ColourLut(gate, np.zeros((23, 32, 32), bool), 3)
+    lut = ColourLut(gate, np.ones((23, 32, 32), bool), 8)
+    assert lut.cells == 23 * 32 * 32 and lut == ColourLut(gate, np.ones((23, 32, 32), bool), 8)
+    assert lut != ColourLut(gate, np.zeros((23, 32, 32), bool), 8)

@@ -1,9 +1,11 @@
-"""The calibration file: round trip, the shipped default, refusing to overwrite, and each bad file."""
+"""The calibration file: round trip (HSV box and colour table), version 2 files still read, the shipped
+default, refusing to overwrite, and each bad file."""
 
 from __future__ import annotations
 
 from datetime import datetime, timezone
 
+import numpy as np
 import pytest
 import tomli_w
 
@@ -12,6 +14,7 @@ from snaketrack.calibration_file import (
     CalibrationFileError,
     CalibrationFileNotFound,
     CameraInfo,
+    ModelChoice,
     Provenance,
     Separation,
     default_calibration,
@@ -20,7 +23,7 @@ from snaketrack.calibration_file import (
     save_calibration,
     to_toml_dict,
 )
-from snaketrack.colour_model import ColourModel
+from snaketrack.colour_model import ColourLut, ColourModel, target_mask
 
 
 def make_calibration(**model) -> Calibration:
@@ -33,8 +36,21 @@ def make_calibration(**model) -> Calibration:
             sources=("shots/*.png", "more.png"),
             roi=(10, 20, 30, 40),
         ),
-        separation=Separation(0.995, 0.0002, 0.97, 0.0008, 1234, 567890, 11, 12, 1),
+        separation=Separation(
+            0.995, 0.0002, 0.97, 0.0008, 1234, 567890, 11, 12, 1, "labels", 0.99, 0.0003, 11
+        ),
+        choice=ModelChoice("hsv-box", "the HSV box is enough"),
     )
+
+
+def make_table() -> ColourLut:
+    """A colour table: hue 170-10, a staircase in saturation and value (no box can hold it)."""
+    gate = ColourModel(170, 10, 64, 32)
+    table = np.zeros((gate.hue_width, 32, 32), bool)
+    s, v = np.mgrid[0:32, 0:32]
+    table[:, (s >= 8) & (v >= 4) & (s + v >= 30)] = True
+    table[3] = False  # one hue left out
+    return ColourLut(gate, table, 8)
 
 
 def test_round_trip(tmp_path):
@@ -42,12 +58,46 @@ def test_round_trip(tmp_path):
     path = save_calibration(cal, tmp_path / "cam.toml")
     assert load_calibration(path) == cal
     text = path.read_text()
-    assert 'format = "snaketrack-colour-calibration"' in text and "version = 2" in text
-    assert "[colour_model]\nhue_low = 172\nhue_high = 8\nmin_saturation = 120\nmin_value = 25\n" in text
+    assert 'format = "snaketrack-colour-calibration"' in text and "version = 3" in text
+    assert (
+        '[colour_model]\nkind = "hsv-box"\nhue_low = 172\nhue_high = 8\nmin_saturation = 120\nmin_value = 25\n'
+        in text
+    )
+    assert 'measured_against = "labels"' in text and "held_out_target_found = 0.99" in text
     no_roi = Calibration(
         cal.colour_model, cal.camera, Provenance(cal.made.utc, 1, ("a.png",)), cal.separation
     )
     assert load_calibration(save_calibration(no_roi, tmp_path / "no_roi.toml")) == no_roi
+
+
+def test_colour_table_round_trip_classifies_the_same(tmp_path):
+    lut = make_table()
+    cal = make_calibration()
+    cal = Calibration(lut, cal.camera, cal.made, cal.separation, choice=ModelChoice("colour-table", "why"))
+    path = save_calibration(cal, tmp_path / "lut.toml")
+    text = path.read_text()
+    assert 'kind = "colour-table"' in text and "[colour_table]\nsv_step = 8\ncells = " in text
+    assert len(text) < 4000  # the table compresses: measured about 1 kB
+    back = load_calibration(path)
+    assert back == cal and isinstance(back.colour_model, ColourLut) and back.choice.kind == "colour-table"
+    rng = np.random.default_rng(3)
+    frame = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    assert np.array_equal(target_mask(frame, back.colour_model), target_mask(frame, lut))
+
+
+def test_version_2_files_are_read(tmp_path):
+    doc = good_doc()
+    doc["version"] = 2
+    doc["colour_model"].pop("kind")
+    doc.pop("choice")
+    for key in ("measured_against", "held_out_target_found", "held_out_background_taken", "held_out_frames"):
+        doc["separation"].pop(key)
+    cal = load_calibration(write_doc(tmp_path, doc))
+    assert cal.version == 2 and cal.colour_model == ColourModel(172, 8, 120, 25) and cal.choice is None
+    assert cal.separation.measured_against == "detection" and cal.separation.held_out_frames == 0
+    doc["colour_model"]["kind"] = "hsv-box"  # a version 3 field in a version 2 file
+    with pytest.raises(CalibrationFileError, match=r"'colour_model' has unknown fields \['kind'\]"):
+        load_calibration(write_doc(tmp_path, doc))
 
 
 def test_never_overwrites_silently(tmp_path):
@@ -105,7 +155,13 @@ def test_malformed_toml(tmp_path):
     ("change", "message"),
     [
         (lambda d: d.update(format="something-else"), "not a snaketrack colour calibration file"),
-        (lambda d: d.update(version=3), "version 3 is newer"),
+        (lambda d: d.update(version=4), "version 4 is newer"),
+        (lambda d: d["colour_model"].update(kind="neural-net"), r"'colour_model.kind' should be one of"),
+        (lambda d: d["colour_model"].update(kind="colour-table"), "'colour_table' is missing"),
+        (
+            lambda d: d["separation"].update(measured_against=1),
+            "'separation.measured_against' should be a string",
+        ),
         (lambda d: d.update(version=0), "version 0 is not supported"),
         (lambda d: d.pop("version"), "'version' should be a whole number"),
         (lambda d: d.update(extra={"a": 1}), r"unknown top-level fields \['extra'\]"),
@@ -148,6 +204,30 @@ def test_malformed_toml(tmp_path):
 )
 def test_bad_values_name_the_file_and_field(tmp_path, change, message):
     doc = good_doc()
+    change(doc)
+    path = write_doc(tmp_path, doc)
+    with pytest.raises(CalibrationFileError, match=message) as err:
+        load_calibration(path)
+    assert str(path) in str(err.value)
+
+
+def table_doc() -> dict:
+    cal = make_calibration()
+    return to_toml_dict(Calibration(make_table(), cal.camera, cal.made, cal.separation))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d["colour_table"].update(data="not base64!"), "'colour_table.data' is not base64"),
+        (lambda d: d["colour_table"].update(cells=7), r"'colour_table.cells' says 7 target cells"),
+        (lambda d: d["colour_table"].update(sv_step=3), "'colour_table.sv_step' should be a power of two"),
+        (lambda d: d["colour_model"].update(hue_high=12), r"'colour_table.data' holds \d+ bits, the table"),
+        (lambda d: d["colour_model"].update(kind="hsv-box"), r"a \[colour_table\] with kind = 'hsv-box'"),
+    ],
+)
+def test_bad_colour_tables_name_the_field(tmp_path, change, message):
+    doc = table_doc()
     change(doc)
     path = write_doc(tmp_path, doc)
     with pytest.raises(CalibrationFileError, match=message) as err:
