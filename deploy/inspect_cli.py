@@ -40,6 +40,8 @@ exists (pass --overwrite to replace it).
 repair a truncated recording (the disk filled, a copy cut short) for the viewer:
   rerun rrd optimize -o fixed.rrd broken.rrd"""
 
+EVENT_LEVELS = ("INFO", "DEBUG", "TRACE")
+"""/faults levels that are events, not faults: a normal stop and its torque-off, a target found again."""
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 """File types --plot writes (matplotlib picks the format by the suffix)."""
 REPAIR_HINT = "try repairing it with: rerun rrd optimize -o fixed.rrd broken.rrd"
@@ -223,7 +225,10 @@ def summarize_recording(
         hottest = np.nanmax(temperature[run], axis=0)  # per joint (degC)
         out["temperature_c_max"] = float(np.nanmax(hottest))
         out["temperature_c_max_joint"] = int(np.nanargmax(hottest))
-    out["faults"] = [f"tick {k} {lv}: {t}" for k, lv, t in faults]
+    # faults (ERROR, WARN: a fault stop, a servo, a lost target) apart from events (INFO: a normal stop, the
+    # torque going off after it, a target found again)
+    out["faults"] = [f"tick {k} {lv}: {t}" for k, lv, t in faults if lv.upper() not in EVENT_LEVELS]
+    out["events"] = [f"tick {k}: {t}" for k, lv, t in faults if lv.upper() in EVENT_LEVELS]
     if "/sim/distance" in columns and run.any():
         d = columns["/sim/distance"][run, 0]
         b = np.radians(columns["/sim/bearing_deg"][run, 0])
@@ -231,9 +236,25 @@ def summarize_recording(
     return out
 
 
+ENTITY_UNITS = {
+    "/policy/action": "rad", "/joints/commanded": "rad", "/joints/measured": "rad", "/joints/velocity": "rad_s",
+    "/joints/temperature_c": "", "/sim/distance": "m", "/sim/bearing_deg": "", "/sim/ate": "",
+    "/loop/phase": "", "/loop/mode": "", "/loop/overrun": "", "/loop/log_queue": "items",
+}  # fmt: skip
+"""The unit each CSV column name ends with (entities ending in _ms, _c or _deg already say theirs; phase,
+mode and overrun are codes, the ATE is unitless)."""
+OBS_UNITS = {"joint_pos": "rad", "joint_vel": "rad_s", "head_speed": "m_s", "previous_command": "action"}
+"""Units of the observation fields (the camera row and the loop integral are unitless, in [0, 1])."""
+
+
+def _with_unit(name: str, unit: str) -> str:
+    return f"{name}_{unit}" if unit else name
+
+
 def column_names(entity: str, width: int, info: dict) -> list[str]:
     """CSV column names of one scalar entity: the interface's field names for the observation, the joint
-    names for joint-sized entities, the entity's path otherwise."""
+    names for joint-sized entities, the entity's path otherwise; each ends with its unit (rad, rad_s, m,
+    m_s, ms, c, deg) where it has one."""
     from snaketrack.interface import POLICY_INTERFACE
 
     base = entity.strip("/").replace("/", "_")
@@ -243,11 +264,15 @@ def column_names(entity: str, width: int, info: dict) -> list[str]:
             for n in ([f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)])
         ]  # fmt: skip
         if len(names) == width:
-            return [f"obs_{n}" for n in names]
+            return [
+                _with_unit(f"obs_{n}", next((u for f, u in OBS_UNITS.items() if n.startswith(f)), ""))
+                for n in names
+            ]
+    unit = ENTITY_UNITS.get(entity, "")
     joints = info.get("joint_names") or [f"j{i + 1}" for i in range(POLICY_INTERFACE.num_joints)]
     if width == len(joints) and width > 1:
-        return [f"{base}_{j}" for j in joints]
-    return [base] if width == 1 else [f"{base}_{i}" for i in range(width)]
+        return [_with_unit(f"{base}_{j}", unit) for j in joints]
+    return [_with_unit(base, unit)] if width == 1 else [_with_unit(f"{base}_{i}", unit) for i in range(width)]
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray], info: dict | None = None) -> None:
@@ -266,21 +291,37 @@ def write_csv(path: Path, columns: dict[str, np.ndarray], info: dict | None = No
     np.savetxt(path, np.hstack(data)[keep], delimiter=",", header=",".join(names), comments="", fmt="%.6g")
 
 
-def plot(path: Path, columns: dict[str, np.ndarray], title: str) -> None:
+def plot(
+    path: Path, columns: dict[str, np.ndarray], title: str, joint_names: list[str] | None = None
+) -> None:
+    """A PNG (or PDF, SVG) of the run against loop time: compute, the measured and commanded joints (a
+    legend names the joints), and for the simulated robot the distance to the target with the 4 m it
+    should hold, the bearing error and the running ATE."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from snaketrack.metrics import DESIRED_DISTANCE
+
     t = columns.get("time_s", columns["tick"] * 0.05)
     panels = [("/loop/compute_ms", "compute (ms)"), ("/joints/measured", "measured joints (rad)"),
-              ("/joints/commanded", "commanded joints (rad)")]  # fmt: skip
-    if "/sim/distance" in columns:
-        panels += [("/sim/distance", "distance (m)"), ("/sim/ate", "running ATE")]
+              ("/joints/commanded", "commanded joints (rad)"), ("/sim/distance", "distance (m)"),
+              ("/sim/bearing_deg", "bearing error (deg)"), ("/sim/ate", "running ATE")]  # fmt: skip
     panels = [(e, lab) for e, lab in panels if e in columns]
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.2 * len(panels)), sharex=True)
     for ax, (entity, label) in zip(np.atleast_1d(axes), panels, strict=True):
-        ax.plot(t, columns[entity], lw=0.8)
+        values = columns[entity]
+        names = joint_names if joint_names and values.shape[1] == len(joint_names) else None
+        for i in range(values.shape[1]):
+            ax.plot(t, values[:, i], lw=0.8, label=names[i] if names else None)
+        if names:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+        if entity == "/sim/distance":
+            ax.axhline(DESIRED_DISTANCE, color="k", lw=0.8, ls="--", label=f"{DESIRED_DISTANCE:g} m to hold")
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+        if entity == "/sim/bearing_deg":
+            ax.axhline(0.0, color="k", lw=0.8, ls="--")
         ax.set_ylabel(label)
     np.atleast_1d(axes)[-1].set_xlabel("loop time (s)")
     fig.suptitle(title)
@@ -308,6 +349,8 @@ def format_report(s: dict, path: Path) -> str:
         name = joints[j] if j < len(joints) else f"j{j + 1}"
         lines.append(f"servos     hottest {s['temperature_c_max']:.1f} degC ({name})")
     lines.append("faults     " + ("\n           ".join(s["faults"]) if s["faults"] else "none"))
+    if s.get("events"):
+        lines.append("events     " + "\n           ".join(s["events"]))
     if "tracking" in s:
         tr = s["tracking"]
         lines.append(f"tracking   ATE {tr['ate']:.4f}, distance {tr['distance_mean']:.2f} +- {tr['distance_std']:.2f} m "
@@ -351,7 +394,12 @@ def main(argv: list[str] | None = None) -> int:
             write_csv(args.csv, columns, info)
             print(f"csv        {args.csv}")
         if args.plot:
-            plot(args.plot, columns, f"{info.get('controller')} {info.get('track', '')}")
+            plot(
+                args.plot,
+                columns,
+                f"{info.get('controller')} {info.get('track', '')}",
+                info.get("joint_names"),
+            )
             print(f"plot       {args.plot}")
     except OSError as err:
         print(f"snaketrack inspect: cannot write the output: {err}", file=sys.stderr)
