@@ -138,8 +138,8 @@ def test_inspect_csv_names_columns_by_field_with_time_and_no_warm_up_row(tmp_pat
     assert inspect_cli.main([str(good_recording), "--csv", str(out)]) == 0
     header, *rows = out.read_text().splitlines()
     names = header.split(",")
-    assert names[:3] == ["tick", "time_s", "obs_joint_pos_1"] and "obs_head_speed" in names
-    assert "joints_measured_j1" in names and "joints_commanded_j8" in names
+    assert names[:3] == ["tick", "time_s", "obs_joint_pos_1_rad"] and "obs_head_speed_m_s" in names
+    assert "joints_measured_j1_rad" in names and "joints_commanded_j8_rad" in names
     data = np.array([[float(v) for v in r.split(",")] for r in rows])
     assert data[0, 0] == 0 and np.all(np.diff(data[:, 1]) > 0)  # from tick 0, time rising
     np.testing.assert_allclose(data[:, 1], data[:, 0] * 0.05, atol=1e-9)
