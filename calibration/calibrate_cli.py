@@ -1,20 +1,34 @@
-"""``snaketrack calibrate``: fit the camera's colour classifier to frames of the red target, write the file.
+"""``snaketrack calibrate``: fit the camera's colour classifier to frames of the red ball.
 
-Frames come from image files, a video file, or a live camera (OpenCV). The target is found automatically
-(the largest blob of clearly red pixels) or searched for only inside ``--roi x,y,w,h``; everything beyond
-a thin ring around it is background. The command chooses the hue window, minimum saturation and minimum
-value that find at least 95% of the target's inner pixels while taking at most 0.1% of the background
-(pooled over the frames), with margin on every side; prints what it reached on each frame and warns on
-frames that miss the bar; and refuses (exit code 2) when no bounds separate the target, naming the
-colours in the way. Writes the calibration file (see ``calibration_file.py``) and an overlay PNG: green
-where the classifier sees the target, magenta where it wrongly takes background, the detected target
-outlined in yellow, frames without a target framed in red. Exit code 2 on bad input.
+Frames come from image files, a video file, or a live camera (OpenCV). Say where the ball is with
+``--masks DIR`` (a mask image per frame: ``DIR/<frame>_mask.png``; ``--masks beside`` for masks next
+to the frames) or ``--labels FILE`` (CSV ``frame,x,y``: a point on the ball, or ``frame,x,y,w,h``: a
+box around it; or TOML ``["a.jpg"] point = [x, y]`` or ``box = [x, y, w, h]``): from a point or a box
+the tool grows the ball's region. The figures are then measured against your labels. Without labels
+the tool takes the most ball-like red blob (round, solid, shaded) in each frame, leaves out a frame
+where two blobs are nearly as ball-like, and says that its figures are measured against its own
+detection, which the overlay shows. Everything beyond a thin ring around the ball is background.
+
+The command fits an HSV box (hue window, minimum saturation, minimum value) to the ball's pixels and,
+if the box misses the bar (at least 95% of the ball's inner pixels, at most 0.1% of the background,
+pooled over the frames), a colour lookup table; each is also checked on frames held back from its
+fit (cross-validation). It keeps the box when the box meets the bar on both, else the table when it
+does, and says which and why. When neither does, it refuses, naming the frames, their figures and
+the colours in the way, unless ``--accept-below-bar``. Writes the calibration file (see
+``calibration_file.py``) and the overlay PNG, 16 frames a page (``<stem>_overlay.png``,
+``<stem>_overlay_2.png``, ...): every frame, named; green where the classifier takes the ball,
+magenta where it wrongly takes background; the ball outlined in yellow where the tool found it, in
+cyan where you labelled it; frames without a target framed in red, ambiguous ones in orange.
 
 Usage::
 
-    snaketrack calibrate 'shots/*.png' --out cam0.toml
+    snaketrack calibrate 'shots/*.jpg' --labels shots/ball.csv --out cam0.toml
+    snaketrack calibrate 'shots/*.jpg' --masks beside --out cam0.toml
     snaketrack calibrate --video target.mp4 --frames 40 --step 5 --out cam0.toml
-    snaketrack calibrate --camera 0 --frames 30 --timeout-s 10 --camera-name "head cam" --out cam0.toml
+    snaketrack calibrate --camera 0 --frames 30 --camera-name "head cam" --out cam0.toml
+
+Exit codes: 0 the file and the overlay are written; 2 bad input, or no classifier meets the bar (not
+written unless --accept-below-bar), or an output file exists (pass --overwrite).
 """
 
 from __future__ import annotations
@@ -29,9 +43,10 @@ import cv2
 import numpy as np
 import tyro
 
-from snaketrack.calibration.fit import FitError, FitResult, Roi, fit_colour_model
+from snaketrack.calibration.fit import TABLE, FitError, FitResult, Roi, fit_colour_model
 from snaketrack.calibration.frame_sources import FrameSourceError, read_camera, read_images, read_video
-from snaketrack.calibration.overlay import contact_sheet, overlay_image
+from snaketrack.calibration.labels import Label, LabelError, match_labels, read_labels_file, read_mask_folder
+from snaketrack.calibration.overlay import TILES_PER_PAGE, page_paths, pages
 from snaketrack.calibration_file import (
     Calibration,
     CameraInfo,
@@ -39,23 +54,8 @@ from snaketrack.calibration_file import (
     now_utc,
     save_calibration,
 )
+from snaketrack.colour_model import ColourLut
 from snaketrack.usage import UsageError, plain_help
-
-MAX_OVERLAY_TILES = 16
-"""Most frames drawn in the overlay: those that miss the bar or show no target first, then evenly spread."""
-
-
-def overlay_picks(result: FitResult, most: int = MAX_OVERLAY_TILES) -> list[int]:
-    """Indices of the frames to draw, in input order: every troubled frame (no target, a bar missed) up
-    to `most`, the rest of the places taken by frames spread evenly over the set."""
-    count = len(result.frames)
-    troubled = [r.index for r in result.frames if not r.target_found or r.missed_bar]
-    picks = set(troubled[:most])
-    others = [i for i in range(count) if i not in picks]
-    room = min(most - len(picks), len(others))
-    if room > 0:
-        picks |= {others[round(k * (len(others) - 1) / max(room - 1, 1))] for k in range(room)}
-    return sorted(picks)
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,14 @@ class CalibrateConfig:
     """Seconds to wait for the camera's frames."""
     warmup_frames: int = 5
     """Camera frames dropped first, while exposure settles."""
+    masks: str | None = None
+    """Folder of mask images, one per frame (<frame>_mask.png or <frame>.png, ball brighter than 127), or
+    'beside' for masks next to the frames. The figures are then measured against them."""
+    labels: str | None = None
+    """Labels file: CSV 'frame,x,y' (a point on the ball) or 'frame,x,y,w,h' (a box around it), or TOML
+    '["a.jpg"] point = [x, y]' or 'box = [x, y, w, h]'. The figures are then measured against them."""
+    accept_below_bar: bool = False
+    """Write the closer classifier even when none meets the bar (the report and file say so)."""
     roi: str | None = None
     """Region holding the target in every frame, 'x,y,w,h' in pixels from the top left."""
     out: str = "calibration.toml"
@@ -115,6 +123,8 @@ def load_frames(cfg: CalibrateConfig) -> tuple[list[np.ndarray], list[str], str,
         raise UsageError("give exactly one source: image paths/globs, --video PATH or --camera INDEX")
     if cfg.images:
         frames, names = read_images(cfg.images)
+        keep = [i for i, n in enumerate(names) if not is_mask_of_another(n, names)]
+        frames, names = [frames[i] for i in keep], [names[i] for i in keep]
         return frames, names, cfg.camera_name or "images", "images", list(cfg.images)
     if cfg.video is not None:
         frames, names = read_video(cfg.video, cfg.frames, cfg.step)
@@ -129,12 +139,55 @@ def load_frames(cfg: CalibrateConfig) -> tuple[list[np.ndarray], list[str], str,
     )
 
 
+def is_mask_of_another(name: str, names: list[str]) -> bool:
+    """Whether image `name` is the mask of another frame given (a.jpg's a_mask.png): a glob such as
+    'shots/*' matches both when the masks lie beside the frames."""
+    p = Path(name)
+    if not p.stem.endswith("_mask"):
+        return False
+    base = p.stem[: -len("_mask")]
+    return any(Path(n).parent == p.parent and Path(n).stem == base for n in names if n != name)
+
+
+def read_labels(cfg: CalibrateConfig, names: list[str]) -> tuple[list[Label | None] | None, str | None]:
+    """(per-frame labels or None, where they came from) from --masks and --labels."""
+    if cfg.masks is not None and cfg.labels is not None:
+        raise UsageError("give --masks or --labels, not both")
+    if cfg.masks is None and cfg.labels is None:
+        return None, None
+    if not cfg.images:
+        raise UsageError(
+            "--masks and --labels name frames by file: give image files, not --video or --camera"
+        )
+    if cfg.masks is not None:
+        found = read_mask_folder(cfg.masks, names)
+        if not found:
+            raise LabelError(
+                f"--masks {cfg.masks}: no mask for any of the {len(names)} frames; name them <frame>_mask.png "
+                f"(e.g. {Path(names[0]).stem}_mask.png)"
+            )
+        return [found.get(n) for n in names], f"masks:{cfg.masks}"
+    return match_labels(read_labels_file(cfg.labels), names, "--labels"), f"labels:{cfg.labels}"
+
+
 def describe_model(m) -> str:
-    """The classifier's bounds in OpenCV units and in degrees / shares."""
+    """The classifier's bounds in OpenCV units and in degrees / shares (a colour table: its gate)."""
+    if isinstance(m, ColourLut):
+        return (
+            f"colour table of {m.cells} HSV cells ({m.sv_step} units of saturation and value each) inside "
+            + describe_model(m.gate)
+        )
     return (
         f"hue {m.hue_low}-{m.hue_high} ({m.hue_low * 2}-{m.hue_high * 2} deg), saturation >= "
         f"{m.min_saturation} ({m.min_saturation / 255:.2f}), value >= {m.min_value} ({m.min_value / 255:.2f})"
     )
+
+
+AGAINST = {
+    "labels": "your labels",
+    "detection": "the tool's own detection of the ball, not the truth: check the overlay, or give --labels/--masks",
+    "labels and detection": "your labels where given, else the tool's own detection (check the overlay)",
+}
 
 
 def report(result: FitResult, names: list[str]) -> str:
@@ -143,16 +196,25 @@ def report(result: FitResult, names: list[str]) -> str:
     width = max(len(n) for n in names)
     lines = [
         f"colour model: {describe_model(m)}",
-        "per frame (target: its inner pixels found; background: taken):",
+        f"chosen: {'colour table' if result.choice.kind == TABLE else 'HSV box'} ({result.choice.reason})",
+        f"figures measured against {AGAINST[s.measured_against]}",
+        "per frame (target: its inner pixels found; background: taken; held back: by the fit without it):",
     ]
     for r in result.frames:
+        det = result.detections[r.index]
+        source = "" if det is None else f"  [{det.source}]"
         if not r.target_found:
-            lines.append(f"  {names[r.index]:<{width}}  no target")
+            lines.append(f"  {names[r.index]:<{width}}  {'ambiguous' if det is not None else 'no target'}")
             continue
         found = "   n/a" if r.found != r.found else f"{r.found:6.1%}"
+        held = (
+            ""
+            if r.held_out_found != r.held_out_found
+            else (f"   held back {r.held_out_found:6.1%} / {r.held_out_taken:6.3%}")
+        )
         lines.append(
             f"  {names[r.index]:<{width}}  target {found} of {r.inner_pixels:5d}   "
-            f"background {r.taken:6.3%} of {r.background_pixels}"
+            f"background {r.taken:6.3%} of {r.background_pixels}{held}{source}"
         )
     lines += [
         f"target found in {s.frames_used} of {s.frames_total} frames",
@@ -161,12 +223,34 @@ def report(result: FitResult, names: list[str]) -> str:
         f"background wrongly taken:    {s.background_taken:7.3%} of {s.background_pixels} "
         f"(worst frame {s.worst_frame_background_taken:.3%})",
     ]
+    if s.held_out_frames:
+        lines.append(
+            f"held back (cross-validation, {s.held_out_frames} frames): target {s.held_out_target_found:.2%}, "
+            f"background {s.held_out_background_taken:.3%}"
+        )
+    if not result.meets_bar:
+        lines.append("BELOW THE BAR: written only because of --accept-below-bar")
     frame_warnings = [f"  {names[r.index]}: {w}" for r in result.frames for w in r.warnings]
     set_warnings = [f"  {w}" for w in result.warnings]
     if frame_warnings or set_warnings:
         lines.append("warnings:")
         lines += frame_warnings + set_warnings
     return "\n".join(lines)
+
+
+def captions(result: FitResult, names: list[str]) -> list[str]:
+    """Each frame's overlay caption: its file name, then its figures or why it was left out."""
+    out = []
+    for r in result.frames:
+        det = result.detections[r.index]
+        text = Path(names[r.index]).name
+        if not r.target_found:
+            text += "\nambiguous: label it" if det is not None else "\nno target"
+        else:
+            found = "n/a" if r.found != r.found else f"{r.found:.1%}"
+            text += f"\n{det.source}: ball {found}, bg {r.taken:.2%}"
+        out.append(text)
+    return out
 
 
 def check_writable(path: Path, flag: str) -> None:
@@ -192,7 +276,12 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
                 )
             print(f"--overwrite: replacing the existing {path}")
     roi = parse_roi(cfg.roi) if cfg.roi else None
+    if (cfg.masks is not None or cfg.labels is not None) and not cfg.images:
+        raise UsageError(
+            "--masks and --labels name frames by file: give image files, not --video or --camera"
+        )
     frames, names, camera_name, device, sources = load_frames(cfg)
+    labels, label_source = read_labels(cfg, names)
     sizes = sorted({f.shape[:2] for f in frames})
     if len(sizes) > 1:
         raise UsageError(
@@ -201,22 +290,29 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
         )
     height, width = sizes[0]
     try:
-        result = fit_colour_model(frames, None if roi is None else [roi] * len(frames), names=names)
+        result = fit_colour_model(
+            frames, None if roi is None else [roi] * len(frames), names=names, labels=labels,
+            accept_below_bar=cfg.accept_below_bar,
+        )  # fmt: skip
     except ValueError as err:
-        if isinstance(err, FitError):
+        if isinstance(err, FitError | LabelError):
             raise
         raise UsageError(f"--roi: {err}") from None
     cal = Calibration(
         colour_model=result.model,
         camera=CameraInfo(camera_name, cfg.camera_device or device, int(width), int(height)),
-        made=Provenance(utc=now_utc(), frame_count=len(frames), sources=tuple(sources), roi=roi),
+        made=Provenance(
+            utc=now_utc(), frame_count=len(frames), sources=tuple(sources), roi=roi, labels=label_source
+        ),
         separation=result.separation,
+        choice=result.choice,
     )
     save_calibration(cal, out, overwrite=cfg.overwrite)
-    tiles = [overlay_image(frames[i], result.detections[i], result.model) for i in overlay_picks(result)]
+    sheets = pages(frames, result.detections, result.model, captions(result, names))
     overlay.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(overlay), contact_sheet(tiles)):
-        raise OSError(f"{overlay}: could not write the overlay image")
+    for path, sheet in zip(page_paths(str(overlay), len(sheets)), sheets, strict=True):
+        if not cv2.imwrite(path, sheet):
+            raise OSError(f"{path}: could not write the overlay image")
     return result, cal, names
 
 
@@ -224,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = tyro.cli(CalibrateConfig, args=argv, description=plain_help(__doc__))
     try:
         result, cal, names = calibrate(cfg)
-    except (UsageError, FrameSourceError, FitError, FileExistsError) as err:
+    except (UsageError, FrameSourceError, FitError, LabelError, FileExistsError) as err:
         print(f"snaketrack calibrate: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:  # a write that failed after the checks (disk full, permissions changed)
@@ -235,7 +331,13 @@ def main(argv: list[str] | None = None) -> int:
         f"calibrated camera {cal.camera.name!r} ({cal.camera.width}x{cal.camera.height}) from {len(names)} frames"
     )
     print(report(result, names))
-    print(f"wrote {cfg.out} and {overlay_path(cfg)}")
+    sheets = -(-len(result.frames) // TILES_PER_PAGE)
+    more = (
+        f" (and {sheets - 1} more pages: {page_paths(str(overlay_path(cfg)), sheets)[-1]})"
+        if sheets > 1
+        else ""
+    )
+    print(f"wrote {cfg.out} and {overlay_path(cfg)}{more}")
     return 0
 
 

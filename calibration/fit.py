@@ -1,22 +1,31 @@
-"""Fitting the colour classifier to frames of the red target: find the target, then choose the HSV bounds.
+"""Fitting the colour classifier to frames of the red target: find the target, then choose the classifier.
 
 Pure functions on arrays, no I/O. The steps, each its own function:
 
-1. :func:`detect_target` finds the target in one frame: pixels inside a loose red prior in HSV
-   (:attr:`FitSettings.prior`), opened with a small cross so specks go (unless nothing is left, as for
-   a far target a few pixels across), the largest blob, grown back to the prior pixels it touches and
-   its holes closed (optionally only inside a hand-given region). Its pixels one erosion in are the
-   target's *inner* pixels (fully covered); a ring out to ``edge_band_px`` beyond the blob holds pixels
-   the target only partly covers and counts as neither target nor background. Everything else is
-   background.
+1. Where the target is, per frame. With a label from the user (:mod:`~snaketrack.calibration.labels`)
+   :func:`detect_from_label` takes the mask as given, or grows the ball's region from a point or inside
+   a box (:func:`~snaketrack.calibration.regions.grow_from_point`); the figures are then measured
+   against the user's labels. Without one, :func:`detect_target` takes the blobs of a loose red prior
+   (:attr:`FitSettings.prior`), opened with a small cross so specks go, grown back to the prior pixels
+   they touch and their holes closed, and keeps the most ball-like (round, solid, shaded:
+   :func:`ball_likeness`), not the largest; a frame whose second blob is nearly as ball-like is
+   ambiguous and left out with a warning. The figures are then measured against this detection, and
+   say so. Either way the region's pixels one erosion in are the target's *inner* pixels (fully
+   covered); a ring out to ``edge_band_px`` beyond it holds pixels the target only partly covers and
+   counts as neither target nor background. Everything else is background.
 2. :mod:`~snaketrack.calibration.bounds_search` pools the inner and the background pixels of all frames
-   in hue x saturation x value histograms and chooses the hue window, minimum saturation and minimum
-   value that find at least 95% of the inner pixels while taking at most 0.1% of the background, with
-   margin on every side; when none does, the fit raises :class:`Inseparable` naming the background
-   colours in the way (:mod:`~snaketrack.calibration.colour_words`).
-3. :func:`frame_separation` scores the chosen classifier on each frame (what it finds of the inner
-   pixels, what it takes of the background), and the frames that miss the bar get a warning that says
-   in words what background is taken.
+   and chooses the HSV box (hue window, minimum saturation, minimum value) that finds at least 95% of
+   the inner pixels while taking at most 0.1% of the background, with margin on every side. The bounds
+   come from the target's own pixels: highlights, blurred and JPEG edges are in them when the labels
+   hold them, and the box takes them in as far as the background allows.
+3. Cross-validation: the frames are split into up to ``folds`` groups; each group is held back in turn,
+   the classifier fitted on the others and scored on it (:func:`held_out_scores`).
+4. The choice: the box when it meets the bar on the frames and on the held-back frames; otherwise the
+   colour lookup table (:mod:`~snaketrack.calibration.lut_fit`) when it does; otherwise the fit is
+   refused (:class:`BelowBar`, or :class:`Inseparable` naming the background colours in the way,
+   :mod:`~snaketrack.calibration.colour_words`) unless ``accept_below_bar``.
+5. :func:`frame_separation` scores the chosen classifier on each frame, and the frames that miss the
+   bar get a warning that says in words what background is taken.
 
 :func:`fit_colour_model` runs them over a set of frames and collects the per-frame scores and warnings.
 """
@@ -36,12 +45,24 @@ from snaketrack.calibration.bounds_search import (
     pooled_histograms,
 )
 from snaketrack.calibration.colour_words import describe_colours
-from snaketrack.calibration.errors import FitError, Inseparable
-from snaketrack.calibration_file import Separation
-from snaketrack.colour_model import ColourModel, check_frame_bgr, hsv_of, mask_of_hsv
+from snaketrack.calibration.errors import BelowBar, FitError, Inseparable
+from snaketrack.calibration.labels import Label
+from snaketrack.calibration.lut_fit import LutSettings, fit_lut
+from snaketrack.calibration.regions import (
+    GrowSettings,
+    convex_fill,
+    fill_holes,
+    grow_from_point,
+    roundness,
+)
+from snaketrack.calibration_file import ModelChoice, Separation
+from snaketrack.colour_model import Classifier, ColourModel, check_frame_bgr, hsv_of, mask_of_hsv
 
 Roi = tuple[int, int, int, int]
 """A region of a frame in pixels: (x, y, width, height), x to the right and y down from the top left."""
+
+BOX, TABLE = "hsv-box", "colour-table"
+"""The two kinds of classifier (:class:`ColourModel`, :class:`ColourLut`) as the report and file name them."""
 
 
 @dataclass(frozen=True)
@@ -49,14 +70,24 @@ class FitSettings:
     """Knobs of target detection, bound choice and frame warnings. HSV values in OpenCV units."""
 
     prior: ColourModel = ColourModel(hue_low=174, hue_high=6, min_saturation=140, min_value=20)
-    """Loose red prior that finds the target: hue within 12 deg of red, saturation >= 0.55, value >= 0.08.
-    Only where the target is; the fitted bounds come from the pixels it finds, not from this."""
+    """Loose red prior that finds the target without labels: hue within 12 deg of red, saturation >= 0.55,
+    value >= 0.08. Only where the target is; the fitted bounds come from the pixels it finds, not from this."""
     min_target_area_px: int = 4
     """Smallest blob (pixels) accepted as the target."""
     edge_band_px: int = 2
     """Width (pixels) of the ring beyond the target left out of both target and background (mixed pixels)."""
     search: SearchSettings = SearchSettings()
     """The bar (95% of the target found, 0.1% of the background taken) and the search for the bounds."""
+    lut: LutSettings = LutSettings()
+    """The colour table's fit, tried when the box misses the bar."""
+    grow: GrowSettings = GrowSettings()
+    """Growing the ball's region from a point label."""
+    folds: int = 4
+    """Most groups of frames held back in turn for the cross-validation (fewer with fewer frames; none
+    with one frame)."""
+    ambiguity: float = 0.8
+    """Without labels: a frame whose second most ball-like blob scores at least this share of the best's
+    (and is at least half its size) is ambiguous and left out."""
     dark_mean_brightness: float = 0.08
     """Mean grey level (in [0, 1]) below which a frame is too dark."""
     overexposed_share: float = 0.25
@@ -68,7 +99,7 @@ class TargetDetection:
     """Where the target is in one frame. Masks have the frame's shape (H, W), dtype bool."""
 
     target: np.ndarray
-    """Pixels taken as the target (the blob, holes closed)."""
+    """Pixels taken as the target (the blob or labelled region, holes closed)."""
     inner: np.ndarray
     """The target eroded by one pixel: pixels it covers fully (may be empty when it is small)."""
     background: np.ndarray
@@ -77,6 +108,12 @@ class TargetDetection:
     """Bounding box of the target (x, y, w, h), pixels."""
     centroid: tuple[float, float]
     """Centre of the target (x, y), pixels, with pixel centres at +0.5."""
+    source: str = "detection"
+    """What says where the target is: "mask", "point" or "box" (the user's label) or "detection"."""
+    label: Label | None = None
+    """The user's label, when there is one."""
+    ambiguous: str = ""
+    """Without a label: why the detection cannot be trusted (a second blob nearly as ball-like), else ""."""
 
 
 @dataclass(frozen=True)
@@ -99,19 +136,28 @@ class FrameReport:
     warnings: tuple[str, ...]
     missed_bar: bool = False
     """Whether the frame on its own finds less of the target or takes more of the background than the bar."""
+    held_out_found: float = float("nan")
+    """Share of the inner pixels found by the classifier fitted without this frame's group (NaN: none)."""
+    held_out_taken: float = float("nan")
+    """Share of the background taken by the classifier fitted without this frame's group."""
 
 
 @dataclass(frozen=True)
 class FitResult:
     """A fitted classifier with its evidence."""
 
-    model: ColourModel
+    model: Classifier
     separation: Separation
+    """Figures on the frames fitted to, and (held_out_*) on held-back frames; `measured_against` says
+    whether against the user's labels or the tool's own detection."""
     detections: tuple[TargetDetection | None, ...]
     """Per input frame; None where no target was found."""
     frames: tuple[FrameReport, ...]
     warnings: tuple[str, ...]
     """Warnings about the set as a whole (each frame's own are in its FrameReport)."""
+    choice: ModelChoice = ModelChoice(BOX, "")
+    meets_bar: bool = True
+    """Whether the chosen classifier meets the bar on the frames and on the held-back frames."""
 
 
 def _roi_mask(shape: tuple[int, int], roi: Roi | None) -> np.ndarray:
@@ -130,6 +176,36 @@ _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _SQUARE = np.ones((3, 3), np.uint8)
 
 
+def _detection(target: np.ndarray, settings: FitSettings, **extra) -> TargetDetection:
+    """Inner pixels, background and box of a target mask (H, W) bool."""
+    blob = target.astype(np.uint8)
+    band = 2 * settings.edge_band_px + 1
+    near = cv2.dilate(blob, np.ones((band, band), np.uint8)).astype(bool)
+    inner = cv2.erode(blob, _SQUARE, borderValue=0).astype(bool)
+    ys, xs = np.nonzero(target)
+    x0, y0 = int(xs.min()), int(ys.min())
+    return TargetDetection(
+        target=target.astype(bool),
+        inner=inner,
+        background=~near,
+        bbox=(x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1),
+        centroid=(float(xs.mean()) + 0.5, float(ys.mean()) + 0.5),
+        **extra,
+    )
+
+
+def ball_likeness(blob: np.ndarray, value: np.ndarray) -> float:
+    """How ball-like a blob (H, W) bool is, in [0, 1]: roundness of its filled hull x solidity x a shading
+    term (0.4 for a flat patch, 1 from a spread of value of 0.15 of its mean, as on a lit sphere).
+    `value`: the frame's HSV value channel (H, W)."""
+    filled = fill_holes(blob)
+    hull = convex_fill(filled)
+    solidity = float(filled.sum()) / max(int(hull.sum()), 1)
+    v = value[filled].astype(np.float64)
+    shading = float(v.std() / max(v.mean(), 1.0))
+    return roundness(hull) * solidity * (0.4 + 0.6 * min(shading / 0.15, 1.0))
+
+
 def detect_target(
     frame_bgr: np.ndarray, roi: Roi | None = None, settings: FitSettings = FitSettings()
 ) -> TargetDetection | None:
@@ -140,12 +216,14 @@ def detect_target(
         roi: optional hand-given region (x, y, w, h) in pixels that holds the target; the search keeps
             inside it, and pixels outside it are background.
     Returns:
-        The detection (masks of shape (H, W)), or None when no blob of the prior reaches
-        ``settings.min_target_area_px``.
+        The detection of the most ball-like blob (masks of shape (H, W)), or None when no blob of the
+        prior reaches ``settings.min_target_area_px``. Its ``ambiguous`` says why it cannot be trusted
+        when a second blob is nearly as ball-like.
     """
     check_frame_bgr(frame_bgr)
     search = _roi_mask(frame_bgr.shape[:2], roi)
-    prior = mask_of_hsv(hsv_of(frame_bgr), settings.prior) & search.astype(np.uint8)
+    hsv = hsv_of(frame_bgr)
+    prior = mask_of_hsv(hsv, settings.prior) & search.astype(np.uint8)
     for seeds in (cv2.morphologyEx(prior, cv2.MORPH_OPEN, _CROSS), prior):  # unopened: a far, tiny target
         count, labels, stats, _ = cv2.connectedComponentsWithStats(seeds, connectivity=8)
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -153,29 +231,56 @@ def detect_target(
             break
     else:
         return None
-    best = 1 + int(np.argmax(areas))
-    # grow back to the prior pixels the opening cut off (the blob's rim), then close its holes
     _, prior_labels = cv2.connectedComponents(prior, connectivity=8)
-    kept = np.unique(prior_labels[labels == best])
-    blob = np.isin(prior_labels, kept[kept > 0]).astype(np.uint8)
-    blob = cv2.morphologyEx(blob, cv2.MORPH_CLOSE, _SQUARE) & search.astype(np.uint8)
-    target = blob.astype(bool)
-    band = 2 * settings.edge_band_px + 1
-    near = cv2.dilate(blob, np.ones((band, band), np.uint8)).astype(bool)
-    inner = cv2.erode(blob, _SQUARE, borderValue=0).astype(bool)
-    ys, xs = np.nonzero(target)
-    x0, y0 = int(xs.min()), int(ys.min())
-    return TargetDetection(
-        target=target,
-        inner=inner,
-        background=~near,
-        bbox=(x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1),
-        centroid=(float(xs.mean()) + 0.5, float(ys.mean()) + 0.5),
-    )
+    blobs = []
+    for k in np.flatnonzero(areas >= settings.min_target_area_px) + 1:
+        # grow back to the prior pixels the opening cut off (the blob's rim), then close its holes
+        kept = np.unique(prior_labels[labels == k])
+        blob = np.isin(prior_labels, kept[kept > 0]).astype(np.uint8)
+        blob = cv2.morphologyEx(blob, cv2.MORPH_CLOSE, _SQUARE) & search.astype(np.uint8)
+        blob = blob.astype(bool)
+        if blob.any():
+            blobs.append((ball_likeness(blob, hsv[..., 2]), int(blob.sum()), blob))
+    blobs.sort(key=lambda b: (-b[0], -b[1]))
+    score, area, target = blobs[0]
+    ambiguous = ""
+    if len(blobs) > 1:
+        other_score, other_area, other = blobs[1]
+        if other_score >= settings.ambiguity * score and other_area >= area / 2:
+            ys, xs = np.nonzero(target)
+            oys, oxs = np.nonzero(other)
+            ambiguous = (
+                f"two ball-like red blobs, at ({xs.mean():.0f}, {ys.mean():.0f}) and ({oxs.mean():.0f}, "
+                f"{oys.mean():.0f}) (ball-likeness {score:.2f} and {other_score:.2f}): label where the ball is"
+            )
+    return _detection(target, settings, ambiguous=ambiguous)
+
+
+def detect_from_label(
+    frame_bgr: np.ndarray, label: Label, settings: FitSettings = FitSettings()
+) -> TargetDetection | None:
+    """The target where the user's label says it is: a mask as given; from a point, the ball's region
+    grown from it; in a box, the region grown from the box's centre, inside the box. None when nothing of
+    the ball's colour is at the point."""
+    check_frame_bgr(frame_bgr)
+    label.check(frame_bgr.shape[:2])
+    if label.mask is not None:
+        return _detection(label.mask, settings, source="mask", label=label)
+    hsv = hsv_of(frame_bgr)
+    if label.point is not None:
+        region = grow_from_point(hsv, label.point, None, settings.grow)
+    else:
+        x, y, w, h = label.box
+        region = grow_from_point(
+            hsv, (x + w / 2, y + h / 2), _roi_mask(hsv.shape[:2], label.box), settings.grow
+        )
+    if region is None or region.sum() < settings.min_target_area_px:
+        return None
+    return _detection(region, settings, source=label.kind, label=label)
 
 
 def frame_separation(
-    model: ColourModel, hsv: np.ndarray, detection: TargetDetection
+    model: Classifier, hsv: np.ndarray, detection: TargetDetection
 ) -> tuple[float, float, np.ndarray]:
     """(share of inner pixels taken, share of background taken, HSV rows (N, 3) of the background taken)."""
     taken = mask_of_hsv(hsv, model).astype(bool)
@@ -210,11 +315,124 @@ def _names(names: Sequence[str] | None, count: int) -> list[str]:
     return list(names)
 
 
+def _pixels(hsvs, detections, frames: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Pooled inner (or, when every target is too small for inner pixels, target) and background pixels."""
+    inner = [hsvs[i][detections[i].inner] for i in frames]
+    if sum(len(p) for p in inner) == 0:
+        inner = [hsvs[i][detections[i].target] for i in frames]
+    background = np.concatenate([hsvs[i][detections[i].background] for i in frames])
+    return np.concatenate(inner), background
+
+
+def fit_kind(
+    kind: str, target_hsv: np.ndarray, background_hsv: np.ndarray, settings: FitSettings
+) -> Classifier:
+    """Fit one kind of classifier to pooled pixels (HSV rows (N, 3)). Raises Inseparable / FitError."""
+    if kind == BOX:
+        return choose_model(pooled_histograms(target_hsv, background_hsv, settings.search), settings.search)
+    return fit_lut(target_hsv, background_hsv, settings.search, settings.lut)
+
+
+def held_out_scores(
+    kind: str, hsvs, detections, used: Sequence[int], settings: FitSettings = FitSettings()
+) -> dict[int, tuple[float, float, int, int]] | None:
+    """Cross-validation: frame index -> (found, taken, inner pixels, background pixels) of the classifier
+    of `kind` fitted without that frame's group. Groups: every ``folds``-th used frame. None with fewer
+    than two frames. A fold whose fit fails finds nothing (found 0, taken 0)."""
+    folds = min(settings.folds, len(used))
+    if folds < 2:
+        return None
+    out = {}
+    for k in range(folds):
+        held = used[k::folds]
+        rest = [i for i in used if i not in held]
+        try:
+            model = fit_kind(kind, *_pixels(hsvs, detections, rest), settings)
+        except FitError:
+            model = None
+        for i in held:
+            d = detections[i]
+            inner, background = int(d.inner.sum()), int(d.background.sum())
+            if model is None:
+                out[i] = (0.0, 0.0, inner, background)
+            else:
+                found, taken, _ = frame_separation(model, hsvs[i], d)
+                out[i] = (found, taken, inner, background)
+    return out
+
+
+def _pooled(scores: dict[int, tuple[float, float, int, int]]) -> tuple[float, float]:
+    """(found, taken) pooled over frames from per-frame (found, taken, inner, background)."""
+    inner = sum(n for f, _, n, _ in scores.values() if n)
+    background = sum(b for *_, b in scores.values())
+    found = sum(f * n for f, _, n, _ in scores.values() if n) / max(inner, 1)
+    taken = sum(t * b for _, t, _, b in scores.values()) / max(background, 1)
+    return found, taken
+
+
+MIN_JUDGED_PX = 20
+"""Inner pixels a held-back frame needs for its own found share to count in the acceptance."""
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    kind: str
+    model: Classifier | None
+    train: tuple[float, float]
+    held: dict | None
+    error: FitError | None = None
+    per_frame: bool = False
+    """Whether every held-back frame must meet the bar on its own (against the user's labels)."""
+
+    def held_pooled(self) -> tuple[float, float] | None:
+        return None if self.held is None else _pooled(self.held)
+
+    def meets(self, bar: SearchSettings) -> bool:
+        """The bar pooled over the frames and pooled over the held-back frames; against labels also on
+        every held-back frame on its own (its found share only where it has ``MIN_JUDGED_PX`` inner
+        pixels): a few frames' pooled figure is too loose a guide to frames not seen."""
+        figures = [self.train] + ([self.held_pooled()] if self.held is not None else [])
+        if self.per_frame:
+            figures += [(f if n >= MIN_JUDGED_PX else 1.0, t) for f, t, n, _ in (self.held or {}).values()]
+        return self.model is not None and all(
+            f >= bar.target_share and t <= bar.background_budget for f, t in figures
+        )
+
+    def words(self) -> str:
+        name = "HSV box" if self.kind == BOX else "colour table"
+        if self.model is None:
+            return f"no {name} finds the bar's share of the target within the background budget"
+        text = f"{name}: found {self.train[0]:.1%}, background {self.train[1]:.3%}"
+        held = self.held_pooled()
+        if held is not None:
+            text += f"; held back: found {held[0]:.1%}, background {held[1]:.3%}"
+        return text
+
+
+def _candidate(kind, hsvs, detections, used, settings, per_frame: bool) -> _Candidate:
+    try:
+        model = fit_kind(kind, *_pixels(hsvs, detections, used), settings)
+    except FitError as err:
+        return _Candidate(kind, None, (0.0, 1.0), None, err, per_frame)
+    scores = {}
+    for i in used:
+        d = detections[i]
+        found, taken, _ = frame_separation(model, hsvs[i], d)
+        scores[i] = (found, taken, int(d.inner.sum()), int(d.background.sum()))
+    if sum(n for *_, n, _ in scores.values()) == 0:  # no inner pixels anywhere: score on the targets
+        scores = {i: (float(mask_of_hsv(hsvs[i], model).astype(bool)[detections[i].target].mean()), t, 1, b)
+                  for i, (_, t, _, b) in scores.items()}  # fmt: skip
+    held = held_out_scores(kind, hsvs, detections, used, settings)
+    return _Candidate(kind, model, _pooled(scores), held, None, per_frame)
+
+
 def fit_colour_model(
     frames_bgr: Sequence[np.ndarray],
     rois: Sequence[Roi | None] | None = None,
     settings: FitSettings = FitSettings(),
     names: Sequence[str] | None = None,
+    labels: Sequence[Label | None] | None = None,
+    accept_below_bar: bool = False,
 ) -> FitResult:
     """Fit the colour classifier to frames of the red target.
 
@@ -223,68 +441,119 @@ def fit_colour_model(
         rois: optional per-frame regions (x, y, w, h) holding the target (None entries search the whole
             frame); same length as frames_bgr.
         names: per-frame names for messages (default "frame <i>").
+        labels: optional per-frame labels (None entries: detect the target); same length as frames_bgr.
+        accept_below_bar: return the better classifier even when none meets the bar (its
+            ``meets_bar`` is False) instead of raising.
     Raises:
-        FitError: no frames or no target in any frame.
-        Inseparable: no classifier meets both budgets; the message names the background colours in the
-            way and the frames that show them.
+        FitError: no frames, or no target in any frame (or every frame ambiguous).
+        BelowBar: against the user's labels, no classifier meets the bar on the frames and on the
+            held-back frames; the message names the frames and their figures.
+        Inseparable: without labels, no classifier meets both budgets; the message names the background
+            colours in the way and the frames that show them.
     """
     if len(frames_bgr) == 0:
         raise FitError("no frames to calibrate from")
     names = _names(names, len(frames_bgr))
-    if rois is None:
-        rois = [None] * len(frames_bgr)
-    if len(rois) != len(frames_bgr):
-        raise ValueError(f"got {len(rois)} regions for {len(frames_bgr)} frames; give one per frame")
+    rois = [None] * len(frames_bgr) if rois is None else list(rois)
+    labels = [None] * len(frames_bgr) if labels is None else list(labels)
+    for what, given in (("regions", rois), ("labels", labels)):
+        if len(given) != len(frames_bgr):
+            raise ValueError(f"got {len(given)} {what} for {len(frames_bgr)} frames; give one per frame")
     detections, hsvs = [], []
-    for frame, roi in zip(frames_bgr, rois, strict=True):
-        detections.append(detect_target(frame, roi, settings))
+    for frame, roi, label in zip(frames_bgr, rois, labels, strict=True):
+        detections.append(
+            detect_target(frame, roi, settings)
+            if label is None
+            else detect_from_label(frame, label, settings)
+        )
         hsvs.append(hsv_of(frame))
-    used = [i for i, d in enumerate(detections) if d is not None]
-    if not used:
+    found_any = [i for i, d in enumerate(detections) if d is not None]
+    used = [i for i in found_any if not detections[i].ambiguous]
+    if not found_any:
         raise FitError(
             f"no red target found in any of the {len(frames_bgr)} frames; point the camera at the target, "
-            "light it, or give its region with --roi"
+            "light it, or say where it is with --labels or --masks (or --roi)"
         )
+    if not used:
+        raise FitError(
+            f"the ball is ambiguous in every one of the {len(found_any)} frames with red in them ("
+            + "; ".join(f"{names[i]}: {detections[i].ambiguous}" for i in found_any[:3])
+            + "); say where the ball is with --labels (a point or box per frame) or --masks"
+        )
+    labelled = sum(detections[i].source != "detection" for i in used)
+    measured = "labels" if labelled == len(used) else "detection" if labelled == 0 else "labels and detection"
     warnings = []
-    inner = [hsvs[i][detections[i].inner] for i in used]
-    if sum(len(p) for p in inner) == 0:  # every target too small to have fully covered pixels
+    if sum(int(detections[i].inner.sum()) for i in used) == 0:
         warnings.append("the target is too small in every frame to have fully covered pixels: move it closer")
-        inner = [hsvs[i][detections[i].target] for i in used]
-    background = np.concatenate([hsvs[i][detections[i].background] for i in used])
-    hist = pooled_histograms(np.concatenate(inner), background, settings.search)
-    try:
-        model = choose_model(hist, settings.search)
-    except Inseparable:
-        raise _inseparable(
-            least_bad_model(hist, settings.search), hsvs, detections, used, names, settings
-        ) from None
-    reports, sep = score_model(model, frames_bgr, hsvs, detections, settings)
+    bar = settings.search
+    strict = measured != "detection"
+    box = _candidate(BOX, hsvs, detections, used, settings, strict)
+    candidates = [box]
+    if not box.meets(bar):
+        candidates.append(_candidate(TABLE, hsvs, detections, used, settings, strict))
+    chosen = next((c for c in candidates if c.meets(bar)), None)
+    if chosen is None:
+        fitted = [c for c in candidates if c.model is not None]
+        if not accept_below_bar or not fitted:
+            raise _refusal(candidates, hsvs, detections, used, names, settings, measured)
+        chosen = max(fitted, key=lambda c: _shortfall_key(c, bar))
+    choice = ModelChoice(chosen.kind, _reason(chosen, candidates, bar))
+    reports, sep = score_model(chosen.model, frames_bgr, hsvs, detections, settings, chosen.held, measured)
     below = sep.frames_below_bar
-    if len(used) < len(frames_bgr):
+    if len(found_any) < len(frames_bgr):
         warnings.append(
-            f"{len(frames_bgr) - len(used)} of {len(frames_bgr)} frames showed no target and were left out"
+            f"{len(frames_bgr) - len(found_any)} of {len(frames_bgr)} frames showed no target and were left out"
+        )
+    if len(used) < len(found_any):
+        warnings.append(
+            f"{len(found_any) - len(used)} frames were left out as ambiguous (see above): label them"
         )
     if below:
         warnings.append(f"{below} of {len(used)} frames do not meet the bar on their own (see above)")
-    return FitResult(model, sep, tuple(detections), tuple(reports), tuple(warnings))
+    if chosen.held is None:
+        warnings.append("one frame only: no frame to hold back for a check; give more frames")
+    return FitResult(
+        chosen.model, sep, tuple(detections), tuple(reports), tuple(warnings), choice, chosen.meets(bar)
+    )
+
+
+def _shortfall_key(c: _Candidate, bar: SearchSettings) -> tuple[float, float]:
+    f, t = c.held_pooled() or c.train
+    return (min(f - bar.target_share, 0.0) - max(t - bar.background_budget, 0.0) * 100, f)
+
+
+def _reason(chosen: _Candidate, candidates: Sequence[_Candidate], bar: SearchSettings) -> str:
+    if not chosen.meets(bar):
+        return ("neither classifier meets the bar; kept the closer one, accepted below the bar: "
+                + "; ".join(c.words() for c in candidates))  # fmt: skip
+    if chosen.kind == BOX:
+        return f"the HSV box is enough: {chosen.words()}"
+    return (
+        f"the HSV box misses the bar ({candidates[0].words()}); the colour table meets it ({chosen.words()})"
+    )
 
 
 def score_model(
-    model: ColourModel,
+    model: Classifier,
     frames_bgr: Sequence[np.ndarray],
     hsvs: Sequence[np.ndarray],
     detections: Sequence[TargetDetection | None],
     settings: FitSettings = FitSettings(),
+    held: dict | None = None,
+    measured_against: str = "detection",
 ) -> tuple[list[FrameReport], Separation]:
-    """Each frame's report and the pooled separation of `model` on frames whose target was detected."""
+    """Each frame's report and the pooled separation of `model` on frames whose target was detected
+    (ambiguous frames are reported but not scored). `held`: cross-validation scores per frame index."""
+    held = held or {}
     reports = [
-        _frame_report(i, frame, hsvs[i], det, model, settings)
+        _frame_report(i, frame, hsvs[i], det, model, settings, held.get(i))
         for i, (frame, det) in enumerate(zip(frames_bgr, detections, strict=True))
     ]
     scored = [r for r in reports if r.target_found]
     with_inner = [r for r in scored if r.inner_pixels]
     inner_total = sum(r.inner_pixels for r in scored)
     background_total = sum(r.background_pixels for r in scored)
+    held_found, held_taken = _pooled(held) if held else (float("nan"), float("nan"))
     sep = Separation(
         target_found=sum(r.found * r.inner_pixels for r in with_inner) / max(inner_total, 1),
         background_taken=sum(r.taken * r.background_pixels for r in scored) / max(background_total, 1),
@@ -295,6 +564,10 @@ def score_model(
         frames_used=len(scored),
         frames_total=len(frames_bgr),
         frames_below_bar=sum(1 for r in scored if r.missed_bar),
+        measured_against=measured_against,
+        held_out_target_found=held_found,
+        held_out_background_taken=held_taken,
+        held_out_frames=len(held),
     )
     return reports, sep
 
@@ -304,15 +577,22 @@ def _frame_report(
     frame_bgr: np.ndarray,
     hsv: np.ndarray,
     detection: TargetDetection | None,
-    model: ColourModel,
+    model: Classifier,
     settings: FitSettings,
+    held: tuple[float, float, int, int] | None = None,
 ) -> FrameReport:
     """One frame's scores under the chosen classifier, with its exposure and bar warnings."""
     warns = frame_warnings(frame_bgr, settings)
     mean = float(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY).mean()) / 255.0
+    nan = float("nan")
     if detection is None:
-        warns.append("no red target found: check that the target is in view (or give its region with --roi)")
-        return FrameReport(index, False, 0, 0, float("nan"), float("nan"), mean, tuple(warns))
+        warns.append(
+            "no red target found: check that the target is in view (or say where it is with --labels)"
+        )
+        return FrameReport(index, False, 0, 0, nan, nan, mean, tuple(warns))
+    if detection.ambiguous:
+        warns.append(f"left out: {detection.ambiguous}")
+        return FrameReport(index, False, 0, 0, nan, nan, mean, tuple(warns))
     found, taken, wrong = frame_separation(model, hsv, detection)
     bar = settings.search
     if found < bar.target_share:  # NaN (no inner pixels) compares False
@@ -327,7 +607,50 @@ def _frame_report(
         )
     inner, background = int(detection.inner.sum()), int(detection.background.sum())
     missed = found < bar.target_share or taken > bar.background_budget
-    return FrameReport(index, True, inner, background, found, taken, mean, tuple(warns), missed)
+    hf, ht = (held[0], held[1]) if held is not None else (nan, nan)
+    return FrameReport(index, True, inner, background, found, taken, mean, tuple(warns), missed, hf, ht)
+
+
+def _refusal(candidates, hsvs, detections, used, names, settings: FitSettings, measured: str) -> FitError:
+    """Why no classifier is accepted: against labels, the figures frame by frame (BelowBar); against the
+    tool's own detection, the background colours in the way (Inseparable)."""
+    bar = settings.search
+    if measured == "detection" and candidates[0].model is None:
+        hist = pooled_histograms(*_pixels(hsvs, detections, used), settings.search)
+        return _inseparable(least_bad_model(hist, settings.search), hsvs, detections, used, names, settings)
+    best = max(
+        (c for c in candidates if c.model is not None), key=lambda c: _shortfall_key(c, bar), default=None
+    )
+    if best is None:
+        hist = pooled_histograms(*_pixels(hsvs, detections, used), settings.search)
+        return _inseparable(least_bad_model(hist, settings.search), hsvs, detections, used, names, settings)
+    rows = []
+    for i in used:
+        found, taken, _ = frame_separation(best.model, hsvs[i], detections[i])
+        held = "" if best.held is None else f", held back {best.held[i][0]:.1%} / {best.held[i][1]:.3%}"
+        if (
+            found < bar.target_share
+            or taken > bar.background_budget
+            or (
+                best.held is not None
+                and (best.held[i][0] < bar.target_share or best.held[i][1] > bar.background_budget)
+            )
+        ):
+            rows.append(f"{names[i]} found {found:.1%}, background {taken:.3%}{held}")
+    wrong = [hsvs[i][mask_of_hsv(hsvs[i], best.model).astype(bool) & detections[i].background] for i in used]
+    groups = describe_colours(wrong)
+    in_the_way = "; ".join(g.describe([names[i] for i in used]) for g in groups[:3])
+    return BelowBar(
+        f"no classifier meets the bar ({bar.target_share:.0%} of the target, at most {bar.background_budget:.1%} "
+        f"of the background, on the frames and on held-back frames) against the {measured}: "
+        + "; ".join(c.words() for c in candidates)
+        + f". Frames below it ({len(rows)}): "
+        + "; ".join(rows[:8])
+        + ("; ..." if len(rows) > 8 else "")
+        + (f". Taken as target: {in_the_way}" if in_the_way else "")
+        + ". Remove or cover those things, light the ball differently, or pass --accept-below-bar to write "
+        "the closer classifier anyway"
+    )
 
 
 def _inseparable(model, hsvs, detections, used, names, settings: FitSettings) -> Inseparable:
@@ -344,6 +667,6 @@ def _inseparable(model, hsvs, detections, used, names, settings: FitSettings) ->
     return Inseparable(
         f"cannot separate the target from the background: finding {bar.target_share:.0%} of the target's "
         f"pixels also takes {share:.2%} of the background (bar {bar.background_budget:.1%}). In the way: "
-        f"{in_the_way}. Remove or cover these things, light the target differently, or give the target's "
-        "region with --roi (a thing of the target's own colour cannot be told from it)"
+        f"{in_the_way}. Remove or cover these things, light the target differently, or say where the target "
+        "is with --labels or --roi (a thing of the target's own colour cannot be told from it)"
     )

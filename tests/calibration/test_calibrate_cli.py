@@ -10,13 +10,13 @@ import time
 import cv2
 import numpy as np
 import pytest
-from calibration_scenes import DATA, committed_set, scores_on_truth
+from calibration_scenes import DATA, committed_set, grow, scores_on_truth
 
 from snaketrack import cli
 from snaketrack.calibration.calibrate_cli import main
 from snaketrack.calibration.frame_sources import FrameSourceError, read_camera
 from snaketrack.calibration_file import load_calibration
-from snaketrack.colour_model import target_mask
+from snaketrack.colour_model import ColourLut, target_mask
 
 
 @pytest.fixture
@@ -33,7 +33,7 @@ def test_calibrates_the_committed_set(tmp_path, capsys, monkeypatch):
     """The must-show through the command: the set's 36 frames (lights 0.3x-2x, four floors, four skies,
     orange, pink, skin-coloured and wooden things), scored against the true masks."""
     folder = tmp_path / "set"
-    shutil.copytree(DATA, folder, ignore=shutil.ignore_patterns("*_mask.png"))
+    shutil.copytree(DATA, folder, ignore=shutil.ignore_patterns("*_mask.png", "photo"))
     monkeypatch.chdir(folder)
     start = time.perf_counter()
     assert main(["s*.png", "--out", "cam.toml"]) == 0
@@ -80,7 +80,7 @@ def test_refuses_exit_2_naming_the_colours_in_the_way(shots, tmp_path, capsys):
     assert main([str(shots / "*.png"), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("snaketrack calibrate: error: cannot separate the target from the background")
-    assert re.search(r"In the way: red \(hue \d+ deg, saturation 0\.\d\d, value 0\.\d\d; \d+ pixels\) in \d frames: "
+    assert re.search(r"In the way: (dark )?red \(hue \d+ deg, saturation 0\.\d\d, value 0\.\d\d; \d+ pixels\) in \d frames: "
                      r"\S+shot_\d\.png, ", err), err  # fmt: skip
     assert "Traceback" not in err and not out.exists()
 
@@ -187,3 +187,151 @@ def test_camera_that_does_not_open_or_deliver():
     with pytest.raises(FrameSourceError, match="no frame within 2 s"):
         read_camera(0, timeout_s=2.0, open_capture=lambda i: cap, clock=lambda: next(ticks))
     assert cap.released
+
+
+def photo_scene(tmp_path, name: str):
+    """A photographic scene's calibration frames (the even ones) with their true masks beside them."""
+    from photo_set import PHOTO
+
+    folder = tmp_path / name
+    folder.mkdir()
+    for i in range(0, 12, 2):
+        for suffix in (".jpg", "_mask.png"):
+            shutil.copy(PHOTO / name / f"f{i}{suffix}", folder / f"f{i}{suffix}")
+    return folder
+
+
+def test_masks_beside_the_frames_measure_against_the_labels(tmp_path, capsys):
+    folder = photo_scene(tmp_path, "rocket")
+    out = tmp_path / "cam.toml"
+    assert main([str(folder / "*"), "--masks", "beside", "--out", str(out)]) == 0  # the masks are not frames
+    printed = capsys.readouterr().out
+    assert "from 6 frames" in printed and "figures measured against your labels" in printed
+    assert (
+        "chosen: colour table (the HSV box misses the bar (" in printed
+        and "the colour table meets it" in printed
+    )
+    assert re.search(r"held back \(cross-validation, 6 frames\): target 9\d\.\d\d%", printed)
+    assert re.search(
+        r"f0\.jpg +target +\d+\.\d% of +\d+ +background +\d\.\d+% of \d+ +held back .*\[mask\]", printed
+    )
+    cal = load_calibration(out)
+    assert isinstance(cal.colour_model, ColourLut) and cal.choice.kind == "colour-table"
+    assert cal.made.labels == "masks:beside" and cal.separation.measured_against == "labels"
+    assert cal.separation.held_out_frames == 6 and cal.separation.held_out_target_found >= 0.95
+    overlay = cv2.imread(str(tmp_path / "cam_overlay.png"))
+    assert overlay.shape == (2 * 200, 4 * 320, 3)  # all 6 frames on one page
+
+
+@pytest.mark.parametrize("kind", ["csv points", "toml boxes"])
+def test_labels_files_through_the_command(tmp_path, capsys, kind):
+    folder = photo_scene(tmp_path, "cat")
+    rows = []
+    for path in sorted(folder.glob("f*.jpg")):
+        ys, xs = np.nonzero(cv2.imread(str(path.with_name(f"{path.stem}_mask.png")), 0) > 127)
+        rows.append((path.name, xs, ys))
+    if kind == "csv points":
+        labels = tmp_path / "ball.csv"
+        labels.write_text(
+            "frame,x,y\n" + "".join(f"{n},{xs.mean() + 2:.1f},{ys.mean():.1f}\n" for n, xs, ys in rows)
+        )
+    else:
+        labels = tmp_path / "ball.toml"
+        labels.write_text("".join(
+            f'["{n}"]\nbox = [{xs.min() - 4}, {ys.min() - 4}, {np.ptp(xs) + 9}, {np.ptp(ys) + 9}]\n' for n, xs, ys in rows
+        ))  # fmt: skip
+    out = tmp_path / "cam.toml"
+    assert main([str(folder / "f*.jpg"), "--labels", str(labels), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "figures measured against your labels" in printed
+    assert ("[point]" if kind == "csv points" else "[box]") in printed
+    assert load_calibration(out).made.labels == f"labels:{labels}"
+
+
+def test_below_the_bar_against_labels_exits_2_unless_accepted(tmp_path, capsys):
+    """The workshop scene: a motorcycle of the ball's own red. Refused by frame and figure; with
+    --accept-below-bar written, and the report says it is below the bar."""
+    folder = photo_scene(tmp_path, "workshop")
+    out = tmp_path / "cam.toml"
+    argv = [str(folder / "f*.jpg"), "--masks", str(folder), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("snaketrack calibrate: error: no classifier meets the bar")
+    assert (
+        re.search(r"f0\.jpg found \d+\.\d%, background \d\.\d+%, held back", err) and "Traceback" not in err
+    )
+    assert not out.exists()
+    assert main([*argv, "--accept-below-bar"]) == 0
+    printed = capsys.readouterr().out
+    assert "BELOW THE BAR: written only because of --accept-below-bar" in printed
+    assert "neither classifier meets the bar" in printed and out.exists()
+
+
+def test_without_labels_the_report_says_whose_figures_they_are(shots, tmp_path, capsys):
+    assert main([str(shots / "*.png"), "--out", str(tmp_path / "c.toml")]) == 0
+    printed = capsys.readouterr().out
+    assert "figures measured against the tool's own detection of the ball, not the truth" in printed
+    assert "[detection]" in printed
+    assert load_calibration(tmp_path / "c.toml").separation.measured_against == "detection"
+
+
+def with_twin(shot):
+    """A copy of the shot's frame with the ball's patch also pasted 60 px to the side: two equal balls."""
+    frame = shot.bgr.copy()
+    ys, xs = np.nonzero(grow(shot.target_mask, 2))
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    dx = -60 if x0 > 80 else 60
+    frame[y0:y1, x0 + dx : x1 + dx] = shot.bgr[y0:y1, x0:x1]
+    return frame
+
+
+def test_an_ambiguous_frame_is_left_out_by_name_and_all_ambiguous_is_refused(tmp_path, capsys):
+    near = [s for s in committed_set() if s.inner.sum() >= 30]
+    folder = tmp_path / "amb"
+    folder.mkdir()
+    for i, s in enumerate(near):
+        cv2.imwrite(str(folder / f"shot_{i}.png"), with_twin(s) if i == 0 else s.bgr)
+    assert main([str(folder / "*.png"), "--out", str(tmp_path / "c.toml")]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(
+        r"shot_0\.png: left out: two ball-like red blobs, at \(\d+, \d+\) and \(\d+, \d+\)", printed
+    )
+    assert "1 frames were left out as ambiguous" in printed and "label where the ball is" in printed
+    for i, s in enumerate(near):
+        cv2.imwrite(str(folder / f"shot_{i}.png"), with_twin(s))
+    assert main([str(folder / "*.png"), "--out", str(tmp_path / "d.toml")]) == 2
+    assert "the ball is ambiguous in every one of the 13 frames" in capsys.readouterr().err
+
+
+def test_every_frame_is_drawn_on_numbered_pages(tmp_path, monkeypatch):
+    folder = tmp_path / "set"
+    shutil.copytree(DATA, folder, ignore=shutil.ignore_patterns("*_mask.png", "photo"))
+    monkeypatch.chdir(folder)
+    assert main(["s*.png", "--out", "cam.toml"]) == 0
+    sizes = [cv2.imread(f"cam_overlay{s}.png").shape for s in ("", "_2", "_3")]
+    assert sizes == [(800, 1280, 3), (800, 1280, 3), (200, 1280, 3)]  # 16 + 16 + 4 of the 36 frames
+    assert not (folder / "cam_overlay_4.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--masks", "beside", "--labels", "{tmp}/l.csv"], "give --masks or --labels, not both"),
+        (["--masks", "{tmp}/nowhere"], "no such folder"),
+        (["--masks", "{tmp}"], "no mask for any of the 8 frames; name them <frame>_mask.png"),
+        (["--labels", "{tmp}/l.csv"], r"frame 'other\.png' is not among the frames given"),
+        (["--labels", "{tmp}/missing.csv"], "no such file"),
+    ],
+)
+def test_bad_labels_exit_2_with_a_message(shots, tmp_path, capsys, extra, message):
+    (tmp_path / "l.csv").write_text("frame,x,y\nother.png,3,4\n")
+    argv = [str(shots / "*.png"), *[a.format(tmp=tmp_path) for a in extra], "--out", str(tmp_path / "o.toml")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("snaketrack calibrate: error:") and re.search(message, err), err
+    assert not (tmp_path / "o.toml").exists()
+
+
+def test_labels_need_image_files(tmp_path, capsys):
+    assert main(["--camera", "0", "--labels", "x.csv", "--out", str(tmp_path / "o.toml")]) == 2
+    assert "--masks and --labels name frames by file" in capsys.readouterr().err

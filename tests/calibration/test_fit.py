@@ -186,8 +186,13 @@ def test_region_given_by_hand_limits_the_search():
     s = max(committed_set(), key=lambda s: s.inner.sum())  # the nearest view of the ball
     frame = with_red_patch(s, 2, 70, 40, 25)  # a bigger decoy of the ball's own red
     auto = detect_target(frame)
-    assert auto is not None and auto.centroid[1] > 70  # the decoy wins without help
     ys, xs = np.nonzero(s.target_mask)
+    # the round, shaded ball wins over the larger flat decoy (the largest blob would be the decoy)
+    assert (
+        auto is not None
+        and np.hypot(xs.mean() + 0.5 - auto.centroid[0], ys.mean() + 0.5 - auto.centroid[1]) < 0.5
+    )
+    assert not auto.ambiguous
     roi = (int(xs.min()) - 5, int(ys.min()) - 5, int(np.ptp(xs)) + 11, int(np.ptp(ys)) + 11)
     det = detect_target(frame, roi)
     assert np.hypot(xs.mean() + 0.5 - det.centroid[0], ys.mean() + 0.5 - det.centroid[1]) < 0.5

@@ -1,0 +1,200 @@
+"""The ball's region in one frame: from the user's label, or found by how ball-like a blob is.
+
+- :func:`grow_from_point`: from a pixel on the ball, the connected pixels of the ball's hue, grown with a
+  widening hue tolerance for as long as the region stays round (a leak into a neighbour of a close hue
+  makes it lose its roundness or jump in size), then its holes (a highlight) and its convex hull (a
+  highlight or a blurred edge on the rim) filled: a ball's silhouette is convex.
+- :func:`ball_candidates`: every blob of a loose red prior, each scored on roundness (its area over that
+  of its smallest enclosing circle), solidity (area over convex hull area) and shading (a lit sphere's
+  value varies across it, a flat patch's little), best first.
+
+Masks are (H, W) bool; points and boxes in pixels from the top left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from snaketrack.colour_model import HUE_UNITS, ColourModel, mask_of_hsv
+
+BALL_PRIOR = ColourModel(hue_low=170, hue_high=10, min_saturation=90, min_value=20)
+"""Loose red prior whose blobs are the ball candidates without labels (hue within 20 deg of red,
+saturation >= 0.35, value >= 0.08): only where to look, never the fitted bounds."""
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """`mask` with every hole (background not connected to the frame's border) filled, (H, W) bool."""
+    m = mask.astype(np.uint8)
+    padded = np.pad(m, 1)
+    flood = padded.copy()
+    cv2.floodFill(flood, np.zeros((flood.shape[0] + 2, flood.shape[1] + 2), np.uint8), (0, 0), 1)
+    return (m | (1 - flood[1:-1, 1:-1])).astype(bool)
+
+
+def convex_fill(mask: np.ndarray) -> np.ndarray:
+    """The convex hull of a mask's pixels, filled, (H, W) bool."""
+    pts = cv2.findNonZero(mask.astype(np.uint8))
+    out = np.zeros(mask.shape, np.uint8)
+    if pts is not None:
+        cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
+    return out.astype(bool) | mask
+
+
+def roundness(mask: np.ndarray) -> float:
+    """Area of the mask over the area of its smallest enclosing circle, in (0, 1]: 1 for a disc,
+    0.64 for a square, 0.5 for a 2:1 ellipse."""
+    pts = cv2.findNonZero(mask.astype(np.uint8))
+    if pts is None:
+        return 0.0
+    _, r = cv2.minEnclosingCircle(pts)
+    return float(min(1.0, mask.sum() / (np.pi * (r + 0.5) ** 2)))
+
+
+def disc_of(mask: np.ndarray) -> tuple[np.ndarray, tuple[float, float], float]:
+    """(the disc of pixels whose centre lies within the mask's smallest enclosing circle, (H, W) bool;
+    its centre (x, y); its radius), pixels."""
+    pts = cv2.findNonZero(mask.astype(np.uint8))
+    (cx, cy), r = cv2.minEnclosingCircle(pts)
+    cx, cy, r = cx + 0.5, cy + 0.5, r + 0.5  # from pixel indices to pixel centres at +0.5, edge to edge
+    ys, xs = np.mgrid[0 : mask.shape[0], 0 : mask.shape[1]]
+    return (xs + 0.5 - cx) ** 2 + (ys + 0.5 - cy) ** 2 < r**2, (float(cx), float(cy)), float(r)
+
+
+def _hue_distance(hue: np.ndarray, centre: float) -> np.ndarray:
+    d = np.abs(hue.astype(np.float64) - centre) % HUE_UNITS
+    return np.minimum(d, HUE_UNITS - d)
+
+
+@dataclass(frozen=True)
+class GrowSettings:
+    """Knobs of :func:`grow_from_point`. HSV in OpenCV units."""
+
+    hue_steps: tuple[int, ...] = (3, 5, 7, 9, 12, 15)
+    """Hue tolerances (units of 2 deg) tried in turn, narrowest first."""
+    min_saturation_share: float = 0.35
+    """A pixel joins when its saturation is at least this share of the seed's."""
+    min_value: int = 12
+    """Darkest value that joins (hue means nothing below)."""
+    min_roundness: float = 0.6
+    """Least roundness a grown region keeps; a wider tolerance that loses it is a leak."""
+    max_growth: float = 1.8
+    """Largest factor by which one step's region may outgrow the previous step's before it counts as
+    a leak."""
+    seed_px: int = 2
+    """Half-size of the square around the point whose median colour is the seed's."""
+
+
+def grow_from_point(
+    hsv: np.ndarray, point: tuple[float, float], within: np.ndarray | None = None,
+    settings: GrowSettings = GrowSettings(),
+) -> np.ndarray | None:  # fmt: skip
+    """The ball's region grown from `point` (x, y) in an HSV frame (H, W, 3) uint8, (H, W) bool, or None
+    when nothing of the seed's colour is connected to it. `within` (H, W) bool limits the region (a box)."""
+    h, w = hsv.shape[:2]
+    x, y = int(point[0]), int(point[1])
+    r = settings.seed_px
+    patch = hsv[max(y - r, 0) : y + r + 1, max(x - r, 0) : x + r + 1].reshape(-1, 3)
+    patch = patch[np.argsort(patch[:, 1])[len(patch) // 2 :]]  # the more saturated half: not a highlight
+    angle = patch[:, 0] * (2 * np.pi / HUE_UNITS)
+    seed_hue = (
+        float(np.arctan2(np.sin(angle).mean(), np.cos(angle).mean()) * HUE_UNITS / (2 * np.pi)) % HUE_UNITS
+    )
+    seed_sat = float(np.median(patch[:, 1]))
+    base = (hsv[..., 1] >= settings.min_saturation_share * seed_sat) & (hsv[..., 2] >= settings.min_value)
+    if within is not None:
+        base &= within
+    dist = _hue_distance(hsv[..., 0], seed_hue)
+    best = None
+    for tol in settings.hue_steps:
+        candidate = (base & (dist <= tol)).astype(np.uint8)
+        count, labels = cv2.connectedComponents(candidate, connectivity=8)
+        near = labels[max(y - r, 0) : y + r + 1, max(x - r, 0) : x + r + 1]
+        ids = near[near > 0]
+        if ids.size == 0:
+            continue
+        region = labels == np.bincount(ids).argmax()
+        region = convex_fill(fill_holes(region))
+        if within is not None:
+            region &= within
+        if best is not None and (
+            roundness(region) < settings.min_roundness or region.sum() > settings.max_growth * best.sum()
+        ):
+            break
+        best = region
+    if best is None:
+        return None
+    return _half_level(hsv, best, dist, (x, y), within)
+
+
+def _half_level(hsv, region, hue_distance, point, within) -> np.ndarray:
+    """The grown region cut at its edge: blur and JPEG smear the ball's colour a pixel or two beyond it,
+    so the edge is where saturation (hue-weighted) falls halfway from the ball's to its surroundings'
+    (a pixel half covered by the ball); in dark surroundings, where a dimmed red stays saturated, where
+    chroma (saturation x value) does. Holes and hull are filled again afterwards."""
+    ring = cv2.dilate(region.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) & ~region
+    core = cv2.erode(region.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    if not ring.any() or not core.any():
+        return region
+    sat = hsv[..., 1].astype(np.float64)
+    if np.median(hsv[..., 2][ring]) < 0.5 * np.median(hsv[..., 2][core]):
+        sat = sat * hsv[..., 2] / 255.0
+    sat = sat * np.clip(1.0 - hue_distance / 15.0, 0.0, 1.0)
+    ball, around = np.percentile(sat[core], 60), np.median(sat[ring])
+    kept = (region & (sat >= (ball + around) / 2)).astype(np.uint8)
+    count, labels = cv2.connectedComponents(kept, connectivity=8)
+    x, y = point
+    near = labels[max(y - 2, 0) : y + 3, max(x - 2, 0) : x + 3]
+    ids = near[near > 0]
+    if ids.size == 0:
+        return region
+    out = convex_fill(fill_holes(labels == np.bincount(ids).argmax()))
+    return out & within if within is not None else out
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One blob that might be the ball."""
+
+    mask: np.ndarray
+    """Its pixels, holes and hull filled, (H, W) bool."""
+    score: float
+    """Ball-likeness in [0, 1]: roundness x solidity x shading term."""
+    roundness: float
+    solidity: float
+    shading: float
+    """Spread of value across the blob (its standard deviation over its mean)."""
+    centre: tuple[float, float]
+    """(x, y), pixels."""
+
+
+def ball_candidates(
+    hsv: np.ndarray, min_area_px: int = 12, prior: ColourModel = BALL_PRIOR
+) -> list[Candidate]:
+    """The prior's blobs of at least `min_area_px` pixels in an HSV frame (H, W, 3) uint8, most ball-like
+    first. Shading counts fully from a value spread of 0.15 (a lit sphere), from 0.4 of a flat patch."""
+    prior_mask = mask_of_hsv(hsv, prior)
+    prior_mask = cv2.morphologyEx(prior_mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(prior_mask, connectivity=8)
+    out = []
+    for k in range(1, count):
+        if stats[k, cv2.CC_STAT_AREA] < min_area_px:
+            continue
+        x, y, bw, bh = (int(v) for v in stats[k, :4])
+        sub = labels[y : y + bh, x : x + bw] == k
+        filled = fill_holes(sub)
+        hull = convex_fill(filled)
+        solidity = float(filled.sum() / max(hull.sum(), 1))
+        value = hsv[y : y + bh, x : x + bw, 2][filled].astype(np.float64)
+        shading = float(value.std() / max(value.mean(), 1.0))
+        term = 0.4 + 0.6 * min(shading / 0.15, 1.0)
+        rnd = roundness(hull)
+        full = np.zeros(hsv.shape[:2], bool)
+        full[y : y + bh, x : x + bw] = hull
+        cx, cy = centroids[k]
+        out.append(
+            Candidate(full, rnd * solidity * term, rnd, solidity, shading, (float(cx) + 0.5, float(cy) + 0.5))
+        )
+    return sorted(out, key=lambda c: -c.score)
