@@ -1,46 +1,49 @@
 # Two commands do all the set-up on a fresh machine:
-#   make demo   - the main job: the deploy loop on the simulated robot through the mock CAN bus
-#   make test   - the test suite (what CI runs)
+#   make demo   - the deploy loop on the simulated robot through the mock CAN bus (the simulation extra)
+#   make test   - the test suite (what CI runs; the dev extra: training, inspect, test tools)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
+DEMO_STAMP := $(VENV)/.installed-sim
+DEV_STAMP := $(VENV)/.installed-dev
 
 .PHONY: demo test lint bench setup policy
 
-$(STAMP): pyproject.toml
+$(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+
+$(DEMO_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e '.[sim]'
+	touch $(DEMO_STAMP)
+
+$(DEV_STAMP): pyproject.toml | $(BIN)/python
 	# torch 2.13.0 is the CPU build on this project's machines; other versions download a CUDA build
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -e '.[dev]'
-	touch $(STAMP)
+	touch $(DEMO_STAMP) $(DEV_STAMP)
 
-setup: $(STAMP)
+setup: $(DEV_STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(BIN)/snaketrack deploy --bus sim --track random --duration 60 --no-realtime
 
 # one worker process per core (at most 4), each test module whole on one worker, so that a module-scoped
-# fixture (the sim-to-sim runs: 4 minutes) is made once
-test: $(STAMP)
+# fixture (the sim-to-sim runs) is made once
+test: $(DEV_STAMP)
 	$(BIN)/python -m pytest -n auto --maxprocesses 4 --dist loadscope tests
 
-lint: $(STAMP)
+lint: $(DEV_STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
 
-bench: $(STAMP)
+bench: $(DEV_STAMP)
 	$(BIN)/python bench/bench_env.py
 
-# Reproduces the shipped policy snaketrack/policies/default.onnx and its reports. The file is one command,
-# the recipe (train/recipe.py; reports/policy/TRAINING.md, attempt 14), seed 1: 150k DART demonstrations of
-# the paced gait-equation teacher and a behaviour clone of them, 1.0M + 0.5M anchored PPO steps, the clone and
-# every checkpoint scored on validation tracks only, the best exported (for seed 1 the clone), and its
-# evaluation (about 51 min alone on this 2-core machine from an empty folder; 1.75M env steps). A run folder
-# that is there is gone on with, stage by stage. The attempt-12 file it replaced is
-# reports/policy/recipe12/seed_1/policy.onnx (snaketrack train --recipe attempt12).
-policy: $(STAMP)
-	$(BIN)/snaketrack train --recipe default --run-dir runs/recipe --seeds 1
+# Reproduces the shipped policy snaketrack/policies/default.onnx and its reports (docs/policy.md): the
+# default recipe for seed 1, then the reports of the file it made. A run folder that is there is gone on
+# with, stage by stage.
+policy: $(DEV_STAMP)
+	$(BIN)/snaketrack recipe default --run-dir runs/recipe --seeds 1
 	cp runs/recipe/seed_1/policy.onnx snaketrack/policies/default.onnx
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 2 --out reports/policy
 	$(BIN)/snaketrack eval --controllers --policy snaketrack/policies/default.onnx --tracks --seeds 1 2 \

@@ -21,7 +21,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from snaketrack.interface import POLICY_INTERFACE as PI
+from snaketrack.interface import PAPER_INTERFACE as PI
 from snaketrack.policy_file import attach_metadata, policy_metadata
 
 

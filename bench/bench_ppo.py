@@ -33,7 +33,8 @@ def measure(kind: str, n_envs: int, n_workers: int, steps: int) -> tuple[float, 
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-    from snaketrack.train.train_cli import TrainConfig, _make_env, env_config, new_ppo
+    from snaketrack.train.ppo import _make_env, new_ppo
+    from snaketrack.train.train_config import TrainConfig, env_config
     from snaketrack.train.vec_env import GroupedSubprocVecEnv
 
     torch.set_num_threads(1)

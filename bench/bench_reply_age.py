@@ -79,9 +79,9 @@ def main() -> None:
     ap.add_argument("--only-loaded", action="store_true", help="skip the idle condition")
     a = ap.parse_args()
     from snaketrack.deploy.deploy_cli import STALE_BACKSTOP_PERIODS, load_servo_map
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
-    period_ms = POLICY_INTERFACE.control_period_s * 1e3
+    period_ms = PAPER_INTERFACE.control_period_s * 1e3
     bound = load_servo_map(None).safety.max_missed_replies
     backstop_ms = max(load_servo_map(None).safety.max_reply_age_s * 1e3, STALE_BACKSTOP_PERIODS * period_ms)
     conditions = (

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from snaketrack.controller import Sensed
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.usage import UsageError
 
 
@@ -42,7 +42,7 @@ def check_arguments(args, known_tracks: tuple[str, ...] | None = None) -> None:
     _finite_positive("--rate", args.rate, "(Hz)")
     if args.rate is not None and args.rate > 1000:
         raise PreflightError(f"--rate {args.rate} Hz is above 1000 Hz; the policy runs at "
-                             f"{1 / POLICY_INTERFACE.control_period_s:.0f} Hz")  # fmt: skip
+                             f"{1 / PAPER_INTERFACE.control_period_s:.0f} Hz")  # fmt: skip
     w, h = args.camera_size
     if not (16 <= w <= 8192 and 10 <= h <= 8192):
         raise PreflightError(f"--camera-size must be WIDTH HEIGHT in px, 16-8192 x 10-8192; got {w} {h}")
@@ -116,7 +116,7 @@ def check_controller(
     """Run `controller` once on a real observation; return its targets (rad, shape (num_joints,)) or raise.
 
     The controller is reset afterwards, so the run starts from a clean state."""
-    n = POLICY_INTERFACE.num_joints
+    n = PAPER_INTERFACE.num_joints
     sensed = Sensed(0.0, np.asarray(position_rad, dtype=float), np.asarray(velocity_rad_s, dtype=float),
                     float(head_speed), frame)  # fmt: skip
     try:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from snaketrack.controller import GaitParams, serpentine_wave
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.task import TASK
 
 MODE_POLICY, MODE_SEARCH = 0, 1
@@ -71,7 +71,7 @@ class TargetSearch:
     Call :meth:`update` with the tick's row and time, then :meth:`act` when it returns MODE_SEARCH."""
 
     def __init__(self, config: SearchConfig = SearchConfig(), params: GaitParams = GaitParams(),
-                 num_joints: int = POLICY_INTERFACE.num_joints):  # fmt: skip
+                 num_joints: int = PAPER_INTERFACE.num_joints):  # fmt: skip
         self.config = config
         self.params = params
         self.num_joints = num_joints
@@ -135,9 +135,9 @@ class TargetSearch:
 
     def act(self, t: float) -> np.ndarray:
         """The search gait's joint targets (rad), shape (num_joints,), at loop time `t` (s)."""
-        dt = POLICY_INTERFACE.control_period_s if self._last_t is None else max(0.0, t - self._last_t)
+        dt = PAPER_INTERFACE.control_period_s if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         self._phase += self.config.omega_rad_s * dt
         wave = serpentine_wave(self.params, self._phase, self.num_joints) + self._side * self.config.bias_rad
-        lim = POLICY_INTERFACE.joint_limit_rad
+        lim = PAPER_INTERFACE.joint_limit_rad
         return np.clip(wave, -lim, lim)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class SnakeSpec:
         """Height of the module centres above the floor (m): the wheels' axle height."""
         return self.wheel_radius
 
-    def resolved_camera_pitch_deg(self, interface: PolicyInterface = POLICY_INTERFACE) -> float:
+    def resolved_camera_pitch_deg(self, interface: PolicyInterface = PAPER_INTERFACE) -> float:
         if self.camera_pitch_deg is not None:
             return self.camera_pitch_deg
         return interface.camera.row_elevation_deg
@@ -111,7 +111,7 @@ def _wheel_geoms(spec: SnakeSpec, i: int) -> str:
     return "".join(out)
 
 
-def snake_body_xml(spec: SnakeSpec = SnakeSpec(), interface: PolicyInterface = POLICY_INTERFACE) -> str:
+def snake_body_xml(spec: SnakeSpec = SnakeSpec(), interface: PolicyInterface = PAPER_INTERFACE) -> str:
     """MJCF of the snake's body tree (a <body> element to place in <worldbody>), head at the origin."""
     hx, hy, hz = spec.body_half_size
     pitch = math.radians(spec.resolved_camera_pitch_deg(interface))

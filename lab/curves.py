@@ -24,7 +24,7 @@ import tyro
 
 from snaketrack.task import TASK
 from snaketrack.train.run_folder import CONFIG_NAME
-from snaketrack.train.train_cli import TrainConfig
+from snaketrack.train.train_config import TrainConfig
 
 
 def random_policy_measures(
@@ -33,7 +33,7 @@ def random_policy_measures(
     """Mean return, episode steps and mean |d - 4| of Gaussian random actions in the training env of
     ``config`` (default: ``snaketrack train``'s defaults): its pace, episode limit and reward terms."""
     from snaketrack.train.env import SnakeTrackingEnv
-    from snaketrack.train.train_cli import env_config
+    from snaketrack.train.train_config import env_config
 
     env = SnakeTrackingEnv(env_config(config or TrainConfig()))
     rng = np.random.default_rng(seed)

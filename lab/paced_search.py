@@ -1,6 +1,6 @@
 """Search the paced teacher's loop and steering gains on validation tracks only.
 
-Paced loop 2 (:data:`snaketrack.controller.PACED_LOOPS`) and :data:`snaketrack.controller.PACED_GAIT_PARAMS`
+Paced loop 2 (:class:`snaketrack.controller.PacedSpeedLoop`) and :data:`snaketrack.controller.PACED_GAIT_PARAMS`
 came from this search. It starts from loop 1 with a rate term of kd 1.0 rad per m/s (filters 1 s), and
 draws candidates around that centre (:func:`sample_setting`). Every candidate runs as the teacher would:
 
@@ -25,9 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.controller import PACED_LOOP_1, GaitParams, PacedGaitController
+from snaketrack.controller import GaitParams, PacedGaitController, PacedSpeedLoop
 from snaketrack.task import TASK
 from snaketrack.train.select_policy import BAR_MEAN_TOLERANCE_M, TEST_BAR_MAX_STD_M
+
+PACED_LOOP_1 = PacedSpeedLoop(
+    omega=4.268, amplitude_at_desired=0.121, amplitude_kp=0.429, amplitude_ki=0.013, amplitude_max=0.641,
+    amplitude_stop=0.186, amplitude_start=0.3, amplitude_kd=0.0,
+)
+"""The paced loop before its rate term (loop 1): where the search of loop 2 started."""
 
 CENTRE = {
     "amplitude_kd": 1.0,

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.task import TASK
 
 SETTLE_STEPS = TASK.settle_steps
@@ -41,7 +41,7 @@ def write_with_row_gain(source: Path, out: Path, gain: float) -> Path:
     if not gain > 0:
         raise ValueError(f"the row gain must be > 0, got {gain}")
     model = onnx.load(str(source))
-    row = POLICY_INTERFACE.obs_slice("target_row")
+    row = PAPER_INTERFACE.obs_slice("target_row")
     found = set()
     for init in model.graph.initializer:
         if init.name in ("mean", "inv_std"):

@@ -20,7 +20,7 @@ import numpy as np
 import tyro
 
 from snaketrack.controller import GaitEquationController, GaitParams, Sensed, serpentine_wave
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.metrics import ate
 from snaketrack.task import TASK
 
@@ -73,9 +73,9 @@ def perfect_sensing_run(seed: int, steps: int, speed_gain: float, steer_gain: fl
         )
         bearing_lp += 0.2 * (info["bearing_error"] - bearing_lp)
         bias = float(np.clip(-steer_gain * bearing_lp, -p.steer_limit, p.steer_limit))
-        phase += omega * POLICY_INTERFACE.control_period_s
-        targets = serpentine_wave(p, phase, POLICY_INTERFACE.num_joints) + bias
-        _, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)
+        phase += omega * PAPER_INTERFACE.control_period_s
+        targets = serpentine_wave(p, phase, PAPER_INTERFACE.num_joints) + bias
+        _, _, terminated, truncated, info = env.step(targets / PAPER_INTERFACE.action_scale)
         d.append(info["distance"])
         b.append(info["bearing_error"])
         if terminated or truncated:
@@ -93,15 +93,15 @@ def open_loop_speed(hold_head_joint: bool, steps: int = 200) -> tuple[float, flo
     start = np.asarray(info["head_xy"], float)
     headings = []
     for k in range(steps):
-        phase = p.omega_nominal * (k + 1) * POLICY_INTERFACE.control_period_s
-        targets = serpentine_wave(p, phase, POLICY_INTERFACE.num_joints)
+        phase = p.omega_nominal * (k + 1) * PAPER_INTERFACE.control_period_s
+        targets = serpentine_wave(p, phase, PAPER_INTERFACE.num_joints)
         if hold_head_joint:
             targets[0] = 0.0
-        _, _, _, _, info = env.step(targets / POLICY_INTERFACE.action_scale)
+        _, _, _, _, info = env.step(targets / PAPER_INTERFACE.action_scale)
         headings.append(info["head_heading"])
     env.close()
     travelled = float(np.linalg.norm(np.asarray(info["head_xy"], float) - start))
-    return travelled / (steps * POLICY_INTERFACE.control_period_s), float(np.degrees(np.std(headings)))
+    return travelled / (steps * PAPER_INTERFACE.control_period_s), float(np.degrees(np.std(headings)))
 
 
 class _EstimateRecordingBaseline(GaitEquationController):

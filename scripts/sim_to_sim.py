@@ -72,11 +72,11 @@ def run_deploy(policy: str, track_seed: int, steps: int, ramp_s: float, bearing:
     `ramp_s` seconds (the robot is held meanwhile, and creeps under the MIT torque feed-forward's
     quantisation: its length only changes the state the run starts from, which is enough for another path)."""
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
     summary, code = build_and_run(
         DeployArgs(bus="sim", realtime=False, policy=policy, track="random", track_seed=track_seed,
-                   pace="authors", duration=steps * POLICY_INTERFACE.control_period_s, record=False,
+                   pace="authors", duration=steps * PAPER_INTERFACE.control_period_s, record=False,
                    ramp_s=ramp_s, target_bearing=bearing)
     )  # fmt: skip
     return {"kind": "deploy", "track_seed": track_seed, "ramp_s": ramp_s, **({"target_bearing": bearing} if bearing else {}),

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid
+from snaketrack.interface import PAPER_INTERFACE, CameraGrid
 from snaketrack.sim.cameras import HEAD_CAMERA, RenderedCamera, head_camera_geomgroup
 from snaketrack.sim.scene import Distractor, SceneSpec, build_model, jittered, lit
 
@@ -59,7 +59,7 @@ def render_frames(
     positions: Sequence[tuple[float, float, float]],
     width: int = 160,
     height: int = 100,
-    grid: CameraGrid = POLICY_INTERFACE.camera,
+    grid: CameraGrid = PAPER_INTERFACE.camera,
 ) -> list[SimFrame]:
     """Render the head camera with the target (mocap body "target") at each world position (m)."""
     model = build_model(snake=SnakeSpec(), scene=scene)

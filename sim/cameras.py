@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from snaketrack.hardware.robot_description import ROBOT_GEOM_GROUP
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid
+from snaketrack.interface import PAPER_INTERFACE, CameraGrid
 
 HEAD_CAMERA = "head_cam"
 
@@ -64,7 +64,7 @@ class RayCastRowCamera:
     def __init__(
         self,
         model: mujoco.MjModel,
-        grid: CameraGrid = POLICY_INTERFACE.camera,
+        grid: CameraGrid = PAPER_INTERFACE.camera,
         subsamples: tuple[int, int] = (12, 8),
         camera: str = HEAD_CAMERA,
     ):

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from snaketrack.hardware.robot_description import SnakeSpec, joint_names, module_names
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 from snaketrack.sim.scene import SceneSpec, build_model
 from snaketrack.task import TASK
 
@@ -35,7 +35,7 @@ class SimRobot:
         self,
         snake: SnakeSpec = SnakeSpec(),
         scene: SceneSpec = SceneSpec(),
-        interface: PolicyInterface = POLICY_INTERFACE,
+        interface: PolicyInterface = PAPER_INTERFACE,
         model: mujoco.MjModel | None = None,
     ):
         self.snake, self.scene, self.interface = snake, scene, interface

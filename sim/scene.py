@@ -23,7 +23,7 @@ from snaketrack.hardware.robot_description import (
     snake_body_xml,
     snake_sensor_xml,
 )
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 
 DISTRACTOR_SHAPES = ("box", "cylinder", "sphere")
 
@@ -95,7 +95,7 @@ def jittered(scene: SceneSpec, rng: np.random.Generator, amount: float = 0.05) -
 def scene_xml(
     snake: SnakeSpec = SnakeSpec(),
     scene: SceneSpec = SceneSpec(),
-    interface: PolicyInterface = POLICY_INTERFACE,
+    interface: PolicyInterface = PAPER_INTERFACE,
 ) -> str:
     """The complete MJCF document of the tracking world."""
 
@@ -158,7 +158,7 @@ def scene_xml(
 def build_model(
     snake: SnakeSpec = SnakeSpec(),
     scene: SceneSpec = SceneSpec(),
-    interface: PolicyInterface = POLICY_INTERFACE,
+    interface: PolicyInterface = PAPER_INTERFACE,
 ) -> mujoco.MjModel:
     """Compile the tracking world. Raises ValueError if the physics timestep does not divide the period."""
     interface.physics_substeps  # noqa: B018 - validates the control period against the timestep

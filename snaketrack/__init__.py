@@ -5,12 +5,12 @@ extra), by a string entry point, so ``gym.make("SnakeTracking-v0")`` works after
 without importing MuJoCo until the env is made.
 """
 
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 
 __version__ = "0.1.0"
-__all__ = ["ENV_ID", "POLICY_INTERFACE", "PolicyInterface", "__version__"]
+__all__ = ["ENV_ID", "PAPER_INTERFACE", "PolicyInterface", "__version__"]
 
-ENV_ID = POLICY_INTERFACE.env_id
+ENV_ID = PAPER_INTERFACE.env_id
 ENV_MAX_EPISODE_STEPS = 1000
 """The registered time limit (steps of 0.05 s: 50 s), reported as ``truncated``."""
 

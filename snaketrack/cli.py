@@ -17,7 +17,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "calibrate the camera's colour model for the red target",
     ),
     "eval": ("snaketrack.train.eval_cli", "evaluate controllers on the test tracks with the paper's metrics"),
-    "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env"),
+    "train": ("snaketrack.train.train_cli", "train a PPO policy in the simulated env (one run)"),
+    "recipe": ("snaketrack.train.recipe_cli", "run a recipe: the whole pipeline that makes a policy file"),
     "export": ("snaketrack.train.export", "export a trained checkpoint to one ONNX file"),
     "servos": (
         "snaketrack.hardware.servos_cli",

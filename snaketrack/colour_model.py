@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid
+from snaketrack.interface import PAPER_INTERFACE, CameraGrid
 
 HUE_UNITS = 180
 """OpenCV's 8-bit hue range: [0, 180), 2 degrees a unit."""
@@ -193,7 +193,7 @@ def target_mask(frame_bgr: np.ndarray, model: Classifier) -> np.ndarray:
     return mask_of_hsv(hsv_of(frame_bgr), model)
 
 
-def coverage_row(mask: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -> np.ndarray:
+def coverage_row(mask: np.ndarray, grid: CameraGrid = PAPER_INTERFACE.camera) -> np.ndarray:
     """The sampled row of a target mask on the policy's grid: the share of each cell the target covers.
 
     Args:
@@ -218,7 +218,7 @@ def coverage_row(mask: np.ndarray, grid: CameraGrid = POLICY_INTERFACE.camera) -
 
 
 def extract_target_row(
-    frame_bgr: np.ndarray, model: Classifier, grid: CameraGrid = POLICY_INTERFACE.camera
+    frame_bgr: np.ndarray, model: Classifier, grid: CameraGrid = PAPER_INTERFACE.camera
 ) -> np.ndarray:
     """Frame to the policy's target row: (H, W, 3) uint8 BGR -> (grid.width,) float32 coverage in [0, 1].
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, target_mask
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 from snaketrack.policy_file import HEAD_SPEED_SOURCE_DEFAULT
 from snaketrack.task import TASK
 
@@ -87,8 +87,8 @@ class GaitParams:
     The phase phi advances at omega (rad/s), set by the speed controller; the wave travels head to tail,
     which drives the snake forward. Angles in rad.
 
-    The defaults (rounded to 4 digits) are the result of ``python -m snaketrack.train.baseline_search``
-    (random tracks only, never the test tracks; see ``reports/baseline_search.md``). The two reference
+    The defaults (rounded to 4 digits) are the result of a gain search on random tracks only, never the
+    test tracks (its code and report are in the repository's ``lab/``). The two reference
     coverages were measured with the snake at rest and the ball 4 m straight ahead, with the red-intensity
     row the search ran on; the target-coverage row gives 0.00137 (128 x 80 frame through the shipped
     classifier) and 0.0208 (ray-cast row), within 5%, so they were kept.
@@ -166,7 +166,7 @@ class GaitEquationController:
         self,
         params: GaitParams = GaitParams(),
         colour_model: ColourModel | None = None,
-        interface: PolicyInterface = POLICY_INTERFACE,
+        interface: PolicyInterface = PAPER_INTERFACE,
         camera: str = "render",
     ):
         self.params = params
@@ -267,12 +267,12 @@ class PacedSpeedLoop:
     at 4 rad/s), so the tuned baseline's frequency loop cannot keep up at 0.45 m/s. The stop threshold ends
     the creep of a wave too small to carry the body, so a standing target is held instead of run at.
 
-    The defaults are loop 2 (:data:`PACED_LOOPS`): loop 1 (:data:`PACED_LOOP_1`, the best of 98 random
-    settings on validation random tracks at constant pace) plus the rate term ``amplitude_kd``, with kp, ki,
-    A0 and kd from :mod:`snaketrack.train.paced_search` (validation tracks 2001-2004 only) and the restart
-    threshold scanned after it. On the validation "mixed" tracks in the test report's protocol, loop 2 keeps
-    a std of 0.15-0.21 m and 0.14-0.37x the paper baseline's ATE (loop 1: 0.28-0.41 m). On the validation
-    pace runs it meets the pace bar on 16 of 16 (loop 1: 12; ``reports/baseline/paced_teacher.md``).
+    The defaults ("loop 2", the loop :class:`PacedLoopIntegral` runs for ``PolicyInterface.speed_loop`` 2)
+    come from a random search over the gains on validation random tracks at constant pace and a search of
+    kp, ki, A0 and the rate term kd after it (validation tracks 2001-2004 only; the search code is in the
+    repository's ``lab/``). On the validation "mixed" tracks in the test report's protocol the loop keeps a
+    std of 0.15-0.21 m and 0.14-0.37x the paper baseline's ATE, and on the validation pace runs it meets the
+    pace bar on 16 of 16 (``reports/baseline/paced_teacher.md``).
     """
 
     omega: float = 4.268
@@ -319,7 +319,7 @@ class PacedGaitController(GaitEquationController):
         loop: PacedSpeedLoop = PacedSpeedLoop(),
         params: GaitParams = PACED_GAIT_PARAMS,
         colour_model: ColourModel | None = None,
-        interface: PolicyInterface = POLICY_INTERFACE,
+        interface: PolicyInterface = PAPER_INTERFACE,
         camera: str = "raycast",
     ):
         self.loop = loop
@@ -385,7 +385,7 @@ class PacedGaitController(GaitEquationController):
 
 
 class PacedLoopIntegral:
-    """The memory of :class:`PacedGaitController`'s speed loop (rad; loop 1: its integral term), run on the
+    """The memory of :class:`PacedGaitController`'s speed loop (rad: its integral plus its rate term), run on the
     target row alone: a policy input (``PolicyInterface.loop_integral``) that the env, the ONNX runner and so the deploy loop
     compute with this one class.
 
@@ -394,19 +394,17 @@ class PacedLoopIntegral:
     the clone's amplitude regresses towards the mean and it lags in proportion to the pace: 3.55-3.87 m
     standing, 4.40-4.50 m at 0.45 m/s. Given this state as an input, the same network on the same
     demonstrations fitted to a validation MSE of 0.0004 (against 0.0022) and held 3.84-4.05 m at every pace,
-    7 of 8 validation runs within the pace bar against 3 (reports/policy/TRAINING.md, "Why the clone
-    lags"). The state depends on the row's history only (the loop's distance estimate, its halt and its
+    7 of 8 validation runs within the pace bar against 3. The state depends on the row's history only (the loop's distance estimate, its halt and its
     restart), not on what the policy commands, so it is the teacher's own integral along the teacher's
     rollouts.
 
-    Loop 2 (``PolicyInterface.speed_loop`` 2, the teacher's default loop) adds a rate term, whose filters are
-    state too; the input is then the loop's whole memory, the integral plus the rate term, so that the
-    amplitude is still A0 + kp e + the input.
+    The loop's rate term has filters that are state too; the input is the loop's whole memory, the
+    integral plus the rate term, so that the amplitude is A0 + kp e + the input.
     """
 
-    def __init__(self, interface: PolicyInterface = POLICY_INTERFACE, loop: PacedSpeedLoop | None = None):
-        """`loop` None: the one the interface names (``PACED_LOOPS[interface.speed_loop]``)."""
-        loop = PACED_LOOPS[interface.speed_loop] if loop is None else loop
+    def __init__(self, interface: PolicyInterface = PAPER_INTERFACE, loop: PacedSpeedLoop | None = None):
+        """`loop` None: the paced gait's speed loop (:class:`PacedSpeedLoop`'s defaults, loop 2)."""
+        loop = PacedSpeedLoop() if loop is None else loop
         self._controller = PacedGaitController(loop, interface=interface)
         self._dt = interface.control_period_s
 
@@ -424,20 +422,3 @@ class PacedLoopIntegral:
         period after the previous one."""
         self._controller.sense(np.asarray(row, dtype=np.float32).reshape(1, -1), self._dt)
         return self.value
-
-
-PACED_LOOP_1 = PacedSpeedLoop(
-    omega=4.268,
-    amplitude_at_desired=0.121,
-    amplitude_kp=0.429,
-    amplitude_ki=0.013,
-    amplitude_max=0.641,
-    amplitude_stop=0.186,
-    amplitude_start=0.3,
-    amplitude_kd=0.0,
-)
-"""The paced loop before its rate term (the teacher of attempts 7-11; ``reports/policy/attempt11``)."""
-
-PACED_LOOPS: dict[int, PacedSpeedLoop] = {1: PACED_LOOP_1, 2: PacedSpeedLoop()}
-"""The paced loops a policy may observe the memory of, by ``PolicyInterface.speed_loop``: a policy file
-names its loop, so a later teacher does not change what an earlier file is fed."""

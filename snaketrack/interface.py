@@ -1,6 +1,6 @@
 """The policy's interface: observation layout, action mapping and timing, defined once.
 
-The training env builds its observation from :data:`POLICY_INTERFACE`, the exporter writes it into the
+The training env builds its observation from :data:`PAPER_INTERFACE`, the exporter writes it into the
 ONNX file's metadata, and the deploy loop builds the same vector from servo feedback and the real camera,
 refusing a policy file whose interface hash differs from this one's.
 
@@ -17,27 +17,21 @@ target_row  32     1       share of each cell of the sampled camera row covered 
 
 Action: 8 values in [-1.5, 1.5], mapped linearly to joint targets in [-90 deg, +90 deg].
 
-A policy may also observe its own previous command (:data:`COMMAND_MEMORY_INTERFACE`, 57 values): the
-raw action sent at the previous tick (zeros at the start), after the row. A network of the current
-observation alone cannot carry a gait's phase and amplitude from tick to tick once the body is still, nor
-copy a teacher whose speed loop has state; with its previous command it can (behaviour clones of the paced
-gait: validation MSE 0.0176 -> 0.0022 raw units^2, pace bar 0 -> 3 of 8 runs; reports/policy/TRAINING.md).
-With it, a policy may also observe the paced gait's speed-loop memory, run on the row (58 values): the
-state a clone of that teacher cannot carry itself (:class:`snaketrack.controller.PacedLoopIntegral`); of
-loop 1, its integral (:data:`LOOP_INTEGRAL_INTERFACE`), of loop 2, the integral plus the rate term
-(:data:`LOOP_STATE_INTERFACE`).
+The shipped policy observes more (:data:`SPEED_LOOP_INTERFACE`, 58 values): after the row, its own
+previous command (the raw action sent at the previous tick, zeros at the start) and the paced gait's
+speed-loop memory run on the row (:class:`snaketrack.controller.PacedLoopIntegral`); its joint targets pass a
+deadband that sends a shape too small to be a gait as its mean. A network of the current observation alone
+cannot carry a gait's phase and amplitude from tick to tick once the body is still; with its previous command
+and the loop's memory it can. The env applies the deadband in
+:meth:`PolicyInterface.action_to_joint_targets` and the exporter writes it into the ONNX graph, so the ONNX
+runner and the deploy loop run it with the network.
+
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
-(the env, the ONNX runner, the deploy loop) supplies that interface's inputs.
+(the env, the ONNX runner, the deploy loop) supplies that interface's inputs. ``snaketrack train
+--interface`` picks one by its name in :data:`INTERFACES`. A file of an interface this version no longer
+speaks is refused with the reason (:data:`RETIRED_INTERFACES`).
 
-A policy may also send its joint targets through a deadband (:data:`DEADBAND_INTERFACE`, the recipe's since
-attempt 13 and the shipped file's since attempt 14): a shape too small to be a gait is sent as its mean,
-the straight body bent by the steering alone, so that a clone's residual shape does not creep the body in
-on a standing target. The env applies it in :meth:`PolicyInterface.action_to_joint_targets` and the
-exporter writes it into the ONNX graph, so the ONNX runner and the deploy loop run it with the network.
-
-The row was red intensity (redness times light) until interface ``9b51e9948cc61453``; it is now target
-coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`), so policies
-made for the old row are refused (:data:`RETIRED_INTERFACES` says why).
+The row is target coverage, decided per pixel by the calibrated classifier (:mod:`snaketrack.colour_model`).
 """
 
 from __future__ import annotations
@@ -46,7 +40,7 @@ import functools
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 
 @dataclass(frozen=True)
@@ -59,11 +53,8 @@ class ObservationField:
     description: str
 
 
-LOOP_INPUT_DESCRIPTIONS = {
-    1: "the paced speed loop's integral, run on the row",
-    2: "the paced speed loop's memory (integral + rate term), run on the row",
-}
-"""The ``loop_integral`` field's description per ``PolicyInterface.speed_loop`` (part of the hash)."""
+LOOP_INPUT_DESCRIPTION = "the paced speed loop's memory (integral + rate term), run on the row"
+"""The ``loop_integral`` field's description (part of the hash)."""
 
 
 @dataclass(frozen=True)
@@ -113,41 +104,33 @@ class PolicyInterface:
     """MuJoCo timestep (s) used in simulation; control_period_s must be an integer multiple."""
     previous_command: bool = False
     """Observe the policy's previous raw action (``num_joints`` values after the row; zeros at the start).
-    Left out of :meth:`to_dict` when False, so the interface of every file made before it keeps its hash."""
+    Left out of :meth:`to_dict` when False, so the paper's interface keeps its hash."""
     loop_integral: bool = False
-    """Observe the paced gait's speed-loop memory (the integral; in loop 2 plus the rate term), run on the
-    target row (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous
-    command). Left out of :meth:`to_dict` when False."""
+    """Observe the paced gait's speed-loop memory (integral plus rate term), run on the target row
+    (:class:`snaketrack.controller.PacedLoopIntegral`; one value, rad, after the previous command). Left out
+    of :meth:`to_dict` when False."""
     speed_loop: int = 1
-    """Which paced loop the ``loop_integral`` input runs (``snaketrack.controller.PACED_LOOPS``): 1 the
-    integral of the loop without a rate term, 2 the memory (integral plus rate term) of the loop with one.
-    Left out of :meth:`to_dict` when 1, so the loop-integral interface made before it keeps its hash. The
-    hash holds the loop's number, not its gains: a loop, once named here, keeps its gains (a test pins them),
-    and a retuned teacher is a new number."""
-
+    """Which paced speed loop the ``loop_integral`` input runs: 2, the loop with a rate term, whose gains
+    a test pins (loop 1 is retired). Written to :meth:`to_dict` only when not 1, so the hash holds the
+    loop's number; a retuned loop is a new number."""
     wave_deadband_rad: float = 0.0
     """Joint targets whose shape, their std about their mean across the joints, is below this (rad) are sent
-    as that mean alone: the straight body, bent only by the steering. The paced teacher never commands a
-    wave that small (it halts instead: its smallest moving wave, at ``amplitude_stop`` 0.186 rad, has a std
-    of 0.065-0.124 rad with the 0.4708-rad wave and 0.081-0.127 rad with the 0.55-rad one, whatever its
-    phase), but a clone of it leaves a residual shape of about 0.01 rad
-    where the teacher is halted, and on wheels that creeps the body in on a standing target; the nearer it
-    gets, the further it is from anything it was shown, and the shape grows (seed 3's clone of the 0.55-rad
-    teacher on validation track 2001: 0.010 rad and 3.85 m at step 500, 0.05 rad and 3.07 m at step 3000;
-    with this deadband, 3.97 m). Applied by :meth:`action_to_joint_targets` (the env) and inside
-    the exported ONNX graph (the ONNX runner, the deploy loop). Left out of :meth:`to_dict` when 0."""
+    as that mean alone: the straight body, bent only by the steering. A behaviour clone of the paced gait
+    leaves a residual shape of about 0.01 rad where the gait is halted, and on wheels that creeps the body in
+    on a standing target. Applied by :meth:`action_to_joint_targets` (the env) and inside the exported ONNX
+    graph (the ONNX runner, the deploy loop). Left out of :meth:`to_dict` when 0."""
 
     def __post_init__(self):
         if self.wave_deadband_rad < 0:
             raise ValueError(f"wave_deadband_rad must be >= 0, got {self.wave_deadband_rad!r}")
         if self.loop_integral and not self.previous_command:
             raise ValueError("the loop integral is observed only together with the previous command")
-        if self.speed_loop != 1 and not self.loop_integral:
-            raise ValueError("a speed loop other than 1 is named only together with the loop integral")
-        if self.speed_loop not in LOOP_INPUT_DESCRIPTIONS:
+        if self.loop_integral and self.speed_loop != 2:
             raise ValueError(
-                f"speed_loop is one of {sorted(LOOP_INPUT_DESCRIPTIONS)}, got {self.speed_loop!r}"
+                f"the loop integral runs speed loop 2 (loop 1 is retired), got {self.speed_loop!r}"
             )
+        if self.speed_loop != 1 and not self.loop_integral:
+            raise ValueError("a speed loop is named only together with the loop integral")
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
@@ -167,7 +150,7 @@ class PolicyInterface:
                 else ()
             )
             + (
-                (ObservationField("loop_integral", 1, "rad", LOOP_INPUT_DESCRIPTIONS[self.speed_loop]),)
+                (ObservationField("loop_integral", 1, "rad", LOOP_INPUT_DESCRIPTION),)
                 if self.loop_integral
                 else ()
             )
@@ -277,67 +260,24 @@ class PolicyInterface:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
 
-POLICY_INTERFACE = PolicyInterface()
-"""The interface of the paper's 49 observations: the default (the shipped policy observes
-DEADBAND_INTERFACE)."""
-
-COMMAND_MEMORY_INTERFACE = PolicyInterface(previous_command=True)
-""":data:`POLICY_INTERFACE` plus the policy's previous command (57 observations)."""
-
-LOOP_INTEGRAL_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True)
-""":data:`COMMAND_MEMORY_INTERFACE` plus the integral of paced loop 1, without a rate term (58
-observations; attempt 11's file)."""
-
-LOOP_STATE_INTERFACE = PolicyInterface(previous_command=True, loop_integral=True, speed_loop=2)
-""":data:`COMMAND_MEMORY_INTERFACE` plus the memory of paced loop 2, the integral plus the rate term (58
-observations): what ``train --loop-integral`` trains on now."""
+PAPER_INTERFACE = PolicyInterface()
+"""The paper's 49 observations (Table 1): what ``snaketrack train`` trains by default."""
 
 WAVE_DEADBAND_RAD = 0.04
-"""The deadband a new policy with the loop's memory is trained with (rad): half the paced teacher's
-smallest moving shape (0.081 rad std with the recipe's 0.55-rad wave), four times a clone's residual
-shape where the teacher is halted."""
+"""The deadband of :data:`SPEED_LOOP_INTERFACE` (rad): half the paced gait's smallest moving shape (0.081 rad
+std with the recipe's 0.55-rad wave), four times a clone's residual shape where the gait is halted."""
 
-DEADBAND_INTERFACE = replace(LOOP_STATE_INTERFACE, wave_deadband_rad=WAVE_DEADBAND_RAD)
-""":data:`LOOP_STATE_INTERFACE` with the :data:`WAVE_DEADBAND_RAD` on its joint targets (58 observations):
-the shipped policy's since attempt 14."""
+SPEED_LOOP_INTERFACE = PolicyInterface(
+    previous_command=True, loop_integral=True, speed_loop=2, wave_deadband_rad=WAVE_DEADBAND_RAD
+)
+"""The shipped policy's: the paper's 49 observations, the previous command and the paced speed loop's
+memory (58 observations), with the :data:`WAVE_DEADBAND_RAD` on its joint targets."""
 
-SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {
-    i.hash: i
-    for i in (
-        POLICY_INTERFACE,
-        COMMAND_MEMORY_INTERFACE,
-        LOOP_INTEGRAL_INTERFACE,
-        LOOP_STATE_INTERFACE,
-        DEADBAND_INTERFACE,
-    )
-}
+INTERFACES: dict[str, PolicyInterface] = {"paper": PAPER_INTERFACE, "speed-loop": SPEED_LOOP_INTERFACE}
+"""The supported interfaces by the name ``snaketrack train --interface`` takes."""
+
+SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {i.hash: i for i in INTERFACES.values()}
 """The interfaces this version of the code speaks, by hash: a policy file for one of them runs."""
-
-LATEST_SPEED_LOOP = 2
-"""The paced loop a new policy that observes the loop's memory is trained on."""
-
-
-def interface_with(
-    previous_command: bool, loop_integral: bool = False, wave_deadband_rad: float = 0.0
-) -> PolicyInterface:
-    """The supported interface with or without the previous command (and the loop's memory, which comes
-    only with it, from the :data:`LATEST_SPEED_LOOP`) among its observations, and with the deadband
-    `wave_deadband_rad` (rad) on its joint targets. Raises ValueError for a combination no supported
-    interface has."""
-    wanted = PolicyInterface(
-        previous_command=previous_command,
-        loop_integral=loop_integral,
-        speed_loop=LATEST_SPEED_LOOP if loop_integral else 1,
-        wave_deadband_rad=wave_deadband_rad,
-    )
-    found = next((i for i in SUPPORTED_INTERFACES.values() if i == wanted), None)
-    if found is None:
-        raise ValueError(
-            f"no supported policy interface has previous_command={previous_command}, "
-            f"loop_integral={loop_integral} and wave_deadband_rad={wave_deadband_rad}; the deadband comes "
-            f"with the loop's memory, at {WAVE_DEADBAND_RAD} rad"
-        )
-    return found
 
 
 RETIRED_INTERFACES: dict[str, str] = {
@@ -346,6 +286,19 @@ RETIRED_INTERFACES: dict[str, str] = {
         "coverage (the share of each cell the calibrated colour classifier marks as the target), so the same "
         "49 numbers now mean something else; retrain or fine-tune it on the coverage row "
         "(`make policy`)"
+    ),
+    "eaa99ad8361f6fd7": (
+        "it observes its previous command without the paced speed loop's memory (57 inputs), an interface "
+        "this version no longer trains or runs; retrain it with `snaketrack train --interface speed-loop` "
+        "or use the shipped policy"
+    ),
+    "e4dfb3fe81f6dd60": (
+        "it observes the integral of paced speed loop 1, which this version retired for loop 2 (the "
+        "integral plus a rate term); retrain it with `snaketrack train --interface speed-loop`"
+    ),
+    "5ec8276a2203aa6c": (
+        "it observes paced speed loop 2 but sends its joint targets without the wave deadband that this "
+        "version's speed-loop interface applies; retrain it with `snaketrack train --interface speed-loop`"
     ),
 }
 """Interface hashes of earlier versions, and why a policy made for one cannot run on this one."""

@@ -21,7 +21,7 @@ import numpy as np
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
 from snaketrack.controller import PacedLoopIntegral, Sensed
-from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
     OUTPUT_NAME,
@@ -67,7 +67,7 @@ class OnnxPolicyController:
         self.colour_model = colour_model if colour_model is not None else default_colour_model()
         self.metadata = load_policy_metadata(self.path)
         if allow_retired_interface and self.metadata.get("interface_hash") in RETIRED_INTERFACES:
-            interface = POLICY_INTERFACE if interface is None else interface
+            interface = PAPER_INTERFACE if interface is None else interface
         elif interface is None:
             interface = supported_interface(self.metadata)
         else:

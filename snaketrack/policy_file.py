@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, SUPPORTED_INTERFACES, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, SUPPORTED_INTERFACES, PolicyInterface
 
 FORMAT_VERSION = "1"
 INPUT_NAME = "obs"
@@ -78,7 +78,7 @@ def load_policy_metadata(path: str | Path) -> dict[str, str]:
     return meta
 
 
-def check_policy_interface(meta: dict[str, str], interface: PolicyInterface = POLICY_INTERFACE) -> None:
+def check_policy_interface(meta: dict[str, str], interface: PolicyInterface = PAPER_INTERFACE) -> None:
     """Raise PolicyInterfaceMismatch unless the file's interface is exactly this code's."""
     if meta.get("interface_hash") == interface.hash and meta.get("interface") == interface.to_json():
         return
@@ -106,7 +106,7 @@ def supported_interface(meta: dict[str, str]) -> PolicyInterface:
     otherwise raises PolicyInterfaceMismatch as :func:`check_policy_interface` does (its differences from the
     default interface, or why a retired one cannot run)."""
     interface = SUPPORTED_INTERFACES.get(meta.get("interface_hash", ""))
-    check_policy_interface(meta, POLICY_INTERFACE if interface is None else interface)
+    check_policy_interface(meta, PAPER_INTERFACE if interface is None else interface)
     return interface
 
 
@@ -130,7 +130,7 @@ def trained_head_speed(meta: dict[str, str]) -> str:
 
 
 def policy_metadata(
-    interface: PolicyInterface = POLICY_INTERFACE, train_config: dict | None = None, steps_trained: int = 0
+    interface: PolicyInterface = PAPER_INTERFACE, train_config: dict | None = None, steps_trained: int = 0
 ) -> dict[str, str]:
     """The metadata the exporter writes for `interface` (see the table in the module docstring)."""
     import datetime

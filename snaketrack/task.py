@@ -5,7 +5,7 @@ it counts as lost, how far the joints may turn, how often the policy acts) reads
 figures are the paper's; ``docs/reference.md`` says where each comes from.
 
 Joint limits and the control period are part of the policy's interface (they are hashed into every
-policy file), so :class:`TaskSpec` reads them from :data:`snaketrack.interface.POLICY_INTERFACE` instead
+policy file), so :class:`TaskSpec` reads them from :data:`snaketrack.interface.PAPER_INTERFACE` instead
 of holding a second copy.
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class TaskSpec:
     """Control steps left out of a run's mean distance: the start from rest (15 s at 20 Hz)."""
     phi_max_rad: float = math.radians(60.0)
     """phi_max of the ATE (equation 2): the bearing error that counts as a full miss."""
-    interface: PolicyInterface = POLICY_INTERFACE
+    interface: PolicyInterface = PAPER_INTERFACE
 
     @property
     def joint_limit_rad(self) -> float:

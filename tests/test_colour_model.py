@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row, target_mask
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 
 
 def bgr_of_hsv(h, s, v):
@@ -38,7 +38,7 @@ def test_a_window_without_wrap_and_its_width():
 
 
 def test_coverage_is_the_area_share_of_each_cell_on_the_sampled_row():
-    grid = POLICY_INTERFACE.camera
+    grid = PAPER_INTERFACE.camera
     frame = np.full((400, 640, 3), 128, np.uint8)  # 20 x 20 px per cell
     row_top = grid.row * 20
     frame[row_top : row_top + 20, 100:110] = (0, 0, 230)  # half of cell 5 (px 100-119)

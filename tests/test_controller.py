@@ -11,7 +11,7 @@ import pytest
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import target_mask
 from snaketrack.controller import GaitEquationController, GaitParams, Sensed
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 
 
 def _row_with_ball(first_col: int, width_px: int = 2) -> np.ndarray:
@@ -23,7 +23,7 @@ def _row_with_ball(first_col: int, width_px: int = 2) -> np.ndarray:
 
 def _estimated_distance(params: GaitParams, frame: np.ndarray) -> float:
     ctrl = GaitEquationController(params, camera="raycast")
-    n = POLICY_INTERFACE.num_joints
+    n = PAPER_INTERFACE.num_joints
     ctrl.act(Sensed(0.0, np.zeros(n), np.zeros(n), 0.0, frame))
     return ctrl._distance
 
@@ -40,7 +40,7 @@ def test_an_off_axis_ball_is_read_farther_by_cos_theta_to_the_power(power):
     frame = _row_with_ball(26)  # columns 26-27, centroid 26.5: moment (26.5 + 0.5 - 16) / 16
     moment, _ = GaitEquationController(camera="raycast").perceive(target_mask(frame, default_colour_model()))
     assert moment == pytest.approx(11 / 16)
-    theta = math.atan(moment * math.tan(math.radians(POLICY_INTERFACE.camera.fovx_deg) / 2))
+    theta = math.atan(moment * math.tan(math.radians(PAPER_INTERFACE.camera.fovx_deg) / 2))
     plain = _estimated_distance(GaitParams(), frame)
     corrected = _estimated_distance(replace(GaitParams(), coverage_cos_power=power), frame)
     # a single row's coverage falls with the distance itself, so the estimate scales by 1 / cos ** p

@@ -145,9 +145,6 @@ def test_no_import_cycle_touches_the_layer(layer: str) -> None:
 def test_no_import_cycle_in_the_package() -> None:
     cycles = import_cycles(import_graph())
     text = "; ".join(" <-> ".join(c) for c in cycles)
-    if cycles and all(m.startswith("snaketrack.train.") for c in cycles for m in c):
-        # train/ is being untangled; every other layer is held to none by the test above
-        pytest.xfail(f"import cycles left inside train/: {text}")
     assert cycles == [], f"import cycles: {text}"
 
 

@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from snaketrack.interface import POLICY_INTERFACE, CameraGrid, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, CameraGrid, PolicyInterface
 
 
 def test_layout_is_the_papers_table_1():
-    i = POLICY_INTERFACE
+    i = PAPER_INTERFACE
     assert i.obs_size == 49
     assert [f.name for f in i.fields] == ["joint_pos", "joint_vel", "head_speed", "target_row"]
     assert i.obs_slice("joint_pos") == slice(0, 8)
@@ -19,20 +19,20 @@ def test_layout_is_the_papers_table_1():
 
 
 def test_action_mapping_is_linear_to_plus_minus_90_deg_and_clips():
-    i = POLICY_INTERFACE
+    i = PAPER_INTERFACE
     got = i.action_to_joint_targets([-1.5, -0.75, 0.0, 0.75, 1.5, 3.0, -9.0, 0.1])
     want = np.radians([-90, -45, 0, 45, 90, 90, -90, 6])
     np.testing.assert_allclose(got, want, atol=1e-12)
 
 
 def test_control_period_is_an_integer_number_of_physics_steps():
-    assert POLICY_INTERFACE.physics_substeps == 4
+    assert PAPER_INTERFACE.physics_substeps == 4
     with pytest.raises(ValueError, match="integer multiple"):
         PolicyInterface(physics_timestep_s=0.015).physics_substeps  # noqa: B018
 
 
 def test_pack_observation_orders_parts_and_checks_sizes():
-    i = POLICY_INTERFACE
+    i = PAPER_INTERFACE
     parts = {
         "joint_pos": np.arange(8),
         "joint_vel": np.arange(8) + 10,
@@ -49,12 +49,12 @@ def test_pack_observation_orders_parts_and_checks_sizes():
 
 
 def test_hash_changes_with_the_interface():
-    assert PolicyInterface().hash == POLICY_INTERFACE.hash
-    assert PolicyInterface(control_period_s=0.1, physics_timestep_s=0.0125).hash != POLICY_INTERFACE.hash
-    assert PolicyInterface(camera=CameraGrid(row=10)).hash != POLICY_INTERFACE.hash
+    assert PolicyInterface().hash == PAPER_INTERFACE.hash
+    assert PolicyInterface(control_period_s=0.1, physics_timestep_s=0.0125).hash != PAPER_INTERFACE.hash
+    assert PolicyInterface(camera=CameraGrid(row=10)).hash != PAPER_INTERFACE.hash
 
 
 def test_sampled_row_looks_2_9_degrees_up_on_a_level_camera():
     # docs/reference.md section 10: fovy 90 on 20 rows, row 10 (index 9) is half a pixel above the axis
-    assert POLICY_INTERFACE.camera.row_elevation_deg == pytest.approx(math.degrees(math.atan(0.05)), abs=1e-9)
-    assert POLICY_INTERFACE.camera.row_elevation_deg == pytest.approx(2.862, abs=1e-3)
+    assert PAPER_INTERFACE.camera.row_elevation_deg == pytest.approx(math.degrees(math.atan(0.05)), abs=1e-9)
+    assert PAPER_INTERFACE.camera.row_elevation_deg == pytest.approx(2.862, abs=1e-3)

@@ -156,3 +156,63 @@ def test_the_check_catches_edges_outside_the_graph(case):
     layer, source, expected = SYNTHETIC[case]
     found = violations(layer, source, "<synthetic>")
     assert [line.split(" imports ")[1].split(" ")[0] for line in found] == expected
+
+
+# -- string imports: the dispatcher's command table and the gym entry point ----------------------------------
+ENTRY_LAYERS = {"deploy", "hardware", "calibration", "train"}
+"""The layers whose modules the dispatcher (``snaketrack/cli.py``) may name: it sits above every layer."""
+ROBOT_VERBS = {"deploy", "inspect", "calibrate", "servos"}
+"""Verbs the robot-side install runs: they must not live in ``train`` (torch, stable-baselines3)."""
+
+
+def string_imports() -> list[tuple[str, str, str]]:
+    """(where, module, attribute or "") for every module our code imports by name at run time: the
+    dispatcher's COMMANDS and the gym entry point that ``import snaketrack`` registers."""
+    from snaketrack import ENV_ID, cli
+
+    found = [(f"cli.COMMANDS[{verb!r}]", module, "main") for verb, (module, _) in cli.COMMANDS.items()]
+    source = (ROOT / "snaketrack" / "__init__.py").read_text(encoding="utf-8")
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.keyword) and node.arg == "entry_point":
+            module, _, attr = node.value.value.partition(":")
+            found.append((f"gym entry point of {ENV_ID}", module, attr))
+    return found
+
+
+def test_string_imports_are_read_and_name_real_modules_in_the_right_layers():
+    import importlib.util
+
+    found = string_imports()
+    assert any(where.startswith("gym entry point") for where, _, _ in found)
+    assert len(found) >= 9
+    for where, module, attr in found:
+        layer = layer_of_module(module)
+        assert layer in ENTRY_LAYERS, f"{where}: {module} is in layer {layer}"
+        assert importlib.util.find_spec(module) is not None, f"{where}: no module {module}"
+        if attr:
+            assert f"def {attr}" in Path(importlib.util.find_spec(module).origin).read_text() or \
+                f"class {attr}" in Path(importlib.util.find_spec(module).origin).read_text(), (where, attr)  # fmt: skip
+    gym = [module for where, module, _ in found if where.startswith("gym entry point")]
+    assert [layer_of_module(m) for m in gym] == ["train"]
+
+
+def test_robot_side_verbs_live_outside_train():
+    from snaketrack import cli
+
+    for verb in ROBOT_VERBS:
+        assert layer_of_module(cli.COMMANDS[verb][0]) != "train", verb
+
+
+# -- the lab ------------------------------------------------------------------------------------------------------
+def test_the_package_never_imports_the_lab():
+    found = []
+    for layer, path in package_modules():
+        for module, line, _ in imports_of(path.read_text(encoding="utf-8")):
+            if module == "lab" or module.startswith("lab."):
+                found.append(f"{path.relative_to(ROOT)}:{line}: {layer} imports {module}")
+    assert not found, found
+    assert (ROOT / "lab" / "README.md").is_file()
+
+
+def test_the_lab_check_catches_an_import_of_the_lab():
+    assert [m for m, _, _ in imports_of("def f():\n    import lab.paced_search\n")] == ["lab.paced_search"]

@@ -12,7 +12,7 @@ from snaketrack.controller import (
     Sensed,
     serpentine_wave,
 )
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 
 LOOP = PacedSpeedLoop(
     omega=4.0,
@@ -74,7 +74,7 @@ def _row_with_ball(width_px: int) -> np.ndarray:
 
 
 def test_after_a_halt_the_wave_restarts_from_phase_zero_as_at_the_start_of_a_run():
-    n = POLICY_INTERFACE.num_joints
+    n = PAPER_INTERFACE.num_joints
     c = PacedGaitController(LOOP)
     near, nothing = _row_with_ball(8), np.full((1, 32, 3), 90, np.uint8)  # coverage 0.25: about 0.34 m
     for k in range(3):  # the wave runs (no target seen: the loop keeps the amplitude 0.2)

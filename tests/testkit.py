@@ -13,12 +13,12 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 from snaketrack.policy_file import attach_metadata, policy_metadata
 
 
 def make_policy_file(
-    path, interface: PolicyInterface = POLICY_INTERFACE, seed: int = 0, n_obs: int | None = None
+    path, interface: PolicyInterface = PAPER_INTERFACE, seed: int = 0, n_obs: int | None = None
 ):
     """A 2x16 tanh MLP obs (batch, 49) -> actions (batch, 8) rad, clipped and scaled inside, random weights."""
     rng = np.random.default_rng(seed)

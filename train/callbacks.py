@@ -20,11 +20,11 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 
 from snaketrack import metrics
-from snaketrack.interface import POLICY_INTERFACE, PolicyInterface, interface_with
+from snaketrack.interface import INTERFACES, PAPER_INTERFACE, PolicyInterface
 from snaketrack.task import TASK
 
 if TYPE_CHECKING:
-    from snaketrack.train.train_cli import TrainConfig
+    from snaketrack.train.train_config import TrainConfig
 
 
 def tracking_callback():
@@ -158,7 +158,7 @@ def format_duration(seconds: float) -> str:
 
 
 def validation_env(
-    seed: int, max_steps: int, head_speed: str = "velocimeter", interface: PolicyInterface = POLICY_INTERFACE
+    seed: int, max_steps: int, head_speed: str = "velocimeter", interface: PolicyInterface = PAPER_INTERFACE
 ):
     """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
     the head speed from the source the policy trains on, observing the policy's `interface`."""
@@ -171,8 +171,9 @@ def validation_env(
         pace=PaceRule(mode="constant"),
         max_steps=max_steps,
         head_speed=head_speed,
+        interface=interface,
     )
-    return SnakeTrackingEnv(config, interface=interface)
+    return SnakeTrackingEnv(config)
 
 
 def run_deterministic(env, model, normalize_obs, seed: int) -> dict:
@@ -196,7 +197,7 @@ def evaluate_saved(
     seeds: tuple[int, ...],
     max_steps: int,
     head_speed: str = "velocimeter",
-    interface: PolicyInterface = POLICY_INTERFACE,
+    interface: PolicyInterface = PAPER_INTERFACE,
 ) -> dict:
     """A saved model (its vecnormalize .pkl beside it) of `interface` on validation tracks `seeds`: per-seed
     figures and their mean (``mean``; ``steps_kept`` there is the number of runs that kept the target to the
@@ -361,7 +362,7 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
         def _init_callback(self):
             self._env = validation_env(
                 VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed,
-                interface_with(cfg.previous_command, cfg.loop_integral, cfg.wave_deadband_rad),
+                INTERFACES[cfg.interface],
             )  # fmt: skip
             self._next = 0
             self._best = None

@@ -1,14 +1,13 @@
 """``SnakeTracking-v0``: follow the red ball with the head camera, keeping 4 m away (Bing et al. 2020).
 
-Observation: the 49 values of :data:`snaketrack.interface.POLICY_INTERFACE` (joint angles and
+Observation: the 49 values of :data:`snaketrack.interface.PAPER_INTERFACE` (joint angles and
 velocities, head speed, and the sampled camera row's 32 cells, each the share of it the target covers:
 exact from the ray-cast camera, or the rendered frame through the calibrated colour classifier; under
 domain randomization the row is corrupted by :mod:`snaketrack.train.perception_noise`). Action: 8 values in [-1.5, 1.5],
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s. With
-``EnvConfig.previous_command`` the observation has 57 values: the previous action follows the row
-(:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`); with ``EnvConfig.loop_integral`` as well, 58: the
-paced gait's speed-loop memory, run on the observed row, comes last
-(:data:`snaketrack.interface.LOOP_STATE_INTERFACE`).
+``EnvConfig.interface`` :data:`snaketrack.interface.SPEED_LOOP_INTERFACE` the observation has 58 values:
+the previous action and then the paced gait's speed-loop memory, run on the observed row, follow the row,
+and the joint targets pass the interface's deadband.
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -38,7 +37,7 @@ from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import LATEST_SPEED_LOOP, POLICY_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
@@ -106,18 +105,11 @@ class EnvConfig:
     """Seconds the robot holds its initial joint angles, the target still, before the first observation:
     the deploy loop's start-up ramp holds the robot like this (with ``initial_joint_noise=0``, the loop's
     straight start). 0: the episode starts at once from the placed robot."""
-    previous_command: bool = False
-    """Observe the previous raw action as well (:data:`snaketrack.interface.COMMAND_MEMORY_INTERFACE`, 57
-    observations): the action the env was stepped with, clipped to the action range; at reset the
-    command the servos hold (the initial joint angles)."""
-    loop_integral: bool = False
-    """With ``previous_command``: observe the paced gait's speed-loop memory as well, run on the observed
-    row, of the latest loop (:data:`snaketrack.interface.LOOP_STATE_INTERFACE`, 58 observations; an
-    `interface` given to the env that observes it already keeps its own loop)."""
-    wave_deadband_rad: float = 0.0
-    """Joint targets whose shape is below this (rad) are sent as their mean
-    (:attr:`snaketrack.interface.PolicyInterface.wave_deadband_rad`); 0: an `interface` given to the env
-    keeps its own."""
+    interface: PolicyInterface = PAPER_INTERFACE
+    """What the policy observes and how its action becomes joint targets (one of
+    :data:`snaketrack.interface.SUPPORTED_INTERFACES`). With a previous-command input, that input holds the
+    action the env was stepped with, clipped to the action range (at reset, the command the servos hold:
+    the initial joint angles)."""
     randomization: DomainRandomization | None = None
     """Domain randomization; None (off) for evaluation."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -160,20 +152,13 @@ class SnakeTrackingEnv(gym.Env):
     def __init__(
         self,
         config: EnvConfig = EnvConfig(),
-        interface: PolicyInterface = POLICY_INTERFACE,
         render_mode=None,
         **overrides,
     ):
         if overrides:
             config = replace(config, **overrides)
         self.config = config
-        if config.previous_command:
-            interface = replace(interface, previous_command=True)
-        if config.loop_integral and not interface.loop_integral:  # refused without the previous command
-            interface = replace(interface, loop_integral=True, speed_loop=LATEST_SPEED_LOOP)
-        if config.wave_deadband_rad:
-            interface = replace(interface, wave_deadband_rad=config.wave_deadband_rad)
-        self.interface = interface
+        interface = self.interface = config.interface
         self.render_mode = render_mode
         self.robot = SimRobot(config.snake, config.scene, interface)
         self._randomizer = PhysicsRandomizer(self.robot.model, config.snake)

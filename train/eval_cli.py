@@ -1,19 +1,22 @@
 """``snaketrack eval``: run controllers on the test tracks and write the paper's tables and figures.
 
-Examples::
+Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files and
+for when a run counts as "not tracking" (then no ATE reduction is claimed for it). As in ``snaketrack
+deploy``, "default" names the shipped policy and "baseline" the gait equation, in --controllers and
+--policy alike. The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pixel row it
+was trained on (:func:`snaketrack.train.evaluation.controller_camera`). Runs are spread over --jobs
+processes (default: one per core); each is deterministic, so the report is the same for any number.
+
+Usage::
 
     snaketrack eval --controllers baseline --out reports/baseline
     snaketrack eval --policy default                      # the shipped policy beside the baseline
     snaketrack eval --controllers baseline --policy policies/ppo.onnx --tracks line wave
     snaketrack eval --controllers --policy a.onnx b.onnx --protocols authors
-    snaketrack eval --controllers --policy default --tracks --seeds 1 2 --pace-table 0 0.15 0.3 0.45
+    snaketrack eval --controllers --policy default --tracks --pace-table 0 0.15 0.3 0.45
 
-Each (controller, track, seed, protocol) is one run; see :mod:`snaketrack.train.report` for the files and
-for when a run counts as "not tracking" (then no ATE reduction is claimed for it). As in ``snaketrack
-deploy``, "default" names the shipped policy and "baseline" the gait equation, in --controllers and
---policy alike; a missing, corrupt or mismatched policy file and an unwritable --out exit 2 before any run.
-The baseline sees the rendered 128 x 80 frame, an ONNX policy the ray-cast 32-pixel row it was trained on
-(:func:`snaketrack.train.evaluation.controller_camera`).
+Exit codes: 0 the report is written; 2 bad arguments, or a missing, corrupt or mismatched policy file, or
+an unwritable --out (before any run).
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-from snaketrack.usage import UsageError
 from snaketrack.policy_file import SHIPPED_POLICY
 from snaketrack.sim.tracks import PACES, TEST_TRACKS, TRACKS
+from snaketrack.usage import UsageError, wrapped_help
 
 BASELINE_CHOICE = "baseline"
 """Name of the gait-equation baseline on the command line."""
@@ -61,17 +64,17 @@ class EvalConfig:
     """Camera of the baseline: "render" (the paper's 128 x 80 frame) or "raycast" (the 32-pixel row, faster)."""
     progress: bool = True
     """Show a progress bar."""
-    jobs: int = 1
-    """Worker processes for the runs (each run is deterministic, so the report is the same for any number;
-    the baseline's rendered runs are the slow ones: about a minute each here)."""
+    jobs: int | None = None
+    """Worker processes for the runs (None: one per core). Each run is deterministic, so the report is the
+    same for any number; the baseline's rendered runs are the slow ones."""
     randomized_tracks: int = 0
     """Also run each controller on this many random tracks (seeds 1001, 1002, ...) with domain randomization
     on and the authors' pace, and report the share of runs that keep the target to the end."""
     pace_table: tuple[float, ...] = ()
     """Also run each controller on random tracks --seeds with the target at each of these constant paces
     (m/s; 0: it stands 4 m ahead), --steps each, and write the pace table (pace_table.md and .json): the
-    mean and std of the distance after the start and the pace bar (4.0 +- 0.2 m, std <= 0.3 m). Issue 15's
-    paces: 0 0.15 0.3 0.45."""
+    mean and std of the distance after the start and the pace bar (4.0 +- 0.2 m, std <= 0.3 m). The
+    recipe's paces: 0 0.15 0.3 0.45."""
 
 
 def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
@@ -89,7 +92,7 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
         raise UsageError(f"unknown protocol(s) {bad_pace}; choose from {PACES}")
     if cfg.steps < 1:
         raise UsageError(f"--steps must be >= 1, got {cfg.steps}")
-    if cfg.jobs < 1:
+    if cfg.jobs is not None and cfg.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {cfg.jobs}")
     bad_speed = [v for v in cfg.pace_table if not (math.isfinite(v) and 0.0 <= v <= MAX_PACE_M_S)]
     if bad_speed:
@@ -173,6 +176,13 @@ def run_one(job: tuple, cfg: EvalConfig):
     return replace(tr, controller="gait_equation" if path is None else label)
 
 
+def job_count(cfg: EvalConfig) -> int:
+    """The worker processes for `cfg`'s runs: --jobs, else one per core."""
+    import os
+
+    return cfg.jobs if cfg.jobs is not None else max(1, os.cpu_count() or 1)
+
+
 def run_all(jobs: list[tuple], cfg: EvalConfig) -> list:
     """:func:`run_one` for each job, in order, over ``cfg.jobs`` processes, with a progress bar (it names
     the run being waited for)."""
@@ -182,7 +192,7 @@ def run_all(jobs: list[tuple], cfg: EvalConfig) -> list:
 
     from snaketrack.train.parallel import ordered_map
 
-    results = ordered_map(partial(run_one, cfg=cfg), jobs, cfg.jobs)
+    results = ordered_map(partial(run_one, cfg=cfg), jobs, job_count(cfg))
     out = []
     with tqdm(total=len(jobs), desc="eval", unit="run", disable=not cfg.progress, file=sys.stderr) as bar:
         for (label, _), track, seed, pace in jobs:
@@ -306,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        cfg = tyro.cli(EvalConfig, args=argv, prog="snaketrack eval")
+        cfg = tyro.cli(EvalConfig, args=argv, prog="snaketrack eval", description=wrapped_help(__doc__))
     except SystemExit as exc:  # tyro exits 2 on a parse error and 0 on --help
         return int(exc.code or 0)
     try:

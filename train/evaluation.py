@@ -3,7 +3,7 @@
 :func:`run_episode` drives any :class:`snaketrack.controller.Controller` in ``SnakeTracking-v0`` (no
 domain randomization unless asked) and returns a :class:`Trajectory`. Each step the controller gets a
 :class:`snaketrack.controller.Sensed` built from the env's observation (joint angles and velocities, head
-speed, as laid out in :data:`snaketrack.interface.POLICY_INTERFACE`) and the env's current camera frame.
+speed, as laid out in :data:`snaketrack.interface.PAPER_INTERFACE`) and the env's current camera frame.
 
 Which camera: the controller's ``camera`` attribute if it has one ("render" for the gait-equation
 baseline: the paper's 128 x 80 frame), else "raycast" (the (1, 32, 3) row the policy was trained on),
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from snaketrack.controller import Controller, Sensed, controller_head_speed
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule
 from snaketrack.train.randomization import DomainRandomization
@@ -97,8 +97,8 @@ def start_seeds(track_seed: int, starts: int) -> list[int]:
     """`starts` env reset seeds for one track (``run_episode(..., start_seed=...)``): the track's own seed
     first (what a plain run uses), then ``100000 * j + track_seed``. Each draws other initial joint angles
     on the same track: the paths a policy takes there part within a few ticks (contact makes the snake's
-    motion chaotic), so one track's ATE varies with the start (up to 4.7x on random track 12 with the
-    round-6 file), and a comparison of one run against another needs several."""
+    motion chaotic), so one track's ATE varies with the start (up to 4.7x on one random track with
+    an earlier policy), and a comparison of one run against another needs several."""
     if starts < 1:
         raise ValueError(f"starts must be at least 1, got {starts}")
     return [track_seed] + [100_000 * j + track_seed for j in range(1, starts)]
@@ -183,7 +183,7 @@ def run_episode(
                 target_mask=env.last_mask,
             )
             targets = np.asarray(controller.act(sensed), dtype=np.float64)
-            obs, _, terminated, truncated, info = env.step(targets / POLICY_INTERFACE.action_scale)
+            obs, _, terminated, truncated, info = env.step(targets / PAPER_INTERFACE.action_scale)
             rec["time"].append(info["time"])
             rec["head_xy"].append(np.asarray(info["head_xy"], float).copy())
             rec["target_xy"].append(np.asarray(info["target_xy"], float).copy())

@@ -1,28 +1,32 @@
-"""``snaketrack export``: a trained checkpoint to one ONNX file that is the complete policy.
+"""``snaketrack export``: write a trained checkpoint as one ONNX file that is the complete policy.
 
-Inside the graph (rsl_rl's pattern, with what SB3's export guide leaves out): observation normalization
-with the run's VecNormalize statistics, the deterministic action (the Gaussian's mean), clipping to
-[-1.5, 1.5] and scaling to joint radians. Input ``obs`` (batch x 49; 57 for a ``--previous-command``
-run), output ``actions`` (batch x 8, rad).
-The metadata (``snaketrack.policy_file``) carries the interface and its hash, the env id, the control
-period, the action mapping, the training config, the steps trained, the code version and the date.
+Inside the graph: the observation normalization with the run's VecNormalize statistics, the deterministic
+action (the Gaussian's mean), clipping to the action range, scaling to joint radians, and the interface's
+deadband where it has one. Input ``obs`` (batch x the interface's observation count: 49 for the paper's,
+58 for the speed-loop one), output ``actions`` (batch x 8 joint targets, rad). The metadata
+(:mod:`snaketrack.policy_file`) carries the interface and its hash, the env id, the control period, the
+action mapping, the training config, the steps trained and the code version; ``snaketrack deploy`` refuses
+a file whose interface it does not speak.
 
 Usage::
 
-    snaketrack export runs/default/model.zip --out snaketrack/policies/default.onnx
+    snaketrack export runs/ppo/model.zip --out policies/ppo.onnx
+    snaketrack export runs/ppo/best/model.zip --out policies/ppo.onnx --overwrite
+
+Exit codes: 0 written; 2 a missing or mismatched checkpoint, or an --out that exists without --overwrite.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import tyro
 
-from snaketrack.usage import plain_help
-from snaketrack.interface import POLICY_INTERFACE, SUPPORTED_INTERFACES, PolicyInterface
+from snaketrack.interface import INTERFACES, PAPER_INTERFACE, SUPPORTED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
     INPUT_NAME,
     OUTPUT_NAME,
@@ -30,6 +34,7 @@ from snaketrack.policy_file import (
     attach_metadata,
     policy_metadata,
 )
+from snaketrack.usage import wrapped_help
 
 
 def run_config_for(checkpoint: Path) -> dict:
@@ -62,7 +67,7 @@ def normalization_inv_std(vecnormalize) -> np.ndarray:
     return 1.0 / np.sqrt(vecnormalize.obs_rms.var + vecnormalize.epsilon)
 
 
-def policy_module(model, vecnormalize, interface: PolicyInterface = POLICY_INTERFACE):
+def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERFACE):
     """A torch module obs (B, 49) -> joint targets (B, 8) in rad: normalize, mean action, clip, scale."""
     import torch
 
@@ -137,12 +142,10 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
         dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}}, opset_version=17, dynamo=False,
     )  # fmt: skip
     proto = onnx.load(str(out))
-    # a behaviour-cloned run also records how it was cloned (demonstration samples, teacher, noise), and
-    # an averaged one which checkpoints it averaged
+    # a behaviour-cloned run also records how it was cloned (demonstration samples, teacher, noise)
     train_config = dict(run_config.get("train", {}))
-    for extra in ("pretrain", "average"):
-        if extra in run_config:
-            train_config[extra] = run_config[extra]
+    if "pretrain" in run_config:
+        train_config["pretrain"] = run_config["pretrain"]
     attach_metadata(proto, policy_metadata(interface, train_config, model.num_timesteps))
     onnx.checker.check_model(proto)
     onnx.save(proto, str(out))
@@ -157,14 +160,48 @@ class ExportArgs:
     """A model .zip from `snaketrack train` (its vecnormalize .pkl and the run's config.json beside it)."""
     out: str = "policy.onnx"
     """Where to write the ONNX file."""
+    overwrite: bool = False
+    """Replace --out if it exists (without it, an existing file is refused and left as it is)."""
+
+
+def describe(path: Path) -> str:
+    """What an exported file holds, for the terminal: its interface, inputs, outputs and action range."""
+    from snaketrack.policy_file import load_policy_metadata, supported_interface
+
+    I = supported_interface(load_policy_metadata(path))  # noqa: E741 - the interface, as elsewhere
+    inputs = ", ".join(f"{f.name} {f.size} ({f.unit})" for f in I.fields)
+    names = {v: k for k, v in INTERFACES.items()}
+    deadband = f", deadband {I.wave_deadband_rad} rad" if I.wave_deadband_rad else ""
+    return (
+        f"wrote {path}\n"
+        f"  interface  {names.get(I, '?')} ({I.hash}), {I.obs_size} inputs: {inputs}\n"
+        f"  output     actions: {I.num_joints} joint targets (rad), raw action clipped to "
+        f"[{I.action_low}, {I.action_high}] x {I.action_scale:.4f} rad{deadband}\n"
+        f"  normalizer the run's VecNormalize mean and std, inside the graph (no .pkl needed beside it)\n"
+        f"  run it     snaketrack deploy --bus sim --policy {path}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = tyro.cli(ExportArgs, args=argv, description=plain_help(__doc__))
+    """Entry point of ``snaketrack export``: 0 written, 2 refused."""
+    try:
+        args = tyro.cli(ExportArgs, args=argv, description=wrapped_help(__doc__), prog="snaketrack export")
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        print(f"snaketrack export: {out} exists; pass --overwrite to replace it, or another --out",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if out.is_dir():
+        print(
+            f"snaketrack export: --out {out} is a folder; give a file name ending in .onnx", file=sys.stderr
+        )
+        return 2
     try:
         path = export_onnx(args.checkpoint, args.out)
     except (FileNotFoundError, PolicyInterfaceMismatch) as err:
-        print(f"snaketrack export: {err}")
+        print(f"snaketrack export: {err}", file=sys.stderr)
         return 2
-    print(f"wrote {path}")
+    print(describe(path))
     return 0

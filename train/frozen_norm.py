@@ -3,7 +3,7 @@
 SB3's VecNormalize updates its running observation mean and variance on every step it trains on. A policy
 started from trained weights (``--init-onnx``, ``--init-policy``) was fitted to the statistics it came with;
 new statistics change what its first layer sees, and so the policy, without a single gradient step.
-Measured on the pace fine-tune (reports/policy/TRAINING.md): during its 60k-step critic warm-up the actor's
+Measured on a pace fine-tune: during its 60k-step critic warm-up the actor's
 weights stayed bit for bit the same, yet the deterministic policy's mean |d - 4 m| on the fixed validation
 track went from 0.24 m to 0.97 m at 50k steps, because the target row's cells now had up to 7.5 times the
 std the file was trained with (the ball is seen nearer when the target stops).

@@ -1,7 +1,7 @@
 """PPO's rollouts with the policy's mean action in the previous-command input (``snaketrack train
---previous-command --command-memory mean``; the recipe's ``TaskSettings.command_memory``).
+--interface speed-loop --command-memory mean``; the recipe's ``TaskSettings.command_memory``).
 
-A policy on the 57-input interface observes the raw action sent at the previous tick. On the robot, and
+A policy on the speed-loop interface observes the raw action sent at the previous tick. On the robot, and
 in every deterministic evaluation, that is the policy's own mean action (after the clip to the action
 range). In PPO's rollouts the env is stepped with a sampled action, the mean plus the exploration noise,
 so without this wrapper the input holds that noise, which the deployed policy never sees.
@@ -13,7 +13,7 @@ observations it returns (and of ``terminal_observation``). Slots of an env that 
 reset value (the initial pose as an action). The env still executes the sampled action: only what the
 policy is told changes.
 
-Measured (reports/policy/TRAINING.md, attempt 9): from the same clean-label clone, seed and config, the
+Measured: from the same clean-label clone, seed and config, the
 deterministic policy's mean |d - 4 m| on the fixed validation track stayed within 0.39-0.67 m over the
 first 250k steps with the mean fed back, and grew to 2.45-3.16 m from 150k steps on with the sample fed
 back.

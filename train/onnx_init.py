@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snaketrack.interface import POLICY_INTERFACE, RETIRED_INTERFACES, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import PolicyFileError, check_policy_interface, load_policy_metadata
 
 log = logging.getLogger(__name__)
@@ -28,7 +28,7 @@ ACTOR_LAYERS = ("features.0", "features.2")
 """Initializer name prefixes of the exported actor's hidden layers (torch Sequential indices)."""
 
 
-def policy_weights(path: str | Path, interface: PolicyInterface = POLICY_INTERFACE) -> dict[str, np.ndarray]:
+def policy_weights(path: str | Path, interface: PolicyInterface = PAPER_INTERFACE) -> dict[str, np.ndarray]:
     """The exported graph's arrays: ``mean``, ``inv_std`` (obs_size,), each hidden layer's ``.weight``
     (out, in) and ``.bias``, and ``action_net.weight`` / ``.bias``, for a run on `interface`. Raises
     PolicyFileError / PolicyInterfaceMismatch (a file of another interface than the run's)."""

@@ -34,12 +34,12 @@ from snaketrack.controller import (
     Sensed,
 )
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
-from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.train.train_cli import TrainConfig, policy_interface
+from snaketrack.interface import PAPER_INTERFACE
+from snaketrack.train.train_config import TrainConfig, policy_interface
 
-JOINT_POS = POLICY_INTERFACE.obs_slice("joint_pos")
-JOINT_VEL = POLICY_INTERFACE.obs_slice("joint_vel")
-HEAD_SPEED = POLICY_INTERFACE.obs_slice("head_speed").start
+JOINT_POS = PAPER_INTERFACE.obs_slice("joint_pos")
+JOINT_VEL = PAPER_INTERFACE.obs_slice("joint_vel")
+HEAD_SPEED = PAPER_INTERFACE.obs_slice("head_speed").start
 
 
 @dataclass(frozen=True)
@@ -70,7 +70,7 @@ class PretrainConfig:
     fine-tune to a trained policy rather than to the baseline (``snaketrack train --bc-demonstrations``)."""
     teacher_retired_interface: bool = False
     """Let `teacher_policy` be a file of a retired interface (its weights on this interface's inputs): how
-    the coverage-row policy was fine-tuned from the red-intensity one (reports/policy/TRAINING.md)."""
+    a policy for a new row or head-speed source is fine-tuned from an earlier one."""
     train: TrainConfig = TrainConfig()
     """The PPO setup the clone is written into (network size, log_std_init, ...)."""
 
@@ -153,23 +153,22 @@ class _Expert:
 def collect(cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray, dict]:
     """(observations (N, obs_size), expert raw actions (N, 8), stats) from noisy expert rollouts."""
     from snaketrack.train.env import SnakeTrackingEnv
-    from snaketrack.train.train_cli import env_config
+    from snaketrack.train.train_config import env_config
 
     env = SnakeTrackingEnv(env_config(cfg.train))
     rng = np.random.default_rng(cfg.seed)
-    scale = POLICY_INTERFACE.action_scale
+    scale = PAPER_INTERFACE.action_scale
     # With the previous command observed, the samples' memory input follows the rule PPO's rollouts will
     # use (--train.command-memory): "executed", the action the env executed (the teacher's label plus the
     # DART noise), as rollouts that feed back the sampled action hold; "mean", the teacher's clean label,
     # as rollouts that feed back the policy's mean action hold (and the deployed policy sees). The clean
     # label makes a closer clone (side by side on the same demonstrations: validation MSE 0.0022 against
-    # 0.0047), but PPO with rollouts that feed back the noisy sample took that clone apart (attempt 8a,
-    # reports/policy/TRAINING.md).
+    # 0.0047), but PPO with rollouts that feed back the noisy sample took that clone apart.
     memory = env.interface.obs_slice("previous_command") if env.interface.previous_command else None
     clean_memory = memory is not None and cfg.train.command_memory == "mean"
     low, high = env.interface.action_low, env.interface.action_high
     obs_buf = np.empty((cfg.samples, env.interface.obs_size), np.float32)
-    act_buf = np.empty((cfg.samples, POLICY_INTERFACE.num_joints), np.float32)
+    act_buf = np.empty((cfg.samples, PAPER_INTERFACE.num_joints), np.float32)
     expert = _Expert(cfg)
     n, episodes, lengths = 0, 0, []
     while n < cfg.samples:
@@ -199,7 +198,8 @@ def fit(cfg: PretrainConfig, obs: np.ndarray, actions: np.ndarray):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from snaketrack.train.env import SnakeTrackingEnv
-    from snaketrack.train.train_cli import env_config, new_ppo
+    from snaketrack.train.ppo import new_ppo
+    from snaketrack.train.train_config import env_config
 
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)  # the same result on every machine for a seed

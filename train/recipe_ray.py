@@ -12,7 +12,8 @@ from pathlib import Path
 
 
 def _trial(recipe_name: str, run_dir: str, seed: int, overwrite: bool) -> dict:
-    from snaketrack.train.recipe import RECIPES, run_recipe
+    from snaketrack.train.recipe import run_recipe
+    from snaketrack.train.recipe_config import RECIPES
 
     return run_recipe(RECIPES[recipe_name], Path(run_dir), seed, overwrite)
 

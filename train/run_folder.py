@@ -19,7 +19,7 @@ import json
 import shutil
 from pathlib import Path
 
-from snaketrack.interface import interface_with
+from snaketrack.interface import INTERFACES
 
 CONFIG_NAME = "config.json"
 """The file whose presence marks a folder as holding a run."""
@@ -56,11 +56,7 @@ def clear_run(run_dir: Path) -> list[str]:
 def write_run_config(run_dir: Path, train_config: dict) -> Path:
     """Write ``config.json``: the training config and the policy interface it trains against."""
     path = Path(run_dir) / CONFIG_NAME
-    interface = interface_with(
-        bool(train_config.get("previous_command", False)),
-        bool(train_config.get("loop_integral", False)),
-        float(train_config.get("wave_deadband_rad", 0.0)),
-    )
+    interface = INTERFACES[train_config.get("interface", "paper")]
     path.write_text(
         json.dumps(
             {

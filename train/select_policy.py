@@ -7,7 +7,7 @@ steps, each track once without and once with domain randomization; the score is 
 that loses the target on any validation run is ranked last, and one that keeps the wrong distance (its
 mean distance after the start, on the runs without randomization, more than ``max_distance_bias_m`` from
 4 m) after every policy that keeps the right one: the ATE alone let a policy through that sat 0.11 m back
-on these tracks and 0.12-0.18 m back on the test tracks, outside issue 4's 4.0 +- 0.15 m on wave.
+on these tracks and 0.12-0.18 m back on the test tracks, outside the bar's 4.0 +- 0.15 m on wave.
 
     python -m snaketrack.train.select_policy runs/seed1/policy.onnx runs/seed2/policy.onnx --copy-to best.onnx
 """
@@ -29,7 +29,7 @@ VALIDATION_SEEDS = (2001, 2002, 2003, 2004)
 SETTLE_STEPS = TASK.settle_steps
 """Steps of the start from rest left out of the distance bias (the snake needs about 15 s to catch up)."""
 MAX_DISTANCE_BIAS_M = 0.075
-"""Default bound (m) on |mean distance - 4 m| after the start: half the issue's 0.15 m."""
+"""Default bound (m) on |mean distance - 4 m| after the start: half the bar's 0.15 m."""
 REPORT_SEEDS = frozenset({1, 2, *range(1001, 1021)})
 """Random-track seeds the evaluation report uses: never validated on, so that selection cannot see them."""
 
@@ -71,11 +71,11 @@ def score_controller(
 
 
 BAR_MEAN_TOLERANCE_M = 0.15
-"""The policy bar on each test track (issue 4): mean distance within 4 m +- this (m) ..."""
+"""The policy bar on each test track: mean distance within 4 m +- this (m) ..."""
 BAR_MAX_STD_M = 0.30
 """... and its std (m) at most this, over the whole 3000-step run, as the report computes them."""
 TEST_BAR_MAX_STD_M = 0.25
-"""Issue 15's stricter bar on each test track: the same mean, the std at most this (m) ..."""
+"""The stricter per-run bar on each test track: the same mean, the std at most this (m) ..."""
 TEST_BAR_MAX_ATE_RATIO = 0.4
 """... and the ATE at most this times the baseline's on the same track and seed."""
 

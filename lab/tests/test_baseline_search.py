@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from snaketrack.controller import GaitParams
-from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.train import baseline_search
+from snaketrack.interface import PAPER_INTERFACE
+import baseline_search
 
-RESULT = Path(__file__).resolve().parents[2] / "reports" / "baseline_search.json"
+RESULT = Path(__file__).resolve().parents[1] / "reports" / "baseline_search.json"
 
 
 def test_gait_params_defaults_are_the_committed_search_winner():
@@ -19,7 +19,7 @@ def test_gait_params_defaults_are_the_committed_search_winner():
     p = GaitParams()
     for f in fields(GaitParams):
         if f.name == "speed_filter_s":  # below one control period the filter is off: same controller
-            assert chosen[f.name] < POLICY_INTERFACE.control_period_s and p.speed_filter_s == 0.0
+            assert chosen[f.name] < PAPER_INTERFACE.control_period_s and p.speed_filter_s == 0.0
         elif f.name == "coverage_cos_power":  # not searched: the baseline runs without the correction
             assert f.name not in chosen and p.coverage_cos_power == 0.0
         else:

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pandas as pd
 
-from snaketrack.train import curves
-from snaketrack.train.train_cli import TrainConfig
+import curves
+from snaketrack.train.train_config import TrainConfig
 
 
 def _fake_run(path, limit: int | None, **recorded) -> None:

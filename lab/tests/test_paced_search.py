@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from snaketrack.controller import PACED_GAIT_PARAMS, PACED_LOOPS
-from snaketrack.train.paced_search import (
+from snaketrack.controller import PACED_GAIT_PARAMS, PacedSpeedLoop
+from paced_search import (
     CENTRE,
     PacedSearchConfig,
     rank,
@@ -21,7 +21,7 @@ from snaketrack.train.select_policy import REPORT_SEEDS
 def test_candidate_11_of_seed_1_is_paced_loop_2_and_its_steering():
     rng = np.random.default_rng(PacedSearchConfig().seed)
     chosen = [sample_setting(rng) for _ in range(11)][-1]
-    loop, params = PACED_LOOPS[2], PACED_GAIT_PARAMS
+    loop, params = PacedSpeedLoop(), PACED_GAIT_PARAMS
     shipped = {k: getattr(loop, k) for k in ("amplitude_kd", "rate_filter_s", "amplitude_kp", "amplitude_ki",
                                               "amplitude_at_desired")}  # fmt: skip
     shipped |= {"steer_kp": params.steer_kp, "steer_ki": params.steer_ki}

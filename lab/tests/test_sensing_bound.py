@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from snaketrack.train.sensing_bound import baseline_estimate_error, perfect_sensing_run
+from sensing_bound import baseline_estimate_error, perfect_sensing_run
 
 
 def test_perfect_sensing_run_tracks_and_reports_finite_measures():
@@ -19,7 +19,7 @@ def test_the_baselines_row_estimate_is_close_but_noisy():
 
 
 def test_holding_the_head_joint_steadies_the_head_and_slows_the_snake():
-    from snaketrack.train.sensing_bound import open_loop_speed
+    from sensing_bound import open_loop_speed
 
     v_free, swing_free = open_loop_speed(False, steps=120)
     v_held, swing_held = open_loop_speed(True, steps=120)

@@ -125,27 +125,29 @@ def test_target_bearing_starts_the_simulated_target_off_the_heading(tmp_path):
 def test_a_policy_that_observes_its_previous_command_is_given_what_the_servos_were_last_sent(tmp_path):
     from testkit import make_policy_file
 
-    from snaketrack.interface import COMMAND_MEMORY_INTERFACE as MEMORY
+    from snaketrack.interface import SPEED_LOOP_INTERFACE as MEMORY
 
     path = make_policy_file(tmp_path / "memory.onnx", MEMORY, seed=3)
     args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)
     summary, code = build_and_run(args)
     assert code == 0 and summary["interface_hash"] == MEMORY.hash
-    assert summary["obs_names"][-8:] == [f"previous_command_{i}" for i in range(1, 9)]
+    assert summary["obs_names"][-9:-1] == [f"previous_command_{i}" for i in range(1, 9)]
     info, cols, _, _ = read_recording(args.recording)
     run = cols["/loop/phase"][:, 0] == 1
     obs, commanded = cols["/policy/obs"][run], cols["/joints/commanded"][run]
-    assert obs.shape[1] == 57
+    assert obs.shape[1] == 58
+    memory = MEMORY.obs_slice("previous_command")
+    assert memory == slice(49, 57)
     # each tick's observation holds the previous tick's command after the rate limit, in raw action units
-    np.testing.assert_allclose(obs[1:, 49:], commanded[:-1] / MEMORY.action_scale, atol=1e-5)
-    assert np.abs(obs[1:, 49:]).max() > 0.05  # the random policy moved
+    np.testing.assert_allclose(obs[1:, memory], commanded[:-1] / MEMORY.action_scale, atol=1e-5)
+    assert np.abs(obs[1:, memory]).max() > 0.05  # the random policy moved
 
 
 def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_ticks_row(tmp_path):
     from testkit import make_policy_file
 
     from snaketrack.controller import PacedLoopIntegral
-    from snaketrack.interface import LOOP_STATE_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
+    from snaketrack.interface import SPEED_LOOP_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
 
     path = make_policy_file(tmp_path / "integral.onnx", I, seed=3)
     args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)

@@ -15,23 +15,16 @@ same track.
 
 Checked on random tracks 1-3 (1200 steps, authors' pace): the run completes; the mean distance is within
 0.2 m of the env's; on each track the deploy ATE is below the worst of the env's starts; pooled, it is at
-most 10% above the env's mean over starts (issue 15's bound, from the side that matters on a robot) and
+most 10% above the env's mean over starts (the bound, from the side that matters on a robot) and
 above half of it (both paths measure the same task: a loop that tracks twice as well as the env it was
 trained in would mean a broken comparison).
 
-Measured with the shipped file (attempt 14, 58 inputs: the runner computes its previous command and the
-paced loop's memory on both paths, and the graph holds the deadband): env mean over 8 starts 0.00444,
-0.00516, 0.00491 (pooled 0.01451; worst starts 0.00475, 0.00577, 0.00538); deploy 0.00455, 0.00501,
-0.00518 (pooled 0.01474, +1.6%); mean distance within 0.02 m of the env's on each track. With attempt 12's
-file (shipped before it): env pooled 0.01676, deploy 0.01569 (-6.4%). With the round-6 file before that:
-env pooled 0.01242, deploy 0.01056 (-15%). With the round-6 file, on 12 tracks (``scripts/sim_to_sim.py``,
-reports/policy/sim_to_sim.md), each side averaged over its
-own starts (the env's 8 draws, the loop's 5 ramp lengths), the loop is 15% below the env, where the pooled
-env figure itself moves 8.6% (std) with the starts, and the env from the loop's straight, settled start is
-within 1% of the env's own. That start was the loop's best: from 5 starts that are the same on both paths
-(the target's start bearing 0, +-0.1, +-0.2 rad, ``scripts/sim_to_sim.py --bearings``; 60 runs a side) the
-loop is 5.2% below the env (per start -18.5% to +6.2%), within issue 15's 10%. This test keeps the cheaper
-comparison (3 loop runs): the same-start one needs 5 a track. reports/policy/TRAINING.md has the details.
+Measured with the shipped file (58 inputs: the runner computes its previous command and the paced loop's
+memory on both paths, and the graph holds the deadband): env mean over 8 starts 0.00444, 0.00516, 0.00491
+(pooled 0.01451; worst starts 0.00475, 0.00577, 0.00538); deploy 0.00455, 0.00501, 0.00518 (pooled
+0.01474, +1.6%); mean distance within 0.02 m of the env's on each track. The many-track comparison from
+several starts is ``scripts/sim_to_sim.py`` (``reports/policy/sim_to_sim.md``); this test keeps the cheaper
+one (3 loop runs).
 """
 
 import numpy as np

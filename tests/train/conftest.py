@@ -13,7 +13,8 @@ def exported_policy(policy_file, tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from snaketrack.train.export import policy_module
-    from snaketrack.train.train_cli import TrainConfig, make_vec_env, new_ppo
+    from snaketrack.train.ppo import make_vec_env, new_ppo
+    from snaketrack.train.train_config import TrainConfig
 
     cfg = TrainConfig(n_envs=1, run_dir=str(tmp_path))
     venv = VecNormalize(make_vec_env(cfg), norm_obs=True, norm_reward=True, clip_obs=10.0)

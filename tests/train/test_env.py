@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import snaketrack.train  # noqa: F401  (registers the env)
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.sim.tracks import PaceRule
 from snaketrack.train.env import EnvConfig, RewardConfig, SnakeTrackingEnv, reward_terms
 from snaketrack.train.randomization import DomainRandomization
@@ -53,7 +53,7 @@ def test_observations_are_finite_not_constant_and_not_shared():
     assert np.all(np.isfinite(obs))
     varying = obs[:, :17].std(axis=0) > 0
     assert varying.all(), f"constant entries: {np.nonzero(~varying)[0]}"
-    row = obs[:, POLICY_INTERFACE.obs_slice("target_row")]
+    row = obs[:, PAPER_INTERFACE.obs_slice("target_row")]
     assert row.max() > 0 and row.min() >= 0 and row.max() <= 1
     o1, _ = env.reset(seed=1)
     o2, *_ = env.step(np.zeros(8, np.float32))
@@ -64,7 +64,7 @@ def test_observation_layout_matches_the_interface():
     env = SnakeTrackingEnv(EnvConfig(initial_joint_noise=0.0))
     env.reset(seed=0)
     obs, *_ = env.step(np.full(8, 0.75, np.float32))
-    i = POLICY_INTERFACE
+    i = PAPER_INTERFACE
     np.testing.assert_allclose(obs[i.obs_slice("joint_pos")], env.robot.joint_pos(), atol=1e-6)
     np.testing.assert_allclose(obs[i.obs_slice("joint_vel")], env.robot.joint_vel(), atol=1e-5)
     assert obs[i.obs_slice("head_speed")][0] == pytest.approx(env.robot.head_speed(), abs=1e-6)
@@ -154,13 +154,13 @@ def test_latency_delays_the_action_by_whole_steps():
     for a in (0.3, 0.6, 0.9):
         env.step(np.full(8, a, np.float32))
         applied.append(env.robot.data.ctrl[0])
-    np.testing.assert_allclose(applied, [0.0, 0.0, 0.3 * POLICY_INTERFACE.action_scale])
+    np.testing.assert_allclose(applied, [0.0, 0.0, 0.3 * PAPER_INTERFACE.action_scale])
 
 
 def test_rendered_camera_source_gives_the_same_kind_of_observation():
     env = SnakeTrackingEnv(EnvConfig(camera="render", track="line"))
     obs, _ = env.reset(seed=0)
-    row = obs[POLICY_INTERFACE.obs_slice("target_row")]
+    row = obs[PAPER_INTERFACE.obs_slice("target_row")]
     assert row.max() > 0 and abs(int(row.argmax()) - 15.5) <= 1.5
     env.close()
 
@@ -183,7 +183,7 @@ def test_bad_config_names_the_problem():
 def test_settle_holds_the_initial_pose_before_the_first_observation():
     """settle_s: the robot holds its initial joints with the target standing (the deploy loop's ramp), so
     the episode starts from a settled robot at rest, the target still at its start distance."""
-    iface = POLICY_INTERFACE
+    iface = PAPER_INTERFACE
     placed, settled = (
         SnakeTrackingEnv(EnvConfig(track="line", initial_joint_noise=0.0, settle_s=s)) for s in (0.0, 1.0)
     )
@@ -212,7 +212,7 @@ def test_kinematic_head_speed_is_the_deploy_estimate_of_the_observed_joints():
     env = SnakeTrackingEnv(EnvConfig(head_speed="kinematic", randomization=DomainRandomization()))
     obs_seq, _ = rollout(env, seed=3, steps=80)
     est = KinematicHeadSpeed()
-    q, qd, v = (POLICY_INTERFACE.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
+    q, qd, v = (PAPER_INTERFACE.obs_slice(n) for n in ("joint_pos", "joint_vel", "head_speed"))
     expected = [est.update(o[q].astype(np.float64), o[qd].astype(np.float64)) for o in obs_seq]
     # float32 observations feed the reference, float64 the env: agreement to float32 precision
     np.testing.assert_allclose(obs_seq[:, v][:, 0], expected, atol=2e-3)

@@ -75,7 +75,7 @@ def _zero_policy(path):
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    from snaketrack.interface import POLICY_INTERFACE as I
+    from snaketrack.interface import PAPER_INTERFACE as I
     from snaketrack.policy_file import attach_metadata, policy_metadata
 
     w = numpy_helper.from_array(np.zeros((I.obs_size, I.num_joints), np.float32), "w")

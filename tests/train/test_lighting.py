@@ -1,6 +1,6 @@
 """The shipped policy keeps its distance whatever the light: the rendered camera (render -> classifier ->
 coverage, as on the robot) with every light scaled from 0.3x to 2x nominal. With the old red-intensity row
-the same policy kept 1.8 m at 0.4x and 5.0 m at 1.8x (issue 14)."""
+the same kind of policy kept 1.8 m at 0.4x and 5.0 m at 1.8x."""
 
 import pytest
 

@@ -4,11 +4,11 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.train.export import policy_module
 from snaketrack.train.onnx_init import load_into, policy_weights
-from snaketrack.train.row_gain import write_with_row_gain
-from snaketrack.train.train_cli import TrainConfig, make_vec_env, new_ppo
+from snaketrack.train.ppo import make_vec_env, new_ppo
+from snaketrack.train.train_config import TrainConfig
 
 
 def run(path, obs):
@@ -17,7 +17,7 @@ def run(path, obs):
 
 def observations(n=32):
     obs = np.random.default_rng(0).normal(0, 1, (n, 49)).astype(np.float32)
-    obs[:, POLICY_INTERFACE.obs_slice("target_row")] = np.abs(obs[:, 17:]) * 0.2
+    obs[:, PAPER_INTERFACE.obs_slice("target_row")] = np.abs(obs[:, 17:]) * 0.2
     return obs
 
 
@@ -33,21 +33,6 @@ def test_the_started_model_equals_the_file(exported_policy, tmp_path):
     got = policy_module(started, venv)(torch.as_tensor(obs)).detach().numpy()
     np.testing.assert_allclose(got, run(exported_policy, obs), atol=1e-5)
     venv.close()
-
-
-def test_a_row_gain_is_the_old_graph_on_the_row_times_the_gain(exported_policy, tmp_path):
-    gained = write_with_row_gain(exported_policy, tmp_path / "gained.onnx", 1.04)
-    obs = observations()
-    scaled = obs.copy()
-    scaled[:, POLICY_INTERFACE.obs_slice("target_row")] *= 1.04
-    np.testing.assert_allclose(run(gained, obs), run(exported_policy, scaled), atol=1e-5)
-    from snaketrack.policy_file import load_policy_metadata
-
-    assert load_policy_metadata(gained)["row_gain"] == "1.04"
-    twice = write_with_row_gain(gained, tmp_path / "twice.onnx", 1.5)
-    assert float(load_policy_metadata(twice)["row_gain"]) == pytest.approx(1.56)
-    with pytest.raises(ValueError, match="gain must be > 0"):
-        write_with_row_gain(exported_policy, tmp_path / "bad.onnx", 0.0)
 
 
 def test_a_file_that_is_not_an_exported_graph_is_refused(policy_file):

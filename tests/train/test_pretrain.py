@@ -6,45 +6,50 @@ import numpy as np
 import pytest
 
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.onnx_policy import OnnxPolicyController
 from snaketrack.train.pretrain import HEAD_SPEED, JOINT_POS, JOINT_VEL, PretrainConfig, _Expert, collect
-from snaketrack.train.train_cli import TrainConfig
+from snaketrack.train.train_config import TrainConfig
 
-ROUND6 = "reports/policy/round6/policy.onnx"
-"""A 49-input teacher: the round-6 file (shipped until attempt 12)."""
+
+@pytest.fixture
+def teacher_49(tmp_path):
+    """A 49-input policy file (random weights) to be the teacher."""
+    from testkit import make_policy_file
+
+    return str(make_policy_file(tmp_path / "teacher.onnx", seed=5))
 
 
 def _config(**kw) -> PretrainConfig:
     return PretrainConfig(samples=120, seed=3, train=TrainConfig(max_episode_steps=50), **kw)
 
 
-def test_a_policy_teacher_labels_each_observation_with_its_own_action():
+def test_a_policy_teacher_labels_each_observation_with_its_own_action(teacher_49):
     # the env observes the head speed the teacher trained on, so the teacher acts on the observation itself
-    source = OnnxPolicyController(ROUND6).head_speed_source
-    cfg = _config(teacher_policy=ROUND6)
+    source = OnnxPolicyController(teacher_49).head_speed_source
+    cfg = _config(teacher_policy=teacher_49)
     obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, head_speed=source)))
-    assert obs.shape == (120, POLICY_INTERFACE.obs_size) and actions.shape == (
+    assert obs.shape == (120, PAPER_INTERFACE.obs_size) and actions.shape == (
         120,
-        POLICY_INTERFACE.num_joints,
+        PAPER_INTERFACE.num_joints,
     )
     assert stats["episodes"] == 3  # 50-step episodes
-    policy = OnnxPolicyController(ROUND6)
-    want = np.stack([policy.act_on_observation(o) for o in obs]) / POLICY_INTERFACE.action_scale
+    policy = OnnxPolicyController(teacher_49)
+    want = np.stack([policy.act_on_observation(o) for o in obs]) / PAPER_INTERFACE.action_scale
     np.testing.assert_allclose(actions, want, atol=1e-6)
     assert 0.1 < np.abs(actions).max() <= 1.5  # raw action units, as the anchor's MSE compares them
 
 
-def test_the_baseline_and_a_policy_teacher_give_different_demonstrations():
+def test_the_baseline_and_a_policy_teacher_give_different_demonstrations(teacher_49):
     _, baseline_actions, _ = collect(_config())
-    _, policy_actions, _ = collect(_config(teacher_policy=ROUND6))
+    _, policy_actions, _ = collect(_config(teacher_policy=teacher_49))
     assert np.abs(baseline_actions - policy_actions).mean() > 0.01
 
 
 class _RecordingPolicy:
     """Stands in for a teacher policy file: records the observation it is given."""
 
-    interface = POLICY_INTERFACE
+    interface = PAPER_INTERFACE
 
     def __init__(self, head_speed_source: str):
         self.head_speed_source = head_speed_source
@@ -52,7 +57,7 @@ class _RecordingPolicy:
 
     def act_on_observation(self, obs: np.ndarray) -> np.ndarray:
         self.seen.append(np.array(obs))
-        return np.zeros(POLICY_INTERFACE.num_joints)
+        return np.zeros(PAPER_INTERFACE.num_joints)
 
 
 class _StubRobot:
@@ -68,24 +73,26 @@ def _stub_env(head_speed: str):
     return SimpleNamespace(
         config=SimpleNamespace(head_speed=head_speed, snake=SnakeSpec()),
         robot=_StubRobot(),
-        interface=POLICY_INTERFACE,
+        interface=PAPER_INTERFACE,
     )
 
 
-def _expert_with(policy: _RecordingPolicy, env_head_speed: str) -> _Expert:
-    expert = _Expert(_config(teacher_policy=ROUND6))
+def _expert_with(policy: _RecordingPolicy, env_head_speed: str, tmp_path) -> _Expert:
+    from testkit import make_policy_file
+
+    expert = _Expert(_config(teacher_policy=str(make_policy_file(tmp_path / "teacher.onnx"))))
     expert.policy = policy
     expert.reset(_stub_env(env_head_speed))
     return expert
 
 
 def _observation(rng: np.random.Generator) -> np.ndarray:
-    return rng.normal(0, 0.5, POLICY_INTERFACE.obs_size).astype(np.float32)
+    return rng.normal(0, 0.5, PAPER_INTERFACE.obs_size).astype(np.float32)
 
 
-def test_a_velocimeter_teacher_in_a_kinematic_env_is_given_the_velocimeter():
+def test_a_velocimeter_teacher_in_a_kinematic_env_is_given_the_velocimeter(tmp_path):
     policy = _RecordingPolicy("velocimeter")
-    expert = _expert_with(policy, "kinematic")
+    expert = _expert_with(policy, "kinematic", tmp_path)
     obs = _observation(np.random.default_rng(0))
     expert.act(obs, sensed=None)
     given = policy.seen[0]
@@ -95,11 +102,11 @@ def test_a_velocimeter_teacher_in_a_kinematic_env_is_given_the_velocimeter():
     assert obs[HEAD_SPEED] != np.float32(0.123)  # and the env's observation itself is untouched
 
 
-def test_a_kinematic_teacher_in_a_velocimeter_env_is_given_the_estimate_from_the_same_joints():
+def test_a_kinematic_teacher_in_a_velocimeter_env_is_given_the_estimate_from_the_same_joints(tmp_path):
     from snaketrack.hardware.robot_description import SnakeSpec
 
     policy = _RecordingPolicy("kinematic")
-    expert = _expert_with(policy, "velocimeter")
+    expert = _expert_with(policy, "velocimeter", tmp_path)
     reference = KinematicHeadSpeed(SnakeSpec())
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -110,9 +117,9 @@ def test_a_kinematic_teacher_in_a_velocimeter_env_is_given_the_estimate_from_the
         assert abs(want - obs[HEAD_SPEED]) > 1e-3
 
 
-def test_a_teacher_on_the_env_s_own_source_is_given_the_env_s_observation():
+def test_a_teacher_on_the_env_s_own_source_is_given_the_env_s_observation(tmp_path):
     policy = _RecordingPolicy("kinematic")
-    expert = _expert_with(policy, "kinematic")
+    expert = _expert_with(policy, "kinematic", tmp_path)
     obs = _observation(np.random.default_rng(2))
     expert.act(obs, sensed=None)
     np.testing.assert_array_equal(policy.seen[0], obs)
@@ -138,26 +145,26 @@ def test_an_unknown_teacher_gait_is_refused_naming_the_choices():
 
 def test_with_the_previous_command_observed_each_sample_holds_the_action_the_env_executed():
     cfg = _config(teacher_gait="paced")
-    obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, previous_command=True)))
-    assert obs.shape == (120, 57) and stats["episodes"] == 3
+    obs, actions, stats = collect(replace(cfg, train=replace(cfg.train, interface="speed-loop")))
+    assert obs.shape == (120, 58) and stats["episodes"] == 3
     for start in (0, 50, 100):  # 50-step episodes
         episode_obs, episode_labels = obs[start : start + 20], actions[start : start + 20]
-        executed = episode_obs[1:, 49:]
+        executed = episode_obs[1:, 49:57]
         # the label plus the DART noise (std 0.15 raw units), clipped: what PPO's rollouts hold too
         noise = executed - np.clip(episode_labels[:-1], -1.5, 1.5)
         assert 0.1 < noise.std() < 0.2
-        assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start
+        assert np.abs(episode_obs[0, 49:57]).max() < 0.1  # at reset: the near-straight start
 
 
 def test_with_the_mean_command_memory_each_sample_holds_the_teachers_previous_clean_label():
     cfg = _config(teacher_gait="paced")
-    train = replace(cfg.train, previous_command=True, command_memory="mean")
+    train = replace(cfg.train, interface="speed-loop", command_memory="mean")
     obs, actions, _ = collect(replace(cfg, train=train))
     for start in (0, 50, 100):  # 50-step episodes
         episode_obs, episode_labels = obs[start : start + 50], actions[start : start + 50]
         # what PPO's rollouts hold with --command-memory mean, and the deployed policy is told
-        np.testing.assert_allclose(episode_obs[1:, 49:], np.clip(episode_labels[:-1], -1.5, 1.5), atol=1e-6)
-        assert np.abs(episode_obs[0, 49:]).max() < 0.1  # at reset: the near-straight start, as before
+        np.testing.assert_allclose(episode_obs[1:, 49:57], np.clip(episode_labels[:-1], -1.5, 1.5), atol=1e-6)
+        assert np.abs(episode_obs[0, 49:57]).max() < 0.1  # at reset: the near-straight start, as before
 
 
 def test_the_paced_teachers_spatial_frequency_sets_the_lag_between_joints_of_its_wave():

@@ -1,8 +1,8 @@
-"""The one-command pipeline (``snaketrack train --recipe``): stages, manifest, skipping, refusals, Ray.
+"""The one-command pipeline (``snaketrack recipe``): stages, manifest, skipping, refusals, Ray.
 
 The ``smoke`` recipe runs every stage of the default one on a few thousand env steps (seconds); its
-policy does not track, so these tests check the pipeline, not the policy (reports/policy/TRAINING.md
-holds the default recipe's measured figures)."""
+policy does not track, so these tests check the pipeline, not the policy (docs/policy.md holds the
+default recipe's measured figures)."""
 
 import json
 import math
@@ -11,10 +11,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from snaketrack.train import recipe, train_cli
-from snaketrack.usage import UsageError
+from snaketrack.train import recipe_cli, recipe_learn, recipe_select
 from snaketrack.train.pace_table import pace_bar, pace_figures
-from snaketrack.train.recipe import RECIPES, bar_on_test_tracks, ranking, run_recipe
+from snaketrack.train.recipe import run_recipe
+from snaketrack.train.recipe_config import RECIPES
+from snaketrack.train.recipe_evaluate import bar_on_test_tracks
+from snaketrack.train.recipe_select import ranking
+from snaketrack.usage import UsageError
 
 STAGES = ["clone", "anchored", "self_demos", "refined", "select", "evaluate"]
 
@@ -128,80 +131,67 @@ def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
     for steps in (256, 1024, 512):
         (tmp_path / "checkpoints" / f"ppo_{steps}_steps.zip").write_bytes(b"")
     (tmp_path / "checkpoints" / "ppo_vecnormalize_1024_steps.pkl").write_bytes(b"")
-    assert recipe.latest_checkpoint(tmp_path) == (tmp_path / "checkpoints" / "ppo_1024_steps.zip", 1024)
-    assert recipe.latest_checkpoint(tmp_path / "none") is None
+    assert recipe_learn.latest_checkpoint(tmp_path) == (tmp_path / "checkpoints" / "ppo_1024_steps.zip", 1024)
+    assert recipe_learn.latest_checkpoint(tmp_path / "none") is None
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (
-            ["--recipe", "fast"],
-            "unknown --recipe 'fast'; choose one of default, attempt12, memory, tuned, smoke",
-        ),
-        (["--recipe", "smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
-        (["--recipe", "smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
+        (["smoke", "--seeds", "1", "1"], "--seeds has repeats: (1, 1)"),
+        (["smoke", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1, got 0"),
     ],
 )
 def test_bad_recipe_arguments_exit_2(argv, message, capsys):
-    assert train_cli.main(argv) == 2
-    assert f"snaketrack train: error: {message}" in capsys.readouterr().err
+    assert recipe_cli.main(argv) == 2
+    assert f"snaketrack recipe: error: {message}" in capsys.readouterr().err
+
+
+def test_an_unknown_recipe_exits_2_naming_the_recipes(capsys):
+    assert recipe_cli.main(["fast"]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "invalid choice 'fast'" in err and "'default', 'smoke'" in err
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["memory", "default", "attempt12"])
-def test_the_memory_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path, name):
-    """The ``memory``, ``default`` and ``attempt12`` recipes' task and teacher on the smoke recipe's sizes:
-    the paced teacher's clean labels in the demonstrations, the mean action fed back in both PPO stages, a 57-input
-    (58 with the loop integral) file."""
-    from snaketrack.interface import interface_with
+def test_the_default_recipes_settings_reach_every_stage_and_the_exported_file(tmp_path):
+    """The ``default`` recipe's task and teacher on the smoke recipe's sizes: the paced teacher's clean labels
+    in the demonstrations, the mean action fed back in both PPO stages, a 58-input speed-loop file."""
+    from snaketrack.interface import SPEED_LOOP_INTERFACE
     from snaketrack.onnx_policy import OnnxPolicyController
 
-    smoke, memory = RECIPES["smoke"], RECIPES[name]
-    task = replace(smoke.task, previous_command=memory.task.previous_command,
-                   command_memory=memory.task.command_memory, loop_integral=memory.task.loop_integral,
-                   wave_deadband_rad=memory.task.wave_deadband_rad)  # fmt: skip
-    interface = interface_with(True, memory.task.loop_integral, memory.task.wave_deadband_rad)
+    smoke, default = RECIPES["smoke"], RECIPES["default"]
+    task = replace(smoke.task, interface=default.task.interface, command_memory=default.task.command_memory)
     run_dir = tmp_path / "seed_3"
-    clone = replace(smoke.clone, teacher_gait=memory.clone.teacher_gait,
-                    teacher_spatial_freq=memory.clone.teacher_spatial_freq)  # fmt: skip
+    clone = replace(smoke.clone, teacher_gait=default.clone.teacher_gait,
+                    teacher_spatial_freq=default.clone.teacher_spatial_freq)  # fmt: skip
     run_recipe(replace(smoke, task=task, clone=clone), run_dir, seed=3, say=lambda _: None)
-    assert memory.clone.teacher_gait == "paced" and memory.task.command_memory == "mean"
+    assert default.clone.teacher_gait == "paced" and default.task.command_memory == "mean"
     config = json.loads((run_dir / "clone" / "config.json").read_text())["pretrain"]
-    assert config["teacher_spatial_freq"] == memory.clone.teacher_spatial_freq
+    assert config["teacher_spatial_freq"] == default.clone.teacher_spatial_freq
     for stage in ("anchored", "refined"):
         train = json.loads((run_dir / stage / "config.json").read_text())["train"]
-        assert train["previous_command"] is True and train["command_memory"] == "mean"
+        assert train["interface"] == "speed-loop" and train["command_memory"] == "mean"
     with np.load(run_dir / "clone" / "demonstrations.npz") as d:
         obs, labels = d["obs"], d["actions"]
-    assert obs.shape[1] == interface.obs_size
-    memory_slots = interface.obs_slice("previous_command")
+    assert obs.shape[1] == SPEED_LOOP_INTERFACE.obs_size == 58
+    memory_slots = SPEED_LOOP_INTERFACE.obs_slice("previous_command")
     # within the first 100-step episode every sample's memory is the previous clean label
     np.testing.assert_allclose(obs[1:100, memory_slots], np.clip(labels[:99], -1.5, 1.5), atol=1e-6)
     policy = OnnxPolicyController(run_dir / "policy.onnx")
-    assert policy.interface == interface
+    assert policy.interface == SPEED_LOOP_INTERFACE
     assert json.loads(policy.metadata["train_config"])["command_memory"] == "mean"
 
 
 def test_the_default_recipe_fits_the_3m_step_budget():
-    assert RECIPES["memory"].env_steps == RECIPES["tuned"].env_steps == 3_000_000
+    assert sorted(RECIPES) == ["default", "smoke"]
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
-    # the shipped file's recipe (attempt 14), and attempt 12's beside it: attempt 14 adds the 0.55-rad
-    # teacher, the deadband and the standing runs of the selection
-    from snaketrack.interface import DEADBAND_INTERFACE, LOOP_STATE_INTERFACE, interface_with
+    from snaketrack.interface import INTERFACES, SPEED_LOOP_INTERFACE
 
-    for name, interface, wave in (
-        ("default", DEADBAND_INTERFACE, 0.55),
-        ("attempt12", LOOP_STATE_INTERFACE, None),
-    ):
-        r = RECIPES[name]
-        assert r.clone.teacher_spatial_freq == wave and r.env_steps == RECIPES["default"].env_steps
-        assert interface_with(True, r.task.loop_integral, r.task.wave_deadband_rad) is interface
     d = RECIPES["default"]
-    assert replace(d, name="attempt12", task=replace(d.task, wave_deadband_rad=0.0),
-                   clone=replace(d.clone, teacher_spatial_freq=None),
-                   select=replace(d.select, standing_seeds=())) == RECIPES["attempt12"]  # fmt: skip
+    assert INTERFACES[d.task.interface] is SPEED_LOOP_INTERFACE and d.clone.teacher_spatial_freq == 0.55
+    assert len(d.select.standing_seeds) == 16
     from snaketrack.train.select_policy import REPORT_SEEDS
 
     in_view = RECIPES["default"].evaluate.in_view_seeds
@@ -248,7 +238,7 @@ def test_candidates_rank_by_runs_kept_then_within_their_bar_then_the_ate_ratio()
 
     scores = [score(56, 50, 0.30, 0.004), score(55, 56, 0.20, 0.003), score(56, 52, 0.35, 0.005),
               score(56, 52, 0.33, 0.006)]  # fmt: skip
-    assert sorted(range(4), key=lambda i: recipe.ranking_key(scores[i])) == [3, 2, 0, 1]
+    assert sorted(range(4), key=lambda i: recipe_select.ranking_key(scores[i])) == [3, 2, 0, 1]
 
 
 @pytest.mark.parametrize(
@@ -265,7 +255,7 @@ def test_candidates_rank_by_runs_kept_then_within_their_bar_then_the_ate_ratio()
     ],
 )
 def test_issue_15s_bar_on_one_run(run, met):
-    assert recipe.meets_test_bar(*run) is met
+    assert recipe_select.meets_test_bar(*run) is met
 
 
 def test_test_track_bar_compares_each_run_with_the_baseline_on_the_same_track_and_seed():
@@ -285,15 +275,15 @@ def test_test_track_bar_compares_each_run_with_the_baseline_on_the_same_track_an
 def test_two_trials_run_locally_through_ray(tmp_path, capsys, monkeypatch):
     pytest.importorskip("ray")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    argv = ["--recipe", "smoke", "--run-dir", str(tmp_path), "--seeds", "1", "2", "--cpus-per-trial", "1"]
-    assert train_cli.main(argv) == 0
+    argv = ["smoke", "--run-dir", str(tmp_path), "--seeds", "1", "2", "--cpus-per-trial", "1"]
+    assert recipe_cli.main(argv) == 0
     out = capsys.readouterr().out
     for seed in (1, 2):
         manifest = json.loads((tmp_path / f"seed_{seed}" / "manifest.json").read_text())
         assert manifest["seed"] == seed and list(manifest["stages"]) == STAGES
         assert f"seed {seed}: 1,924 env steps (budget 1,924)" in out
     # each trial resumes from its folder: a second run skips every stage
-    assert train_cli.main(argv) == 0
+    assert recipe_cli.main(argv) == 0
 
 
 def test_candidates_scored_over_two_processes_score_as_in_one(tmp_path):
@@ -301,7 +291,8 @@ def test_candidates_scored_over_two_processes_score_as_in_one(tmp_path):
     process, in the candidates' order."""
     from testkit import make_policy_file
 
-    from snaketrack.train.recipe import SelectStage, score_candidates
+    from snaketrack.train.recipe_config import SelectStage
+    from snaketrack.train.recipe_select import score_candidates
 
     files = [make_policy_file(tmp_path / f"p{i}.onnx", seed=i) for i in range(3)]
     cfg = SelectStage(seeds=(2001,), paces=(0.0, 0.3), steps=40, bar_tracks=("line", "zigzag"),
@@ -325,7 +316,8 @@ def test_the_baselines_ate_on_a_bar_run_is_the_eval_reports(tmp_path):
     from snaketrack.metrics import ate
     from snaketrack.train.eval_cli import EvalConfig, make_controller
     from snaketrack.train.evaluation import run_episode
-    from snaketrack.train.recipe import SelectStage, baseline_bar_ates
+    from snaketrack.train.recipe_config import SelectStage
+    from snaketrack.train.recipe_select import baseline_bar_ates
 
     cfg = SelectStage(bar_tracks=("wave",), bar_seeds=(2001, 2002), bar_steps=50)
     cache = tmp_path / "baseline.json"
@@ -359,7 +351,8 @@ def test_the_standing_runs_join_the_pace_runs_and_their_bar(tmp_path):
     from testkit import make_policy_file
 
     from snaketrack.train.pace_table import pace_counts, policy_pace_runs
-    from snaketrack.train.recipe import SelectStage, score_candidate
+    from snaketrack.train.recipe_config import SelectStage
+    from snaketrack.train.recipe_select import score_candidate
 
     policy = make_policy_file(tmp_path / "p.onnx", seed=1)
     cfg = SelectStage(seeds=(2001,), paces=(0.3,), steps=40, bar_tracks=("line",), bar_seeds=(2001,),
@@ -376,10 +369,10 @@ def test_the_standing_runs_join_the_pace_runs_and_their_bar(tmp_path):
 
 def test_the_default_recipe_scores_twenty_standing_tracks():
     """The ``default`` recipe's selection holds a standing target on 20 validation tracks (2001-2020):
-    four in the pace runs, sixteen more; ``attempt12`` kept the four."""
+    four in the pace runs, sixteen more; the smoke recipe's has none."""
     from snaketrack.train.select_policy import REPORT_SEEDS
 
-    for name, standing in (("default", set(range(2001, 2021))), ("attempt12", {2001, 2002, 2003, 2004})):
+    for name, standing in (("default", set(range(2001, 2021))), ("smoke", {2001})):
         cfg = RECIPES[name].select
         assert 0.0 in cfg.paces
         assert set(cfg.seeds) | set(cfg.standing_seeds) == standing

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from testkit import default_sigint, make_foreign_onnx
 
-from snaketrack.interface import POLICY_INTERFACE
-from snaketrack.train import train_cli
+from snaketrack.interface import PAPER_INTERFACE
+from snaketrack.train import ppo, train_cli
 from snaketrack.train.callbacks import TerminalProgress, figures_score, format_figures, tracking_figures
 from snaketrack.train.run_folder import clear_run, holds_run
 
@@ -50,7 +50,7 @@ def fake_checkpoint(tmp_path):
         z.writestr("data", "{}")
         z.writestr("policy.pth", b"")
     with open(folder / "vecnormalize.pkl", "wb") as f:
-        pickle.dump(SimpleNamespace(obs_rms=RunningMeanStd(shape=(POLICY_INTERFACE.obs_size,))), f)
+        pickle.dump(SimpleNamespace(obs_rms=RunningMeanStd(shape=(PAPER_INTERFACE.obs_size,))), f)
     return folder / "model.zip"
 
 
@@ -66,7 +66,6 @@ def fake_checkpoint(tmp_path):
         (["--init-policy", "no/such/model.zip"], "--init-policy 'no/such/model.zip': no such file"),
         (["--init-onnx", "no/such/policy.onnx"], "--init-onnx 'no/such/policy.onnx': no such file"),
         (["--bc-demonstrations", "no/such.npz"], "--bc-demonstrations 'no/such.npz': no such file"),
-        (["--head-speed", "gps"], "unknown --head-speed 'gps'; choose one of velocimeter, kinematic"),
         (
             ["--target-speed", "0.4", "0.1"],
             "--target-speed LOW HIGH must satisfy 0 <= LOW <= HIGH (m/s), got 0.4 0.1",
@@ -78,17 +77,8 @@ def fake_checkpoint(tmp_path):
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
         (["--workers", "0"], "--workers must be >= 1, got 0"),
         (
-            ["--previous-command", "--command-memory", "noisy"],
-            "unknown --command-memory 'noisy'; known: executed, mean",
-        ),
-        (["--command-memory", "mean"], "--command-memory applies only with --previous-command"),
-        (
-            ["--wave-deadband-rad", "0.04"],
-            "--wave-deadband-rad is 0.04 (the one supported value) or 0, and needs",
-        ),
-        (
-            ["--previous-command", "--loop-integral", "--wave-deadband-rad", "0.03"],
-            "--wave-deadband-rad is 0.04 (the one supported value) or 0, and needs --loop-integral; got 0.03",
+            ["--command-memory", "mean"],
+            "--command-memory applies only to an --interface that observes the previous command",
         ),
     ],
 )
@@ -163,26 +153,45 @@ def test_corrupt_or_foreign_onnx_and_demonstrations_exit_2(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("option", ["--interface", "--head-speed", "--command-memory"])
+def test_a_choice_outside_the_named_ones_exits_2_naming_them(option, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    assert train_cli.main([option, "nonsense", "--run-dir", str(run_dir)]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "invalid choice 'nonsense'" in err and "Expected one of" in err
+    assert not run_dir.exists()
+
+
+def test_plain_train_observes_what_the_robot_measures():
+    from snaketrack.train.train_config import TrainConfig, policy_interface
+
+    cfg = TrainConfig()
+    assert cfg.head_speed == "kinematic" and cfg.interface == "paper"
+    assert policy_interface(cfg).obs_size == 49
+
+
 def test_files_of_the_other_interface_are_refused_with_the_flag_to_check(tmp_path, capsys, policy_file):
     from testkit import make_policy_file
 
-    from snaketrack.interface import COMMAND_MEMORY_INTERFACE
+    from snaketrack.interface import SPEED_LOOP_INTERFACE
 
     run = ["--run-dir", str(tmp_path / "run")]
     np.savez(tmp_path / "d49.npz", obs=np.zeros((5, 49), np.float32), actions=np.zeros((5, 8), np.float32))
     err = _bad(
-        ["--previous-command", "--bc-demonstrations", str(tmp_path / "d49.npz"), *run], tmp_path, capsys
+        ["--interface", "speed-loop", "--bc-demonstrations", str(tmp_path / "d49.npz"), *run],
+        tmp_path,
+        capsys,
     )
-    assert "expected (N, 57) and (N, 8); drop --previous-command" in err
-    np.savez(tmp_path / "d57.npz", obs=np.zeros((5, 57), np.float32), actions=np.zeros((5, 8), np.float32))
-    err = _bad(["--bc-demonstrations", str(tmp_path / "d57.npz"), *run], tmp_path, capsys)
-    assert "expected (N, 49) and (N, 8); is it a --previous-command run?" in err
-    memory = make_policy_file(tmp_path / "memory.onnx", COMMAND_MEMORY_INTERFACE)
+    assert "expected (N, 58) and (N, 8); is it a run of --interface paper (49 inputs)?" in err
+    np.savez(tmp_path / "d58.npz", obs=np.zeros((5, 58), np.float32), actions=np.zeros((5, 8), np.float32))
+    err = _bad(["--bc-demonstrations", str(tmp_path / "d58.npz"), *run], tmp_path, capsys)
+    assert "expected (N, 49) and (N, 8); is it a run of --interface speed-loop (58 inputs)?" in err
+    shipped_kind = make_policy_file(tmp_path / "speed_loop.onnx", SPEED_LOOP_INTERFACE)
     assert "--init-onnx: policy interface mismatch" in _bad(
-        ["--init-onnx", str(memory), *run], tmp_path, capsys
+        ["--init-onnx", str(shipped_kind), *run], tmp_path, capsys
     )
     assert "--init-onnx: policy interface mismatch" in _bad(
-        ["--previous-command", "--init-onnx", str(policy_file), *run], tmp_path, capsys
+        ["--interface", "speed-loop", "--init-onnx", str(policy_file), *run], tmp_path, capsys
     )
     assert not (tmp_path / "run").exists()
 
@@ -227,24 +236,13 @@ def test_clear_run_removes_the_runs_files_and_keeps_the_rest(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.md"]
 
 
-def test_help_says_what_budget_gives_what(capsys):
+def test_help_lists_every_option_and_the_exit_codes(capsys):
     assert train_cli.main(["--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
-    assert "517-1,100 env steps/s with the 2 default envs alone" in out
-    assert "1M steps 15-32 min, the default 3M 45-100 min" in out
-    assert "--n-envs 16 --workers 2 --n-steps 128" in out and "713-921 steps/s" in out
-    assert "(58 inputs), and its joint targets pass a 0.04-rad deadband" in out
-    assert "Each seed's file met issue 15's whole bar" in out and "the pace table on 8 of 8" in out
-    assert "Seed 1's is the shipped file (the selection kept its behaviour clone)" in out
-    assert (
-        "--recipe attempt12" in out
-        and "32.4 min alone on 2026-12-21, seed 1, whose file met the whole bar" in out
-    )
-    assert "(--recipe tuned, attempt 4) 74.9 min alone on 2026-12-18, seed 1" in out
-    assert "With 2.35M env steps it took 44-58 min, and gave worse files" in out
-    assert "the pace rule parks the target at 6 m" in out
-    assert "make policy is the recipe for seed 1" in out
-    assert "Ctrl-C saves a checkpoint" in out and "exits 130" in out
+    for option in ("--interface", "--head-speed", "--command-memory", "--resume", "--overwrite"):
+        assert option in out
+    assert "paper" in out and "speed-loop" in out
+    assert "Exit codes: 0 trained; 2 bad arguments" in out and "130 stopped by Ctrl-C" in out
 
 
 def test_tracking_figures_equal_hand_computed_values():
@@ -327,7 +325,7 @@ def _interrupt_after_an_update(proc: subprocess.Popen, at_signal=lambda: None) -
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == train_cli.INTERRUPTED_EXIT, err
+    assert proc.returncode == ppo.INTERRUPTED_EXIT, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     return before + out.splitlines(), seen
 
@@ -346,7 +344,7 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     model_zip = run_dir / "checkpoints" / f"ppo_{steps}_steps.zip"
     assert model_zip.is_file() and (run_dir / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl").is_file()
     config = json.loads((run_dir / "config.json").read_text())
-    assert config["train"]["total_steps"] == 1_000_000 and config["interface_hash"] == POLICY_INTERFACE.hash
+    assert config["train"]["total_steps"] == 1_000_000 and config["interface_hash"] == PAPER_INTERFACE.hash
     assert not (run_dir / "model.zip").exists()  # no final model: the run did not finish
     assert json.loads((run_dir / "train.log").read_text().splitlines()[-1])["interrupted"] is True
     best = json.loads((run_dir / "best" / "best.json").read_text())
@@ -429,9 +427,9 @@ def test_tensorboard_is_on_when_installed_and_says_so_when_not(tmp_path, monkeyp
 
     lines = []
     monkeypatch.setitem(sys.modules, "tensorboard", None)  # import fails as if not installed
-    assert train_cli._logger_formats(tmp_path, lines.append) == ["csv", "log"]
+    assert ppo._logger_formats(tmp_path, lines.append) == ["csv", "log"]
     monkeypatch.setitem(sys.modules, "tensorboard", types.ModuleType("tensorboard"))
-    assert train_cli._logger_formats(tmp_path, lines.append) == ["csv", "log", "tensorboard"]
+    assert ppo._logger_formats(tmp_path, lines.append) == ["csv", "log", "tensorboard"]
     assert lines == [
         "TensorBoard: off (the tensorboard package is not installed; `pip install tensorboard` turns it on)",
         f"TensorBoard: on (`tensorboard --logdir {tmp_path}`)",

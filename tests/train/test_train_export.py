@@ -10,7 +10,7 @@ import onnxruntime as ort
 import pytest
 from testkit import make_foreign_onnx
 
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.policy_file import (
     PolicyFileError,
     PolicyInterfaceMismatch,
@@ -18,7 +18,8 @@ from snaketrack.policy_file import (
     load_policy_metadata,
 )
 from snaketrack.train.export import export_onnx
-from snaketrack.train.train_cli import TrainConfig, train
+from snaketrack.train.ppo import train
+from snaketrack.train.train_config import TrainConfig
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +41,7 @@ def test_training_writes_everything_needed_to_export_and_reproduce(trained):
         "ppo_vecnormalize_1024_steps.pkl", "ppo_vecnormalize_2048_steps.pkl",
     ]  # fmt: skip
     config = json.loads((trained / "config.json").read_text())
-    assert config["interface_hash"] == POLICY_INTERFACE.hash and config["train"]["total_steps"] == 2048
+    assert config["interface_hash"] == PAPER_INTERFACE.hash and config["train"]["total_steps"] == 2048
     log = json.loads((trained / "train.log").read_text().splitlines()[-1])
     assert log["steps"] == 2048 and log["steps_per_s"] > 0
 
@@ -127,8 +128,8 @@ def test_resuming_past_the_critic_warmup_trains_the_actor_with_the_anchor(traine
 
     rng = np.random.default_rng(0)
     demos = tmp_path / "demonstrations.npz"
-    np.savez(demos, obs=rng.normal(size=(600, POLICY_INTERFACE.obs_size)).astype(np.float32),
-             actions=rng.uniform(-1, 1, (600, POLICY_INTERFACE.num_joints)).astype(np.float32))  # fmt: skip
+    np.savez(demos, obs=rng.normal(size=(600, PAPER_INTERFACE.obs_size)).astype(np.float32),
+             actions=rng.uniform(-1, 1, (600, PAPER_INTERFACE.num_joints)).astype(np.float32))  # fmt: skip
     cfg = TrainConfig(
         run_dir=str(tmp_path / "resumed"), resume=str(trained / "model.zip"), total_steps=1024, n_envs=1,
         n_steps=512, batch_size=128, n_epochs=2, hidden_sizes=(32, 32), max_episode_steps=200,
@@ -159,66 +160,3 @@ def _first_layer_and_action(model_zip, vecnormalize_pkl, obs):
         pre = model.policy.mlp_extractor.policy_net[0](x).numpy()
     action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
     return pre, action
-
-
-def test_normalization_folds_into_the_first_layer_and_back():
-    from snaketrack.train.average_checkpoints import fold_normalization, unfold_normalization
-
-    rng = np.random.default_rng(1)
-    w, b = rng.normal(size=(6, 4)), rng.normal(size=6)
-    mean, inv_std = rng.normal(size=4), rng.uniform(0.2, 5.0, size=4)
-    x = rng.normal(size=(10, 4)) * 3
-    folded_w, folded_b = fold_normalization(w, b, mean, inv_std)
-    np.testing.assert_allclose(x @ folded_w.T + folded_b, ((x - mean) * inv_std) @ w.T + b, atol=1e-12)
-    back_w, back_b = unfold_normalization(folded_w, folded_b, mean, inv_std)
-    np.testing.assert_allclose(back_w, w, atol=1e-12)
-    np.testing.assert_allclose(back_b, b, atol=1e-12)
-
-
-def test_averaged_checkpoints_mean_their_layers_in_raw_observation_units(trained, tmp_path):
-    from snaketrack.train.average_checkpoints import main as average_main
-
-    first, second = (
-        trained / "checkpoints" / "ppo_1024_steps.zip",
-        trained / "checkpoints" / "ppo_2048_steps.zip",
-    )
-    out = tmp_path / "avg"
-    assert average_main([str(first), str(second), "--out-dir", str(out)]) == 0
-    norms = [trained / "checkpoints" / f"ppo_vecnormalize_{n}_steps.pkl" for n in (1024, 2048)]
-    # the two checkpoints normalize differently, so averaging their raw weights would be wrong
-    with open(norms[0], "rb") as f0, open(norms[1], "rb") as f1:
-        rms = [pickle.load(f0).obs_rms, pickle.load(f1).obs_rms]
-    assert np.abs(rms[0].mean - rms[1].mean).max() > 1e-3
-    # observations inside both checkpoints' data, where VecNormalize's clip at 10 sigma does not bind
-    std = np.sqrt(np.minimum(rms[0].var, rms[1].var))
-    rng = np.random.default_rng(2)
-    obs = ((rms[0].mean + rms[1].mean) / 2 + rng.normal(size=(32, POLICY_INTERFACE.obs_size)) * std).astype(
-        np.float32
-    )
-    for r in rms:
-        assert np.abs((obs - r.mean) / np.sqrt(r.var + 1e-8)).max() < 10
-    pre_first, act_first = _first_layer_and_action(first, norms[0], obs)
-    pre_second, act_second = _first_layer_and_action(second, norms[1], obs)
-    pre_avg, act_avg = _first_layer_and_action(out / "model.zip", out / "vecnormalize.pkl", obs)
-    np.testing.assert_allclose(pre_avg, (pre_first + pre_second) / 2, atol=1e-4)
-    assert not np.allclose(act_avg, act_first, atol=1e-4) and not np.allclose(act_avg, act_second, atol=1e-4)
-    # the folder exports like a run, and the file says what it averaged
-    meta = load_policy_metadata(export_onnx(out / "model.zip", tmp_path / "avg.onnx"))
-    assert json.loads(meta["train_config"])["average"]["checkpoints"] == [str(first), str(second)]
-    assert meta["steps_trained"] == "2048"
-
-
-def test_averaging_one_checkpoint_with_itself_changes_nothing(trained, tmp_path):
-    from snaketrack.train.average_checkpoints import average_checkpoints
-
-    ckpt = trained / "checkpoints" / "ppo_2048_steps.zip"
-    model, normalization = average_checkpoints([ckpt, ckpt])
-    model.save(tmp_path / "model.zip")
-    obs = np.random.default_rng(3).normal(size=(16, POLICY_INTERFACE.obs_size)).astype(np.float32)
-    _, want = _first_layer_and_action(ckpt, normalization, obs)
-    _, got = _first_layer_and_action(tmp_path / "model.zip", normalization, obs)
-    np.testing.assert_allclose(got, want, atol=1e-5)
-    with pytest.raises(ValueError, match="at least two"):
-        average_checkpoints([ckpt])
-    with pytest.raises(FileNotFoundError, match="does not exist"):
-        average_checkpoints([ckpt, tmp_path / "missing.zip"])

@@ -8,7 +8,8 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from snaketrack.train.train_cli import TrainConfig, _make_env, env_config, worker_count
+from snaketrack.train.ppo import _make_env
+from snaketrack.train.train_config import TrainConfig, env_config, worker_count
 from snaketrack.train.vec_env import GroupedSubprocVecEnv, split_evenly
 
 
