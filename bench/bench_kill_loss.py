@@ -88,10 +88,14 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     rng = random.Random(a.seed)
     rows = [one_kill(a.out, i + 1, rng) for i in range(a.kills)]
-    print("| kill | run ticks in the CAN log | in the recording + journal | of which from the journal | lost |")
+    print(
+        "| kill | run ticks in the CAN log | in the recording + journal | of which from the journal | lost |"
+    )
     print("|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['kill']} | {r['can_log_ticks']} | {r['recorded_ticks']} | {r['from_journal']} | {r['lost']} |")
+        print(
+            f"| {r['kill']} | {r['can_log_ticks']} | {r['recorded_ticks']} | {r['from_journal']} | {r['lost']} |"
+        )
     print(f"largest loss: {max(r['lost'] for r in rows)} ticks over {len(rows)} kills")
 
 
