@@ -5,13 +5,16 @@ every simulated minute; the goal is RSS within 10% of its minute-5 value at the 
 
 Writes <out>.csv (minute, tick, rss_mib, wall_s: one row every --sample-s simulated seconds and one at the
 last run tick, all taken inside the loop), <out>.png (RSS against simulated minutes) and <out>.rrd (the
-recording), and prints the table. 30 simulated minutes are 36,000 ticks: about 20-30 minutes of wall time here.
+recording), prints the table, and runs ``rerun rrd verify`` on the closed recording. 30 simulated
+minutes are 36,000 ticks: about 20-30 minutes of wall time here.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -32,10 +35,10 @@ def main() -> None:
     a = ap.parse_args()
 
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
-    from snaketrack.interface import PAPER_INTERFACE
+    from snaketrack.interface import POLICY_INTERFACE
 
     proc = psutil.Process()
-    period = PAPER_INTERFACE.control_period_s
+    period = POLICY_INTERFACE.control_period_s
     every = round(a.sample_s / period)
     last = round(a.minutes * 60 / period) - 1  # the last run tick: sampled too, before anything is closed
     rows: list[tuple[float, int, float, float]] = []
@@ -67,6 +70,12 @@ def main() -> None:
     if ref:
         print(f"RSS at minute 5: {ref[0]:.1f} MiB, at the end: {rows[-1][2]:.1f} MiB "
               f"({100 * (rows[-1][2] / ref[0] - 1):+.1f}%; goal within 10%)")  # fmt: skip
+    if not a.no_record:  # rerun's own check of the closed recording: its footer was added at close
+        rec = a.out.with_suffix(".rrd")
+        done = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(rec)], capture_output=True,
+                              text=True, timeout=600)  # fmt: skip
+        result = (done.stdout + done.stderr).strip().splitlines()
+        print(f"rerun rrd verify {rec}: exit {done.returncode}, {result[-1] if result else ''}")
     try:
         import matplotlib
 

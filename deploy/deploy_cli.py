@@ -30,14 +30,16 @@ DEFAULT_POLICY = Path(str(resources.files("snaketrack") / "policies" / "default.
 
 
 EXAMPLES = """examples:
-  snaketrack deploy --bus sim --track random --duration 60 --no-realtime   # the simulated robot, lockstep
-  snaketrack deploy --bus sim --track zigzag --duration inf                # until Ctrl-C (a normal stop)
-  snaketrack deploy --bus socketcan --channel can0 --camera 0 --calibration my_camera.toml --duration 120
-  snaketrack deploy --bus virtual --camera clip.mp4 --no-record            # simulated servos, a video as camera
-  snaketrack deploy --bus sim --viewer spawn                               # also watch it live in rerun's viewer
+  snaketrack deploy --bus sim --track random --duration 60 --no-realtime  # simulated, lockstep
+  snaketrack deploy --bus sim --track zigzag --duration inf   # until Ctrl-C (a normal stop)
+  snaketrack deploy --bus sim --viewer spawn                  # also watch it live in rerun's viewer
+  snaketrack deploy --bus virtual --camera clip.mp4 --no-record   # simulated servos, a video
+  snaketrack deploy --bus socketcan --channel can0 --camera 0 --calibration cam.toml --duration 120
 
-exit codes: 0 normal stop (duration reached, Ctrl-C or SIGTERM, end of the video file, search timed out),
-1 fault (servo, camera, controller output; the torque went off), 2 bad input (nothing was enabled)."""
+exit codes:
+  0  normal stop (duration reached, Ctrl-C or SIGTERM, end of the video file, search timed out)
+  1  fault (servo, camera, controller output; the torque went off)
+  2  bad input (nothing was enabled, no file was written or replaced)"""
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,7 @@ def build_and_run(
     from snaketrack.hardware.head_speed import KinematicHeadSpeed
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
-    from snaketrack.interface import PAPER_INTERFACE
+    from snaketrack.interface import POLICY_INTERFACE
 
     known_tracks = None
     if args.bus == "sim":
@@ -265,12 +267,12 @@ def build_and_run(
 
         known_tracks = tuple(TRACKS)
     check_arguments(args, known_tracks)
-    period = PAPER_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
-    if abs(period - PAPER_INTERFACE.control_period_s) > 1e-9:
+    period = POLICY_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
+    if abs(period - POLICY_INTERFACE.control_period_s) > 1e-9:
         logging.warning(
             "control period %.4f s differs from the policy's %.4f s",
             period,
-            PAPER_INTERFACE.control_period_s,
+            POLICY_INTERFACE.control_period_s,
         )
     if args.camera == "sim" and args.bus != "sim":
         raise PreflightError(
@@ -378,15 +380,20 @@ def build_and_run(
         try:
             bus.start_log()
         except OSError as err:
-            raise PreflightError(f"--can-log {args.can_log} cannot be written: {err}; nothing was enabled") from err
+            raise PreflightError(
+                f"--can-log {args.can_log} cannot be written: {err}; nothing was enabled"
+            ) from err
         if args.record:
             path = args.recording or reserve_unique_path(
                 default_recording_path(controller.name, args.bus, args.track if sim else None)
             )
             try:
                 recorder = Recorder(path, info, simulated=sim is not None, viewer=args.viewer)
-            except (OSError, RuntimeError, ValueError) as err:  # rerun: RuntimeError for a file it cannot create
-                raise PreflightError(f"the recording {path} cannot be written: {err}; nothing was enabled") from err
+            # rerun raises RuntimeError for a file it cannot create
+            except (OSError, RuntimeError, ValueError) as err:
+                raise PreflightError(
+                    f"the recording {path} cannot be written: {err}; nothing was enabled"
+                ) from err
             info["recording"] = str(recorder.path)
             loop.recorder = recorder
         try:
@@ -416,10 +423,10 @@ def build_and_run(
 def obs_names(interface=None) -> list[str]:
     """One name per observation entry, from the fields of `interface` (a PolicyInterface; None: the
     default): joint_pos_1..8, ..., head_speed, ..."""
-    from snaketrack.interface import PAPER_INTERFACE
+    from snaketrack.interface import POLICY_INTERFACE
 
     names = []
-    for f in (interface or PAPER_INTERFACE).fields:
+    for f in (interface or POLICY_INTERFACE).fields:
         names += [f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)]
     return names
 

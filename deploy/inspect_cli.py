@@ -31,11 +31,13 @@ from snaketrack.usage import UsageError
 
 EXAMPLES = """examples:
   snaketrack inspect logs/deploy_sim_random_gait_equation_20261216T180000.rrd
-  snaketrack inspect RUN.rrd --csv run.csv --plot run.png     # one CSV row per tick, a PNG of the run
-  snaketrack inspect RUN.rrd --json                           # the summary as JSON
+  snaketrack inspect RUN.rrd --csv run.csv --plot run.png   # a CSV row per tick, a PNG of the run
+  snaketrack inspect RUN.rrd --json                         # the summary as JSON
 
-exit codes: 0 read, 2 not a readable recording, or an output path that cannot be written or already
-exists (pass --overwrite to replace it).
+exit codes:
+  0  read
+  2  not a readable recording, or an output path that cannot be written or that exists
+     (pass --overwrite to replace it)
 
 repair a truncated recording (the disk filled, a copy cut short) for the viewer:
   rerun rrd optimize -o fixed.rrd broken.rrd"""
@@ -255,12 +257,12 @@ def column_names(entity: str, width: int, info: dict) -> list[str]:
     """CSV column names of one scalar entity: the interface's field names for the observation, the joint
     names for joint-sized entities, the entity's path otherwise; each ends with its unit (rad, rad_s, m,
     m_s, ms, c, deg) where it has one."""
-    from snaketrack.interface import PAPER_INTERFACE
+    from snaketrack.interface import POLICY_INTERFACE
 
     base = entity.strip("/").replace("/", "_")
     if entity == "/policy/obs":
         names = info.get("obs_names") or [
-            n for f in PAPER_INTERFACE.fields
+            n for f in POLICY_INTERFACE.fields
             for n in ([f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)])
         ]  # fmt: skip
         if len(names) == width:
@@ -269,7 +271,7 @@ def column_names(entity: str, width: int, info: dict) -> list[str]:
                 for n in names
             ]
     unit = ENTITY_UNITS.get(entity, "")
-    joints = info.get("joint_names") or [f"j{i + 1}" for i in range(PAPER_INTERFACE.num_joints)]
+    joints = info.get("joint_names") or [f"j{i + 1}" for i in range(POLICY_INTERFACE.num_joints)]
     if width == len(joints) and width > 1:
         return [_with_unit(f"{base}_{j}", unit) for j in joints]
     return [_with_unit(base, unit)] if width == 1 else [_with_unit(f"{base}_{i}", unit) for i in range(width)]

@@ -33,15 +33,15 @@ from snaketrack.hardware.servo_errors import BusUnavailable, ConfigError, ServoE
 PROG = "snaketrack servos"
 
 EPILOG = """examples:
-  snaketrack servos scan                                  who answers (configured ids; torque off, no motion)
-  snaketrack servos --interface sim scan                  the same on simulated servos (no robot needed)
+  snaketrack servos scan                         who answers (configured ids; torque off, no motion)
+  snaketrack servos --interface sim scan         the same on simulated servos (no robot needed)
   snaketrack servos --interface socketcan --channel can0 scan --ids 1-32
-  snaketrack servos read j3 PMAX                          a Damiao register, by name or number
-  snaketrack servos write j3 TIMEOUT 2000                 RAM only (lost at power-off); asks first
-  snaketrack servos write j3 CTRL_MODE 1 --save           ... and store every register in flash
-  snaketrack servos zero j3                               the current position becomes zero; asks first
+  snaketrack servos read j3 PMAX                 a Damiao register, by name or number
+  snaketrack servos write j3 TIMEOUT 2000        RAM only (lost at power-off); asks first
+  snaketrack servos write j3 CTRL_MODE 1 --save  ... and store every register in flash
+  snaketrack servos zero j3                      the current position becomes zero; asks first
   snaketrack servos clear-faults all
-  snaketrack servos enable j3 --hold 2                    runs the start-up check, enables, disables again
+  snaketrack servos enable j3 --hold 2           runs the start-up check, enables, disables again
   snaketrack servos disable all
 
 JOINT is a joint name from servos.toml (j1..j8), its CAN id (3, 0x13), or "all" where allowed.
@@ -60,9 +60,9 @@ class UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=PROG,
-        description="Scan the CAN bus, read and write servo registers, set zero, clear faults, enable or "
-        "disable one servo. Works on a real bus (socketcan), on simulated servos started here (sim), and on "
-        "a virtual bus other simulated servos answer (virtual).",
+        description="Scan the CAN bus, read and write servo registers, set zero, clear faults, enable or\n"
+        "disable one servo. Works on a real bus (socketcan), on simulated servos started here (sim),\n"
+        "and on a virtual bus other simulated servos answer (virtual).",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -125,3 +125,29 @@ def test_argparse_errors_exit_2(capsys) -> None:
     parser = build_parser()
     assert parser.prog == "snaketrack servos" and "examples:" in parser.epilog
     assert parse_ids("1-3,0x13") == [1, 2, 3, 0x13]
+
+
+def test_interface_sim_runs_every_command_end_to_end(capsys) -> None:
+    # --interface sim: the simulated servos start inside the command, on a private channel; no bus set-up
+    sim = ["--interface", "sim", "--timeout", "0.9"]
+    assert main([*sim, "scan"]) == 0
+    out = capsys.readouterr().out
+    assert "queried 8 ids (1..8)" in out and "no answer" not in out
+    assert all(f"j{i} (DM8009, id {i}), -0.000 rad" in out for i in range(1, 9))
+    assert main([*sim, "read", "j3", "PMAX"]) == 0
+    assert capsys.readouterr().out == "j3 PMAX = 12.5\n"
+    assert main([*sim, "--yes", "write", "j3", "TIMEOUT", "2000"]) == 0
+    assert capsys.readouterr().out == "j3 TIMEOUT = 2000 (RAM)\n"
+    assert main([*sim, "--yes", "zero", "j3"]) == 0
+    assert capsys.readouterr().out.startswith("j3: answered, -0.000 rad")
+    assert main([*sim, "clear-faults", "all"]) == 0
+    assert capsys.readouterr().out.count("answered") == 8
+    assert main([*sim, "--yes", "enable", "j2"]) == 0
+    assert "j2: answered" in (out := capsys.readouterr().out) and "status ENABLED" in out
+    assert "disabled j2 again" in out
+
+
+def test_an_unopenable_bus_is_bad_input_as_in_deploy(capsys) -> None:
+    assert main(["--interface", "socketcan", "--channel", "nocan7", "scan"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot open CAN bus socketcan:nocan7" in err and "ip link set nocan7 up" in err
