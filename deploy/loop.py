@@ -185,6 +185,10 @@ class DeployLoop:
         self.clock = clock
         self.config = config
         self.recorder = recorder
+        if recorder is not None:  # the recording logs the classified mask beside the camera image
+            from snaketrack.calibration_file import default_colour_model
+
+            recorder.classifier = getattr(controller, "colour_model", None) or default_colour_model()
         self.sim = sim
         self.on_tick = on_tick
         self.status = status

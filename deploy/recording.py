@@ -443,6 +443,28 @@ class Recorder:
         if ok:
             self.rec.log("/camera/image", rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"))
         self.rec.log("/perception/row", rr.BarChart(np.clip(np.asarray(red_row, dtype=np.float32), 0, 1)))
+        if self.classifier is not None and frame_bgr.shape[0] > 1:
+            self.log_mask(frame_bgr)
+
+    classifier = None
+    """The calibrated per-pixel classifier (a ColourModel or ColourLut) whose mask :meth:`log_mask` logs
+    with each camera image; the loop sets it, None logs no mask."""
+
+    def log_mask(self, frame_bgr: np.ndarray) -> None:
+        """What the classifier takes of the frame, as /camera/mask: a segmentation image (1 = target,
+        green) of the logged image's size, a pixel taken where the target covers a quarter of it; it lies
+        over the camera image in the camera view, so a wrong calibration shows in the recording."""
+        import cv2
+
+        from snaketrack.colour_model import target_mask
+
+        rr = self.rr
+        if not getattr(self, "_mask_context", False):
+            self.rec.log("/camera/mask", rr.AnnotationContext([(1, "target", (0, 255, 0))]), static=True)
+            self._mask_context = True
+        cover = cv2.resize(target_mask(frame_bgr, self.classifier).astype(np.float32), self.image_size,
+                           interpolation=cv2.INTER_AREA)  # fmt: skip
+        self.rec.log("/camera/mask", rr.SegmentationImage((cover >= 0.25).astype(np.uint8)))
 
     def log_world(self, k: int, state) -> dict[str, float]:
         """The simulated scene at this tick; returns the tracking scalars (distance, bearing, running ATE)."""
