@@ -55,7 +55,7 @@ from snaketrack.calibration_file import (
     save_calibration,
 )
 from snaketrack.colour_model import ColourLut
-from snaketrack.usage import UsageError, plain_help
+from snaketrack.usage import UsageError, wrapped_help
 
 
 @dataclass(frozen=True)
@@ -317,7 +317,7 @@ def calibrate(cfg: CalibrateConfig) -> tuple[FitResult, Calibration, list[str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg = tyro.cli(CalibrateConfig, args=argv, description=plain_help(__doc__))
+    cfg = tyro.cli(CalibrateConfig, args=argv, description=wrapped_help(__doc__))
     try:
         result, cal, names = calibrate(cfg)
     except (UsageError, FrameSourceError, FitError, LabelError, FileExistsError) as err:

@@ -8,9 +8,10 @@ Pure functions on arrays, no I/O. The steps, each its own function:
    against the user's labels. Without one, :func:`detect_target` takes the blobs of a loose red prior
    (:attr:`FitSettings.prior`), opened with a small cross so specks go, grown back to the prior pixels
    they touch and their holes closed, and keeps the most ball-like (round, solid, shaded:
-   :func:`ball_likeness`), not the largest; a frame whose second blob is nearly as ball-like is
-   ambiguous and left out with a warning. The figures are then measured against this detection, and
-   say so. Either way the region's pixels one erosion in are the target's *inner* pixels (fully
+   :func:`ball_likeness`), not the largest, and grows the ball's region from its centre as from a
+   point label, so that highlights and soft edges the prior misses are the target's; a frame whose
+   second blob is nearly as ball-like is ambiguous and left out with a warning. The figures are then
+   measured against this detection, and say so. Either way the region's pixels one erosion in are the target's *inner* pixels (fully
    covered); a ring out to ``edge_band_px`` beyond it holds pixels the target only partly covers and
    counts as neither target nor background. Everything else is background.
 2. :mod:`~snaketrack.calibration.bounds_search` pools the inner and the background pixels of all frames
@@ -20,10 +21,12 @@ Pure functions on arrays, no I/O. The steps, each its own function:
    hold them, and the box takes them in as far as the background allows.
 3. Cross-validation: the frames are split into up to ``folds`` groups; each group is held back in turn,
    the classifier fitted on the others and scored on it (:func:`held_out_scores`).
-4. The choice: the box when it meets the bar on the frames and on the held-back frames; otherwise the
-   colour lookup table (:mod:`~snaketrack.calibration.lut_fit`) when it does; otherwise the fit is
-   refused (:class:`BelowBar`, or :class:`Inseparable` naming the background colours in the way,
-   :mod:`~snaketrack.calibration.colour_words`) unless ``accept_below_bar``.
+4. The choice: the box when it meets the bar on the frames, pooled on the held-back frames and on
+   each held-back frame on its own (except a frame whose background it takes beyond the budget even
+   when fitted to it: that frame is warned about by name); otherwise the colour lookup table (:mod:`~snaketrack.calibration.lut_fit`) when it
+   does; otherwise the fit is refused (:class:`BelowBar`, or :class:`Inseparable` naming the
+   background colours in the way, :mod:`~snaketrack.calibration.colour_words`) unless
+   ``accept_below_bar``.
 5. :func:`frame_separation` scores the chosen classifier on each frame, and the frames that miss the
    bar get a warning that says in words what background is taken.
 
@@ -85,6 +88,9 @@ class FitSettings:
     folds: int = 4
     """Most groups of frames held back in turn for the cross-validation (fewer with fewer frames; none
     with one frame)."""
+    grow_detection: bool = True
+    """Without labels: grow the ball's region from the chosen blob's centre (as from a point label) so
+    that its highlights and soft edges are the target's, not background."""
     ambiguity: float = 0.8
     """Without labels: a frame whose second most ball-like blob scores at least this share of the best's
     (and is at least half its size) is ambiguous and left out."""
@@ -253,7 +259,23 @@ def detect_target(
                 f"two ball-like red blobs, at ({xs.mean():.0f}, {ys.mean():.0f}) and ({oxs.mean():.0f}, "
                 f"{oys.mean():.0f}) (ball-likeness {score:.2f} and {other_score:.2f}): label where the ball is"
             )
+    if settings.grow_detection:
+        target = _grown(hsv, target, search, settings)
     return _detection(target, settings, ambiguous=ambiguous)
+
+
+def _grown(hsv: np.ndarray, blob: np.ndarray, search: np.ndarray, settings: FitSettings) -> np.ndarray:
+    """The ball's region grown from the blob's centre, as from a point label, where it agrees with the
+    blob (holds most of it, is not much larger than its hull): the prior's blob lacks the highlights and
+    the soft edges that the fit must learn. Else the blob as it is."""
+    ys, xs = np.nonzero(blob)
+    region = grow_from_point(hsv, (float(xs.mean()), float(ys.mean())), search, settings.grow)
+    if region is None:
+        return blob
+    hull = convex_fill(fill_holes(blob))
+    if (region & blob).sum() < 0.8 * blob.sum() or region.sum() > 2.0 * hull.sum():
+        return blob
+    return region
 
 
 def detect_from_label(
@@ -381,19 +403,26 @@ class _Candidate:
     train: tuple[float, float]
     held: dict | None
     error: FitError | None = None
-    per_frame: bool = False
-    """Whether every held-back frame must meet the bar on its own (against the user's labels)."""
+    scores: dict | None = None
+    """Per frame index: (found, taken, inner pixels, background pixels) when fitted to."""
 
     def held_pooled(self) -> tuple[float, float] | None:
         return None if self.held is None else _pooled(self.held)
 
     def meets(self, bar: SearchSettings) -> bool:
-        """The bar pooled over the frames and pooled over the held-back frames; against labels also on
-        every held-back frame on its own (its found share only where it has ``MIN_JUDGED_PX`` inner
-        pixels): a few frames' pooled figure is too loose a guide to frames not seen."""
-        figures = [self.train] + ([self.held_pooled()] if self.held is not None else [])
-        if self.per_frame:
-            figures += [(f if n >= MIN_JUDGED_PX else 1.0, t) for f, t, n, _ in (self.held or {}).values()]
+        """The bar pooled over the frames and pooled over the held-back frames, and on every held-back
+        frame on its own (its found share only where it has ``MIN_JUDGED_PX`` inner pixels): a few
+        frames' pooled figure is too loose a guide to frames not seen. A frame whose background the
+        classifier takes beyond the budget even when fitted to it (a thing of the target's colour in
+        view) is warned about by name instead."""
+        if self.held is None:  # one frame: nothing to check the fit on
+            return False
+        figures = [self.train, self.held_pooled()]
+        figures += [
+            (f if n >= MIN_JUDGED_PX else 1.0, t)
+            for i, (f, t, n, _) in self.held.items()
+            if self.scores[i][1] <= bar.background_budget
+        ]
         return self.model is not None and all(
             f >= bar.target_share and t <= bar.background_budget for f, t in figures
         )
@@ -409,11 +438,11 @@ class _Candidate:
         return text
 
 
-def _candidate(kind, hsvs, detections, used, settings, per_frame: bool) -> _Candidate:
+def _candidate(kind, hsvs, detections, used, settings) -> _Candidate:
     try:
         model = fit_kind(kind, *_pixels(hsvs, detections, used), settings)
     except FitError as err:
-        return _Candidate(kind, None, (0.0, 1.0), None, err, per_frame)
+        return _Candidate(kind, None, (0.0, 1.0), None, err)
     scores = {}
     for i in used:
         d = detections[i]
@@ -423,7 +452,7 @@ def _candidate(kind, hsvs, detections, used, settings, per_frame: bool) -> _Cand
         scores = {i: (float(mask_of_hsv(hsvs[i], model).astype(bool)[detections[i].target].mean()), t, 1, b)
                   for i, (_, t, _, b) in scores.items()}  # fmt: skip
     held = held_out_scores(kind, hsvs, detections, used, settings)
-    return _Candidate(kind, model, _pooled(scores), held, None, per_frame)
+    return _Candidate(kind, model, _pooled(scores), held, None, scores)
 
 
 def fit_colour_model(
@@ -446,10 +475,11 @@ def fit_colour_model(
             ``meets_bar`` is False) instead of raising.
     Raises:
         FitError: no frames, or no target in any frame (or every frame ambiguous).
-        BelowBar: against the user's labels, no classifier meets the bar on the frames and on the
-            held-back frames; the message names the frames and their figures.
-        Inseparable: without labels, no classifier meets both budgets; the message names the background
-            colours in the way and the frames that show them.
+        BelowBar: no classifier meets the bar on the frames and on the held-back frames; the message
+            names the frames and their figures and what is taken as the target.
+        Inseparable: without labels, no HSV box meets both budgets on the frames and the table does
+            not meet the bar either; the message names the background colours in the way and the
+            frames that show them.
     """
     if len(frames_bgr) == 0:
         raise FitError("no frames to calibrate from")
@@ -486,11 +516,10 @@ def fit_colour_model(
     if sum(int(detections[i].inner.sum()) for i in used) == 0:
         warnings.append("the target is too small in every frame to have fully covered pixels: move it closer")
     bar = settings.search
-    strict = measured != "detection"
-    box = _candidate(BOX, hsvs, detections, used, settings, strict)
+    box = _candidate(BOX, hsvs, detections, used, settings)
     candidates = [box]
     if not box.meets(bar):
-        candidates.append(_candidate(TABLE, hsvs, detections, used, settings, strict))
+        candidates.append(_candidate(TABLE, hsvs, detections, used, settings))
     chosen = next((c for c in candidates if c.meets(bar)), None)
     if chosen is None:
         fitted = [c for c in candidates if c.model is not None]
@@ -511,7 +540,7 @@ def fit_colour_model(
     if below:
         warnings.append(f"{below} of {len(used)} frames do not meet the bar on their own (see above)")
     if chosen.held is None:
-        warnings.append("one frame only: no frame to hold back for a check; give more frames")
+        warnings.append("one frame only: no frame was held back to check the fit on; give more frames")
     return FitResult(
         chosen.model, sep, tuple(detections), tuple(reports), tuple(warnings), choice, chosen.meets(bar)
     )
@@ -615,6 +644,13 @@ def _refusal(candidates, hsvs, detections, used, names, settings: FitSettings, m
     """Why no classifier is accepted: against labels, the figures frame by frame (BelowBar); against the
     tool's own detection, the background colours in the way (Inseparable)."""
     bar = settings.search
+    if len(used) < 2 and any(c.model is not None and c.train[0] >= bar.target_share
+                             and c.train[1] <= bar.background_budget for c in candidates):  # fmt: skip
+        return BelowBar(
+            f"only one frame shows the ball ({names[used[0]]}): no frame can be held back to check the fit "
+            "on, and a fit to one frame is no guide to the next. Give at least two frames of the ball (20 to "
+            "40 from where the robot will run are better), or pass --accept-below-bar"
+        )
     if measured == "detection" and candidates[0].model is None:
         hist = pooled_histograms(*_pixels(hsvs, detections, used), settings.search)
         return _inseparable(least_bad_model(hist, settings.search), hsvs, detections, used, names, settings)

@@ -39,7 +39,7 @@ def test_calibrates_the_committed_set(tmp_path, capsys, monkeypatch):
     assert main(["s*.png", "--out", "cam.toml"]) == 0
     seconds = time.perf_counter() - start
     printed = capsys.readouterr().out
-    assert "colour model: hue 163-5 (326-10 deg), saturation >= 184 (0.72), value >= 16 (0.06)" in printed
+    assert "colour model: hue 163-5 (326-10 deg), saturation >= 184 (0.72), value >= 12 (0.05)" in printed
     assert re.search(
         r"s03_beige_pink_l1_d\S+\.png +target 100\.0% of +\d+ +background 0\.000% of 15\d\d\d", printed
     )
@@ -108,8 +108,13 @@ def test_refuses_to_overwrite_without_the_flag(shots, tmp_path, capsys):
     assert load_calibration(out).made.roi == (0, 0, 160, 100)
 
 
-def test_through_the_snaketrack_command(shots, tmp_path):
-    assert cli.main(["calibrate", str(shots / "shot_1.png"), "--out", str(tmp_path / "c.toml")]) == 0
+def test_through_the_snaketrack_command(shots, tmp_path, capsys):
+    assert cli.main(["calibrate", str(shots / "shot_*.png"), "--out", str(tmp_path / "c.toml")]) == 0
+    # one frame: nothing to hold back, so no check of the fit; refused unless accepted below the bar
+    one = ["calibrate", str(shots / "shot_1.png"), "--out", str(tmp_path / "d.toml")]
+    assert cli.main(one) == 2
+    assert "only one frame shows the ball" in capsys.readouterr().err and not (tmp_path / "d.toml").exists()
+    assert cli.main([*one, "--accept-below-bar"]) == 0
 
 
 def test_calibrates_from_a_video(tmp_path):

@@ -15,6 +15,7 @@ from calibration_scenes import committed_set, grow, row_column, scores_on_truth,
 from snaketrack.calibration.bounds_search import choose_model, pooled_histograms
 from snaketrack.calibration.colour_words import colour_names
 from snaketrack.calibration.fit import (
+    BelowBar,
     FitError,
     FitSettings,
     Inseparable,
@@ -89,8 +90,8 @@ def test_bounds_keep_margin_on_both_sides(fitted):
     the fit picks the middle of the feasible range, not the loosest bounds that pass."""
     shots, result, _ = fitted
     m = result.model
-    # measured: hue 163-5 (326-10 deg), saturation >= 184, value >= 16
-    assert (m.hue_low, m.hue_high, m.min_saturation, m.min_value) == (163, 5, 184, 16)
+    # measured: hue 163-5 (326-10 deg), saturation >= 184, value >= 12
+    assert (m.hue_low, m.hue_high, m.min_saturation, m.min_value) == (163, 5, 184, 12)
     moves = {"hue_low": 8, "hue_high": 2, "min_saturation": 24, "min_value": 8}
     for field, step in moves.items():
         for sign in (-1, 1):
@@ -166,12 +167,17 @@ def test_frame_without_target():
     assert detect_target(grey) is None
     with pytest.raises(FitError, match="no red target found in any of the 2 frames"):
         fit_colour_model([grey, grey])
-    frames = [s.bgr for s in committed_set()[:3]] + [grey]
+    frames = [s.bgr for s in committed_set()[:12]] + [grey]
     result = fit_colour_model(frames)
-    assert result.separation.frames_used == 3 and result.detections[3] is None
-    assert any("1 of 4 frames showed no target" in w for w in result.warnings)
-    assert not result.frames[3].target_found
-    assert any("no red target found" in w for w in result.frames[3].warnings)
+    assert result.separation.frames_used == 12 and result.detections[12] is None
+    assert any("1 of 13 frames showed no target" in w for w in result.warnings)
+    assert not result.frames[12].target_found
+    assert any("no red target found" in w for w in result.frames[12].warnings)
+    # three frames of three scenes are too few: held back in turn, each shows a floor the others lack
+    with pytest.raises(
+        BelowBar, match=r"frame 1 found 100\.0%, background 0\.000%, held back 100\.0% / 0\.18"
+    ):
+        fit_colour_model(frames[:3])
 
 
 def test_dark_and_overexposed_frames_warn():
@@ -255,7 +261,7 @@ def test_hsv_bins_match_the_classifier():
     """The fit's histogram figures equal the classifier's own decision (bounds on bin edges are exact)."""
     s = committed_set()[5]
     hsv = hsv_of(s.bgr)
-    model = fit_colour_model([s.bgr]).model
+    model = fit_colour_model([s.bgr], accept_below_bar=True).model  # one frame: nothing held back
     assert model.min_saturation % 4 == 0 and model.min_value % 4 == 0
     det = detect_target(s.bgr)
     ok = (hsv[..., 1] >= model.min_saturation) & (hsv[..., 2] >= model.min_value)
