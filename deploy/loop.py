@@ -185,10 +185,6 @@ class DeployLoop:
         self.clock = clock
         self.config = config
         self.recorder = recorder
-        if recorder is not None:  # the recording logs the classified mask beside the camera image
-            from snaketrack.calibration_file import default_colour_model
-
-            recorder.classifier = getattr(controller, "colour_model", None) or default_colour_model()
         self.sim = sim
         self.on_tick = on_tick
         self.status = status
@@ -317,6 +313,10 @@ class DeployLoop:
 
     def _run(self) -> None:
         cfg, st, rec = self.config, self.stats, self.recorder
+        if rec is not None and rec.classifier is None:  # the recording logs the classified mask too
+            from snaketrack.calibration_file import default_colour_model
+
+            rec.classifier = getattr(self.controller, "colour_model", None) or default_colour_model()
         n_ticks = math.inf if math.isinf(cfg.duration_s) else round(cfg.duration_s / cfg.period_s)
         run_k = 0
         log_s = gc_s = 0.0
