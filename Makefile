@@ -46,6 +46,7 @@ policy: $(DEV_STAMP)
 	$(BIN)/snaketrack recipe default --run-dir runs/recipe --seeds 1
 	cp runs/recipe/seed_1/policy.onnx snaketrack/policies/default.onnx
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --seeds 1 2 --out reports/policy
+	$(BIN)/snaketrack eval --controllers baseline paced random --policy default --seeds 1 2 --out reports/policy/comparison
 	$(BIN)/snaketrack eval --controllers --policy snaketrack/policies/default.onnx --tracks --seeds 1 2 \
 	  --pace-table 0 0.15 0.3 0.45 --out reports/policy/pace
 	$(BIN)/snaketrack eval --controllers baseline --policy snaketrack/policies/default.onnx --tracks line --protocols authors --randomized-tracks 20 --baseline-camera raycast --out reports/policy/randomized

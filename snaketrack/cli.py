@@ -27,6 +27,26 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+EXTRA_OF_PACKAGE = {
+    "torch": "train", "stable_baselines3": "train", "ray": "train", "pandas": "train", "onnxscript": "train",
+    "mujoco": "sim", "gymnasium": "sim", "matplotlib": "inspect", "datafusion": "inspect",
+}  # fmt: skip
+"""The optional extra that installs each third-party package a verb may need (pyproject.toml)."""
+
+
+def missing_package_message(verb: str, package: str | None) -> str:
+    """What to tell a user whose `verb` needs `package`, which is not installed: the extra to install."""
+    root = (package or "").split(".")[0]
+    extra = EXTRA_OF_PACKAGE.get(root)
+    if extra is None:
+        return f"snaketrack {verb}: needs the package {package!r}, which is not installed"
+    install = f"pip install -e '.[{extra}]'"
+    if extra == "train":  # the CPU build of torch first: a plain install downloads a CUDA build
+        install = f"pip install torch==2.13.0 && {install}"
+    return (f"snaketrack {verb}: needs the package {package!r}, which is not installed; it comes with the "
+            f"[{extra}] extra: {install}")  # fmt: skip
+
+
 def _usage() -> str:
     lines = [
         "usage: snaketrack COMMAND [options]   (snaketrack COMMAND --help for its options and examples)",
@@ -73,15 +93,17 @@ def _main(argv: list[str] | None) -> int:
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as err:
-        print(
-            f"snaketrack {name}: needs the package {err.name!r}, which is not installed. "
-            f"Install the extra that provides it, e.g. `pip install -e '.[train]'`.",
-            file=sys.stderr,
-        )
+        print(missing_package_message(name, err.name), file=sys.stderr)
         return 2
     # verbs that leave their usage line to argparse/tyro show "snaketrack VERB", not the script's path
     sys.argv[0] = f"snaketrack {name}"
-    return int(module.main(rest) or 0)
+    try:
+        return int(module.main(rest) or 0)
+    except ModuleNotFoundError as err:  # an extra's package imported when the verb needed it
+        if err.name is None or err.name.split(".")[0] not in EXTRA_OF_PACKAGE:
+            raise
+        print(missing_package_message(name, err.name), file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -422,3 +422,25 @@ class PacedLoopIntegral:
         period after the previous one."""
         self._controller.sense(np.asarray(row, dtype=np.float32).reshape(1, -1), self._dt)
         return self.value
+
+
+class RandomController:
+    """The random policy: raw actions drawn uniformly from the action range every tick, mapped to joint
+    targets as a policy's are. The floor of every comparison: what tracking a policy gets for nothing.
+    Seeded, so one run is the same every time."""
+
+    name = "random"
+    camera = "raycast"
+
+    def __init__(self, seed: int = 0, interface: PolicyInterface = PAPER_INTERFACE):
+        self.seed = seed
+        self.interface = interface
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+
+    def act(self, sensed: Sensed) -> np.ndarray:
+        I = self.interface  # noqa: E741 - the interface, as elsewhere
+        raw = self._rng.uniform(I.action_low, I.action_high, I.num_joints)
+        return I.action_to_joint_targets(raw)

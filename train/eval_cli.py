@@ -36,6 +36,13 @@ BASELINE_CHOICE = "baseline"
 """Name of the gait-equation baseline on the command line."""
 MAX_PACE_M_S = 1.0
 """Fastest target pace --pace-table accepts (m/s; the snake's gait reaches about half of it)."""
+PACED_CHOICE = "paced"
+RANDOM_CHOICE = "random"
+HAND_MADE = (BASELINE_CHOICE, PACED_CHOICE, RANDOM_CHOICE)
+"""The controllers that are not policy files, by their command-line names."""
+PACED_SPATIAL_FREQ = 0.55
+"""The paced controller's wave (rad between neighbouring joints): that of the shipped policy's teacher
+(the default recipe's ``CloneStage.teacher_spatial_freq``)."""
 DEFAULT_CHOICE = "default"
 """Name of the shipped policy (:data:`snaketrack.policy_file.SHIPPED_POLICY`) on the command line."""
 
@@ -45,8 +52,10 @@ class EvalConfig:
     """What to evaluate and where to write the report."""
 
     controllers: tuple[str, ...] = (BASELINE_CHOICE,)
-    """Controllers to run: "baseline" (the gait-equation controller), "default" (the shipped policy) and/or
-    paths to ONNX policies. Pass `--controllers` with no value to run only the --policy files."""
+    """Controllers to run: "baseline" (the tuned gait-equation controller), "paced" (the best hand-made
+    controller: the gait equation with a speed loop on its amplitude, the shipped policy's teacher),
+    "random" (uniformly random actions), "default" (the shipped policy) and/or paths to ONNX policies.
+    Pass `--controllers` with no value to run only the --policy files."""
     policy: tuple[str, ...] = ()
     """ONNX policy files to run as well (each one a controller); "default" is the shipped policy,
     "baseline" the gait equation."""
@@ -102,17 +111,17 @@ def check_config(cfg: EvalConfig) -> list[tuple[str, Path | None]]:
     entries: list[tuple[str, Path | None]] = []
     paths = []
     for c in (*cfg.controllers, *cfg.policy):
-        if c == BASELINE_CHOICE:
-            if (BASELINE_CHOICE, None) not in entries:
-                entries.append((BASELINE_CHOICE, None))
+        if c in HAND_MADE:
+            if (c, None) not in entries:
+                entries.append((c, None))
         elif c == DEFAULT_CHOICE:
             paths.append(SHIPPED_POLICY)
         elif c.endswith(".onnx"):
             paths.append(Path(c))
         else:
             raise UsageError(
-                f"unknown controller {c!r}; use 'baseline', 'default' (the shipped policy) or the path of "
-                "an .onnx policy file"
+                f"unknown controller {c!r}; use {', '.join(map(repr, HAND_MADE))}, 'default' (the shipped "
+                "policy) or the path of an .onnx policy file"
             )
     for path in paths:
         if not path.is_file():
@@ -156,24 +165,32 @@ def check_out(out: Path) -> None:
                          "choose a folder you can write") from err  # fmt: skip
 
 
-def make_controller(label: str, path: Path | None, cfg: EvalConfig):
-    """The controller for one entry of :func:`validate`; the ONNX runner is imported only when needed."""
-    if path is None:
-        from snaketrack.controller import GaitEquationController
+def make_controller(label: str, path: Path | None, cfg: EvalConfig, seed: int = 0):
+    """The controller for one entry of :func:`check_config` (`seed` seeds the random policy); the ONNX
+    runner is imported only when needed."""
+    from snaketrack import controller as c
 
-        return GaitEquationController(camera=cfg.baseline_camera)
+    if label == BASELINE_CHOICE:
+        return c.GaitEquationController(camera=cfg.baseline_camera)
+    if label == PACED_CHOICE:
+        return c.PacedGaitController(params=replace(c.PACED_GAIT_PARAMS, spatial_freq=PACED_SPATIAL_FREQ))
+    if label == RANDOM_CHOICE:
+        return c.RandomController(seed)
     from snaketrack.onnx_policy import OnnxPolicyController
 
     return OnnxPolicyController(path)
 
 
 def run_one(job: tuple, cfg: EvalConfig):
-    """One report run, `job` = ((label, path), track, seed, pace): its Trajectory, named by controller."""
+    """One report run, `job` = ((label, path), track, seed, pace): its Trajectory, named by controller (a
+    hand-made one by its class's name, a policy by its label)."""
+    from snaketrack.sim.tracks import TRACKS
     from snaketrack.train.evaluation import run_episode
 
     (label, path), track, seed, pace = job
-    tr = run_episode(make_controller(label, path, cfg), track, seed, pace, steps=cfg.steps)
-    return replace(tr, controller="gait_equation" if path is None else label)
+    controller = make_controller(label, path, cfg, seed=1000 * seed + sorted(TRACKS).index(track))
+    tr = run_episode(controller, track, seed, pace, steps=cfg.steps)
+    return replace(tr, controller=controller.name if path is None else label)
 
 
 def job_count(cfg: EvalConfig) -> int:

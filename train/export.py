@@ -189,14 +189,14 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     out = Path(args.out)
-    if out.exists() and not args.overwrite:
-        print(f"snaketrack export: {out} exists; pass --overwrite to replace it, or another --out",
-              file=sys.stderr)  # fmt: skip
-        return 2
     if out.is_dir():
         print(
             f"snaketrack export: --out {out} is a folder; give a file name ending in .onnx", file=sys.stderr
         )
+        return 2
+    if out.exists() and not args.overwrite:
+        print(f"snaketrack export: {out} exists; pass --overwrite to replace it, or another --out",
+              file=sys.stderr)  # fmt: skip
         return 2
     try:
         path = export_onnx(args.checkpoint, args.out)

@@ -27,9 +27,11 @@ from snaketrack.train.callbacks import (
 )
 from snaketrack.train.run_folder import (
     BEST_FOLDER,
+    append_held_logs,
     append_train_log,
     checkpoint_paths,
     clear_run,
+    hold_logs_for_resume,
     holds_run,
     vecnormalize_beside,
     write_run_config,
@@ -214,6 +216,8 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
     write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind
+    if cfg.resume:  # the logger opens progress.csv and log.txt anew: what the run logged so far is kept
+        hold_logs_for_resume(run_dir)
     model.set_logger(configure(str(run_dir), _logger_formats(run_dir, say)))
     start = model.num_timesteps if cfg.resume else 0
     end = start + cfg.total_steps
@@ -246,6 +250,9 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
                     reset_num_timesteps=cfg.resume is None, progress_bar=False)  # fmt: skip
     finally:
         progress.close()
+        if cfg.resume:
+            model.logger.close()
+            append_held_logs(run_dir)
     wall = time.monotonic() - t0
     with request.ignored():  # a Ctrl-C now would leave half-written files
         if request.requested:

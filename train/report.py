@@ -97,9 +97,9 @@ def tracking_measures(distance: np.ndarray, visible: np.ndarray) -> dict:
 
 
 def ate_reduction(run: dict | None, baseline: dict | None) -> str:
-    """The ATE table's cell for `run` against `baseline` (run summaries): '-46%' style (1 - ATE / ATE of
-    the baseline, positive when lower), or why no reduction is claimed: the run is not tracking, lost the
-    target, or the baseline is not tracking."""
+    """The ATE table's cell for `run` against `baseline` (run summaries): the change of the ATE, '-46%'
+    style (ATE / ATE of the baseline - 1, negative when lower), or why no reduction is claimed: the run is
+    not tracking, lost the target, or the baseline is not tracking."""
     if run is None or baseline is None:
         return "-"
     if not run["tracking"]:
@@ -110,7 +110,7 @@ def ate_reduction(run: dict | None, baseline: dict | None) -> str:
         return "baseline not tracking"
     if not baseline["ate"] or not math.isfinite(baseline["ate"]):
         return "-"
-    return f"{1 - run['ate'] / baseline['ate']:+.0%}"
+    return f"{run['ate'] / baseline['ate'] - 1:+.0%}"
 
 
 def summarize_run(tr: Trajectory) -> dict:
@@ -202,7 +202,7 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
     others = [c for c in controllers if c != BASELINE_CONTROLLER]
     head = ["protocol", "track", "seed"] + [f"ATE {c}" for c in controllers]
     if BASELINE_CONTROLLER in controllers:
-        head += [f"reduction {c} vs baseline" for c in others]
+        head += [f"ATE change {c} vs baseline" for c in others]
     head += ["paper: RL vs baseline"]
     by_key: dict[tuple, dict[str, dict]] = {}
     for s in summaries:
@@ -221,6 +221,63 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
         row.append(f"RL ~{red:.0%} lower" if red is not None else "-")
         rows.append(row)
     return head, rows
+
+
+PACED_CONTROLLER = "paced_gait"
+RANDOM_CONTROLLER = "random"
+HAND_MADE_CONTROLLERS = (BASELINE_CONTROLLER, PACED_CONTROLLER, RANDOM_CONTROLLER)
+
+
+def controller_comparison(summaries: list[dict]) -> list[dict]:
+    """Per controller other than the baseline, its ATE against the tuned baseline's on the same runs
+    (protocol, track, seed): the ratios' mean, min and max, and how many runs are at most 0.4x. For each
+    policy, with the paced hand-made controller among the runs, ``learning_share``: the share of the
+    policy's improvement over the baseline (1 - its mean ratio) that the paced controller does not already
+    get, (paced ratio - policy ratio) / (1 - policy ratio); 0 or below: learning brings nothing beyond the
+    best hand-made controller. Empty without the baseline."""
+    by_key: dict[tuple, dict[str, dict]] = {}
+    for r in summaries:
+        by_key.setdefault((r["pace"], r["track"], r["seed"]), {})[r["controller"]] = r
+    controllers = [c for c in dict.fromkeys(r["controller"] for r in summaries) if c != BASELINE_CONTROLLER]
+    out = []
+    for c in controllers:
+        ratios = [runs[c]["ate"] / runs[BASELINE_CONTROLLER]["ate"] for runs in by_key.values()
+                  if c in runs and BASELINE_CONTROLLER in runs and runs[BASELINE_CONTROLLER]["ate"] > 0]  # fmt: skip
+        if not ratios:
+            continue
+        out.append({"controller": c, "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
+                    "min_ratio": float(np.min(ratios)), "max_ratio": float(np.max(ratios)),
+                    "runs_at_most_0.4x": int(sum(x <= 0.4 for x in ratios))})  # fmt: skip
+    paced = next((row for row in out if row["controller"] == PACED_CONTROLLER), None)
+    for row in out:
+        if paced is not None and row["controller"] not in HAND_MADE_CONTROLLERS and row["mean_ratio"] < 1:
+            row["learning_share"] = (paced["mean_ratio"] - row["mean_ratio"]) / (1 - row["mean_ratio"])
+    return out
+
+
+def _comparison_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = [
+        "controller",
+        "runs",
+        "ATE / baseline's, mean",
+        "min-max",
+        "runs <= 0.4x",
+        "share of the gain learned",
+    ]
+    rows = []
+    for r in controller_comparison(summaries):
+        share = r.get("learning_share")
+        rows.append([r["controller"], str(r["runs"]), f"{r['mean_ratio']:.3f}",
+                     f"{r['min_ratio']:.2f}-{r['max_ratio']:.2f}", f"{r['runs_at_most_0.4x']}/{r['runs']}",
+                     "-" if share is None else f"{share:.0%}"])  # fmt: skip
+    return head, rows
+
+
+COMPARISON_TEXT = (
+    "Every controller against the tuned baseline on the same runs. The share of the gain learned: of a "
+    "policy's improvement over the baseline, the part the paced hand-made controller does not already get "
+    "(0% or below: learning adds nothing beyond the best controller made by hand)."
+)
 
 
 def _ate_note(s: dict) -> str:
@@ -269,6 +326,11 @@ def terminal_report(summaries: list[dict]) -> str:
             _text_table(*_ate_rows(summaries)),
             "Beside the ATE: " + tracking_rule_text(),
             _text_table(*_tracking_rows(summaries)),
+            *(
+                ["Controller comparison: " + COMPARISON_TEXT, _text_table(*_comparison_rows(summaries))]
+                if controller_comparison(summaries)
+                else []
+            ),
         ]
     )
 
@@ -327,6 +389,11 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
         )
         + ").",
         "",
+        *(
+            ["## Controller comparison", "", COMPARISON_TEXT, "", _md_table(*_comparison_rows(summaries)), ""]
+            if controller_comparison(summaries)
+            else []
+        ),
         "## Target lost",
         "",
         "None of the runs lost the target."
@@ -397,6 +464,7 @@ def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") 
         },  # fmt: skip
         "paper": {"table2_rl": PAPER_TABLE2, "ate_reduction_rl_vs_baseline": PAPER_ATE_REDUCTION},
         "runs": summaries,
+        "comparison": controller_comparison(summaries),
         "figures": figures,
     }
     doc = _clean(doc)

@@ -105,3 +105,49 @@ def vecnormalize_beside(model_zip: Path) -> Path:
         f"no observation normalization found beside {model_zip} (looked for {', '.join(c.name for c in candidates)}); "
         "a checkpoint needs its vecnormalize .pkl"
     )
+
+
+APPENDED_LOGS = ("progress.csv", "log.txt")
+"""The logger's files that a resumed run appends to (stable-baselines3's logger opens them anew)."""
+HELD_SUFFIX = ".before_resume"
+
+
+def hold_logs_for_resume(run_dir: Path) -> list[Path]:
+    """Before a resumed run's logger opens RUN_DIR's logs anew: move each one aside (``NAME.before_resume``)
+    so that :func:`append_held_logs` can put it back in front of what the resumed run writes. Returns the
+    files moved. A file already held (a resumed run that died before appending) is kept, not replaced."""
+    held = []
+    for name in APPENDED_LOGS:
+        path, aside = Path(run_dir) / name, Path(run_dir) / (name + HELD_SUFFIX)
+        if path.is_file() and not aside.exists():
+            path.replace(aside)
+            held.append(aside)
+    return held
+
+
+def append_held_logs(run_dir: Path) -> None:
+    """Put the logs held by :func:`hold_logs_for_resume` back in front of the new ones: log.txt as text,
+    progress.csv row by row over the union of both files' columns (a column one of them lacks is empty)."""
+    import csv
+
+    run_dir = Path(run_dir)
+    for name in APPENDED_LOGS:
+        path, aside = run_dir / name, run_dir / (name + HELD_SUFFIX)
+        if not aside.is_file():
+            continue
+        new = path.read_text() if path.is_file() else ""
+        if name.endswith(".csv"):
+            old_rows = list(csv.DictReader(aside.read_text().splitlines()))
+            new_rows = list(csv.DictReader(new.splitlines()))
+            old_cols = list(csv.DictReader(aside.read_text().splitlines()).fieldnames or [])
+            new_cols = list(csv.DictReader(new.splitlines()).fieldnames or [])
+            columns = list(dict.fromkeys(old_cols + new_cols))
+            tmp = path.with_suffix(".csv.tmp")
+            with open(tmp, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=columns, restval="")
+                writer.writeheader()
+                writer.writerows(old_rows + new_rows)
+            tmp.replace(path)
+        else:
+            path.write_text(aside.read_text() + new)
+        aside.unlink()

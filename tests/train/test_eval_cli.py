@@ -3,6 +3,7 @@
 import json
 import sys
 
+import numpy as np
 import pytest
 
 from snaketrack.train import eval_cli
@@ -223,3 +224,44 @@ def test_pace_table_alone_runs_each_controller_at_each_pace_and_writes_its_bar(t
         in md
     )
     assert "pace_table.md, pace_table.json" in capsys.readouterr().out
+
+
+def test_the_comparison_gives_each_controller_its_ratio_and_a_policy_the_share_it_learned():
+    from snaketrack.train.report import controller_comparison
+
+    def run(controller, track, ate):
+        return {"controller": controller, "track": track, "seed": 1, "pace": "authors", "ate": ate}
+
+    summaries = [
+        run("gait_equation", "line", 0.010), run("gait_equation", "wave", 0.020),
+        run("paced_gait", "line", 0.003), run("paced_gait", "wave", 0.006),
+        run("policy:a", "line", 0.002), run("policy:a", "wave", 0.004),
+        run("policy:b", "line", 0.004), run("policy:b", "wave", 0.010),
+    ]  # fmt: skip
+    rows = {r["controller"]: r for r in controller_comparison(summaries)}
+    assert set(rows) == {"paced_gait", "policy:a", "policy:b"}
+    assert (
+        rows["paced_gait"]["mean_ratio"] == pytest.approx(0.3) and "learning_share" not in rows["paced_gait"]
+    )
+    # a: ratio 0.2; of its 0.8 gain over the baseline, 0.1 is beyond the paced controller's 0.3
+    assert rows["policy:a"]["mean_ratio"] == pytest.approx(0.2)
+    assert rows["policy:a"]["learning_share"] == pytest.approx(0.1 / 0.8)
+    assert rows["policy:a"]["runs_at_most_0.4x"] == 2
+    # b: ratios 0.4 and 0.5, worse than the paced controller: learning brings nothing
+    assert rows["policy:b"]["learning_share"] == pytest.approx((0.3 - 0.45) / 0.55)
+    assert rows["policy:b"]["runs_at_most_0.4x"] == 1
+    assert controller_comparison([r for r in summaries if r["controller"] != "gait_equation"]) == []
+
+
+def test_the_random_policy_is_seeded_and_spans_the_action_range():
+    from snaketrack.controller import RandomController
+    from snaketrack.interface import PAPER_INTERFACE
+
+    a, b = RandomController(seed=3), RandomController(seed=3)
+    first = np.stack([a.act(None) for _ in range(200)])
+    np.testing.assert_array_equal(first, np.stack([b.act(None) for _ in range(200)]))
+    a.reset()
+    np.testing.assert_array_equal(a.act(None), first[0])
+    assert np.abs(first).max() <= PAPER_INTERFACE.joint_limit_rad + 1e-12
+    assert np.abs(first).max() > 0.9 * PAPER_INTERFACE.joint_limit_rad
+    assert not np.allclose(first, np.stack([RandomController(seed=4).act(None) for _ in range(200)]))

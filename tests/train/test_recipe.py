@@ -378,3 +378,15 @@ def test_the_default_recipe_scores_twenty_standing_tracks():
         assert set(cfg.seeds) | set(cfg.standing_seeds) == standing
         assert not set(cfg.seeds) & set(cfg.standing_seeds)
         assert not set(cfg.standing_seeds) & (REPORT_SEEDS | set(RECIPES[name].evaluate.test_seeds))
+
+
+def test_ray_starts_an_instance_of_its_own_unless_told_where(monkeypatch):
+    from snaketrack.train.recipe_ray import ray_init_arguments
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    local = ray_init_arguments(None, 2)
+    assert local["address"] == "local" and local["num_cpus"] >= 2
+    # joining a cluster takes no resource arguments (Ray refuses num_cpus there)
+    assert ray_init_arguments("ray://head:10001", 2) == {"address": "ray://head:10001"}
+    monkeypatch.setenv("RAY_ADDRESS", "ray-head:6379")
+    assert ray_init_arguments(None, 2) == {"address": "ray-head:6379"}

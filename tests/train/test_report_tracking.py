@@ -112,4 +112,5 @@ def test_a_run_parked_at_6m_facing_the_target_is_not_tracking_and_gets_no_reduct
 def test_a_tracking_run_keeps_its_reduction():
     baseline = summarize_run(synthetic_run("gait_equation", np.full(100, 4.4), 10.0))
     policy = summarize_run(synthetic_run("policy:good", np.full(100, 4.2), 10.0))
-    assert ate_reduction(policy, baseline) == "+50%"  # 0.2 against 0.4 m at the same bearing
+    assert ate_reduction(policy, baseline) == "-50%"  # 0.2 against 0.4 m at the same bearing
+    assert ate_reduction(baseline, policy) == "+100%"

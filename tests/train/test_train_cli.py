@@ -350,7 +350,11 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     best = json.loads((run_dir / "best" / "best.json").read_text())
     assert best["track_seed"] == 10_001 and best["figures"]["steps_kept"] >= 1
 
-    # the saved checkpoint continues the run in the same folder (refused without --resume, above)
+    # the saved checkpoint continues the run in the same folder (refused without --resume, above), and
+    # appends to its logs
+    first_rows = (run_dir / "progress.csv").read_text().splitlines()
+    first_log = (run_dir / "log.txt").read_text()
+    assert len(first_rows) >= 2
     code = train_cli.main(
         ["--run-dir", str(run_dir), "--resume", str(model_zip), "--total-steps", "128", *TINY]
     )
@@ -362,6 +366,12 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     assert final["seeds"] == [2001] and final["max_steps"] == 30
     assert 0 <= final["mean"]["time_in_view"] <= 1 and math.isfinite(final["mean"]["ate"])
     assert "best checkpoint (" in out and "on validation tracks 2001:" in out
+    rows = (run_dir / "progress.csv").read_text().splitlines()
+    assert len(rows) > len(first_rows) and rows[1 : len(first_rows)] == [
+        r + "," * (rows[0].count(",") - first_rows[0].count(",")) for r in first_rows[1:]
+    ]
+    assert (run_dir / "log.txt").read_text().startswith(first_log)
+    assert not list(run_dir.glob("*.before_resume"))
 
 
 @pytest.mark.slow
@@ -434,3 +444,22 @@ def test_tensorboard_is_on_when_installed_and_says_so_when_not(tmp_path, monkeyp
         "TensorBoard: off (the tensorboard package is not installed; `pip install tensorboard` turns it on)",
         f"TensorBoard: on (`tensorboard --logdir {tmp_path}`)",
     ]
+
+
+def test_a_resumed_run_appends_to_the_logs_it_finds(tmp_path):
+    from snaketrack.train.run_folder import append_held_logs, hold_logs_for_resume
+
+    (tmp_path / "progress.csv").write_text("time/total_timesteps,train/loss\n64,0.5\n128,0.4\n")
+    (tmp_path / "log.txt").write_text("first session\n")
+    held = hold_logs_for_resume(tmp_path)
+    assert sorted(p.name for p in held) == ["log.txt.before_resume", "progress.csv.before_resume"]
+    assert not (tmp_path / "progress.csv").exists()
+    # the resumed session's logger writes its own files, with a column the first lacked
+    (tmp_path / "progress.csv").write_text("time/total_timesteps,train/loss,train/kl\n192,0.3,0.01\n")
+    (tmp_path / "log.txt").write_text("second session\n")
+    append_held_logs(tmp_path)
+    assert (tmp_path / "log.txt").read_text() == "first session\nsecond session\n"
+    assert (tmp_path / "progress.csv").read_text().splitlines() == [
+        "time/total_timesteps,train/loss,train/kl", "64,0.5,", "128,0.4,", "192,0.3,0.01",
+    ]  # fmt: skip
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.txt", "progress.csv"]

@@ -160,3 +160,24 @@ def _first_layer_and_action(model_zip, vecnormalize_pkl, obs):
         pre = model.policy.mlp_extractor.policy_net[0](x).numpy()
     action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
     return pre, action
+
+
+def test_the_export_command_says_what_the_file_holds_and_keeps_an_existing_file(trained, tmp_path, capsys):
+    from snaketrack.train.export import main as export_main
+
+    out = tmp_path / "policy.onnx"
+    assert export_main([str(trained / "model.zip"), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {out}" in printed
+    assert "interface  paper (a98a7788d53a0970), 49 inputs: joint_pos 8 (rad), joint_vel 8 (rad/s)" in printed
+    assert (
+        "output     actions: 8 joint targets (rad), raw action clipped to [-1.5, 1.5] x 1.0472 rad" in printed
+    )
+    assert "normalizer" in printed and "inside the graph" in printed
+    before = out.read_bytes()
+    assert export_main([str(trained / "model.zip"), "--out", str(out)]) == 2
+    assert "exists; pass --overwrite to replace it" in capsys.readouterr().err
+    assert out.read_bytes() == before
+    assert export_main([str(trained / "model.zip"), "--out", str(out), "--overwrite"]) == 0
+    assert export_main([str(trained / "model.zip"), "--out", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
