@@ -1,4 +1,5 @@
-"""Camera colour calibration: the per-pixel target classifier (HSV bounds) fitted to frames of the target."""
+"""Camera colour calibration: the per-pixel target classifier (an HSV box, or a colour lookup table where
+one box is not enough) fitted to frames of the target, with the user's labels of where it is."""
 
 from snaketrack.calibration_file import (
     Calibration,
@@ -6,10 +7,11 @@ from snaketrack.calibration_file import (
     load_calibration,
     save_calibration,
 )
-from snaketrack.colour_model import ColourModel, extract_target_row, target_mask
+from snaketrack.colour_model import ColourLut, ColourModel, extract_target_row, target_mask
 
 __all__ = [
     "Calibration",
+    "ColourLut",
     "ColourModel",
     "default_colour_model",
     "extract_target_row",

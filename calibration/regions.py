@@ -3,7 +3,9 @@
 - :func:`grow_from_point`: from a pixel on the ball, the connected pixels of the ball's hue, grown with a
   widening hue tolerance for as long as the region stays round (a leak into a neighbour of a close hue
   makes it lose its roundness or jump in size), then its holes (a highlight) and its convex hull (a
-  highlight or a blurred edge on the rim) filled: a ball's silhouette is convex.
+  highlight or a blurred edge on the rim) filled: a ball's silhouette is convex. A region much larger
+  than the disc inscribed in it at the point (the ball touches a thing of its own colour) becomes that
+  disc (:func:`inscribed_disc`).
 - :func:`ball_candidates`: every blob of a loose red prior, each scored on roundness (its area over that
   of its smallest enclosing circle), solidity (area over convex hull area) and shading (a lit sphere's
   value varies across it, a flat patch's little), best first.
@@ -129,6 +131,25 @@ def grow_from_point(
     return _half_level(hsv, best, dist, (x, y), within)
 
 
+def inscribed_disc(region: np.ndarray, point: tuple[int, int]) -> np.ndarray:
+    """The ball inside a region that also holds a thing of its colour it touches: from `point`, climb the
+    region's distance to its edge to the nearest local maximum (the ball's centre, the thing's neck
+    being narrower than the ball) and take the disc of that radius there, (H, W) bool."""
+    dist = cv2.distanceTransform(np.pad(region.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    h, w = region.shape
+    x, y = point
+    while True:
+        y0, x0 = max(y - 1, 0), max(x - 1, 0)
+        window = dist[y0 : y + 2, x0 : x + 2]
+        dy, dx = np.unravel_index(int(np.argmax(window)), window.shape)
+        if window[dy, dx] <= dist[y, x]:
+            break
+        y, x = y0 + dy, x0 + dx
+    r = float(dist[y, x]) + 0.5  # the distance is to the nearest outside pixel's centre
+    ys, xs = np.mgrid[0:h, 0:w]
+    return (xs - x) ** 2 + (ys - y) ** 2 < r**2
+
+
 def _half_level(hsv, region, hue_distance, point, within) -> np.ndarray:
     """The grown region cut at its edge: blur and JPEG smear the ball's colour a pixel or two beyond it,
     so the edge is where saturation (hue-weighted) falls halfway from the ball's to its surroundings'
@@ -150,8 +171,17 @@ def _half_level(hsv, region, hue_distance, point, within) -> np.ndarray:
     ids = near[near > 0]
     if ids.size == 0:
         return region
-    out = convex_fill(fill_holes(labels == np.bincount(ids).argmax()))
+    solid = fill_holes(labels == np.bincount(ids).argmax())
+    out = convex_fill(solid)
+    disc = inscribed_disc(solid, point)
+    if out.sum() > LEAK_FACTOR * max(int(disc.sum()), 1):  # joined to a thing of its colour
+        out = disc
     return out & within if within is not None else out
+
+
+LEAK_FACTOR = 2.0
+"""A grown region this many times larger than the disc inscribed in it at the point holds more than the
+ball (a thing of its colour it touches): the disc is taken instead."""
 
 
 @dataclass(frozen=True)
