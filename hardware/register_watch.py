@@ -14,16 +14,25 @@ every tick's command, in the slack before the next tick, and one is run every ``
 (``SafetyConfig.register_check_every``). With 1 at 20 Hz a changed register is read within 3 ticks
 (0.15 s), and the bus carries 48 frames a tick instead of 32: at 1 Mbit/s, about 6 kbit a tick, 12% of
 the bus. A batch that misses a reply is asked again at the next check (the stale-feedback checks deal with
-a silent servo); a value that differs from the joint map raises :class:`ConfigMismatch`.
+a silent servo); after ``GIVE_UP_AFTER`` missed batches in a row (servos whose firmware does not answer
+register reads while enabled) the checks stop, with a warning, so that they do not cost a reply timeout
+every tick. A value that differs from the joint map raises :class:`ConfigMismatch`.
 """
 
 from __future__ import annotations
+
+import logging
 
 from snaketrack.hardware import damiao_registers as regs
 from snaketrack.hardware import mit_protocol as mit
 from snaketrack.hardware.servo_config import ServoConfig
 from snaketrack.hardware.servo_errors import ConfigMismatch
 from snaketrack.hardware.startup_check import expected_registers, fix_hint, matches
+
+log = logging.getLogger(__name__)
+
+GIVE_UP_AFTER = 10
+"""Missed batches in a row after which the checks stop (the servos do not answer them while enabled)."""
 
 SCALING_REGISTERS = (regs.Register.PMAX, regs.Register.VMAX, regs.Register.TMAX)
 """The registers every frame is scaled with, in the order the checks read them."""
@@ -51,11 +60,14 @@ class ScalingWatch:
         """Batches read and compared."""
         self.missed = 0
         """Batches in which a joint did not answer (asked again at the next check)."""
+        self.missed_in_a_row = 0
+        self.gave_up = False
+        """True once ``GIVE_UP_AFTER`` batches in a row were missed: no more checks."""
 
     @property
     def active(self) -> bool:
         """True when there is something to check (a Damiao joint, ``every`` > 0)."""
-        return self.every > 0 and bool(self.joint_names)
+        return self.every > 0 and bool(self.joint_names) and not self.gave_up
 
     def due(self) -> bool:
         """Count one ask; True when a check should run now."""
@@ -70,13 +82,24 @@ class ScalingWatch:
         return SCALING_REGISTERS[self._next]
 
     def missed_reply(self) -> None:
-        """The last check's batch missed a reply: read the same register again next time."""
+        """The last check's batch missed a reply: read the same register again next time (or give up after
+        ``GIVE_UP_AFTER`` in a row, with a warning)."""
         self.missed += 1
+        self.missed_in_a_row += 1
+        if self.missed_in_a_row >= GIVE_UP_AFTER and not self.gave_up:
+            self.gave_up = True
+            log.warning(
+                "no answer to %d scaling-register reads in a row while enabled: the servos' firmware may not "
+                "answer register reads while enabled; the mid-run PMAX/VMAX/TMAX check is off for this run "
+                "(safety.register_check_every = 0 turns it off for good)",
+                self.missed_in_a_row,
+            )
 
     def compare(self, values: dict[str, int | float]) -> ConfigMismatch | None:
         """Compare the values of :attr:`register` read from the joints (by name) with the joint map and move
         on to the next register. Returns the mismatch (naming the joint and the register) or None."""
         register = self.register
+        self.missed_in_a_row = 0
         self._next = (self._next + 1) % len(SCALING_REGISTERS)
         self.checks += 1
         for name, got in values.items():

@@ -73,3 +73,15 @@ def test_a_register_check_does_not_reset_the_stale_feedback_count(config: ServoC
         age = fb.age_s[1]
         bus.read_registers(["j2"], regs.Register.PMAX)
         assert bus.feedback.missed[1] == 1 and bus.feedback.age_s[1] >= age
+
+
+def test_checks_stop_after_ten_missed_batches_in_a_row(config: ServoConfig, caplog) -> None:
+    watch = ScalingWatch(config, every=1)
+    for _ in range(9):
+        watch.missed_reply()
+    assert watch.compare({}) is None and watch.missed_in_a_row == 0  # an answered batch resets the count
+    for _ in range(10):
+        assert watch.due()
+        watch.missed_reply()
+    assert watch.gave_up and not watch.active and not watch.due() and watch.missed == 19
+    assert "the mid-run PMAX/VMAX/TMAX check is off for this run" in caplog.text
