@@ -203,6 +203,8 @@ def report(result: FitResult, names: list[str]) -> str:
     for r in result.frames:
         det = result.detections[r.index]
         source = "" if det is None else f"  [{det.source}]"
+        if det is not None and det.source == "detection":  # which blob it took: the overlay outlines it
+            source = f"  [detection at ({det.centroid[0]:.0f}, {det.centroid[1]:.0f})]"
         if not r.target_found:
             lines.append(f"  {names[r.index]:<{width}}  {'ambiguous' if det is not None else 'no target'}")
             continue

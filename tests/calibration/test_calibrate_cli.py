@@ -276,7 +276,7 @@ def test_without_labels_the_report_says_whose_figures_they_are(shots, tmp_path, 
     assert main([str(shots / "*.png"), "--out", str(tmp_path / "c.toml")]) == 0
     printed = capsys.readouterr().out
     assert "figures measured against the tool's own detection of the ball, not the truth" in printed
-    assert "[detection]" in printed
+    assert re.search(r"shot_0\.png +target .*\[detection at \(\d+, \d+\)\]", printed), printed
     assert load_calibration(tmp_path / "c.toml").separation.measured_against == "detection"
 
 
