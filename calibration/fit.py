@@ -398,6 +398,9 @@ MIN_JUDGED_PX = 20
 
 @dataclass(frozen=True)
 class _Candidate:
+    """One kind of classifier fitted to the frames (model None where its fit failed, `error`), with its
+    pooled (found, taken) on them (`train`) and its cross-validation scores per frame (`held`)."""
+
     kind: str
     model: Classifier | None
     train: tuple[float, float]
