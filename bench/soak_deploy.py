@@ -35,10 +35,10 @@ def main() -> None:
     a = ap.parse_args()
 
     from snaketrack.deploy.deploy_cli import DeployArgs, build_and_run
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
     proc = psutil.Process()
-    period = POLICY_INTERFACE.control_period_s
+    period = PAPER_INTERFACE.control_period_s
     every = round(a.sample_s / period)
     last = round(a.minutes * 60 / period) - 1  # the last run tick: sampled too, before anything is closed
     rows: list[tuple[float, int, float, float]] = []

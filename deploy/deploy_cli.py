@@ -259,7 +259,7 @@ def build_and_run(
     from snaketrack.hardware.head_speed import KinematicHeadSpeed
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
     known_tracks = None
     if args.bus == "sim":
@@ -267,12 +267,12 @@ def build_and_run(
 
         known_tracks = tuple(TRACKS)
     check_arguments(args, known_tracks)
-    period = POLICY_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
-    if abs(period - POLICY_INTERFACE.control_period_s) > 1e-9:
+    period = PAPER_INTERFACE.control_period_s if args.rate is None else 1.0 / args.rate
+    if abs(period - PAPER_INTERFACE.control_period_s) > 1e-9:
         logging.warning(
             "control period %.4f s differs from the policy's %.4f s",
             period,
-            POLICY_INTERFACE.control_period_s,
+            PAPER_INTERFACE.control_period_s,
         )
     if args.camera == "sim" and args.bus != "sim":
         raise PreflightError(
@@ -423,10 +423,10 @@ def build_and_run(
 def obs_names(interface=None) -> list[str]:
     """One name per observation entry, from the fields of `interface` (a PolicyInterface; None: the
     default): joint_pos_1..8, ..., head_speed, ..."""
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
     names = []
-    for f in (interface or POLICY_INTERFACE).fields:
+    for f in (interface or PAPER_INTERFACE).fields:
         names += [f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)]
     return names
 

@@ -257,12 +257,12 @@ def column_names(entity: str, width: int, info: dict) -> list[str]:
     """CSV column names of one scalar entity: the interface's field names for the observation, the joint
     names for joint-sized entities, the entity's path otherwise; each ends with its unit (rad, rad_s, m,
     m_s, ms, c, deg) where it has one."""
-    from snaketrack.interface import POLICY_INTERFACE
+    from snaketrack.interface import PAPER_INTERFACE
 
     base = entity.strip("/").replace("/", "_")
     if entity == "/policy/obs":
         names = info.get("obs_names") or [
-            n for f in POLICY_INTERFACE.fields
+            n for f in PAPER_INTERFACE.fields
             for n in ([f.name] if f.size == 1 else [f"{f.name}_{i + 1}" for i in range(f.size)])
         ]  # fmt: skip
         if len(names) == width:
@@ -271,7 +271,7 @@ def column_names(entity: str, width: int, info: dict) -> list[str]:
                 for n in names
             ]
     unit = ENTITY_UNITS.get(entity, "")
-    joints = info.get("joint_names") or [f"j{i + 1}" for i in range(POLICY_INTERFACE.num_joints)]
+    joints = info.get("joint_names") or [f"j{i + 1}" for i in range(PAPER_INTERFACE.num_joints)]
     if width == len(joints) and width > 1:
         return [_with_unit(f"{base}_{j}", unit) for j in joints]
     return [_with_unit(base, unit)] if width == 1 else [_with_unit(f"{base}_{i}", unit) for i in range(width)]

@@ -10,7 +10,7 @@ Sequence (:meth:`DeployLoop.run`):
    SIGINT/SIGTERM handlers and the host watchdog);
 3. **ramp**: move from the measured pose to the straight pose (all joints 0 rad) over ``ramp_s`` seconds,
    cosine-shaped, one command per tick;
-4. **run**: every ``period_s`` (POLICY_INTERFACE.control_period_s): read the camera, build
+4. **run**: every ``period_s`` (PAPER_INTERFACE.control_period_s): read the camera, build
    :class:`~snaketrack.controller.Sensed` from the last servo feedback and the head-speed source, ask the
    controller (or, while the target is lost, the search gait of :mod:`snaketrack.deploy.search`), check its
    output is finite, send it through the safety guard, log the tick, then (in the slack before the next
@@ -47,13 +47,13 @@ from snaketrack.deploy.collector import CollectorConfig, PacedCollector
 from snaketrack.deploy.preflight import PreflightError, check_controller
 from snaketrack.deploy.search import MODE_POLICY, MODE_SEARCH, SearchConfig, SearchTimedOut, TargetSearch
 from snaketrack.hardware.servo_errors import EmergencyStop, ServoError
-from snaketrack.interface import POLICY_INTERFACE
+from snaketrack.interface import PAPER_INTERFACE
 from snaketrack.metrics import tracking_summary
 
 log = logging.getLogger(__name__)
 
 PHASE_RAMP, PHASE_RUN, PHASE_STOP = 0, 1, 2
-ROW_FIELD = next(f.name for f in POLICY_INTERFACE.fields if f.name.endswith("_row"))
+ROW_FIELD = next(f.name for f in PAPER_INTERFACE.fields if f.name.endswith("_row"))
 """The observation field holding the camera row (32 values in [0, 1])."""
 LATE_TOLERANCE_S = 0.005
 """A tick that starts more than this after its deadline counts as late (the summary's and inspect's)."""
@@ -71,7 +71,7 @@ class LoopConfig:
 
     duration_s: float = 60.0
     """Run phase length (s), after the ramp. inf runs until stopped."""
-    period_s: float = POLICY_INTERFACE.control_period_s
+    period_s: float = PAPER_INTERFACE.control_period_s
     """Control period (s); the policy's, 0.05 s (20 Hz)."""
     ramp_s: float = 1.0
     """Time (s) to move from the measured pose to the straight pose before running."""
@@ -192,9 +192,9 @@ class DeployLoop:
         self._k = 0
         self._t0 = 0.0
         self._feedback = None
-        self._last_cmd = np.zeros(POLICY_INTERFACE.num_joints)
-        self.interface = getattr(controller, "interface", POLICY_INTERFACE)
-        """The controller's policy interface (a policy file's own; :data:`POLICY_INTERFACE` for others)."""
+        self._last_cmd = np.zeros(PAPER_INTERFACE.num_joints)
+        self.interface = getattr(controller, "interface", PAPER_INTERFACE)
+        """The controller's policy interface (a policy file's own; :data:`PAPER_INTERFACE` for others)."""
         self._preflight_done = False
         self.search = TargetSearch(config.search)
         self.mode = MODE_POLICY
@@ -320,7 +320,7 @@ class DeployLoop:
         n_ticks = math.inf if math.isinf(cfg.duration_s) else round(cfg.duration_s / cfg.period_s)
         run_k = 0
         log_s = gc_s = 0.0
-        n = POLICY_INTERFACE.num_joints
+        n = PAPER_INTERFACE.num_joints
         while run_k < n_ticks:
             late = self._wait_tick()
             st.late_s.append(late)
