@@ -256,6 +256,7 @@ def build_and_run(
     from snaketrack.deploy.recording import Recorder, default_recording_path
     from snaketrack.deploy.search import SearchConfig
     from snaketrack.deploy.status_line import StatusLine
+    from snaketrack.deploy.tick_journal import journal_path
     from snaketrack.hardware.head_speed import KinematicHeadSpeed
     from snaketrack.hardware.safety import SafetyGuard
     from snaketrack.hardware.servo_bus import ServoBus
@@ -384,6 +385,7 @@ def build_and_run(
                 f"--can-log {args.can_log} cannot be written: {err}; nothing was enabled"
             ) from err
         if args.record:
+            existed = args.recording is not None and Path(args.recording).exists()
             path = args.recording or reserve_unique_path(
                 default_recording_path(controller.name, args.bus, args.track if sim else None)
             )
@@ -391,6 +393,9 @@ def build_and_run(
                 recorder = Recorder(path, info, simulated=sim is not None, viewer=args.viewer)
             # rerun raises RuntimeError for a file it cannot create
             except (OSError, RuntimeError, ValueError) as err:
+                if not existed:  # made by this run, which is refused: leave no file behind
+                    Path(path).unlink(missing_ok=True)
+                    journal_path(path).unlink(missing_ok=True)
                 raise PreflightError(
                     f"the recording {path} cannot be written: {err}; nothing was enabled"
                 ) from err

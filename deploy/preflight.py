@@ -64,10 +64,17 @@ def check_arguments(args, known_tracks: tuple[str, ...] | None = None) -> None:
         if not args.record:
             raise PreflightError("--viewer streams the recording: drop --no-record to use it")
         if viewer != "spawn":
+            from snaketrack.deploy.recording import viewer_listening
+
             try:
                 viewer_url(viewer)
             except ValueError as err:
                 raise PreflightError(str(err)) from None
+            if not viewer_listening(viewer, 3.0):
+                raise PreflightError(
+                    f"--viewer {viewer}: nothing listens there; start a viewer first (`rerun`, or `rerun "
+                    "--serve-web` for a browser) or drop --viewer"
+                )
     if args.bus == "sim" and known_tracks is not None and args.track not in known_tracks:
         raise PreflightError(
             f"unknown --track {args.track!r}; choose one of {', '.join(sorted(known_tracks))}"

@@ -82,15 +82,31 @@ VIEWER_PORT = 9876
 """The port a spawned viewer listens on (rerun's default)."""
 
 
-def viewer_url(viewer: str, port: int = VIEWER_PORT) -> str:
+VIEWER_WAIT_S = 20.0
+"""Longest wait (s) for a viewer to listen: one spawned by ``--viewer spawn``, or the check of a URL."""
+
+
+def viewer_url(viewer: str, port: int = VIEWER_PORT, recording=None) -> str:
     """The gRPC URL to stream to for ``--viewer``: "spawn" starts rerun's native viewer on this machine
-    (``rr.spawn``; connects to one already listening on ``port``) and returns its URL; a URL is returned as
-    it is. Raises ValueError for anything else."""
+    (``rr.spawn`` for ``recording``; one already listening on ``port`` is used as it is) and waits until it
+    listens; a URL is returned as it is. Raises ValueError for anything else, or for a viewer that does not
+    listen (within ``VIEWER_WAIT_S``)."""
     if viewer == "spawn":
+        import shutil
+
         import rerun as rr
 
-        rr.spawn(port=port, connect=False)
-        return f"rerun+http://127.0.0.1:{port}/proxy"
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        if not viewer_listening(url, 0.5):
+            beside = Path(sys.executable).with_name("rerun")  # the viewer of this environment's rerun-sdk
+            executable = str(beside) if beside.exists() else shutil.which("rerun")
+            rr.spawn(port=port, connect=False, recording=recording, executable_path=executable)
+            if not viewer_listening(url, VIEWER_WAIT_S):
+                raise ValueError(
+                    f"--viewer spawn: the viewer did not start listening on port {port} within {VIEWER_WAIT_S:.0f} s "
+                    "(no display? run `rerun --serve-web` and give its URL instead)"
+                )
+        return url
     if viewer.startswith(("rerun://", "rerun+http://", "rerun+https://")) and viewer.rstrip("/").endswith(
         "/proxy"
     ):
@@ -99,6 +115,27 @@ def viewer_url(viewer: str, port: int = VIEWER_PORT) -> str:
         f"--viewer {viewer!r}: use 'spawn' or a running viewer's gRPC URL, e.g. rerun+http://127.0.0.1:9876/proxy "
         "(start one with `rerun`, or `rerun --serve-web` for a browser)"
     )
+
+
+def viewer_listening(url: str, timeout_s: float) -> bool:
+    """True when something accepts a TCP connection at the host and port of the gRPC ``url`` within
+    ``timeout_s`` seconds (tried every 0.1 s)."""
+    import socket
+    import time
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
+    host = parts.hostname or "127.0.0.1"
+    port = parts.port or (443 if parts.scheme == "https" else VIEWER_PORT)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=min(1.0, max(0.1, timeout_s))):
+                return True
+        except OSError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.1)
 
 
 FOOTER_TIMEOUT_S = 600.0
@@ -241,7 +278,7 @@ class Recorder:
         if viewer is None:
             self.rec.save(str(self.path), default_blueprint=blueprint(simulated), write_footer=False)
         else:  # the file and the viewer: one stream, two sinks
-            self.viewer_url = viewer_url(viewer)
+            self.viewer_url = viewer_url(viewer, recording=self.rec)
             self.rec.set_sinks(rr.FileSink(str(self.path), write_footer=False), rr.GrpcSink(self.viewer_url),
                                default_blueprint=blueprint(simulated))  # fmt: skip
         self.journal = TickJournal(journal_path(self.path), SCALAR_ENTITIES)
@@ -522,7 +559,10 @@ class Recorder:
             self.rec.log(
                 "/run/summary", self.rr.TextDocument(json.dumps(summary, indent=1, default=str)), static=True
             )
-        self.rec.flush()
+        try:
+            self.rec.flush()
+        except RuntimeError as exc:  # a live viewer that went away; the file sink was flushed all the same
+            log.warning("recording %s: the live viewer did not take the last data: %s", self.path, exc)
         self.rec.disconnect()
         self.journal.close()
         if self.write_footer:

@@ -54,3 +54,10 @@ def test_a_viewer_that_is_no_url_is_refused_before_anything_runs(tmp_path, viewe
     with pytest.raises(PreflightError, match="--viewer"):
         build_and_run(fast_args(tmp_path, viewer=viewer))
     assert not (tmp_path / "run.rrd").exists() and not (tmp_path / "can.log").exists()
+
+
+def test_a_viewer_url_nobody_listens_on_is_refused_before_anything_runs(tmp_path) -> None:
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    with pytest.raises(PreflightError, match="nothing listens there; start a viewer first"):
+        build_and_run(fast_args(tmp_path, viewer=url))
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
