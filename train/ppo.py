@@ -215,12 +215,13 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
         venv = _with_mean_command_memory(cfg, model, venv)
     # a resumed run that is already past the warm-up trains the actor from its first update
     set_actor_trainable(model, cfg, trainable=model.num_timesteps >= cfg.critic_warmup_steps)
-    write_run_config(run_dir, asdict(cfg))  # only now: a start that fails to load leaves no run behind
+    start = model.num_timesteps if cfg.resume else 0
+    end = start + cfg.total_steps
+    # only now: a start that fails to load leaves no run behind
+    write_run_config(run_dir, asdict(cfg), end_steps=end)
     if cfg.resume:  # the logger opens progress.csv and log.txt anew: what the run logged so far is kept
         hold_logs_for_resume(run_dir)
     model.set_logger(configure(str(run_dir), _logger_formats(run_dir, say)))
-    start = model.num_timesteps if cfg.resume else 0
-    end = start + cfg.total_steps
     rollout = cfg.n_steps * cfg.n_envs
     workers = worker_count(cfg)
     say(f"training {run_dir}: steps {start:,} to {end:,} with {cfg.n_envs} env{'s' if cfg.n_envs > 1 else ''} "
@@ -266,8 +267,8 @@ def _train(cfg: TrainConfig, run_dir: Path, request: InterruptRequest, say, prog
     if request.requested:
         left = end - model.num_timesteps
         say(f"interrupted at {model.num_timesteps:,} steps; saved {model_zip} and {stats.name} "
-            f"(config: {run_dir / 'config.json'}). Go on with: snaketrack train --resume {model_zip} "
-            f"--run-dir {run_dir} --total-steps {left} (and this run's other options)")  # fmt: skip
+            f"(config: {run_dir / 'config.json'}). Go on with: snaketrack train --resume {run_dir} "
+            f"({left:,} steps left)")  # fmt: skip
     return TrainResult(run_dir, int(model.num_timesteps), request.requested, model_zip)
 
 

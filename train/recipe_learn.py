@@ -9,6 +9,7 @@ from pathlib import Path
 
 from snaketrack.train.recipe_config import PPOStage, Recipe
 from snaketrack.train.recipe_manifest import RecipeInterrupted
+from snaketrack.train.run_folder import latest_checkpoint
 
 
 def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **extra):
@@ -48,19 +49,6 @@ def demonstrations(recipe: Recipe, out: Path, seed: int, samples: int, noise: fl
     outputs = [out / "demonstrations.npz"] + ([out / "model.zip"] if fit_clone else [])
     return {"outputs": outputs, "env_steps": samples, "result": {"collect": record["collect"],
             "validation_mse": record["validation_mse"]}}  # fmt: skip
-
-
-def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
-    """The checkpoint with the most steps in RUN_DIR/checkpoints (an interrupted stage resumes there)."""
-    best = None
-    for p in (run_dir / "checkpoints").glob("ppo_*_steps.zip"):
-        try:
-            steps = int(p.stem.split("_")[1])
-        except (IndexError, ValueError):
-            continue
-        if best is None or steps > best[1]:
-            best = (p, steps)
-    return best
 
 
 def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int = 0, **start) -> dict:

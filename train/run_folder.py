@@ -53,21 +53,43 @@ def clear_run(run_dir: Path) -> list[str]:
     return removed
 
 
-def write_run_config(run_dir: Path, train_config: dict) -> Path:
-    """Write ``config.json``: the training config and the policy interface it trains against."""
+def write_run_config(run_dir: Path, train_config: dict, end_steps: int | None = None) -> Path:
+    """Write ``config.json``: the training config, the policy interface it trains against, and the step
+    count the session trains to (``end_steps``; a resumed run's ``total_steps`` counts from its start)."""
     path = Path(run_dir) / CONFIG_NAME
     interface = INTERFACES[train_config.get("interface", "paper")]
-    path.write_text(
-        json.dumps(
-            {
-                "train": train_config,
-                "interface": interface.to_dict(),
-                "interface_hash": interface.hash,
-            },
-            indent=2,
-        )
-    )
+    doc = {"train": train_config, "interface": interface.to_dict(), "interface_hash": interface.hash}
+    if end_steps is not None:
+        doc["end_steps"] = int(end_steps)
+    path.write_text(json.dumps(doc, indent=2))
     return path
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    """The checkpoint with the most steps in RUN_DIR/checkpoints, and its steps (None: none there)."""
+    best = None
+    for p in (Path(run_dir) / "checkpoints").glob("ppo_*_steps.zip"):
+        try:
+            steps = int(p.stem.split("_")[1])
+        except (IndexError, ValueError):
+            continue
+        if best is None or steps > best[1]:
+            best = (p, steps)
+    return best
+
+
+def latest_model(run_dir: Path) -> tuple[Path, int] | None:
+    """Where a run in `run_dir` stands: its final model.zip when the last session finished (its steps from
+    train.log), else its latest checkpoint; None when it has neither."""
+    run_dir = Path(run_dir)
+    last = latest_checkpoint(run_dir)
+    log = run_dir / "train.log"
+    if (run_dir / "model.zip").is_file() and log.is_file():
+        lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
+        record = json.loads(lines[-1]) if lines else {}
+        if not record.get("interrupted") and (last is None or record.get("total_steps", -1) >= last[1]):
+            return run_dir / "model.zip", int(record["total_steps"])
+    return last
 
 
 def append_train_log(

@@ -99,8 +99,9 @@ class TrainConfig:
     checkpoint_every: int = 200_000
     """Save a checkpoint every this many env steps."""
     resume: str | None = None
-    """Checkpoint .zip to continue from (its vecnormalize .pkl must lie beside it); trains --total-steps
-    more steps, into --run-dir (which may be the folder the checkpoint came from)."""
+    """A run folder to go on with (its saved settings, from where it stands; --total-steps then means that
+    many more), or a checkpoint .zip to continue from (its vecnormalize .pkl beside it) with the options
+    given, --total-steps more steps into --run-dir (which may be the folder the checkpoint came from)."""
     init_policy: str | None = None
     """A model .zip whose policy weights (and beside it, vecnormalize .pkl) start this run, e.g. from
     `snaketrack.train.pretrain`."""
@@ -309,3 +310,39 @@ def check_config(cfg: TrainConfig) -> None:
             raise UsageError(f"--init-onnx: {err}") from err
     if cfg.bc_demonstrations:
         _check_demonstrations(Path(cfg.bc_demonstrations), interface)
+
+
+def resumed_config(run_dir: Path, total_steps: int | None = None) -> TrainConfig:
+    """The config that goes on with the run in `run_dir` with its saved settings (config.json), from where
+    it stands (its final model, else its latest checkpoint): to the step count its last session aimed at,
+    or `total_steps` more. Raises UsageError, saying what to do, when there is nothing to go on from."""
+    import dataclasses
+    import json
+
+    from snaketrack.train.run_folder import CONFIG_NAME, latest_model
+
+    run_dir = Path(run_dir)
+    if not holds_run(run_dir):
+        raise UsageError(f"--resume {str(run_dir)!r}: no run there (no {CONFIG_NAME}); give a run folder of "
+                         "`snaketrack train` or a checkpoint .zip")  # fmt: skip
+    try:
+        saved = json.loads((run_dir / CONFIG_NAME).read_text())
+        fields = {f.name for f in dataclasses.fields(TrainConfig)}
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in saved["train"].items() if k in fields}
+        cfg = TrainConfig(**values)
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise UsageError(f"--resume {str(run_dir)!r}: its {CONFIG_NAME} is not readable ({err}); resume a "
+                         "checkpoint .zip with the run's options instead") from err  # fmt: skip
+    where = latest_model(run_dir)
+    if where is None:
+        raise UsageError(f"--resume {str(run_dir)!r}: the run saved no checkpoint yet; start it again with "
+                         "--overwrite")  # fmt: skip
+    model_zip, steps = where
+    if total_steps is None:
+        end = saved.get("end_steps", cfg.total_steps if cfg.resume is None else None)
+        if end is None or end <= steps:
+            raise UsageError(f"--resume {str(run_dir)!r}: the run is done at {steps:,} steps; give "
+                             "--total-steps N to train N more")  # fmt: skip
+        total_steps = int(end) - steps
+    return dataclasses.replace(cfg, run_dir=str(run_dir), resume=str(model_zip), total_steps=total_steps,
+                               overwrite=False, init_policy=None, init_onnx=None)  # fmt: skip

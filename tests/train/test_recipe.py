@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from snaketrack.train import recipe_cli, recipe_learn, recipe_select
+from snaketrack.train import recipe_cli, recipe_select, run_folder
 from snaketrack.train.pace_table import pace_bar, pace_figures
 from snaketrack.train.recipe import run_recipe
 from snaketrack.train.recipe_config import RECIPES
@@ -131,8 +131,8 @@ def test_an_interrupted_ppo_stage_resumes_from_its_last_checkpoint(tmp_path):
     for steps in (256, 1024, 512):
         (tmp_path / "checkpoints" / f"ppo_{steps}_steps.zip").write_bytes(b"")
     (tmp_path / "checkpoints" / "ppo_vecnormalize_1024_steps.pkl").write_bytes(b"")
-    assert recipe_learn.latest_checkpoint(tmp_path) == (tmp_path / "checkpoints" / "ppo_1024_steps.zip", 1024)
-    assert recipe_learn.latest_checkpoint(tmp_path / "none") is None
+    assert run_folder.latest_checkpoint(tmp_path) == (tmp_path / "checkpoints" / "ppo_1024_steps.zip", 1024)
+    assert run_folder.latest_checkpoint(tmp_path / "none") is None
 
 
 @pytest.mark.parametrize(

@@ -355,9 +355,8 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     first_rows = (run_dir / "progress.csv").read_text().splitlines()
     first_log = (run_dir / "log.txt").read_text()
     assert len(first_rows) >= 2
-    code = train_cli.main(
-        ["--run-dir", str(run_dir), "--resume", str(model_zip), "--total-steps", "128", *TINY]
-    )
+    assert f"Go on with: snaketrack train --resume {run_dir}" in stopped[0]
+    code = train_cli.main(["--resume", str(run_dir), "--total-steps", "128"])  # the run's saved settings
     out = capsys.readouterr().out
     assert code == 0, out
     assert f"training {run_dir}: steps {steps:,} to {steps + 128:,}" in out
@@ -372,6 +371,14 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130_then_the_run_resumes(tmp_path, 
     ]
     assert (run_dir / "log.txt").read_text().startswith(first_log)
     assert not list(run_dir.glob("*.before_resume"))
+    assert json.loads((run_dir / "config.json").read_text())["end_steps"] == steps + 128
+    # the run is where it aimed: going on needs more steps; other options are refused
+    assert train_cli.main(["--resume", str(run_dir)]) == 2
+    assert f"the run is done at {steps + 128:,} steps; give --total-steps N" in capsys.readouterr().err
+    assert train_cli.main(["--resume", str(run_dir), "--total-steps", "64", "--n-envs", "3"]) == 2
+    assert "goes on with the run's saved settings; drop --n-envs" in capsys.readouterr().err
+    assert train_cli.main(["--resume", str(tmp_path)]) == 2
+    assert "no run there (no config.json)" in capsys.readouterr().err
 
 
 @pytest.mark.slow
