@@ -273,6 +273,33 @@ def _comparison_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]
     return head, rows
 
 
+def _summary_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Per controller and track, over seeds and protocols: mean distance, its std, the ATE, and the ATE's
+    change against the baseline's on the same track ("-78%": 78% lower; none is claimed when a run of the
+    group is not tracking or lost the target)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in summaries:
+        groups.setdefault((r["controller"], r["track"]), []).append(r)
+    base = {t: np.mean([r["ate"] for r in rs]) for (c, t), rs in groups.items() if c == BASELINE_CONTROLLER}
+    head = ["controller", "track", "runs", "distance (m)", "std (m)", "ATE", "ATE vs baseline", "lost"]
+    rows = []
+    for (c, t), rs in groups.items():
+        ate_mean = float(np.mean([r["ate"] for r in rs]))
+        d = [r["distance"] for r in rs if r["distance"]]
+        mean = f"{np.mean([x['mean'] for x in d]):.2f}" if d else "-"
+        std = f"{np.mean([x['std'] for x in d]):.2f}" if d else "-"
+        bad = sum(not r["tracking"] or r["target_lost"] for r in rs)
+        if c == BASELINE_CONTROLLER or not base.get(t):
+            change = "-"
+        elif bad:  # as in the ATE table: no reduction is claimed for a run that is not tracking or lost
+            change = f"none claimed ({bad} of {len(rs)} not tracking or lost)"
+        else:
+            change = f"{ate_mean / base[t] - 1:+.0%}"
+        lost = sum(r["target_lost"] for r in rs)
+        rows.append([c, t, str(len(rs)), mean, std, f"{ate_mean:.4f}", change, f"{lost}/{len(rs)}"])
+    return head, rows
+
+
 COMPARISON_TEXT = (
     "Every controller against the tuned baseline on the same runs. The share of the gain learned: of a "
     "policy's improvement over the baseline, the part the paced hand-made controller does not already get "
@@ -331,6 +358,8 @@ def terminal_report(summaries: list[dict]) -> str:
                 if controller_comparison(summaries)
                 else []
             ),
+            "In short, per track (means over seeds and protocols):",
+            _text_table(*_summary_rows(summaries)),
         ]
     )
 

@@ -114,3 +114,14 @@ def test_a_tracking_run_keeps_its_reduction():
     policy = summarize_run(synthetic_run("policy:good", np.full(100, 4.2), 10.0))
     assert ate_reduction(policy, baseline) == "-50%"  # 0.2 against 0.4 m at the same bearing
     assert ate_reduction(baseline, policy) == "+100%"
+
+
+def test_the_short_summary_gives_the_ate_change_per_track():
+    baseline = summarize_run(synthetic_run("gait_equation", np.full(600, 4.4), 10.0))
+    policy = summarize_run(synthetic_run("policy:p", np.full(600, 4.1), 10.0))
+    text = terminal_report([baseline, policy])
+    summary = text.split("In short, per track")[1]
+    row = next(ln for ln in summary.splitlines() if ln.startswith("policy:p"))
+    # |d - 4| 0.1 against 0.4 m at the same bearing: the ATE is 75% lower
+    assert re.split(r"\s{2,}", row.strip()) == ["policy:p", "line", "1", "4.10", "0.00", f"{policy['ate']:.4f}",
+                                                "-75%", "0/1"]  # fmt: skip
