@@ -250,5 +250,9 @@ def test_refused_commands_do_not_feed_the_host_watchdog(config: ServoConfig) -> 
         while not guard.estopped and time.monotonic() < give_up:
             time.sleep(0.01)
         assert guard.estopped and guard.estop_reason.startswith("host watchdog: no cycle() for")
+        # the disable frames are on the bus; the simulated servos' thread acts on them when it runs next
+        give_up = time.monotonic() + 5.0
+        while any(sim.is_enabled(i) for i in sim.can_ids) and time.monotonic() < give_up:
+            time.sleep(0.01)
         assert not any(sim.is_enabled(i) for i in sim.can_ids)
         guard.shutdown()
