@@ -1,5 +1,5 @@
 """The package's layers import one way: every import of ours, at module level or inside a function, is an
-edge of the allowed graph below (the README's layout section shows the same table).
+edge of the allowed graph below (the README's layout section says the same).
 
     core (snaketrack/)   -> nothing of ours
     hardware             -> core
