@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -24,8 +26,10 @@ def _free_port() -> int:
 def test_the_run_streams_to_a_running_viewer_and_writes_its_file(tmp_path) -> None:
     port, received = _free_port(), tmp_path / "received.rrd"
     # a headless rerun gRPC server that saves what it receives (as a viewer on another machine would show it)
+    # in a session of its own: `python -m rerun` runs the viewer binary as its child, and the whole group
+    # is stopped at the end, so that no server outlives the test
     server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-grpc", "--port", str(port), "--save", str(received)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
@@ -45,8 +49,19 @@ def test_the_run_streams_to_a_running_viewer_and_writes_its_file(tmp_path) -> No
             time.sleep(0.2)
         assert received.stat().st_size > 10_000
     finally:
-        server.terminate()
-        server.wait(timeout=30)
+        _stop_group(server)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM to `proc`'s process group, SIGKILL after 10 s; then reap it."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    except ProcessLookupError:
+        proc.wait(timeout=10)
 
 
 @pytest.mark.parametrize("viewer", ["http://127.0.0.1:9876", "rerun+http://127.0.0.1:9876/", "localhost"])
