@@ -33,6 +33,7 @@ from snaketrack import metrics
 from snaketrack.controller import GaitEquationController
 from snaketrack.task import TASK
 from snaketrack.train.evaluation import END_LOST, Trajectory
+from snaketrack.train.select_policy import TEST_BAR_MAX_ATE_RATIO
 
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "line": {"mean": 3.99, "std": 0.18, "min": 3.60, "max": 4.49},
@@ -197,6 +198,14 @@ def _pct(x: float | None) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0%}"
 
 
+def runs_by_key(summaries: list[dict]) -> dict[tuple, dict[str, dict]]:
+    """The run summaries by (protocol, track, seed), then by controller: the runs to compare side by side."""
+    by_key: dict[tuple, dict[str, dict]] = {}
+    for r in summaries:
+        by_key.setdefault((r["pace"], r["track"], r["seed"]), {})[r["controller"]] = r
+    return by_key
+
+
 def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
     controllers = list(dict.fromkeys(s["controller"] for s in summaries))
     others = [c for c in controllers if c != BASELINE_CONTROLLER]
@@ -204,9 +213,7 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
     if BASELINE_CONTROLLER in controllers:
         head += [f"ATE change {c} vs baseline" for c in others]
     head += ["paper: RL vs baseline"]
-    by_key: dict[tuple, dict[str, dict]] = {}
-    for s in summaries:
-        by_key.setdefault((s["pace"], s["track"], s["seed"]), {})[s["controller"]] = s
+    by_key = runs_by_key(summaries)
     rows = []
     for (pace, track, seed), runs in by_key.items():
         row = [pace, track, str(seed)]
@@ -235,9 +242,7 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
     policy's improvement over the baseline (1 - its mean ratio) that the paced controller does not already
     get, (paced ratio - policy ratio) / (1 - policy ratio); 0 or below: learning brings nothing beyond the
     best hand-made controller. Empty without the baseline."""
-    by_key: dict[tuple, dict[str, dict]] = {}
-    for r in summaries:
-        by_key.setdefault((r["pace"], r["track"], r["seed"]), {})[r["controller"]] = r
+    by_key = runs_by_key(summaries)
     controllers = [c for c in dict.fromkeys(r["controller"] for r in summaries) if c != BASELINE_CONTROLLER]
     out = []
     for c in controllers:
@@ -247,7 +252,7 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
             continue
         out.append({"controller": c, "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
                     "min_ratio": float(np.min(ratios)), "max_ratio": float(np.max(ratios)),
-                    "runs_at_most_0.4x": int(sum(x <= 0.4 for x in ratios))})  # fmt: skip
+                    "runs_at_most_0.4x": int(sum(x <= TEST_BAR_MAX_ATE_RATIO for x in ratios))})  # fmt: skip
     paced = next((row for row in out if row["controller"] == PACED_CONTROLLER), None)
     for row in out:
         if paced is not None and row["controller"] not in HAND_MADE_CONTROLLERS and row["mean_ratio"] < 1:
@@ -255,7 +260,8 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
     return out
 
 
-def _comparison_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
+def _comparison_rows(comparison: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """The table of a :func:`controller_comparison`."""
     head = [
         "controller",
         "runs",
@@ -265,7 +271,7 @@ def _comparison_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]
         "share of the gain learned",
     ]
     rows = []
-    for r in controller_comparison(summaries):
+    for r in comparison:
         share = r.get("learning_share")
         rows.append([r["controller"], str(r["runs"]), f"{r['mean_ratio']:.3f}",
                      f"{r['min_ratio']:.2f}-{r['max_ratio']:.2f}", f"{r['runs_at_most_0.4x']}/{r['runs']}",
@@ -354,8 +360,8 @@ def terminal_report(summaries: list[dict]) -> str:
             "Beside the ATE: " + tracking_rule_text(),
             _text_table(*_tracking_rows(summaries)),
             *(
-                ["Controller comparison: " + COMPARISON_TEXT, _text_table(*_comparison_rows(summaries))]
-                if controller_comparison(summaries)
+                ["Controller comparison: " + COMPARISON_TEXT, _text_table(*_comparison_rows(comparison))]
+                if (comparison := controller_comparison(summaries))
                 else []
             ),
             "In short, per track (means over seeds and protocols):",
@@ -419,8 +425,15 @@ def markdown_report(summaries: list[dict], command: str, figures: list[str]) -> 
         + ").",
         "",
         *(
-            ["## Controller comparison", "", COMPARISON_TEXT, "", _md_table(*_comparison_rows(summaries)), ""]
-            if controller_comparison(summaries)
+            [
+                "## Controller comparison",
+                "",
+                COMPARISON_TEXT,
+                "",
+                _md_table(*_comparison_rows(comparison)),
+                "",
+            ]
+            if (comparison := controller_comparison(summaries))
             else []
         ),
         "## Target lost",

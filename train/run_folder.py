@@ -157,13 +157,11 @@ def append_held_logs(run_dir: Path) -> None:
         path, aside = run_dir / name, run_dir / (name + HELD_SUFFIX)
         if not aside.is_file():
             continue
-        new = path.read_text() if path.is_file() else ""
+        old, new = aside.read_text(), path.read_text() if path.is_file() else ""
         if name.endswith(".csv"):
-            old_rows = list(csv.DictReader(aside.read_text().splitlines()))
-            new_rows = list(csv.DictReader(new.splitlines()))
-            old_cols = list(csv.DictReader(aside.read_text().splitlines()).fieldnames or [])
-            new_cols = list(csv.DictReader(new.splitlines()).fieldnames or [])
-            columns = list(dict.fromkeys(old_cols + new_cols))
+            old_csv, new_csv = csv.DictReader(old.splitlines()), csv.DictReader(new.splitlines())
+            old_rows, new_rows = list(old_csv), list(new_csv)
+            columns = list(dict.fromkeys([*(old_csv.fieldnames or []), *(new_csv.fieldnames or [])]))
             tmp = path.with_suffix(".csv.tmp")
             with open(tmp, "w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=columns, restval="")
@@ -171,5 +169,5 @@ def append_held_logs(run_dir: Path) -> None:
                 writer.writerows(old_rows + new_rows)
             tmp.replace(path)
         else:
-            path.write_text(aside.read_text() + new)
+            path.write_text(old + new)
         aside.unlink()
