@@ -431,6 +431,8 @@ class DeployLoop:
         if self.interface.loop_integral:
             # the policy's, as of the last row it saw (the search runs while the target is out of view)
             parts["loop_integral"] = self.controller.loop_integral
+        if self.interface.gait is not None:  # the gait's state as the policy left it
+            parts.update(self.controller.gait.observation_parts())
         return self.interface.pack_observation(parts)
 
     def _act(self, sensed: Sensed) -> tuple[np.ndarray, np.ndarray]:

@@ -43,26 +43,38 @@ class GaitAction(gym.Wrapper):
     """The env driven through the gait equation: action (2,) in [-1, 1] -> (amplitude, bias) -> 8 joint
     targets; observation the env's 49 plus sin/cos of the phase and the previous action (53)."""
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, amplitude_rate: float = 0.0, row_average_s: float = 0.0):
         super().__init__(env)
+        self._rate = amplitude_rate
+        self._row_alpha = 1.0 - math.exp(-PAPER_INTERFACE.control_period_s / row_average_s) if row_average_s > 0 else 0.0
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        n = env.observation_space.shape[0] + 4
+        n = env.observation_space.shape[0] + 4 + (PAPER_INTERFACE.camera.width if row_average_s > 0 else 0)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
         self._params = replace(PACED_GAIT_PARAMS, spatial_freq=SPATIAL_FREQ)
         self._dt = PAPER_INTERFACE.control_period_s
 
     def _obs(self, obs: np.ndarray) -> np.ndarray:
         extra = np.array([math.sin(self._phase), math.cos(self._phase), *self._previous], np.float32)
-        return np.concatenate([obs.astype(np.float32), extra])
+        parts = [obs.astype(np.float32), extra]
+        if self._row_alpha > 0:  # an exponential average of the row: the coverage's noise averaged out
+            row = obs[PAPER_INTERFACE.obs_slice("target_row")]
+            self._row_avg = row.copy() if self._row_avg is None else self._row_avg + self._row_alpha * (row - self._row_avg)
+            parts.append(self._row_avg.astype(np.float32))
+        return np.concatenate(parts)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self._phase = 0.0
         self._previous = np.array([-1.0, 0.0], np.float32)
+        self._amp = -1.0
+        self._row_avg = None
         return self._obs(obs), info
 
     def joint_targets(self, action: np.ndarray) -> np.ndarray:
         a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        if self._rate > 0:  # action 0 is the amplitude's rate of change: an integrator in the action
+            self._amp = float(np.clip(self._amp + 2.0 * self._rate * self._dt * a[0], -1.0, 1.0))
+            a = np.array([self._amp, a[1]])
         amplitude = AMPLITUDE_MAX * (a[0] + 1.0) / 2.0
         wave = serpentine_wave(self._params, self._phase, PAPER_INTERFACE.num_joints, amplitude)
         lim = PAPER_INTERFACE.joint_limit_rad
@@ -74,10 +86,13 @@ class GaitAction(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(raw)
         self._phase = (self._phase + OMEGA * self._dt) % (2 * math.pi)
         self._previous = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+        if self._rate > 0:
+            self._previous[0] = self._amp
         return self._obs(obs), reward, terminated, truncated, info
 
 
-def make_env(seed: int, rank: int, keep: float, bearing: float, randomize: bool):
+def make_env(seed: int, rank: int, keep: float, bearing: float, randomize: bool, rate: float = 0.0,
+             row_average_s: float = 0.0):
     def thunk():
         import multiprocessing
         import signal
@@ -96,14 +111,14 @@ def make_env(seed: int, rank: int, keep: float, bearing: float, randomize: bool)
                                               stop_share=0.2) if randomize else None,
             reward=RewardConfig(keep_weight=keep, bearing_weight=bearing), head_speed="kinematic",
         )  # fmt: skip
-        env = Monitor(GaitAction(SnakeTrackingEnv(cfg)))
+        env = Monitor(GaitAction(SnakeTrackingEnv(cfg), rate, row_average_s))
         env.reset(seed=seed + 1000 * rank)
         return env
 
     return thunk
 
 
-def evaluate(model, norm, seeds=(2001, 2002, 2003), steps=1200) -> dict:
+def evaluate(model, norm, seeds=(2001, 2002, 2003), steps=1200, rate: float = 0.0, row_average_s: float = 0.0) -> dict:
     """The deterministic policy on validation random tracks at constant pace 0.3 m/s."""
     from snaketrack.metrics import ate
     from snaketrack.sim.tracks import PaceRule
@@ -112,7 +127,7 @@ def evaluate(model, norm, seeds=(2001, 2002, 2003), steps=1200) -> dict:
     runs = []
     for seed in seeds:
         env = GaitAction(SnakeTrackingEnv(EnvConfig(track="random", track_seed=seed, max_steps=steps,
-                                                    pace=PaceRule(mode="constant"), head_speed="kinematic")))  # fmt: skip
+                                                    pace=PaceRule(mode="constant"), head_speed="kinematic")), rate, row_average_s)  # fmt: skip
         obs, _ = env.reset(seed=seed)
         d, b, v = [], [], []
         while True:
@@ -145,6 +160,10 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--eval-every", type=int, default=50_000)
     ap.add_argument("--no-randomize", action="store_true")
+    ap.add_argument("--amplitude-rate", type=float, default=0.0,
+                    help="> 0: action 0 changes the amplitude at up to this share of its range per second")
+    ap.add_argument("--row-average-s", type=float, default=0.0,
+                    help="> 0: also observe an exponential average of the row with this time constant (s)")
     args = ap.parse_args()
 
     import torch
@@ -158,7 +177,7 @@ def main() -> int:
     run_dir = Path(args.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(json.dumps(vars(args), indent=1))
-    thunks = [make_env(args.seed, i, args.keep, args.bearing, not args.no_randomize) for i in range(args.n_envs)]
+    thunks = [make_env(args.seed, i, args.keep, args.bearing, not args.no_randomize, args.amplitude_rate, args.row_average_s) for i in range(args.n_envs)]
     venv = VecNormalize(GroupedSubprocVecEnv(thunks, args.workers, start_method="forkserver"),
                         gamma=args.gamma, clip_obs=10.0)  # fmt: skip
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=5, learning_rate=3e-4,
@@ -176,7 +195,7 @@ def main() -> int:
         def _on_step(self):
             if self.num_timesteps >= self._next:
                 self._next = self.num_timesteps + args.eval_every
-                fig = evaluate(self.model, venv)
+                fig = evaluate(self.model, venv, rate=args.amplitude_rate, row_average_s=args.row_average_s)
                 rec = {"steps": int(self.num_timesteps), "wall_s": round(time.monotonic() - t0, 1), **fig["mean"]}
                 with open(curve, "a") as f:
                     f.write(json.dumps(rec) + "\n")

@@ -86,6 +86,67 @@ class CameraGrid:
 
 
 @dataclass(frozen=True)
+class GaitGenerator:
+    """The serpenoid gait a gait-interface policy drives, instead of setting 8 joint targets itself.
+
+    The policy's action is 2 values in [-1, 1]: ``u_rate`` moves the gait's amplitude *level* l (in [-1, 1],
+    -1 a still body, +1 :attr:`amplitude_max`) by up to :attr:`amplitude_rate` of its range per second, and
+    ``u_bias`` sets the steering bias C = :attr:`bias_max` * u_bias (rad). The joint targets are the gait
+    equation
+
+        alpha_m = (m / M x + y) A sin(phi - lambda m) + C,    A = amplitude_max (l + 1) / 2,    m = 0..M-1
+
+    clipped to the joint limit, with a phase phi that advances by :attr:`omega` every second. The level is an
+    integrator in the action: a policy that outputs a steady rate law holds any pace with no steady-state
+    distance error, which a policy setting the amplitude directly cannot (it would need the error to hold the
+    amplitude up). No tracking gain is in here: how fast, where and when to move is the policy's.
+
+    The runner state (phase, level and bias) is :class:`GaitRunner`'s, used alike by the training env, the
+    ONNX runner and the deploy loop; the exported graph computes the joint targets from the observation's
+    phase and previous level (:meth:`command` and :meth:`joint_targets` in torch).
+    """
+
+    omega: float = 4.268
+    """Temporal frequency of the wave (rad/s): the paced gait's."""
+    spatial_freq: float = 0.55
+    """lambda: phase lag between neighbouring joints (rad)."""
+    amplitude_max: float = 0.7
+    """A at level +1 (rad)."""
+    bias_max: float = 0.5
+    """|C| at u_bias = +-1 (rad)."""
+    amplitude_rate: float = 0.5
+    """Share of the level's range (2) crossed per second at u_rate = +-1: 2 s from still to full amplitude."""
+    shape_x: float = -0.2274
+    """x: amplitude growth along the body (the gait equation's envelope, the tuned baseline's)."""
+    shape_y: float = 1.0
+    """y: the envelope's constant factor."""
+
+    def envelope(self, num_joints: int):
+        """(m / M x + y) for m = 0..M-1, float64 (num_joints,)."""
+        import numpy as np
+
+        m = np.arange(num_joints)
+        return (m + 1) / num_joints * self.shape_x + self.shape_y
+
+    def command(self, level_prev: float, action, dt: float) -> tuple[float, float]:
+        """(level, bias), each in [-1, 1], after `action` (u_rate, u_bias; each clipped to [-1, 1]) over one
+        control period `dt` (s) from level `level_prev`."""
+        u_rate = min(max(float(action[0]), -1.0), 1.0)
+        u_bias = min(max(float(action[1]), -1.0), 1.0)
+        level = min(max(level_prev + 2.0 * self.amplitude_rate * dt * u_rate, -1.0), 1.0)
+        return level, u_bias
+
+    def joint_targets(self, phase: float, level: float, bias: float, num_joints: int, limit_rad: float):
+        """The gait equation's joint targets (rad), float64 (num_joints,), head to tail."""
+        import numpy as np
+
+        amplitude = self.amplitude_max * (level + 1.0) / 2.0
+        m = np.arange(num_joints)
+        wave = self.envelope(num_joints) * amplitude * np.sin(phase - self.spatial_freq * m)
+        return np.clip(wave + self.bias_max * bias, -limit_rad, limit_rad)
+
+
+@dataclass(frozen=True)
 class PolicyInterface:
     """Everything a policy and the code around it must agree on."""
 
@@ -113,6 +174,10 @@ class PolicyInterface:
     """Which paced speed loop the ``loop_integral`` input runs: 2, the loop with a rate term, whose gains
     a test pins (loop 1 is retired). Written to :meth:`to_dict` only when not 1, so the hash holds the
     loop's number; a retuned loop is a new number."""
+    gait: GaitGenerator | None = None
+    """The policy drives this gait generator (2 actions) instead of setting the joint targets itself, and
+    observes the gait's phase and its previous level and bias after the row (:class:`GaitRunner`). Left out
+    of :meth:`to_dict` when None."""
     wave_deadband_rad: float = 0.0
     """Joint targets whose shape, their std about their mean across the joints, is below this (rad) are sent
     as that mean alone: the straight body, bent only by the steering. A behaviour clone of the paced gait
@@ -131,6 +196,10 @@ class PolicyInterface:
             )
         if self.speed_loop != 1 and not self.loop_integral:
             raise ValueError("a speed loop is named only together with the loop integral")
+        if self.gait is not None and (self.previous_command or self.wave_deadband_rad > 0):
+            raise ValueError(
+                "a gait interface carries its own memory; it takes no previous command or deadband"
+            )
 
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
@@ -154,6 +223,14 @@ class PolicyInterface:
                 if self.loop_integral
                 else ()
             )
+            + (
+                (
+                    ObservationField("gait_phase", 2, "1", "sin and cos of the gait's phase this tick"),
+                    ObservationField("gait_command", 2, "1", "the gait's level and steering bias last tick"),
+                )
+                if self.gait is not None
+                else ()
+            )
         )
 
     @functools.cached_property
@@ -168,6 +245,11 @@ class PolicyInterface:
                 return slice(start, start + f.size)
             start += f.size
         raise KeyError(f"no observation field {name!r}; fields are {[f.name for f in self.fields]}")
+
+    @property
+    def action_size(self) -> int:
+        """Values in the policy's raw action: 2 for a gait interface (rate and bias), else num_joints."""
+        return 2 if self.gait is not None else self.num_joints
 
     @property
     def action_scale(self) -> float:
@@ -191,6 +273,8 @@ class PolicyInterface:
         with a :attr:`wave_deadband_rad`, sending a shape below it as its mean)."""
         import numpy as np
 
+        if self.gait is not None:
+            raise ValueError("a gait interface's action needs the gait's runner state; use GaitRunner.act")
         targets = (
             np.asarray(action, dtype=np.float64).clip(self.action_low, self.action_high) * self.action_scale
         )
@@ -246,6 +330,8 @@ class PolicyInterface:
             del d["speed_loop"]
         if not d["wave_deadband_rad"]:
             del d["wave_deadband_rad"]
+        if d["gait"] is None:
+            del d["gait"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -273,7 +359,15 @@ SPEED_LOOP_INTERFACE = PolicyInterface(
 """The shipped policy's: the paper's 49 observations, the previous command and the paced speed loop's
 memory (58 observations), with the :data:`WAVE_DEADBAND_RAD` on its joint targets."""
 
-INTERFACES: dict[str, PolicyInterface] = {"paper": PAPER_INTERFACE, "speed-loop": SPEED_LOOP_INTERFACE}
+GAIT_INTERFACE = PolicyInterface(gait=GaitGenerator())
+"""The learned policy's: the paper's 49 observations, the gait's phase (sin, cos) and its previous level and
+bias (53 observations); 2 actions, the level's rate and the steering bias, through :class:`GaitGenerator`."""
+
+INTERFACES: dict[str, PolicyInterface] = {
+    "paper": PAPER_INTERFACE,
+    "speed-loop": SPEED_LOOP_INTERFACE,
+    "gait": GAIT_INTERFACE,
+}
 """The supported interfaces by the name ``snaketrack train --interface`` takes."""
 
 SUPPORTED_INTERFACES: dict[str, PolicyInterface] = {i.hash: i for i in INTERFACES.values()}
@@ -302,3 +396,51 @@ RETIRED_INTERFACES: dict[str, str] = {
     ),
 }
 """Interface hashes of earlier versions, and why a policy made for one cannot run on this one."""
+
+
+class GaitRunner:
+    """The runner state of a :class:`GaitGenerator` policy: the gait's phase, level and bias.
+
+    One tick, alike in the training env, the ONNX runner and the deploy loop: the observation takes
+    :meth:`observation_parts` (this tick's phase, the previous level and bias); the joint targets come from
+    :meth:`act` (the env, from the raw action) or the exported graph (which records its level and bias with
+    :meth:`commanded`); then :meth:`advance` moves the phase on by one control period. :meth:`reset` is a
+    still body at phase 0.
+    """
+
+    def __init__(self, interface: PolicyInterface):
+        if interface.gait is None:
+            raise ValueError(f"interface {interface.hash} drives no gait generator")
+        self.gait = interface.gait
+        self.dt = interface.control_period_s
+        self.num_joints = interface.num_joints
+        self.limit_rad = interface.joint_limit_rad
+        self.reset()
+
+    def reset(self) -> None:
+        """A still body (level -1, bias 0) at phase 0."""
+        self.phase, self.level, self.bias = 0.0, -1.0, 0.0
+
+    def observation_parts(self) -> dict:
+        """The observation's ``gait_phase`` (sin, cos of this tick's phase) and ``gait_command`` (the previous
+        level and bias), float32 (2,) each."""
+        import numpy as np
+
+        return {
+            "gait_phase": np.array([math.sin(self.phase), math.cos(self.phase)], np.float32),
+            "gait_command": np.array([self.level, self.bias], np.float32),
+        }
+
+    def act(self, action):
+        """Joint targets (rad), float64 (num_joints,), for the raw action (u_rate, u_bias) at this tick's phase;
+        records the new level and bias."""
+        self.level, self.bias = self.gait.command(self.level, action, self.dt)
+        return self.gait.joint_targets(self.phase, self.level, self.bias, self.num_joints, self.limit_rad)
+
+    def commanded(self, level: float, bias: float) -> None:
+        """Record the level and bias the exported graph computed this tick."""
+        self.level, self.bias = float(level), float(bias)
+
+    def advance(self) -> None:
+        """Move the phase on by one control period."""
+        self.phase = (self.phase + self.gait.omega * self.dt) % (2.0 * math.pi)

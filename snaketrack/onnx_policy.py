@@ -6,8 +6,10 @@ builds the observation with that interface's
 :meth:`~snaketrack.interface.PolicyInterface.pack_observation` from a :class:`~snaketrack.controller.Sensed`
 bundle: joint angles and velocities from servo feedback, the head speed, the previous command when the
 interface has it, and the target row ``coverage_row(sensed.mask(colour_model))`` (the camera frame through the
-calibrated classifier). The graph's output is already in joint radians (normalisation, clipping and
-scaling are inside the graph), so it is returned as is. The evaluation (``snaketrack eval --policy``)
+calibrated classifier), and for a gait-interface file the gait's phase, level and bias
+(:class:`~snaketrack.interface.GaitRunner`, fed back from the graph's ``gait_command`` output). The graph's
+output is already in joint radians (normalisation, clipping and scaling, or the gait generator, are inside
+the graph), so it is returned as is. The evaluation (``snaketrack eval --policy``)
 passes the ray-cast row's coverage as ``target_mask``.
 """
 
@@ -21,8 +23,9 @@ import numpy as np
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
 from snaketrack.controller import PacedLoopIntegral, Sensed
-from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, GaitRunner, PolicyInterface
 from snaketrack.policy_file import (
+    GAIT_OUTPUT_NAME,
     INPUT_NAME,
     OUTPUT_NAME,
     PolicyFileError,
@@ -94,11 +97,19 @@ class OnnxPolicyController:
         self.last_timing = (0.0, 0.0)
         self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
         self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
+        self.gait = GaitRunner(interface) if interface.gait is not None else None
+        """The gait generator's runner state (phase, level, bias) of a gait-interface file, else None."""
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
         inputs = {i.name: i for i in self.session.get_inputs()}
         outputs = {o.name: o for o in self.session.get_outputs()}
+        gait_output = self.interface.gait is not None
+        if gait_output and GAIT_OUTPUT_NAME not in outputs:
+            raise PolicyFileError(
+                f"{self.path}: graph has outputs {list(outputs)}; a gait-interface policy also outputs "
+                f"{GAIT_OUTPUT_NAME!r} (the gait's level and bias); re-export it with `snaketrack export`"
+            )
         if list(inputs) != [INPUT_NAME] or OUTPUT_NAME not in outputs:
             raise PolicyFileError(
                 f"{self.path}: graph has inputs {list(inputs)} and outputs {list(outputs)}; the policy file "
@@ -126,10 +137,13 @@ class OnnxPolicyController:
             )
 
     def reset(self) -> None:
-        """Forget the previous command and the loop integral (the exported MLP itself has no state)."""
+        """Forget the previous command, the loop integral and the gait's state (the exported MLP itself has
+        no state)."""
         self._previous_command[:] = 0.0
         if self._loop_integral is not None:
             self._loop_integral.reset()
+        if self.gait is not None:
+            self.gait.reset()
 
     @property
     def loop_integral(self) -> float:
@@ -161,6 +175,8 @@ class OnnxPolicyController:
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(row)
+        if self.gait is not None:
+            parts.update(self.gait.observation_parts())
         return self.interface.pack_observation(parts)
 
     def act(self, sensed: Sensed) -> np.ndarray:
@@ -176,6 +192,13 @@ class OnnxPolicyController:
         return targets
 
     def act_on_observation(self, obs: np.ndarray) -> np.ndarray:
-        """Joint targets (rad), float64 (num_joints,), for an already packed observation (obs_size,)."""
-        out = self.session.run([OUTPUT_NAME], {INPUT_NAME: np.asarray(obs, np.float32)[None, :]})[0]
+        """Joint targets (rad), float64 (num_joints,), for an already packed observation (obs_size,). A
+        gait-interface file's level and bias go to :attr:`gait`, whose phase then moves on a tick."""
+        feed = {INPUT_NAME: np.asarray(obs, np.float32)[None, :]}
+        if self.gait is None:
+            out = self.session.run([OUTPUT_NAME], feed)[0]
+            return np.asarray(out[0], dtype=np.float64)
+        out, command = self.session.run([OUTPUT_NAME, GAIT_OUTPUT_NAME], feed)
+        self.gait.commanded(*command[0])
+        self.gait.advance()
         return np.asarray(out[0], dtype=np.float64)

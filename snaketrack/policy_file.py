@@ -17,9 +17,10 @@ code_version         snaketrack version (and git commit when known)
 exported_at          ISO 8601 UTC time of export
 ===================  ======================================================================
 
-Graph contract: one input ``obs`` (float32, batch x obs_size: 49, or 57 for a policy that observes its
-previous command), one output ``actions`` (float32, batch x 8, joint targets in radians), with
-normalization, deterministic mean, clipping and scaling inside.
+Graph contract: one input ``obs`` (float32, batch x obs_size: 49; 58 for the speed-loop interface; 53 for the
+gait interface), one output ``actions`` (float32, batch x 8, joint targets in radians), with normalization,
+deterministic mean, clipping and scaling (or the gait generator) inside; a gait-interface graph also has the
+output ``gait_command`` (float32, batch x 2: the gait's level and bias, fed back as runner state).
 
 The deploy loop calls :func:`load_policy_metadata` and :func:`supported_interface` and refuses a file whose
 interface is not one of :data:`snaketrack.interface.SUPPORTED_INTERFACES`.
@@ -35,6 +36,8 @@ from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, SUPPORTED_
 FORMAT_VERSION = "1"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "actions"
+GAIT_OUTPUT_NAME = "gait_command"
+"""A gait-interface graph's second output: the gait's level and bias this tick (batch x 2), runner state."""
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "default.onnx"
 """The policy this package ships (``make policy`` makes it)."""
 

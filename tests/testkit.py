@@ -1,6 +1,7 @@
 """Helpers shared by tests in more than one folder (``tests/`` is on sys.path through its conftest).
 
 - :func:`make_policy_file`: a random-weight ONNX policy file with the exporter's metadata.
+- :func:`make_gait_policy_file`: the same for the gait interface, its gait generator inside the graph.
 - :func:`make_foreign_onnx`: a valid ONNX file that snaketrack did not write (no metadata).
 - :func:`default_sigint`: ``preexec_fn`` for a child process that must take Ctrl-C as a terminal gives it.
 """
@@ -48,6 +49,40 @@ def make_policy_file(
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
     attach_metadata(model, policy_metadata(interface))
+    onnx.save(model, str(path))
+    return path
+
+
+def make_gait_policy_file(path, seed: int = 0, rate: float = 0.8):
+    """A random-weight 2x16 tanh MLP obs (batch, 53) -> 2 actions (the level's rate offset by `rate`, so
+    that the gait starts), through the exporter's gait generator: outputs ``actions`` (batch, 8) rad and
+    ``gait_command`` (batch, 2), with the exporter's metadata."""
+    import torch
+
+    from snaketrack.interface import GAIT_INTERFACE
+    from snaketrack.policy_file import GAIT_OUTPUT_NAME, INPUT_NAME, OUTPUT_NAME
+    from snaketrack.train.export import gait_module
+
+    torch.manual_seed(seed)
+
+    class Policy(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = torch.nn.Sequential(torch.nn.Linear(GAIT_INTERFACE.obs_size, 16), torch.nn.Tanh(),
+                                           torch.nn.Linear(16, 2))  # fmt: skip
+            with torch.no_grad():
+                self.net[2].bias[0] += rate
+            self.gait = gait_module(GAIT_INTERFACE)
+
+        def forward(self, obs):
+            return self.gait(obs, self.net(obs))
+
+    names = [INPUT_NAME, OUTPUT_NAME, GAIT_OUTPUT_NAME]
+    torch.onnx.export(Policy().eval(), (torch.zeros(1, GAIT_INTERFACE.obs_size),), str(path),
+                      input_names=names[:1], output_names=names[1:], opset_version=17, dynamo=False,
+                      dynamic_axes={n: {0: "batch"} for n in names})  # fmt: skip
+    model = onnx.load(str(path))
+    attach_metadata(model, policy_metadata(GAIT_INTERFACE))
     onnx.save(model, str(path))
     return path
 

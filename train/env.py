@@ -7,7 +7,9 @@ domain randomization the row is corrupted by :mod:`snaketrack.train.perception_n
 mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s. With
 ``EnvConfig.interface`` :data:`snaketrack.interface.SPEED_LOOP_INTERFACE` the observation has 58 values:
 the previous action and then the paced gait's speed-loop memory, run on the observed row, follow the row,
-and the joint targets pass the interface's deadband.
+and the joint targets pass the interface's deadband. With :data:`snaketrack.interface.GAIT_INTERFACE` the
+action is 2 values in [-1, 1] that drive the gait generator (:class:`snaketrack.interface.GaitRunner`), and
+the observation has 53 values: the gait's phase and its previous level and bias follow the row.
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -37,7 +39,7 @@ from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import PAPER_INTERFACE, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, GaitRunner, PolicyInterface
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
@@ -165,10 +167,9 @@ class SnakeTrackingEnv(gym.Env):
         self._camera = None
         self._viewer = None
         self.dt = interface.control_period_s
-        n = interface.num_joints
-        self.action_space = gym.spaces.Box(
-            interface.action_low, interface.action_high, shape=(n,), dtype=np.float32
-        )
+        self._gait = GaitRunner(interface) if interface.gait is not None else None
+        low, high = (-1.0, 1.0) if self._gait is not None else (interface.action_low, interface.action_high)
+        self.action_space = gym.spaces.Box(low, high, shape=(interface.action_size,), dtype=np.float32)
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
         high = np.full(interface.obs_size, np.inf, dtype=np.float32)
         row = interface.obs_slice("target_row")
@@ -226,6 +227,8 @@ class SnakeTrackingEnv(gym.Env):
             self._kinematic_speed.reset()
         if self._loop_integral is not None:
             self._loop_integral.reset()
+        if self._gait is not None:
+            self._gait.reset()
         self.robot.set_target(self.pacer.pose()[0])
         for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
             self.robot.step()
@@ -253,7 +256,10 @@ class SnakeTrackingEnv(gym.Env):
         robot.set_target(self.pacer.pose()[0])
         d_before, _ = robot.distance_and_bearing()
         # 2. the robot acts, after the control latency
-        targets = self.interface.action_to_joint_targets(action)
+        if self._gait is not None:
+            targets = self._gait.act(action)
+        else:
+            targets = self.interface.action_to_joint_targets(action)
         if not np.isfinite(targets).all():
             raise ValueError(f"action has non-finite values: {action}")
         self._previous_command = self.interface.joint_targets_to_action(targets).astype(np.float32)
@@ -262,6 +268,8 @@ class SnakeTrackingEnv(gym.Env):
             self._last_targets = self._pending.popleft()
         robot.set_joint_targets(self._last_targets)
         robot.step()
+        if self._gait is not None:
+            self._gait.advance()
         d_after, bearing_after = robot.distance_and_bearing()
         terms = reward_terms(d_before, d_after, bearing_after, cfg.reward)
         reward = sum(terms.values())
@@ -317,6 +325,8 @@ class SnakeTrackingEnv(gym.Env):
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(self._last_row)
+        if self._gait is not None:
+            parts.update(self._gait.observation_parts())
         return self.interface.pack_observation(parts)
 
     def _info(self, distance: float, bearing: float) -> dict:

@@ -2,8 +2,10 @@
 
 Inside the graph: the observation normalization with the run's VecNormalize statistics, the deterministic
 action (the Gaussian's mean), clipping to the action range, scaling to joint radians, and the interface's
-deadband where it has one. Input ``obs`` (batch x the interface's observation count: 49 for the paper's,
-58 for the speed-loop one), output ``actions`` (batch x 8 joint targets, rad). The metadata
+deadband where it has one; for the gait interface, the gait generator instead of the scaling. Input ``obs``
+(batch x the interface's observation count: 49 for the paper's, 58 for the speed-loop one, 53 for the gait
+one), output ``actions`` (batch x 8 joint targets, rad); the gait interface's graph also outputs
+``gait_command`` (batch x 2, the gait's new level and bias), which the runner feeds back. The metadata
 (:mod:`snaketrack.policy_file`) carries the interface and its hash, the env id, the control period, the
 action mapping, the training config, the steps trained and the code version; ``snaketrack deploy`` refuses
 a file whose interface it does not speak.
@@ -28,6 +30,7 @@ import tyro
 
 from snaketrack.interface import INTERFACES, PAPER_INTERFACE, SUPPORTED_INTERFACES, PolicyInterface
 from snaketrack.policy_file import (
+    GAIT_OUTPUT_NAME,
     INPUT_NAME,
     OUTPUT_NAME,
     PolicyInterfaceMismatch,
@@ -67,8 +70,43 @@ def normalization_inv_std(vecnormalize) -> np.ndarray:
     return 1.0 / np.sqrt(vecnormalize.obs_rms.var + vecnormalize.epsilon)
 
 
+def gait_module(interface: PolicyInterface):
+    """A torch module (obs (B, 53), mean action (B, 2)) -> (joint targets (B, 8) rad, level and bias (B, 2)):
+    :meth:`snaketrack.interface.GaitGenerator.command` and ``joint_targets`` on the observation's phase
+    (sin, cos) and previous level, as :class:`snaketrack.interface.GaitRunner` runs them in the env."""
+    import torch
+
+    g, n = interface.gait, interface.num_joints
+
+    class Gait(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            m = np.arange(n)
+            # sin(phi - lambda m) = sin(phi) cos(lambda m) - cos(phi) sin(lambda m)
+            self.register_buffer("envelope", torch.as_tensor(g.envelope(n), dtype=torch.float32))
+            self.register_buffer("cos_lag", torch.as_tensor(np.cos(g.spatial_freq * m), dtype=torch.float32))
+            self.register_buffer("sin_lag", torch.as_tensor(np.sin(g.spatial_freq * m), dtype=torch.float32))
+            phase, command = interface.obs_slice("gait_phase"), interface.obs_slice("gait_command")
+            self.sin_at, self.cos_at, self.level_at = phase.start, phase.start + 1, command.start
+            self.step = 2.0 * g.amplitude_rate * interface.control_period_s
+            self.limit = interface.joint_limit_rad
+
+        def forward(self, obs, mean_action):
+            u = torch.clamp(mean_action, -1.0, 1.0)
+            level = torch.clamp(obs[:, self.level_at : self.level_at + 1] + self.step * u[:, 0:1], -1.0, 1.0)
+            bias = u[:, 1:2]
+            amplitude = g.amplitude_max * (level + 1.0) / 2.0
+            s, c = obs[:, self.sin_at : self.sin_at + 1], obs[:, self.cos_at : self.cos_at + 1]
+            wave = self.envelope * amplitude * (s * self.cos_lag - c * self.sin_lag)
+            targets = torch.clamp(wave + g.bias_max * bias, -self.limit, self.limit)
+            return targets, torch.cat([level, bias], dim=-1)
+
+    return Gait()
+
+
 def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERFACE):
-    """A torch module obs (B, 49) -> joint targets (B, 8) in rad: normalize, mean action, clip, scale."""
+    """A torch module obs (B, obs_size) -> joint targets (B, 8) in rad: normalize, mean action, clip, scale
+    (a gait interface's: also the gait's level and bias (B, 2), :func:`gait_module`)."""
     import torch
 
     class CompletePolicy(torch.nn.Module):
@@ -89,10 +127,13 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERF
                 interface.action_scale,
             )
             self.deadband = interface.wave_deadband_rad
+            self.gait = gait_module(interface) if interface.gait is not None else None
 
         def forward(self, obs):
             x = torch.clamp((obs - self.mean) * self.inv_std, -self.clip_obs, self.clip_obs)
             mean_action = self.action_net(self.features(x))
+            if self.gait is not None:
+                return self.gait(obs, mean_action)
             targets = torch.clamp(mean_action, self.low, self.high) * self.scale
             if self.deadband > 0:  # as PolicyInterface.action_to_joint_targets does
                 mean = targets.mean(dim=-1, keepdim=True)
@@ -137,9 +178,10 @@ def export_onnx(checkpoint: str | Path, out: str | Path) -> Path:
     module = policy_module(model, vecnormalize, interface)
     out.parent.mkdir(parents=True, exist_ok=True)
     dummy = torch.zeros(1, interface.obs_size, dtype=torch.float32)
+    outputs = [OUTPUT_NAME] + ([GAIT_OUTPUT_NAME] if interface.gait is not None else [])
     torch.onnx.export(
-        module, (dummy,), str(out), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-        dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}}, opset_version=17, dynamo=False,
+        module, (dummy,), str(out), input_names=[INPUT_NAME], output_names=outputs,
+        dynamic_axes={name: {0: "batch"} for name in [INPUT_NAME, *outputs]}, opset_version=17, dynamo=False,
     )  # fmt: skip
     proto = onnx.load(str(out))
     # a behaviour-cloned run also records how it was cloned (demonstration samples, teacher, noise)
@@ -172,11 +214,15 @@ def describe(path: Path) -> str:
     inputs = ", ".join(f"{f.name} {f.size} ({f.unit})" for f in I.fields)
     names = {v: k for k, v in INTERFACES.items()}
     deadband = f", deadband {I.wave_deadband_rad} rad" if I.wave_deadband_rad else ""
+    mapping = (
+        f"raw action clipped to [{I.action_low}, {I.action_high}] x {I.action_scale:.4f} rad{deadband}"
+        if I.gait is None
+        else f"the gait generator driven by 2 actions (level rate, bias); also outputs {GAIT_OUTPUT_NAME} (2)"
+    )
     return (
         f"wrote {path}\n"
         f"  interface  {names.get(I, '?')} ({I.hash}), {I.obs_size} inputs: {inputs}\n"
-        f"  output     actions: {I.num_joints} joint targets (rad), raw action clipped to "
-        f"[{I.action_low}, {I.action_high}] x {I.action_scale:.4f} rad{deadband}\n"
+        f"  output     actions: {I.num_joints} joint targets (rad), {mapping}\n"
         f"  normalizer the run's VecNormalize mean and std, inside the graph (no .pkl needed beside it)\n"
         f"  run it     snaketrack deploy --bus sim --policy {path}"
     )

@@ -13,6 +13,10 @@ in RUN_DIR/manifest.json (:mod:`snaketrack.train.recipe_manifest`):
 6. ``evaluate``: the chosen policy on the four test tracks against the baseline, the pace table, and in
    view on validation tracks (:mod:`snaketrack.train.recipe_evaluate`).
 
+A recipe with a ``learned`` stage (:attr:`~snaketrack.train.recipe_config.Recipe.learned`) learns from
+scratch instead: ``learned`` (PPO through the gait generator, no demonstrations), then ``select`` (its
+checkpoints) and ``evaluate``.
+
 The environment steps of every stage that simulates for learning (demonstrations and PPO) count against
 the recipe's budget (:attr:`~snaketrack.train.recipe_config.Recipe.env_steps`); the scoring runs of
 ``select`` and ``evaluate`` are counted apart (``scoring_steps`` in the manifest).
@@ -42,6 +46,8 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     manifest = Manifest(run_dir, recipe, seed)
+    if recipe.learned is not None:
+        return _run_learned(recipe, run_dir, manifest, seed, say)
     clone_dir, anchored_dir = run_dir / "clone", run_dir / "anchored"
     self_dir, refined_dir = run_dir / "self_demos", run_dir / "refined"
     c = recipe.clone
@@ -68,6 +74,15 @@ def run_recipe(recipe: Recipe, run_dir: Path, seed: int, overwrite: bool = False
         resume=str(anchored_dir / "best" / "model.zip"), bc_demonstrations=str(self_dir / "demonstrations.npz")))  # fmt: skip
     run_stage(manifest, "select", say, lambda: select(recipe, run_dir, [anchored_dir, refined_dir],
                                                       clone=clone_dir / "model.zip"))  # fmt: skip
+    run_stage(manifest, "evaluate", say, lambda: evaluate(recipe, run_dir))
+    return manifest.data
+
+
+def _run_learned(recipe: Recipe, run_dir: Path, manifest: Manifest, seed: int, say) -> dict:
+    """The learned recipe's stages: PPO from scratch (``learned``), ``select`` and ``evaluate``."""
+    learned_dir = run_dir / "learned"
+    run_stage(manifest, "learned", say, lambda: ppo(recipe, recipe.learned, learned_dir, seed + 100))
+    run_stage(manifest, "select", say, lambda: select(recipe, run_dir, [learned_dir]))
     run_stage(manifest, "evaluate", say, lambda: evaluate(recipe, run_dir))
     return manifest.data
 

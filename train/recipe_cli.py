@@ -1,19 +1,22 @@
 """``snaketrack recipe``: run a recipe, the whole pipeline that makes a policy file, one folder per seed.
 
-A recipe is demonstrations of a gait-equation teacher, a behaviour clone of them, two anchored PPO stages,
-a selection of the best candidate on validation tracks only, and its evaluation on the test tracks, the
-pace table and validation tracks (docs/training.md). Seed n runs in RUN_DIR/seed_<n> and ends with
+A recipe is the learning stages, a selection of the best candidate on validation tracks only, and its
+evaluation on the test tracks, the pace table and validation tracks (docs/training.md). The default one
+learns by demonstrations of a gait-equation teacher, a behaviour clone of them and two anchored PPO stages;
+the learned one by PPO alone, from scratch, through the gait generator. Seed n runs in RUN_DIR/seed_<n> and ends with
 RUN_DIR/seed_<n>/policy.onnx and its reports in RUN_DIR/seed_<n>/evaluate/. Running the same command again
 goes on where a run stopped, stage by stage. Several seeds run as Ray trials, locally or on a cluster.
 
-Recipes: "default" makes the shipped policy (1.75M env steps); "smoke" runs every stage on a few thousand
-steps to check that the pipeline works here (its policy does not track).
+Recipes: "default" makes the shipped policy (1.75M env steps); "learned" learns one from scratch (3M env
+steps, no demonstrations); "smoke" and "learned-smoke" run their stages on a few thousand steps to check
+that the pipeline works here (their policies do not track).
 
 Usage::
 
     snaketrack recipe default --seeds 1            # the shipped policy's run, RUN_DIR/seed_1
     snaketrack recipe default --seeds 1 2 3        # one Ray trial per seed on this machine
     snaketrack recipe default --seeds 1 2 3 --address ray://head:10001    # a Ray cluster
+    snaketrack recipe learned --seeds 1 2 3        # PPO from scratch, one trial per seed
     snaketrack recipe smoke --run-dir /tmp/smoke   # does the pipeline run here?
 
 Exit codes: 0 every seed done; 1 a trial failed (the others go on); 2 bad arguments; 130 Ctrl-C (the
@@ -41,7 +44,7 @@ from snaketrack.usage import UsageError, wrapped_help
 class RecipeArgs:
     """The recipe, its seeds and where they run."""
 
-    recipe: tyro.conf.Positional[Literal["default", "smoke"]] = "default"
+    recipe: tyro.conf.Positional[Literal["default", "learned", "smoke", "learned-smoke"]] = "default"
     """Which recipe (snaketrack.train.recipe_config's RECIPES)."""
     run_dir: str = "runs/recipe"
     """Parent folder; seed n runs in RUN_DIR/seed_<n>, and running the same command again goes on there."""

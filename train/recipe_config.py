@@ -71,13 +71,18 @@ class CloneStage:
 
 @dataclass(frozen=True)
 class PPOStage:
-    """A PPO stage, anchored to demonstrations (a behaviour-cloning step after every update)."""
+    """A PPO stage: by default anchored to demonstrations (a behaviour-cloning step after every update);
+    the learned recipe's starts from scratch with no demonstrations (``bc_steps`` unused)."""
 
     steps: int
     learning_rate: float = 3e-5
     log_std_init: float = -2.5
     """Exploration std exp(-2.5) = 0.08 raw action units, frozen."""
-    target_kl: float = 0.01
+    freeze_log_std: bool = True
+    """Keep the exploration std at `log_std_init` (False: PPO learns it)."""
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    target_kl: float | None = 0.01
     n_epochs: int = 5
     n_steps: int = 128
     """Steps per env per update: 2,048 per rollout with the task's 16 envs."""
@@ -147,10 +152,15 @@ class Recipe:
     refined: PPOStage = field(default_factory=lambda: PPOStage(steps=1_250_000, critic_warmup_steps=0))
     select: SelectStage = field(default_factory=SelectStage)
     evaluate: EvaluateStage = field(default_factory=EvaluateStage)
+    learned: PPOStage | None = None
+    """A recipe that learns from scratch: this one PPO stage, with no demonstrations, no clone and no
+    hand-made controller, replaces the clone, anchored, self_demos and refined stages (then unused)."""
 
     @property
     def env_steps(self) -> int:
         """Environment steps that learning simulates: demonstrations and PPO, every stage."""
+        if self.learned is not None:
+            return self.learned.steps
         return self.clone.samples + self.anchored.steps + self.self_demos.samples + self.refined.steps
 
 
@@ -159,6 +169,15 @@ def _smoke_ppo(critic_warmup_steps: int) -> PPOStage:
                     bc_steps=1, checkpoint_every=256, eval_every=256)  # fmt: skip
 
 
+LEARNED_PPO = PPOStage(
+    steps=3_000_000, learning_rate=3e-4, log_std_init=-0.5, freeze_log_std=False, gamma=0.999, gae_lambda=0.98,
+    target_kl=None, n_epochs=5, n_steps=128, batch_size=256, critic_warmup_steps=0, bc_steps=0,
+    checkpoint_every=250_000, eval_every=100_000, freeze_obs_norm=False,
+)  # fmt: skip
+"""The learned recipe's PPO: from scratch, through the gait generator. gamma 0.999 (a 50 s horizon at 20 Hz,
+where the body needs 10-15 s to reach speed) and lambda 0.98, as the RL Zoo's Swimmer; the exploration std
+starts at exp(-0.5) = 0.6 of the actions' range and is learned."""
+
 RECIPES = {
     "default": Recipe(
         "default",
@@ -166,6 +185,12 @@ RECIPES = {
         clone=CloneStage(teacher_gait="paced", epochs=30, teacher_spatial_freq=0.55),
         anchored=PPOStage(steps=1_000_000),
         refined=PPOStage(steps=500_000, critic_warmup_steps=0),
+        select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
+    ),
+    "learned": Recipe(
+        "learned",
+        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1),
+        learned=LEARNED_PPO,
         select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
     ),
     "smoke": Recipe(
@@ -188,8 +213,18 @@ RECIPES = {
         ),  # fmt: skip
     ),
 }
+RECIPES["learned-smoke"] = Recipe(
+    "learned-smoke",
+    task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1, max_episode_steps=100, n_envs=1,
+                      workers=1),
+    learned=_smoke_ppo(critic_warmup_steps=0),
+    select=RECIPES["smoke"].select,
+    evaluate=RECIPES["smoke"].evaluate,
+)  # fmt: skip
 """``default``: the shipped policy's (1.75M env steps): a behaviour clone of the paced gait-equation
 teacher with its wave at 0.55 rad, the speed-loop interface (58 inputs, the rollouts feeding back the
 policy's mean action), anchored PPO stages of 1.0M and 0.5M steps, and a selection that holds a standing
-target on 20 validation tracks. ``smoke``: the same pipeline on a few thousand steps, to check that it runs
-end to end (tests, a new machine); its policy does not track."""
+target on 20 validation tracks. ``learned``: PPO from scratch through the gait generator (the gait
+interface, 53 inputs and 2 actions; 3M env steps), no demonstrations, no clone, no hand-made controller,
+with the same selection. ``smoke`` and ``learned-smoke``: the two pipelines on a few thousand steps, to
+check that they run end to end (tests, a new machine); their policies do not track."""

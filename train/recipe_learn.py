@@ -1,5 +1,5 @@
 """The recipe's learning stages: demonstrations and the clone (``clone``, ``self_demos``), and PPO
-(``anchored``, ``refined``). Each returns its stage record: ``outputs``, ``env_steps`` and ``result``."""
+(``anchored``, ``refined``, or ``learned`` from scratch). Each returns its stage record: ``outputs``, ``env_steps`` and ``result``."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         run_dir=str(run_dir), total_steps=stage.steps, seed=seed, n_envs=t.n_envs, workers=t.workers,
         n_steps=stage.n_steps,
         batch_size=stage.batch_size, n_epochs=stage.n_epochs, learning_rate=stage.learning_rate,
-        critic_warmup_steps=stage.critic_warmup_steps, bc_steps=stage.bc_steps, freeze_log_std=True,
+        critic_warmup_steps=stage.critic_warmup_steps, bc_steps=stage.bc_steps,
+        freeze_log_std=stage.freeze_log_std, gamma=stage.gamma, gae_lambda=stage.gae_lambda,
         target_kl=stage.target_kl, log_std_init=stage.log_std_init, max_episode_steps=t.max_episode_steps,
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, pace=t.pace, target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, head_speed=t.head_speed,
@@ -53,13 +54,13 @@ def demonstrations(recipe: Recipe, out: Path, seed: int, samples: int, noise: fl
 
 def ppo(recipe: Recipe, stage: PPOStage, out: Path, seed: int, start_steps: int = 0, **start) -> dict:
     """A PPO stage into `out`; `start` is ``init_policy=`` or ``resume=`` (at `start_steps`) plus
-    ``bc_demonstrations=``. An interrupted earlier attempt is resumed from its last checkpoint."""
+    ``bc_demonstrations=``, or nothing (from scratch). An interrupted earlier attempt is resumed from its last checkpoint."""
     from snaketrack.train.ppo import train
 
     end = start_steps + stage.steps
     last = latest_checkpoint(out)
     if last is not None and last[1] > start_steps:
-        start = {"resume": str(last[0]), "bc_demonstrations": start["bc_demonstrations"]}
+        start = {"resume": str(last[0]), "bc_demonstrations": start.get("bc_demonstrations")}
         cfg = train_config(recipe, replace(stage, steps=end - last[1]), out, seed, **start)
     else:  # a first attempt; one that failed before its first checkpoint is started again
         cfg = train_config(recipe, stage, out, seed, overwrite="resume" not in start, **start)

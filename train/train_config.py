@@ -86,10 +86,12 @@ class TrainConfig:
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
-    interface: Literal["paper", "speed-loop"] = "paper"
-    """What the policy observes (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs; or
-    "speed-loop", the shipped policy's 58: those, its previous command and the paced speed loop's memory,
-    with a deadband on its joint targets. The exported file says which, and deploy supplies it."""
+    interface: Literal["paper", "speed-loop", "gait"] = "paper"
+    """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
+    and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
+    memory, with a deadband on its joint targets; or "gait", 53 inputs: the 49, the gait's phase and its
+    previous level and bias, and 2 actions that drive the gait generator. The exported file says which, and
+    deploy supplies it."""
     command_memory: Literal["executed", "mean"] = "executed"
     """With an interface that observes the previous command, what that input holds in PPO's rollouts:
     "executed" (the sampled action the env was stepped with, exploration noise included) or "mean" (the
@@ -297,6 +299,11 @@ def check_config(cfg: TrainConfig) -> None:
         if cfg.overwrite and path.resolve().is_relative_to(run_dir.resolve()):
             raise UsageError(f"{option} {value!r} lies in --run-dir, which --overwrite would clear")
     interface = policy_interface(cfg)
+    if interface.gait is not None:
+        for option in ("--bc-demonstrations", "--init-onnx"):
+            if files[option]:
+                raise UsageError(f"{option} gives joint-target actions; a --interface gait policy acts through "
+                                 "the gait generator and trains from scratch (or --resume / --init-policy)")  # fmt: skip
     for option in ("--resume", "--init-policy"):
         if files[option]:
             _check_checkpoint(option, Path(files[option]), interface)

@@ -164,6 +164,30 @@ def test_a_policy_that_observes_the_loop_integral_is_given_the_loop_run_on_each_
     assert obs[-1, -1] > 0.01  # the target drew away from the random policy: the memory built up
 
 
+def test_a_gait_policy_runs_its_gait_with_the_phase_and_command_it_keeps(tmp_path):
+    from testkit import make_gait_policy_file
+
+    from snaketrack.interface import GAIT_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
+
+    path = make_gait_policy_file(tmp_path / "gait.onnx", seed=2)
+    args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)
+    summary, code = build_and_run(args)
+    assert code == 0 and summary["interface_hash"] == I.hash
+    assert summary["obs_names"][-4:] == ["gait_phase_1", "gait_phase_2", "gait_command_1", "gait_command_2"]
+    _, cols, _, _ = read_recording(args.recording)
+    obs = cols["/policy/obs"][cols["/loop/phase"][:, 0] == 1]
+    assert obs.shape == (60, 53)
+    # the phase starts at 0 with the run and moves on omega x 0.05 s a tick
+    phase = np.arange(len(obs)) * I.gait.omega * I.control_period_s
+    np.testing.assert_allclose(obs[:, 49], np.sin(phase), atol=1e-5)
+    np.testing.assert_allclose(obs[:, 50], np.cos(phase), atol=1e-5)
+    # the level starts still and moves at most 2 x 0.5 x 0.05 a tick; the bias stays in [-1, 1]
+    level, bias = obs[:, 51], obs[:, 52]
+    assert level[0] == -1.0 and bias[0] == 0.0
+    assert np.abs(np.diff(level)).max() <= 0.05 + 1e-6 and np.abs(bias).max() <= 1.0
+    assert np.abs(np.diff(level)).max() > 0.0  # the random policy moved the level
+
+
 @pytest.mark.parametrize("register", ["PMAX", "VMAX", "TMAX"])
 def test_a_scaling_register_changed_mid_run_stops_within_three_ticks(tmp_path, register):
     # A Damiao PMAX/VMAX/TMAX changed after the start-up check mis-scales every command and reply alike;

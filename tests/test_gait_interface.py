@@ -1,0 +1,182 @@
+"""The gait interface (``GAIT_INTERFACE``, 53 observations, 2 actions): the gait generator's numbers, its
+runner state in the env and in the ONNX runner alike, the exported graph that holds the generator, and the
+refusals of what such a policy cannot be given."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from testkit import make_policy_file
+
+from snaketrack.controller import Sensed
+from snaketrack.interface import (
+    GAIT_INTERFACE,
+    INTERFACES,
+    PAPER_INTERFACE,
+    SPEED_LOOP_INTERFACE,
+    SUPPORTED_INTERFACES,
+    GaitGenerator,
+    GaitRunner,
+    PolicyInterface,
+)
+from snaketrack.policy_file import PolicyFileError
+
+I = GAIT_INTERFACE  # noqa: E741 - the interface, as elsewhere
+G = I.gait
+DT = I.control_period_s
+
+# -- layout and hash --------------------------------------------------------------------------------------
+
+
+def test_the_layout_adds_the_phase_and_the_gait_command_after_the_row():
+    assert [f.name for f in I.fields][-2:] == ["gait_phase", "gait_command"]
+    assert I.obs_size == 53 and I.action_size == 2 and PAPER_INTERFACE.action_size == 8
+    assert I.obs_slice("gait_phase") == slice(49, 51) and I.obs_slice("gait_command") == slice(51, 53)
+    assert I.obs_slice("target_row") == PAPER_INTERFACE.obs_slice("target_row")
+    assert INTERFACES["gait"] is I and SUPPORTED_INTERFACES[I.hash] is I
+    # the other two keep their hashes; the gait's constants are part of this one's
+    assert PAPER_INTERFACE.hash == "a98a7788d53a0970" and SPEED_LOOP_INTERFACE.hash == "6bbe40dfae66ed29"
+    assert "gait" not in PAPER_INTERFACE.to_dict() and I.to_dict()["gait"]["omega"] == G.omega
+    assert PolicyInterface(gait=GaitGenerator(omega=4.0)).hash != I.hash
+
+
+def test_a_gait_interface_takes_no_previous_command_or_deadband_and_no_stateless_mapping():
+    with pytest.raises(ValueError, match="carries its own memory"):
+        PolicyInterface(gait=GaitGenerator(), previous_command=True)
+    with pytest.raises(ValueError, match="carries its own memory"):
+        PolicyInterface(gait=GaitGenerator(), wave_deadband_rad=0.04)
+    with pytest.raises(ValueError, match="GaitRunner"):
+        I.action_to_joint_targets(np.zeros(2))
+    with pytest.raises(ValueError, match="drives no gait"):
+        GaitRunner(PAPER_INTERFACE)
+
+
+# -- the generator's numbers ------------------------------------------------------------------------------
+
+
+def test_the_level_integrates_the_rate_action_and_is_clipped():
+    # 2 x 0.5 x 0.05 = 0.05 of level per tick at u_rate = 1: 40 ticks from still to full
+    level = -1.0
+    for _ in range(20):
+        level, _ = G.command(level, [1.0, 0.0], DT)
+    assert level == pytest.approx(0.0)
+    for _ in range(30):
+        level, _ = G.command(level, [3.0, 0.0], DT)  # clipped to 1 per tick, then to the level's range
+    assert level == 1.0
+    assert G.command(0.3, [0.0, -7.0], DT) == (0.3, -1.0)
+
+
+def test_the_joint_targets_are_the_gait_equation():
+    n, lim = I.num_joints, I.joint_limit_rad
+    # still: the bias alone, a bent body
+    np.testing.assert_allclose(G.joint_targets(1.3, -1.0, 0.4, n, lim), np.full(n, 0.2))
+    # full level: envelope (m+1)/8 x + y times 0.7 sin(phi - 0.55 m)
+    m = np.arange(n)
+    want = ((m + 1) / 8 * -0.2274 + 1.0) * 0.7 * np.sin(0.9 - 0.55 * m)
+    np.testing.assert_allclose(G.joint_targets(0.9, 1.0, 0.0, n, lim), want)
+    assert np.abs(G.joint_targets(0.9, 1.0, 1.0, n, lim)).max() <= lim
+
+
+def test_the_runner_starts_still_and_moves_its_phase_on_by_omega_each_tick():
+    r = GaitRunner(I)
+    parts = r.observation_parts()
+    np.testing.assert_array_equal(parts["gait_phase"], [0.0, 1.0])
+    np.testing.assert_array_equal(parts["gait_command"], [-1.0, 0.0])
+    targets = r.act([1.0, 0.5])
+    np.testing.assert_allclose(targets, G.joint_targets(0.0, -0.95, 0.5, 8, I.joint_limit_rad))
+    for _ in range(10):
+        r.advance()
+    assert r.phase == pytest.approx((10 * 4.268 * 0.05) % (2 * math.pi))
+    r.reset()
+    assert (r.phase, r.level, r.bias) == (0.0, -1.0, 0.0)
+
+
+def test_the_env_steps_through_the_runner_and_observes_its_state():
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+
+    env = SnakeTrackingEnv(EnvConfig(interface=I, max_steps=20, track_seed=5))
+    assert env.action_space.shape == (2,) and env.observation_space.shape == (53,)
+    obs, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(obs[49:53], [0.0, 1.0, -1.0, 0.0])
+    for k in range(1, 6):
+        obs, *_ = env.step(np.array([1.0, -0.2], np.float32))
+        phase = k * G.omega * DT
+        np.testing.assert_allclose(obs[49:51], [math.sin(phase), math.cos(phase)], atol=1e-6)
+        np.testing.assert_allclose(obs[51:53], [-1.0 + 0.05 * k, -0.2], atol=1e-6)
+    env.reset(seed=6)
+    assert env._gait.level == -1.0 and env._gait.phase == 0.0
+
+
+# -- the exported file -------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gait_run(tmp_path_factory):
+    """A 256-step gait run (its model, vecnormalize and config) and its exported file."""
+    import io
+
+    from snaketrack.train.export import export_onnx
+    from snaketrack.train.ppo import train
+    from snaketrack.train.train_config import TrainConfig
+
+    run = tmp_path_factory.mktemp("gait_run")
+    train(TrainConfig(run_dir=str(run), interface="gait", total_steps=256, n_envs=2, workers=1, n_steps=128,
+                      max_episode_steps=60, eval_every=10_000, final_eval_seeds=(), progress_bar=False),
+          progress_stream=io.StringIO())  # fmt: skip
+    return run, export_onnx(run / "model.zip", run / "policy.onnx")
+
+
+def test_the_onnx_runner_and_the_env_agree_along_a_rollout(gait_run):
+    """The file run by the ONNX runner, fed what the env senses, makes the observation the env makes and the
+    joint targets the env's runner makes from the model's own action, tick after tick."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    from snaketrack.onnx_policy import OnnxPolicyController
+    from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
+
+    run, path = gait_run
+    model = PPO.load(str(run / "model.zip"), device="cpu")
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        norm = pickle.load(f)
+    policy = OnnxPolicyController(path)
+    assert policy.interface is I and policy.gait is not None
+    env = SnakeTrackingEnv(EnvConfig(interface=I, max_steps=80, track_seed=3, head_speed="kinematic"))
+    obs, _ = env.reset(seed=3)
+    policy.reset()
+    moved = 0.0
+    for k in range(80):
+        sensed = Sensed(k * DT, obs[0:8].astype(np.float64), obs[8:16].astype(np.float64), float(obs[16]),
+                        None, env.last_mask)  # fmt: skip
+        targets = policy.act(sensed)
+        np.testing.assert_allclose(policy.last_obs, obs, atol=1e-5)
+        action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+        expected = GaitRunner(I)
+        expected.phase, expected.level, expected.bias = env._gait.phase, env._gait.level, env._gait.bias
+        np.testing.assert_allclose(targets, expected.act(action), atol=1e-5)
+        moved = max(moved, float(np.ptp(targets)))
+        obs, *_ = env.step(action)
+    assert moved > 0.0  # not a still body all the way: the comparison saw the wave
+
+
+def test_a_gait_file_without_its_gait_output_is_refused(tmp_path):
+    from snaketrack.onnx_policy import OnnxPolicyController
+
+    path = make_policy_file(tmp_path / "p.onnx", interface=I)  # one output, actions
+    with pytest.raises(PolicyFileError, match="gait_command"):
+        OnnxPolicyController(path)
+
+
+def test_training_a_gait_policy_refuses_demonstrations_and_onnx_starts(tmp_path):
+    from snaketrack.train.train_config import TrainConfig, check_config
+    from snaketrack.usage import UsageError
+
+    demo = tmp_path / "demo.npz"
+    np.savez(demo, obs=np.zeros((2, 53)), actions=np.zeros((2, 2)))
+    onnx_file = make_policy_file(tmp_path / "p.onnx")
+    for option in ({"bc_demonstrations": str(demo)}, {"init_onnx": str(onnx_file)}):
+        with pytest.raises(UsageError, match="gait generator"):
+            check_config(TrainConfig(run_dir=str(tmp_path / "run"), interface="gait", **option))
