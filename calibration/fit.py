@@ -52,7 +52,9 @@ from snaketrack.calibration.errors import BelowBar, FitError, Inseparable
 from snaketrack.calibration.labels import Label
 from snaketrack.calibration.lut_fit import LutSettings, fit_lut
 from snaketrack.calibration.regions import (
+    DiscSettings,
     GrowSettings,
+    ball_disc,
     convex_fill,
     fill_holes,
     grow_from_point,
@@ -85,6 +87,9 @@ class FitSettings:
     """The colour table's fit, tried when the box misses the bar."""
     grow: GrowSettings = GrowSettings()
     """Growing the ball's region from a point label."""
+    disc: DiscSettings | None = DiscSettings()
+    """Fitting the ball's disc to the edge of the region grown from a point or box label (None: the
+    grown region as it is)."""
     folds: int = 4
     """Most groups of frames held back in turn for the cross-validation (fewer with fewer frames; none
     with one frame)."""
@@ -120,6 +125,11 @@ class TargetDetection:
     """The user's label, when there is one."""
     ambiguous: str = ""
     """Without a label: why the detection cannot be trusted (a second blob nearly as ball-like), else ""."""
+    fit_inner: np.ndarray | None = None
+    """Inner pixels the classifier is fitted to when they are not `inner` (from a point or box: those of
+    the grown region, while the figures are measured on the ball's fitted disc); None: `inner`."""
+    fit_background: np.ndarray | None = None
+    """Background the classifier is fitted to when it is not `background`; None: `background`."""
 
 
 @dataclass(frozen=True)
@@ -290,15 +300,20 @@ def detect_from_label(
         return _detection(label.mask, settings, source="mask", label=label)
     hsv = hsv_of(frame_bgr)
     if label.point is not None:
-        region = grow_from_point(hsv, label.point, None, settings.grow)
+        point, within = label.point, None
     else:
         x, y, w, h = label.box
-        region = grow_from_point(
-            hsv, (x + w / 2, y + h / 2), _roi_mask(hsv.shape[:2], label.box), settings.grow
-        )
+        point, within = (x + w / 2, y + h / 2), _roi_mask(hsv.shape[:2], label.box)
+    region = grow_from_point(hsv, point, within, settings.grow)
     if region is None or region.sum() < settings.min_target_area_px:
         return None
-    return _detection(region, settings, source=label.kind, label=label)
+    grown = _detection(region, settings, source=label.kind, label=label)
+    if settings.disc is not None:
+        disc = ball_disc(frame_bgr, region, point, within, settings.disc)
+        if disc is not None and disc.sum() >= settings.min_target_area_px:
+            return _detection(disc, settings, source=label.kind, label=label, fit_inner=grown.inner,
+                              fit_background=grown.background)  # fmt: skip
+    return grown
 
 
 def frame_separation(
@@ -339,10 +354,15 @@ def _names(names: Sequence[str] | None, count: int) -> list[str]:
 
 def _pixels(hsvs, detections, frames: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     """Pooled inner (or, when every target is too small for inner pixels, target) and background pixels."""
-    inner = [hsvs[i][detections[i].inner] for i in frames]
+
+    def fitted(d, name):
+        own = getattr(d, f"fit_{name}")
+        return getattr(d, name) if own is None else own
+
+    inner = [hsvs[i][fitted(detections[i], "inner")] for i in frames]
     if sum(len(p) for p in inner) == 0:
         inner = [hsvs[i][detections[i].target] for i in frames]
-    background = np.concatenate([hsvs[i][detections[i].background] for i in frames])
+    background = np.concatenate([hsvs[i][fitted(detections[i], "background")] for i in frames])
     return np.concatenate(inner), background
 
 

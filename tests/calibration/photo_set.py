@@ -89,11 +89,23 @@ def point_label(f: Frame) -> Label:
     )
 
 
+def box_label(f: Frame, margin: int = 4) -> Label:
+    """The true mask's bounding box widened by `margin` pixels each side (inside the frame), as a user
+    drags a box around the ball."""
+    ys, xs = np.nonzero(f.mask)
+    h, w = f.mask.shape
+    x0, y0 = max(int(xs.min()) - margin, 0), max(int(ys.min()) - margin, 0)
+    x1, y1 = min(int(xs.max()) + margin + 1, w), min(int(ys.max()) + margin + 1, h)
+    return Label(f"{f.name} box", box=(x0, y0, x1 - x0, y1 - y0))
+
+
 def labels_for(mode: str, frames) -> list[Label | None] | None:
     if mode == "masks":
         return [Label(f"{f.name} mask", mask=f.mask) for f in frames]
     if mode == "points":
         return [point_label(f) for f in frames]
+    if mode == "boxes":
+        return [box_label(f) for f in frames]
     return None
 
 

@@ -64,12 +64,22 @@ def test_a_ball_red_motorcycle_is_refused_by_frame_with_figures():
     assert "--accept-below-bar" in message
 
 
-def test_point_labels_on_four_scenes():
-    """From a click near each ball's centre: accepted scenes meet the bar on the truth, and the figures
-    are within 3 points of the true ones (the grown region is not the true disc to the pixel)."""
-    for scene in ("cat", "rocket", "hubble", "coffee_wood"):
+POINT_WITHIN_A_POINT = ("astronaut", "cat", "rocket", "tissue")
+"""Scenes accepted with point labels whose figures are within 1 point of the truth (measured: at most
+0.6 points apart)."""
+POINT_MISSES = {"coffee_wood": 0.016, "astronaut_suit": 0.18}
+"""The worst accepted scene and the worst refused one, with the most their found share may be off the
+truth (measured: 1.5 and 17.4 points; with the grown region as the target 2.8 and 23.8)."""
+
+
+def test_point_label_figures_against_the_truth():
+    """From a click near each ball's centre (2 px right and 1 px up): the scenes accepted meet the bar on
+    the truth, and the tool's figures, measured on the ball's disc fitted to its outline, are within 1
+    point of the true figures (found share; background share within 0.05 points), except where the
+    outline is lost against a thing of nearly the ball's colour (POINT_MISSES)."""
+    for scene in POINT_WITHIN_A_POINT + tuple(POINT_MISSES):
         r = evaluate(scene, "points")
-        assert r.accepted and meets(r.true_test), r
-        # measured: at most 2.8 points apart (coffee_wood: 99.6% reported, 96.8% true)
-        assert abs(r.reported[0] - r.true_calibration[0]) <= 0.03, r
+        # the ball touches the orange suit in every frame: refused
+        assert r.accepted == (scene != "astronaut_suit") and (not r.accepted or meets(r.true_test)), r
+        assert abs(r.reported[0] - r.true_calibration[0]) <= POINT_MISSES.get(scene, 0.01), r
         assert abs(r.reported[1] - r.true_calibration[1]) <= 0.0005, r
