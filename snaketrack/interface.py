@@ -89,17 +89,16 @@ class CameraGrid:
 class GaitGenerator:
     """The serpenoid gait a gait-interface policy drives, instead of setting 8 joint targets itself.
 
-    The policy's action is 2 values in [-1, 1]: ``u_rate`` moves the gait's amplitude *level* l (in [-1, 1],
-    -1 a still body, +1 :attr:`amplitude_max`) by up to :attr:`amplitude_rate` of its range per second, and
-    ``u_bias`` sets the steering bias C = :attr:`bias_max` * u_bias (rad). The joint targets are the gait
+    The policy's action is 2 values in [-1, 1]: ``u_level`` sets the gait's amplitude *level* l (in [-1, 1],
+    -1 a still body, +1 :attr:`amplitude_max`), or with an :attr:`amplitude_rate` moves it by up to that share
+    of its range per second, and ``u_bias`` sets the steering bias C = :attr:`bias_max` * u_bias (rad). The joint targets are the gait
     equation
 
         alpha_m = (m / M x + y) A sin(phi - lambda m) + C,    A = amplitude_max (l + 1) / 2,    m = 0..M-1
 
-    clipped to the joint limit, with a phase phi that advances by :attr:`omega` every second. The level is an
-    integrator in the action: a policy that outputs a steady rate law holds any pace with no steady-state
-    distance error, which a policy setting the amplitude directly cannot (it would need the error to hold the
-    amplitude up). No tracking gain is in here: how fast, where and when to move is the policy's.
+    clipped to the joint limit, with a phase phi that advances by :attr:`omega` every second. With a rate the
+    level is an integrator in the action: a steady rate law holds any pace with no steady-state distance
+    error. No tracking gain is in here: how fast, where and when to move is the policy's.
 
     The runner state (phase, level and bias) is :class:`GaitRunner`'s, used alike by the training env, the
     ONNX runner and the deploy loop; the exported graph computes the joint targets from the observation's
@@ -110,12 +109,15 @@ class GaitGenerator:
     """Temporal frequency of the wave (rad/s): the paced gait's."""
     spatial_freq: float = 0.55
     """lambda: phase lag between neighbouring joints (rad)."""
-    amplitude_max: float = 0.7
-    """A at level +1 (rad)."""
+    amplitude_max: float = 0.5
+    """A at level +1 (rad). The gait's speed rises steeply with its amplitude (straight line, 4.27 rad/s:
+    0.28 rad 0.18 m/s, 0.42 rad 0.58 m/s, 0.56 rad 1.7 m/s), so a range much past what the fastest target
+    needs spends the action's resolution, and its exploration, on speeds no run asks for."""
     bias_max: float = 0.5
     """|C| at u_bias = +-1 (rad)."""
-    amplitude_rate: float = 0.5
-    """Share of the level's range (2) crossed per second at u_rate = +-1: 2 s from still to full amplitude."""
+    amplitude_rate: float = 0.0
+    """Share of the level's range (2) crossed per second at u_level = +-1 (0.5: 2 s from still to full
+    amplitude); 0: u_level is the level itself."""
     shape_x: float = -0.2274
     """x: amplitude growth along the body (the gait equation's envelope, the tuned baseline's)."""
     shape_y: float = 1.0
@@ -129,11 +131,13 @@ class GaitGenerator:
         return (m + 1) / num_joints * self.shape_x + self.shape_y
 
     def command(self, level_prev: float, action, dt: float) -> tuple[float, float]:
-        """(level, bias), each in [-1, 1], after `action` (u_rate, u_bias; each clipped to [-1, 1]) over one
+        """(level, bias), each in [-1, 1], after `action` (u_level, u_bias; each clipped to [-1, 1]) over one
         control period `dt` (s) from level `level_prev`."""
-        u_rate = min(max(float(action[0]), -1.0), 1.0)
+        u_level = min(max(float(action[0]), -1.0), 1.0)
         u_bias = min(max(float(action[1]), -1.0), 1.0)
-        level = min(max(level_prev + 2.0 * self.amplitude_rate * dt * u_rate, -1.0), 1.0)
+        if self.amplitude_rate == 0:
+            return u_level, u_bias
+        level = min(max(level_prev + 2.0 * self.amplitude_rate * dt * u_level, -1.0), 1.0)
         return level, u_bias
 
     def joint_targets(self, phase: float, level: float, bias: float, num_joints: int, limit_rad: float):
@@ -174,6 +178,11 @@ class PolicyInterface:
     """Which paced speed loop the ``loop_integral`` input runs: 2, the loop with a rate term, whose gains
     a test pins (loop 1 is retired). Written to :meth:`to_dict` only when not 1, so the hash holds the
     loop's number; a retuned loop is a new number."""
+    row_average_s: float = 0.0
+    """Also observe an exponential average of the target row with this time constant (s), after the row's other
+    followers (:class:`RowAverage`): the per-tick row of a real camera flickers (missed pixels, blur, false
+    blobs), and its average says how far the ball is better than one tick's row. Left out of :meth:`to_dict`
+    when 0."""
     gait: GaitGenerator | None = None
     """The policy drives this gait generator (2 actions) instead of setting the joint targets itself, and
     observes the gait's phase and its previous level and bias after the row (:class:`GaitRunner`). Left out
@@ -196,6 +205,8 @@ class PolicyInterface:
             )
         if self.speed_loop != 1 and not self.loop_integral:
             raise ValueError("a speed loop is named only together with the loop integral")
+        if self.row_average_s < 0:
+            raise ValueError(f"row_average_s must be >= 0 s, got {self.row_average_s!r}")
         if self.gait is not None and (self.previous_command or self.wave_deadband_rad > 0):
             raise ValueError(
                 "a gait interface carries its own memory; it takes no previous command or deadband"
@@ -221,6 +232,18 @@ class PolicyInterface:
             + (
                 (ObservationField("loop_integral", 1, "rad", LOOP_INPUT_DESCRIPTION),)
                 if self.loop_integral
+                else ()
+            )
+            + (
+                (
+                    ObservationField(
+                        "row_average",
+                        self.camera.width,
+                        "1",
+                        f"the target row's exponential average, time constant {self.row_average_s} s",
+                    ),
+                )  # fmt: skip
+                if self.row_average_s > 0
                 else ()
             )
             + (
@@ -332,6 +355,8 @@ class PolicyInterface:
             del d["wave_deadband_rad"]
         if d["gait"] is None:
             del d["gait"]
+        if not d["row_average_s"]:
+            del d["row_average_s"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -359,9 +384,13 @@ SPEED_LOOP_INTERFACE = PolicyInterface(
 """The shipped policy's: the paper's 49 observations, the previous command and the paced speed loop's
 memory (58 observations), with the :data:`WAVE_DEADBAND_RAD` on its joint targets."""
 
-GAIT_INTERFACE = PolicyInterface(gait=GaitGenerator())
-"""The learned policy's: the paper's 49 observations, the gait's phase (sin, cos) and its previous level and
-bias (53 observations); 2 actions, the level's rate and the steering bias, through :class:`GaitGenerator`."""
+ROW_AVERAGE_S = 0.5
+"""The learned policy's row average time constant (s): 10 ticks, about a 4.5x smaller flicker on a still row."""
+
+GAIT_INTERFACE = PolicyInterface(gait=GaitGenerator(), row_average_s=ROW_AVERAGE_S)
+"""The learned policy's: the paper's 49 observations, the row's average, the gait's phase (sin, cos) and its
+previous level and bias (85 observations); 2 actions, the gait's amplitude level and its steering bias,
+through :class:`GaitGenerator`."""
 
 INTERFACES: dict[str, PolicyInterface] = {
     "paper": PAPER_INTERFACE,
@@ -444,3 +473,29 @@ class GaitRunner:
     def advance(self) -> None:
         """Move the phase on by one control period."""
         self.phase = (self.phase + self.gait.omega * self.dt) % (2.0 * math.pi)
+
+
+class RowAverage:
+    """The runner state of a :attr:`PolicyInterface.row_average_s` input: the target row's exponential
+    average, a = a + (1 - exp(-dt / tau)) (row - a), started at the first row after :meth:`reset`. The env, the
+    ONNX runner and the deploy loop each call :meth:`update` once a tick with the row the policy sees."""
+
+    def __init__(self, interface: PolicyInterface):
+        if interface.row_average_s <= 0:
+            raise ValueError(f"interface {interface.hash} observes no row average")
+        self.alpha = 1.0 - math.exp(-interface.control_period_s / interface.row_average_s)
+        self.value = None
+        """The latest average, float32 (camera width,), None before the first row."""
+
+    def reset(self) -> None:
+        self.value = None
+
+    def update(self, row):
+        """The average after this tick's `row` (coverage, (camera width,)), float32."""
+        import numpy as np
+
+        row = np.asarray(row, np.float32).reshape(-1)
+        self.value = (
+            row.copy() if self.value is None else self.value + np.float32(self.alpha) * (row - self.value)
+        )
+        return self.value

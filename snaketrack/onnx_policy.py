@@ -6,7 +6,8 @@ builds the observation with that interface's
 :meth:`~snaketrack.interface.PolicyInterface.pack_observation` from a :class:`~snaketrack.controller.Sensed`
 bundle: joint angles and velocities from servo feedback, the head speed, the previous command when the
 interface has it, and the target row ``coverage_row(sensed.mask(colour_model))`` (the camera frame through the
-calibrated classifier), and for a gait-interface file the gait's phase, level and bias
+calibrated classifier), the row's average when the interface observes it, and for a gait-interface file the
+gait's phase, level and bias
 (:class:`~snaketrack.interface.GaitRunner`, fed back from the graph's ``gait_command`` output). The graph's
 output is already in joint radians (normalisation, clipping and scaling, or the gait generator, are inside
 the graph), so it is returned as is. The evaluation (``snaketrack eval --policy``)
@@ -23,7 +24,7 @@ import numpy as np
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
 from snaketrack.controller import PacedLoopIntegral, Sensed
-from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, GaitRunner, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, GaitRunner, PolicyInterface, RowAverage
 from snaketrack.policy_file import (
     GAIT_OUTPUT_NAME,
     INPUT_NAME,
@@ -98,6 +99,8 @@ class OnnxPolicyController:
         self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
         self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
         self.gait = GaitRunner(interface) if interface.gait is not None else None
+        self.row_average = RowAverage(interface) if interface.row_average_s > 0 else None
+        """The row average's runner state of a file that observes it, else None."""
         """The gait generator's runner state (phase, level, bias) of a gait-interface file, else None."""
 
     def _check_signature(self) -> None:
@@ -137,13 +140,15 @@ class OnnxPolicyController:
             )
 
     def reset(self) -> None:
-        """Forget the previous command, the loop integral and the gait's state (the exported MLP itself has
+        """Forget the previous command, the loop integral, the row average and the gait's state (the exported MLP itself has
         no state)."""
         self._previous_command[:] = 0.0
         if self._loop_integral is not None:
             self._loop_integral.reset()
         if self.gait is not None:
             self.gait.reset()
+        if self.row_average is not None:
+            self.row_average.reset()
 
     @property
     def loop_integral(self) -> float:
@@ -175,6 +180,8 @@ class OnnxPolicyController:
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(row)
+        if self.row_average is not None:
+            parts["row_average"] = self.row_average.update(row)
         if self.gait is not None:
             parts.update(self.gait.observation_parts())
         return self.interface.pack_observation(parts)

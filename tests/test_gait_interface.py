@@ -1,5 +1,5 @@
-"""The gait interface (``GAIT_INTERFACE``, 53 observations, 2 actions): the gait generator's numbers, its
-runner state in the env and in the ONNX runner alike, the exported graph that holds the generator, and the
+"""The gait interface (``GAIT_INTERFACE``, 85 observations, 2 actions): the gait generator's numbers, its
+runner state (phase, level, bias, the row's average) in the env and in the ONNX runner alike, the exported graph that holds the generator, and the
 refusals of what such a policy cannot be given."""
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from snaketrack.interface import (
     GaitGenerator,
     GaitRunner,
     PolicyInterface,
+    RowAverage,
 )
 from snaketrack.policy_file import PolicyFileError
 
@@ -30,10 +31,15 @@ DT = I.control_period_s
 # -- layout and hash --------------------------------------------------------------------------------------
 
 
-def test_the_layout_adds_the_phase_and_the_gait_command_after_the_row():
-    assert [f.name for f in I.fields][-2:] == ["gait_phase", "gait_command"]
-    assert I.obs_size == 53 and I.action_size == 2 and PAPER_INTERFACE.action_size == 8
-    assert I.obs_slice("gait_phase") == slice(49, 51) and I.obs_slice("gait_command") == slice(51, 53)
+PHASE, COMMAND, AVERAGE = (I.obs_slice(n) for n in ("gait_phase", "gait_command", "row_average"))
+ROW = I.obs_slice("target_row")
+
+
+def test_the_layout_adds_the_row_average_the_phase_and_the_gait_command_after_the_row():
+    assert [f.name for f in I.fields][-3:] == ["row_average", "gait_phase", "gait_command"]
+    assert I.obs_size == 85 and I.action_size == 2 and PAPER_INTERFACE.action_size == 8
+    assert AVERAGE == slice(49, 81) and PHASE == slice(81, 83) and COMMAND == slice(83, 85)
+    assert I.row_average_s == 0.5 and G.amplitude_rate == 0.0
     assert I.obs_slice("target_row") == PAPER_INTERFACE.obs_slice("target_row")
     assert INTERFACES["gait"] is I and SUPPORTED_INTERFACES[I.hash] is I
     # the other two keep their hashes; the gait's constants are part of this one's
@@ -56,25 +62,45 @@ def test_a_gait_interface_takes_no_previous_command_or_deadband_and_no_stateless
 # -- the generator's numbers ------------------------------------------------------------------------------
 
 
-def test_the_level_integrates_the_rate_action_and_is_clipped():
-    # 2 x 0.5 x 0.05 = 0.05 of level per tick at u_rate = 1: 40 ticks from still to full
+def test_the_level_is_the_action_or_with_a_rate_integrates_it_and_both_are_clipped():
+    assert G.command(0.3, [0.25, -7.0], DT) == (0.25, -1.0)  # the level is the action itself
+    assert G.command(0.3, [4.0, 0.5], DT) == (1.0, 0.5)
+    rate = GaitGenerator(amplitude_rate=0.5)
+    # 2 x 0.5 x 0.05 = 0.05 of level per tick at u_level = 1: 40 ticks from still to full
     level = -1.0
     for _ in range(20):
-        level, _ = G.command(level, [1.0, 0.0], DT)
+        level, _ = rate.command(level, [1.0, 0.0], DT)
     assert level == pytest.approx(0.0)
     for _ in range(30):
-        level, _ = G.command(level, [3.0, 0.0], DT)  # clipped to 1 per tick, then to the level's range
+        level, _ = rate.command(level, [3.0, 0.0], DT)  # clipped to 1 per tick, then to the level's range
     assert level == 1.0
-    assert G.command(0.3, [0.0, -7.0], DT) == (0.3, -1.0)
+    assert rate.command(0.3, [0.0, -7.0], DT) == (0.3, -1.0)
+
+
+def test_the_row_average_starts_at_the_first_row_and_follows_with_its_time_constant():
+    avg = RowAverage(I)
+    alpha = 1 - math.exp(-0.05 / 0.5)
+    first = np.zeros(32, np.float32)
+    first[10] = 0.5
+    np.testing.assert_array_equal(avg.update(first), first)
+    out = avg.update(np.zeros(32))
+    assert out[10] == pytest.approx(0.5 * (1 - alpha))
+    for _ in range(9):
+        out = avg.update(np.zeros(32))
+    assert out[10] == pytest.approx(0.5 * math.exp(-1.0), rel=1e-5)  # ten ticks = one time constant
+    avg.reset()
+    assert avg.value is None
+    with pytest.raises(ValueError, match="no row average"):
+        RowAverage(PAPER_INTERFACE)
 
 
 def test_the_joint_targets_are_the_gait_equation():
     n, lim = I.num_joints, I.joint_limit_rad
     # still: the bias alone, a bent body
     np.testing.assert_allclose(G.joint_targets(1.3, -1.0, 0.4, n, lim), np.full(n, 0.2))
-    # full level: envelope (m+1)/8 x + y times 0.7 sin(phi - 0.55 m)
+    # full level: envelope (m+1)/8 x + y times 0.5 sin(phi - 0.55 m)
     m = np.arange(n)
-    want = ((m + 1) / 8 * -0.2274 + 1.0) * 0.7 * np.sin(0.9 - 0.55 * m)
+    want = ((m + 1) / 8 * -0.2274 + 1.0) * 0.5 * np.sin(0.9 - 0.55 * m)
     np.testing.assert_allclose(G.joint_targets(0.9, 1.0, 0.0, n, lim), want)
     assert np.abs(G.joint_targets(0.9, 1.0, 1.0, n, lim)).max() <= lim
 
@@ -84,8 +110,8 @@ def test_the_runner_starts_still_and_moves_its_phase_on_by_omega_each_tick():
     parts = r.observation_parts()
     np.testing.assert_array_equal(parts["gait_phase"], [0.0, 1.0])
     np.testing.assert_array_equal(parts["gait_command"], [-1.0, 0.0])
-    targets = r.act([1.0, 0.5])
-    np.testing.assert_allclose(targets, G.joint_targets(0.0, -0.95, 0.5, 8, I.joint_limit_rad))
+    targets = r.act([0.4, 0.5])
+    np.testing.assert_allclose(targets, G.joint_targets(0.0, 0.4, 0.5, 8, I.joint_limit_rad))
     for _ in range(10):
         r.advance()
     assert r.phase == pytest.approx((10 * 4.268 * 0.05) % (2 * math.pi))
@@ -97,14 +123,20 @@ def test_the_env_steps_through_the_runner_and_observes_its_state():
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
     env = SnakeTrackingEnv(EnvConfig(interface=I, max_steps=20, track_seed=5))
-    assert env.action_space.shape == (2,) and env.observation_space.shape == (53,)
+    assert env.action_space.shape == (2,) and env.observation_space.shape == (85,)
     obs, _ = env.reset(seed=5)
-    np.testing.assert_array_equal(obs[49:53], [0.0, 1.0, -1.0, 0.0])
+    np.testing.assert_array_equal(obs[PHASE], [0.0, 1.0])
+    np.testing.assert_array_equal(obs[COMMAND], [-1.0, 0.0])
+    average = RowAverage(I)
+    np.testing.assert_allclose(obs[AVERAGE], average.update(obs[ROW]))
+    assert obs[ROW].sum() > 0.3  # the ball 4 m ahead
     for k in range(1, 6):
-        obs, *_ = env.step(np.array([1.0, -0.2], np.float32))
+        level = 0.1 * k
+        obs, *_ = env.step(np.array([level, -0.2], np.float32))
         phase = k * G.omega * DT
-        np.testing.assert_allclose(obs[49:51], [math.sin(phase), math.cos(phase)], atol=1e-6)
-        np.testing.assert_allclose(obs[51:53], [-1.0 + 0.05 * k, -0.2], atol=1e-6)
+        np.testing.assert_allclose(obs[PHASE], [math.sin(phase), math.cos(phase)], atol=1e-6)
+        np.testing.assert_allclose(obs[COMMAND], [level, -0.2], atol=1e-6)
+        np.testing.assert_allclose(obs[AVERAGE], average.update(obs[ROW]), atol=1e-6)
     env.reset(seed=6)
     assert env._gait.level == -1.0 and env._gait.phase == 0.0
 
@@ -175,7 +207,7 @@ def test_training_a_gait_policy_refuses_demonstrations_and_onnx_starts(tmp_path)
     from snaketrack.usage import UsageError
 
     demo = tmp_path / "demo.npz"
-    np.savez(demo, obs=np.zeros((2, 53)), actions=np.zeros((2, 2)))
+    np.savez(demo, obs=np.zeros((2, 85)), actions=np.zeros((2, 2)))
     onnx_file = make_policy_file(tmp_path / "p.onnx")
     for option in ({"bc_demonstrations": str(demo)}, {"init_onnx": str(onnx_file)}):
         with pytest.raises(UsageError, match="gait generator"):

@@ -122,10 +122,11 @@ VALIDATION_TRACK_SEED = 10_001
 def tracking_figures(distance: np.ndarray, bearing: np.ndarray, visible: np.ndarray) -> dict:
     """One deterministic evaluation's figures from per-step arrays (N,): d (m), bearing error (rad) and
     target in view (bool). Keys: ``steps_kept`` (N), ``mean_distance_error_m`` (mean |d - d_t|, m),
-    ``distance_std_m``, ``time_in_view`` (share of steps, 0-1) and ``ate`` (equation 2)."""
+    ``mean_distance_m``, ``distance_std_m``, ``time_in_view`` (share of steps, 0-1) and ``ate`` (equation 2)."""
     d = np.asarray(distance, float)
     return {
         "steps_kept": int(d.size),
+        "mean_distance_m": float(d.mean()) if d.size else math.nan,
         "mean_distance_error_m": float(np.abs(d - TASK.desired_distance_m).mean()) if d.size else math.nan,
         "distance_std_m": float(d.std()) if d.size else math.nan,
         "time_in_view": metrics.time_in_view(visible),
@@ -140,8 +141,14 @@ def figures_score(figures: dict) -> tuple[int, float]:
 
 
 def format_figures(figures: dict, kept: str = "") -> str:
-    """'|d - 4 m| 0.28 m, in view 100%, ATE 0.0123' and then `kept` (e.g. 'kept 600/600 steps')."""
-    text = (
+    """'distance 4.12 +- 0.20 m, |d - 4 m| 0.28 m, in view 100%, ATE 0.0123' and then `kept` (e.g. 'kept
+    600/600 steps'); the distance's mean and std only when the figures hold them."""
+    spread = (
+        f"distance {figures['mean_distance_m']:.2f} +- {figures['distance_std_m']:.2f} m, "
+        if "mean_distance_m" in figures
+        else ""
+    )
+    text = spread + (
         f"|d - {TASK.desired_distance_m:g} m| {figures['mean_distance_error_m']:.2f} m, "
         f"in view {figures['time_in_view']:.0%}, ATE {figures['ate']:.4f}"
     )
@@ -379,6 +386,7 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
             fig = run_deterministic(self._env, self.model, venv.normalize_obs, VALIDATION_TRACK_SEED)
             self.logger.record("eval_deterministic/steps_kept", fig["steps_kept"])
             self.logger.record("eval_deterministic/mean_distance_error_m", fig["mean_distance_error_m"])
+            self.logger.record("eval_deterministic/mean_distance_m", fig["mean_distance_m"])
             self.logger.record("eval_deterministic/distance_std_m", fig["distance_std_m"])
             self.logger.record("eval_deterministic/time_in_view", fig["time_in_view"])
             self.logger.record("eval_deterministic/ate", fig["ate"])

@@ -9,7 +9,8 @@ mapped linearly to joint targets in [-90, 90] deg. The policy acts every 0.05 s.
 the previous action and then the paced gait's speed-loop memory, run on the observed row, follow the row,
 and the joint targets pass the interface's deadband. With :data:`snaketrack.interface.GAIT_INTERFACE` the
 action is 2 values in [-1, 1] that drive the gait generator (:class:`snaketrack.interface.GaitRunner`), and
-the observation has 53 values: the gait's phase and its previous level and bias follow the row.
+the observation has 85 values: the row's average (:class:`snaketrack.interface.RowAverage`), the gait's phase
+and its previous level and bias follow the row.
 
 One control step, in this order (docs/reference.md section 6):
 
@@ -39,7 +40,7 @@ from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import PAPER_INTERFACE, GaitRunner, PolicyInterface
+from snaketrack.interface import PAPER_INTERFACE, GaitRunner, PolicyInterface, RowAverage
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
@@ -168,6 +169,7 @@ class SnakeTrackingEnv(gym.Env):
         self._viewer = None
         self.dt = interface.control_period_s
         self._gait = GaitRunner(interface) if interface.gait is not None else None
+        self._row_average = RowAverage(interface) if interface.row_average_s > 0 else None
         low, high = (-1.0, 1.0) if self._gait is not None else (interface.action_low, interface.action_high)
         self.action_space = gym.spaces.Box(low, high, shape=(interface.action_size,), dtype=np.float32)
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
@@ -229,6 +231,8 @@ class SnakeTrackingEnv(gym.Env):
             self._loop_integral.reset()
         if self._gait is not None:
             self._gait.reset()
+        if self._row_average is not None:
+            self._row_average.reset()
         self.robot.set_target(self.pacer.pose()[0])
         for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
             self.robot.step()
@@ -325,6 +329,8 @@ class SnakeTrackingEnv(gym.Env):
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(self._last_row)
+        if self._row_average is not None:
+            parts["row_average"] = self._row_average.update(self._last_row)
         if self._gait is not None:
             parts.update(self._gait.observation_parts())
         return self.interface.pack_observation(parts)

@@ -93,7 +93,12 @@ def gait_module(interface: PolicyInterface):
 
         def forward(self, obs, mean_action):
             u = torch.clamp(mean_action, -1.0, 1.0)
-            level = torch.clamp(obs[:, self.level_at : self.level_at + 1] + self.step * u[:, 0:1], -1.0, 1.0)
+            if self.step > 0:  # the level integrates the action
+                level = torch.clamp(
+                    obs[:, self.level_at : self.level_at + 1] + self.step * u[:, 0:1], -1.0, 1.0
+                )
+            else:
+                level = u[:, 0:1]
             bias = u[:, 1:2]
             amplitude = g.amplitude_max * (level + 1.0) / 2.0
             s, c = obs[:, self.sin_at : self.sin_at + 1], obs[:, self.cos_at : self.cos_at + 1]

@@ -170,13 +170,13 @@ def _smoke_ppo(critic_warmup_steps: int) -> PPOStage:
 
 
 LEARNED_PPO = PPOStage(
-    steps=3_000_000, learning_rate=3e-4, log_std_init=-0.5, freeze_log_std=False, gamma=0.999, gae_lambda=0.98,
+    steps=3_000_000, learning_rate=3e-4, log_std_init=-1.0, freeze_log_std=False, gamma=0.999, gae_lambda=0.98,
     target_kl=None, n_epochs=5, n_steps=128, batch_size=256, critic_warmup_steps=0, bc_steps=0,
     checkpoint_every=250_000, eval_every=100_000, freeze_obs_norm=False,
 )  # fmt: skip
 """The learned recipe's PPO: from scratch, through the gait generator. gamma 0.999 (a 50 s horizon at 20 Hz,
 where the body needs 10-15 s to reach speed) and lambda 0.98, as the RL Zoo's Swimmer; the exploration std
-starts at exp(-0.5) = 0.6 of the actions' range and is learned."""
+starts at exp(-1) = 0.37 of the actions' half range and is learned."""
 
 RECIPES = {
     "default": Recipe(

@@ -168,6 +168,7 @@ def test_a_gait_policy_runs_its_gait_with_the_phase_and_command_it_keeps(tmp_pat
     from testkit import make_gait_policy_file
 
     from snaketrack.interface import GAIT_INTERFACE as I  # noqa: E741 - the interface, as elsewhere
+    from snaketrack.interface import RowAverage
 
     path = make_gait_policy_file(tmp_path / "gait.onnx", seed=2)
     args = fast_args(tmp_path, policy=str(path), duration=3.0, max_joint_speed=5.0)
@@ -176,16 +177,20 @@ def test_a_gait_policy_runs_its_gait_with_the_phase_and_command_it_keeps(tmp_pat
     assert summary["obs_names"][-4:] == ["gait_phase_1", "gait_phase_2", "gait_command_1", "gait_command_2"]
     _, cols, _, _ = read_recording(args.recording)
     obs = cols["/policy/obs"][cols["/loop/phase"][:, 0] == 1]
-    assert obs.shape == (60, 53)
+    assert obs.shape == (60, 85)
+    phase_at, command_at = I.obs_slice("gait_phase").start, I.obs_slice("gait_command").start
     # the phase starts at 0 with the run and moves on omega x 0.05 s a tick
     phase = np.arange(len(obs)) * I.gait.omega * I.control_period_s
-    np.testing.assert_allclose(obs[:, 49], np.sin(phase), atol=1e-5)
-    np.testing.assert_allclose(obs[:, 50], np.cos(phase), atol=1e-5)
-    # the level starts still and moves at most 2 x 0.5 x 0.05 a tick; the bias stays in [-1, 1]
-    level, bias = obs[:, 51], obs[:, 52]
+    np.testing.assert_allclose(obs[:, phase_at], np.sin(phase), atol=1e-5)
+    np.testing.assert_allclose(obs[:, phase_at + 1], np.cos(phase), atol=1e-5)
+    # the level and bias start still and stay in [-1, 1]; the random policy moved the level
+    level, bias = obs[:, command_at], obs[:, command_at + 1]
     assert level[0] == -1.0 and bias[0] == 0.0
-    assert np.abs(np.diff(level)).max() <= 0.05 + 1e-6 and np.abs(bias).max() <= 1.0
-    assert np.abs(np.diff(level)).max() > 0.0  # the random policy moved the level
+    assert np.abs(level).max() <= 1.0 and np.abs(bias).max() <= 1.0 and np.ptp(level) > 0.0
+    # the row average replayed on the recorded rows, from the run's first row
+    average = RowAverage(I)
+    want = [average.update(r) for r in obs[:, I.obs_slice("target_row")]]
+    np.testing.assert_allclose(obs[:, I.obs_slice("row_average")], want, atol=1e-5)
 
 
 @pytest.mark.parametrize("register", ["PMAX", "VMAX", "TMAX"])

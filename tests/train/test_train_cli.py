@@ -255,8 +255,9 @@ def test_tracking_figures_equal_hand_computed_values():
     # equation 2: mean of |d - 4| / 4 * phi / 60 deg = (0.25 * 0.5 + 0 + 0 + 0.5 * 0.25) / 4
     assert fig["ate"] == pytest.approx(0.0625)
     assert fig["distance_std_m"] == pytest.approx(np.std([3, 4, 5, 6]))
-    assert (
-        format_figures(fig, "kept 4/4 steps") == "|d - 4 m| 1.00 m, in view 75%, ATE 0.0625, kept 4/4 steps"
+    assert fig["mean_distance_m"] == pytest.approx(4.5)
+    assert format_figures(fig, "kept 4/4 steps") == (
+        "distance 4.50 +- 1.12 m, |d - 4 m| 1.00 m, in view 75%, ATE 0.0625, kept 4/4 steps"
     )
 
 
