@@ -136,6 +136,30 @@ def mixed_track(seed: int | None = None) -> Track:
     return track
 
 
+def sharp_track(seed: int | None = None) -> Track:
+    """Held out: a random polyline of 4-m segments with turns of up to 90 deg, seeded (the test tracks' turn
+    at most 60 deg every 5 m)."""
+    track = random_track(seed, segments=40, segment_length=4.0, max_turn_deg=90)
+    track.name = "sharp"
+    return track
+
+
+def tight_wave_track(seed: int | None = None) -> Track:
+    """Held out: a sine wave of 3 m amplitude and wavenumber 0.35 /m, its bends about 2.5x as sharp as the
+    test wave's (curvature radius at the crests 2.7 m against 5 m)."""
+    track = wave_track(amplitude=3.0, wavenumber=0.35, length=300.0)
+    track.name = "tight_wave"
+    return track
+
+
+def circle_track(seed: int | None = None, radius: float = 8.0, turns: float = 4.0) -> Track:
+    """Held out: straight for 5 m, then round a circle of `radius` m to the left, `turns` times: a target
+    that is never straight ahead for long."""
+    t = np.linspace(0.0, 2 * np.pi * turns, int(2 * np.pi * turns * radius / 0.1) + 1)
+    arc = np.stack([5.0 + radius * np.sin(t), radius * (1.0 - np.cos(t))], axis=1)
+    return Track("circle", np.vstack([[0.0, 0.0], arc]))
+
+
 TrackFactory = Callable[[int | None], Track]
 TRACKS: dict[str, TrackFactory] = {}
 """Track factories by name; each takes a seed (used by random tracks) and returns a Track."""
@@ -152,8 +176,16 @@ for _name, _factory in (
     ("zigzag", zigzag_track),
     ("random", random_track),
     ("mixed", mixed_track),
+    ("sharp", sharp_track),
+    ("tight_wave", tight_wave_track),
+    ("circle", circle_track),
 ):
     register_track(_name, _factory)
+
+HELDOUT_TRACKS = ("sharp", "tight_wave", "circle")
+"""Tracks no training, selection or tuning in this project uses: sharper turns and tighter curves than the
+test tracks'. Reported apart from the validation tracks (``snaketrack eval --tracks sharp tight_wave
+circle --steps 6000``)."""
 
 TEST_TRACKS = ("line", "wave", "zigzag", "random")
 """The paper's four test tracks, in its order."""

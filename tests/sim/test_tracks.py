@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from snaketrack.sim.tracks import (
+    HELDOUT_TRACKS,
     TEST_TRACKS,
     TRACKS,
     PaceRule,
@@ -27,6 +28,21 @@ def test_every_track_starts_straight_along_x(name):
         np.testing.assert_allclose(p, [s, 0.0], atol=1e-9)
         assert h == pytest.approx(0.0)
     assert track.length > 45.0  # 3000 steps at 0.3 m/s cover 45 m
+
+
+def test_the_held_out_tracks_are_registered_long_and_sharper_than_the_test_tracks():
+    assert set(HELDOUT_TRACKS) <= set(TRACKS) and not set(HELDOUT_TRACKS) & set(TEST_TRACKS)
+    for name in HELDOUT_TRACKS:
+        assert make_track(name, 7).length > 90.0  # 6000 steps at 0.3 m/s cover 90 m
+        np.testing.assert_array_equal(make_track(name, 7).points, make_track(name, 7).points)
+    turns = np.abs(np.diff(_headings(make_track("sharp", 7))))
+    turns = np.minimum(turns, 360 - turns)
+    assert turns.max() <= 90 and (turns > 60).sum() >= 5  # turns the test tracks never make
+    circle = make_track("circle").points[1:]
+    np.testing.assert_allclose(np.hypot(circle[:, 0] - 5.0, circle[:, 1] - 8.0), 8.0, atol=1e-9)
+    x, y = make_track("tight_wave").points[2:].T  # past the straight start
+    curvature = np.abs(np.gradient(np.gradient(y, x), x))
+    assert curvature.max() == pytest.approx(3.0 * 0.35**2, rel=0.02)  # radius 2.7 m at the crests
 
 
 def test_zigzag_turns_alternate_by_60_degrees():
@@ -70,7 +86,9 @@ def test_authors_pace_waits_advances_and_pushes():
 
 
 def test_unknown_track_and_pace_name_the_choices():
-    with pytest.raises(ValueError, match="known tracks: line, mixed, random, wave, zigzag"):
+    with pytest.raises(
+        ValueError, match="known tracks: circle, line, mixed, random, sharp, tight_wave, wave, zigzag"
+    ):
         make_track("spiral")
     with pytest.raises(ValueError, match="unknown target pace"):
         PaceRule(mode="fast")

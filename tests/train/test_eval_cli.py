@@ -45,7 +45,10 @@ def test_short_run_writes_a_report_that_parses(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--tracks", "moon"], "unknown track(s) 'moon'; known tracks: line, mixed, random, wave, zigzag"),
+        (
+            ["--tracks", "moon"],
+            "unknown track(s) 'moon'; known tracks: circle, line, mixed, random, sharp, tight_wave, wave, zigzag",
+        ),
         (["--policy", "no/such/policy.onnx"], "policy file 'no/such/policy.onnx' not found"),
         (["--controllers", "no/such.onnx"], "policy file 'no/such.onnx' not found"),
         (["--controllers", "ppo"], "unknown controller 'ppo'"),

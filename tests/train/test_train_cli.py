@@ -57,7 +57,10 @@ def fake_checkpoint(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--track", "moon"], "unknown --track 'moon'; known tracks: line, mixed, random, wave, zigzag"),
+        (
+            ["--track", "moon"],
+            "unknown --track 'moon'; known tracks: circle, line, mixed, random, sharp, tight_wave, wave, zigzag",
+        ),
         (["--n-envs", "0"], "--n-envs must be >= 1, got 0"),
         (["--total-steps", "-5"], "--total-steps must be >= 1, got -5"),
         (["--total-steps", "0"], "--total-steps must be >= 1, got 0"),
