@@ -234,33 +234,8 @@ def ball_candidates(
 class DiscSettings:
     """Knobs of :func:`ball_disc`."""
 
-    rays: int = 90
-    """Directions from the centre along which the ball's edge is looked for."""
-    step_px: float = 0.25
-    """Sampling step along a ray, pixels."""
-    rounds: int = 3
-    """Times the edge is looked for again around the last fit's centre and radius."""
-    inlier_px: float = 1.0
-    """Edge points farther than this from the fitted circle (a highlight, a leak) are left out of the
-    next fit."""
-    min_inliers: float = 0.5
-    """Least share of the rays (those inside the frame) whose edge must lie on the circle for the disc
-    to be taken."""
-    window_px: float = 3.5
-    """After the first fit, each ray's profile this far either side of the circle is fitted to find
-    the edge (within 1 pixel less than this of the circle)."""
-    blurs_px: tuple[float, ...] = (0.45, 0.8, 1.2, 1.7)
-    """Blurs (Gaussian sigma, pixels) of the edge tried in the fit."""
-    search: bool = True
-    """Start from the circle along which the colour changes most (:func:`circle_search`), not from the
-    grown region."""
-
-
-def _to_linear(bgr: np.ndarray) -> np.ndarray:
-    """sRGB-decoded BGR in [0, 1], float32 (H, W, 3): light mixes linearly here, so a pixel the ball half
-    covers lies halfway between the ball's colour and its surroundings'."""
-    c = bgr.astype(np.float32) / 255.0
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    reach_px: int = 14
+    """Farthest the disc's centre may lie from the point, pixels."""
 
 
 def _sample(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -273,39 +248,6 @@ def _sample(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         img[y0, x0] * (1 - ax) * (1 - ay) + img[y0, x0 + 1] * ax * (1 - ay)
         + img[y0 + 1, x0] * (1 - ax) * ay + img[y0 + 1, x0 + 1] * ax * ay
     )  # fmt: skip
-
-
-def _fit_circle(px: np.ndarray, py: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares circle (cx, cy, r) through points (algebraic fit)."""
-    a = np.column_stack([px, py, np.ones_like(px)])
-    b = px**2 + py**2
-    (d, e, f), *_ = np.linalg.lstsq(a, b, rcond=None)
-    cx, cy = d / 2, e / 2
-    return float(cx), float(cy), float(np.sqrt(max(f + cx**2 + cy**2, 0.0)))
-
-
-def _edge_fits(prof: np.ndarray, s: np.ndarray, r: float, settings: DiscSettings) -> np.ndarray:
-    """Per ray, the edge's distance from the centre (NaN where none fits): the profile (rays, samples, 3)
-    in linear light at distances `s` is fitted as a blurred step between the ball's colour, sloping with
-    its shading, and its surroundings' colour, ``a(s) * (ball + slope (s - e)) + (1 - a(s)) * around``
-    with ``a`` a step at ``e`` blurred by a Gaussian; the ``e`` of least residual over the blurs tried
-    is the edge. Every other term is linear, so each (e, blur) is one projection shared by all rays."""
-    from math import erf  # noqa: PLC0415
-
-    edges = np.arange(r - settings.window_px + 1.0, r + settings.window_px - 1.0 + 1e-9, 0.1)
-    best = np.full(prof.shape[0], np.inf)
-    where = np.full(prof.shape[0], np.nan)
-    erf_v = np.vectorize(erf)
-    for sigma in settings.blurs_px:
-        for e in edges:
-            a = 0.5 * (1.0 - erf_v((s - e) / (sigma * np.sqrt(2.0))))
-            x = np.column_stack([a, a * (s - e), 1.0 - a])
-            q, _ = np.linalg.qr(x)
-            fit = np.einsum("ij,rjc->ric", q, np.einsum("ji,rjc->ric", q, prof))
-            res = ((prof - fit) ** 2).sum(axis=(1, 2))
-            better = res < best
-            best[better], where[better] = res[better], e
-    return where
 
 
 def _edge_strength(frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -375,17 +317,16 @@ def ball_disc(
     settings: DiscSettings = DiscSettings(),
 ) -> np.ndarray | None:  # fmt: skip
     """The ball's disc, (H, W) bool (pixels whose centre lies inside it), from a region grown from
-    `point`, or None when no circle fits its edge. Along rays from the region's centre the edge is where
-    the colour, in linear light, has come halfway from the ball's just inside to its surroundings' just
-    outside (where a blurred, smeared edge half covers a pixel); a circle is fitted to these edge points,
-    leaving out those far from it (a ray through a highlight, or into a thing of the ball's colour that
-    it touches), and fitted again around its own centre. A ball is round, so the disc is taken over the
-    grown region's outline: the region is off by a pixel at a blurred rim, and the report's figures are
-    measured on it."""
+    `point`, or None when the region is empty or too thin for a disc: the circle around the point along
+    which the colour changes most (:func:`circle_search`), its radius from 0.6 to 3 times the region's
+    own (that of the disc inscribed in it at the point, or of its area where it is round), a highlight's
+    rim counting a fifth. A ball is round, so the disc is taken over the grown region's outline: the
+    region is off by a pixel at a blurred rim, and the report's figures are measured on it."""
     h, w = region.shape
-    lin = _to_linear(frame_bgr)
     inside = within if within is not None else np.ones((h, w), bool)
-    # start from the disc inscribed in the region at the point: a leak's neck is narrower than the ball
+    if not region.any():
+        return None
+    # the disc inscribed in the region at the point: a leak's neck is narrower than the ball
     dist = cv2.distanceTransform(np.pad(region.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
     x, y = min(max(int(point[0]), 0), w - 1), min(max(int(point[1]), 0), h - 1)
     while True:
@@ -395,85 +336,21 @@ def ball_disc(
         if window[dy, dx] <= dist[y, x]:
             break
         y, x = y0 + dy, x0 + dx
-    cx, cy, r = x + 0.5, y + 0.5, max(float(dist[y, x]) + 0.5, 2.0)
-    if not region.any() or r < 2.0:
-        return None
+    r = max(float(dist[y, x]) + 0.5, 2.0)
     # the region's own size where it is round (no leak): its area's radius
     r_area = float(np.sqrt(region.sum() / np.pi))
     if r_area < 1.3 * r:
-        ys_, xs_ = np.nonzero(region)
-        cx, cy, r = float(xs_.mean()) + 0.5, float(ys_.mean()) + 0.5, r_area
-    if settings.search:
-        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
-        angle = hsv[..., 0][region] * (2 * np.pi / HUE_UNITS)
-        hue = float(np.arctan2(np.sin(angle).mean(), np.cos(angle).mean()) * HUE_UNITS / (2 * np.pi))
-        closeness = np.clip(1.0 - _hue_distance(hsv[..., 0], hue % HUE_UNITS) / 15.0, 0.0, 1.0)
-        ballness = hsv[..., 1] / 255.0 * hsv[..., 2] / 255.0 * closeness
-        r_lo = max(4.0, 0.6 * r)
-        r_hi = min(max(3.0 * r, r_lo + 8), 0.25 * min(h, w))
-        cx, cy, r = circle_search(frame_bgr, point, r_lo, max(r_hi, r_lo + 1), ballness=ballness)
-    angles = np.linspace(0, 2 * np.pi, settings.rays, endpoint=False)
-    cos, sin = np.cos(angles), np.sin(angles)
-    fitted = (cx, cy, r) if settings.search else None
-    for round_ in range(0 if settings.search else settings.rounds):
-        if round_ == 0:  # from the grown region: anywhere from well inside it to well beyond it
-            s = np.arange(max(0.4 * r, r - 6), 1.5 * r + 4, settings.step_px)
-        else:  # around the fitted circle
-            s = np.arange(max(0.4 * r, r - settings.window_px), r + settings.window_px, settings.step_px)
-        xs = cx + cos[:, None] * s[None, :]
-        ys = cy + sin[:, None] * s[None, :]
-        ok = (xs >= 0.5) & (xs < w - 0.5) & (ys >= 0.5) & (ys < h - 0.5)
-        prof = _sample(lin, xs, ys)  # (rays, samples, 3)
-        s_in = max(0.5 * r, r - 3.0)
-        s_out = r + 3.5
-        c_in = _sample(lin, cx + cos * s_in, cy + sin * s_in)
-        c_out = _sample(lin, cx + cos * s_out, cy + sin * s_out)
-        span = c_in - c_out
-        norm = (span**2).sum(-1)
-        t = ((prof - c_out[:, None, :]) * span[:, None, :]).sum(-1) / np.maximum(norm, 1e-9)[:, None]
-        if round_ > 0:
-            edge_at = _edge_fits(prof, s, r, settings)
-        edges, rays_in = [], 0
-        k_in = int(np.searchsorted(s, s_in))
-        for k in range(settings.rays):
-            if norm[k] < 1e-7 or not ok[k, : int(np.searchsorted(s, s_out)) + 1].all():
-                continue
-            rays_in += 1
-            if round_ == 0:
-                below = np.flatnonzero(t[k, k_in:] < 0.5)
-                if below.size == 0 or k_in + below[0] == 0:
-                    continue
-                j = k_in + below[0]
-                t0, t1 = t[k, j - 1], t[k, j]
-                sj = s[j - 1] + (t0 - 0.5) / max(t0 - t1, 1e-6) * (s[j] - s[j - 1])
-            else:
-                if not ok[k].all() or not np.isfinite(edge_at[k]):
-                    continue
-                sj = edge_at[k]
-            px, py = cx + cos[k] * sj, cy + sin[k] * sj
-            if not inside[min(int(py), h - 1), min(int(px), w - 1)]:
-                continue
-            edges.append((px, py))
-        need = max(settings.min_inliers * rays_in, 12)
-        if len(edges) < need:
-            break
-        ex, ey = np.array(edges).T
-        keep = np.ones(len(ex), bool)
-        for _ in range(6):
-            fx, fy, fr = _fit_circle(ex[keep], ey[keep])
-            res = np.abs(np.hypot(ex - fx, ey - fy) - fr)
-            tol = max(settings.inlier_px, 2.0 * float(np.median(res[keep])))
-            new = res <= tol
-            if new.sum() < need or np.array_equal(new, keep):
-                break
-            keep = new
-        if keep.sum() < need:
-            break
-        cx, cy, r = _fit_circle(ex[keep], ey[keep])
-        fitted = (cx, cy, r)
-    if fitted is None:
-        return None
-    cx, cy, r = fitted
+        r = r_area
+    hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
+    angle = hsv[..., 0][region] * (2 * np.pi / HUE_UNITS)
+    hue = float(np.arctan2(np.sin(angle).mean(), np.cos(angle).mean()) * HUE_UNITS / (2 * np.pi))
+    closeness = np.clip(1.0 - _hue_distance(hsv[..., 0], hue % HUE_UNITS) / 15.0, 0.0, 1.0)
+    ballness = hsv[..., 1] / 255.0 * hsv[..., 2] / 255.0 * closeness
+    r_lo = max(4.0, 0.6 * r)
+    r_hi = min(max(3.0 * r, r_lo + 8), 0.25 * min(h, w))
+    cx, cy, r = circle_search(
+        frame_bgr, point, r_lo, max(r_hi, r_lo + 1), reach_px=settings.reach_px, ballness=ballness
+    )
     gy, gx = np.mgrid[0:h, 0:w]
     disc = (gx + 0.5 - cx) ** 2 + (gy + 0.5 - cy) ** 2 < r**2
     return disc & inside
