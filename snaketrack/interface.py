@@ -26,6 +26,12 @@ and the loop's memory it can. The env applies the deadband in
 :meth:`PolicyInterface.action_to_joint_targets` and the exporter writes it into the ONNX graph, so the ONNX
 runner and the deploy loop run it with the network.
 
+The learned recipe's policy (:data:`GAIT_INTERFACE`, 85 values) does not set the joint targets itself: its 2
+actions drive a gait generator (:class:`GaitGenerator`, the serpenoid gait equation at a fixed frequency),
+and it observes the row's exponential average, the gait's phase and its own previous level and bias. That
+state is the runner's (:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and
+the deploy loop; the generator itself is inside the exported graph.
+
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs. ``snaketrack train
 --interface`` picks one by its name in :data:`INTERFACES`. A file of an interface this version no longer

@@ -197,11 +197,13 @@ def _check_checkpoint(option: str, path: Path, interface) -> None:
                          f"({interface.obs_size},)" + _interface_hint(interface))  # fmt: skip
 
 
-def _interface_hint(interface) -> str:
-    """What to pass when a file's observation count is another supported interface's."""
+def _interface_hint(interface, joint_actions: bool = False) -> str:
+    """What to pass when a file's observation count is another supported interface's (with `joint_actions`,
+    only those whose actions are joint targets: a demonstrations file's)."""
     from snaketrack.interface import INTERFACES
 
-    others = [f"--interface {name} ({i.obs_size} inputs)" for name, i in INTERFACES.items() if i != interface]
+    others = [f"--interface {name} ({i.obs_size} inputs)" for name, i in INTERFACES.items()
+              if i != interface and not (joint_actions and i.gait is not None)]  # fmt: skip
     return "; is it a run of " + " or ".join(others) + "?"
 
 
@@ -224,7 +226,7 @@ def _check_demonstrations(path: Path, I) -> None:  # noqa: E741 - the interface,
         ) from err
     if len(obs) != 2 or obs[1] != I.obs_size or actions != (obs[0], I.num_joints):
         raise UsageError(f"--bc-demonstrations {str(path)!r} holds obs {obs} and actions {actions}; "
-                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})" + _interface_hint(I))  # fmt: skip
+                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})" + _interface_hint(I, joint_actions=True))  # fmt: skip
 
 
 def check_config(cfg: TrainConfig) -> None:
