@@ -132,6 +132,30 @@ def trained_head_speed(meta: dict[str, str]) -> str:
     )
 
 
+ORIGIN_LEARNED = "learned"
+"""A policy that PPO trained from random weights: no demonstrations, no behaviour-cloning anchor."""
+ORIGIN_CLONE = "clone"
+"""A policy that began as a behaviour clone of demonstrations, or was anchored to them."""
+ORIGIN_WARM_START = "warm start"
+"""A policy whose training started from another policy's weights (what made those is not recorded)."""
+
+
+def policy_origin(meta: dict[str, str]) -> str:
+    """How the policy of a file was made, from its train_config: :data:`ORIGIN_CLONE` (demonstrations, a
+    clone, an anchor), :data:`ORIGIN_WARM_START` (started from other weights) or :data:`ORIGIN_LEARNED`."""
+    try:
+        config = json.loads(meta.get("train_config") or "{}")
+    except json.JSONDecodeError:
+        config = {}
+    if not isinstance(config, dict):
+        config = {}
+    if "pretrain" in config or config.get("bc_demonstrations"):
+        return ORIGIN_CLONE
+    if config.get("init_policy") or config.get("init_onnx"):  # a resumed run goes on with its own weights
+        return ORIGIN_WARM_START
+    return ORIGIN_LEARNED
+
+
 def policy_metadata(
     interface: PolicyInterface = PAPER_INTERFACE, train_config: dict | None = None, steps_trained: int = 0
 ) -> dict[str, str]:

@@ -219,6 +219,13 @@ def run_all(jobs: list[tuple], cfg: EvalConfig) -> list:
     return out
 
 
+def policy_origins(entries: list[tuple[str, Path | None]]) -> dict[str, str]:
+    """How each policy file of `entries` was made (:func:`snaketrack.policy_file.policy_origin`), by label."""
+    from snaketrack.policy_file import load_policy_metadata, policy_origin
+
+    return {label: policy_origin(load_policy_metadata(path)) for label, path in entries if path is not None}
+
+
 def run(cfg: EvalConfig, command: str = "") -> dict:
     """Run every (controller, track, seed, protocol) and write the report; return its JSON dict."""
     from snaketrack.train.report import terminal_report, write_report
@@ -228,7 +235,7 @@ def run(cfg: EvalConfig, command: str = "") -> dict:
     trajs = run_all(jobs, cfg)
     doc = {"runs": [], "figures": []}
     if trajs:
-        doc = write_report(trajs, cfg.out, command=command)
+        doc = write_report(trajs, cfg.out, command=command, origins=policy_origins(entries))
         print(terminal_report(doc["runs"]))
     if cfg.randomized_tracks:
         robustness = run_randomized(cfg, entries)

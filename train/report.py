@@ -31,6 +31,7 @@ import numpy as np
 
 from snaketrack import metrics
 from snaketrack.controller import GaitEquationController
+from snaketrack.policy_file import ORIGIN_LEARNED
 from snaketrack.task import TASK
 from snaketrack.train.evaluation import END_LOST, Trajectory
 from snaketrack.train.select_policy import TEST_BAR_MAX_ATE_RATIO
@@ -237,11 +238,14 @@ HAND_MADE_CONTROLLERS = (BASELINE_CONTROLLER, PACED_CONTROLLER, RANDOM_CONTROLLE
 
 def controller_comparison(summaries: list[dict]) -> list[dict]:
     """Per controller other than the baseline, its ATE against the tuned baseline's on the same runs
-    (protocol, track, seed): the ratios' mean, min and max, and how many runs are at most 0.4x. For each
-    policy, with the paced hand-made controller among the runs, ``learning_share``: the share of the
-    policy's improvement over the baseline (1 - its mean ratio) that the paced controller does not already
-    get, (paced ratio - policy ratio) / (1 - policy ratio); 0 or below: learning brings nothing beyond the
-    best hand-made controller. Empty without the baseline."""
+    (protocol, track, seed): the ratios' mean, min and max, and how many runs are at most 0.4x; ``made_by``,
+    how it was made (a hand-made controller, or a policy's :func:`snaketrack.policy_file.policy_origin`, from
+    its runs' ``made_by``). For each policy, with the paced hand-made controller among the runs,
+    ``beyond_paced``: the share of the policy's improvement over the baseline (1 - its mean ratio) that the
+    paced controller does not already get, (paced ratio - policy ratio) / (1 - policy ratio), 0 or below when
+    it does no better than the best hand-made controller; and ``learning_share``, the share of its
+    improvement that learning brings: all of it (1) for a policy learned from scratch, ``beyond_paced`` for
+    a clone of the paced controller and the rest. Empty without the baseline."""
     by_key = runs_by_key(summaries)
     controllers = [c for c in dict.fromkeys(r["controller"] for r in summaries) if c != BASELINE_CONTROLLER]
     out = []
@@ -250,13 +254,16 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
                   if c in runs and BASELINE_CONTROLLER in runs and runs[BASELINE_CONTROLLER]["ate"] > 0]  # fmt: skip
         if not ratios:
             continue
-        out.append({"controller": c, "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
+        made_by = next((r.get("made_by") for r in summaries if r["controller"] == c), None)
+        out.append({"controller": c, "made_by": "hand-made" if c in HAND_MADE_CONTROLLERS else made_by or "?",
+                    "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
                     "min_ratio": float(np.min(ratios)), "max_ratio": float(np.max(ratios)),
                     "runs_at_most_0.4x": int(sum(x <= TEST_BAR_MAX_ATE_RATIO for x in ratios))})  # fmt: skip
     paced = next((row for row in out if row["controller"] == PACED_CONTROLLER), None)
     for row in out:
         if paced is not None and row["controller"] not in HAND_MADE_CONTROLLERS and row["mean_ratio"] < 1:
-            row["learning_share"] = (paced["mean_ratio"] - row["mean_ratio"]) / (1 - row["mean_ratio"])
+            row["beyond_paced"] = (paced["mean_ratio"] - row["mean_ratio"]) / (1 - row["mean_ratio"])
+            row["learning_share"] = 1.0 if row["made_by"] == ORIGIN_LEARNED else row["beyond_paced"]
     return out
 
 
@@ -264,18 +271,20 @@ def _comparison_rows(comparison: list[dict]) -> tuple[list[str], list[list[str]]
     """The table of a :func:`controller_comparison`."""
     head = [
         "controller",
+        "made by",
         "runs",
         "ATE / baseline's, mean",
         "min-max",
         "runs <= 0.4x",
         "share of the gain learned",
+        "gain beyond the paced controller",
     ]
     rows = []
     for r in comparison:
-        share = r.get("learning_share")
-        rows.append([r["controller"], str(r["runs"]), f"{r['mean_ratio']:.3f}",
+        share, beyond = r.get("learning_share"), r.get("beyond_paced")
+        rows.append([r["controller"], r.get("made_by", "?"), str(r["runs"]), f"{r['mean_ratio']:.3f}",
                      f"{r['min_ratio']:.2f}-{r['max_ratio']:.2f}", f"{r['runs_at_most_0.4x']}/{r['runs']}",
-                     "-" if share is None else f"{share:.0%}"])  # fmt: skip
+                     "-" if share is None else f"{share:.0%}", "-" if beyond is None else f"{beyond:.0%}"])  # fmt: skip
     return head, rows
 
 
@@ -307,9 +316,11 @@ def _summary_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
 
 
 COMPARISON_TEXT = (
-    "Every controller against the tuned baseline on the same runs. The share of the gain learned: of a "
-    "policy's improvement over the baseline, the part the paced hand-made controller does not already get "
-    "(0% or below: learning adds nothing beyond the best controller made by hand)."
+    "Every controller against the tuned baseline on the same runs. Made by: hand-made, or how a policy was "
+    "trained (learned: PPO from random weights, no demonstrations; clone: from demonstrations of a hand-made "
+    "controller). The gain beyond the paced controller: of a policy's improvement over the baseline, the part "
+    "the paced hand-made controller does not already get (0% or below: no better than the best controller "
+    "made by hand). The share of the gain learned: all of it for a learned policy, that part for a clone."
 )
 
 
@@ -468,10 +479,13 @@ def _not_tracking_text(summaries: list[dict]) -> str:
     )
 
 
-def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") -> dict:
+def write_report(
+    trajs: Sequence[Trajectory], out_dir: Path, command: str = "", origins: dict[str, str] | None = None
+) -> dict:
     """Write the tables (txt, md, json) and Figures 7-9 per protocol into `out_dir`; return the JSON dict.
 
-    Figures use the first seed of each (controller, track, pace).
+    Figures use the first seed of each (controller, track, pace). `origins`: how each policy controller was
+    made (:func:`snaketrack.policy_file.policy_origin`), by controller name, kept in its runs as ``made_by``.
     """
     from snaketrack.train.report_figures import figure7, figure8, figure9
 
@@ -479,6 +493,9 @@ def write_report(trajs: Sequence[Trajectory], out_dir: Path, command: str = "") 
     out_dir.mkdir(parents=True, exist_ok=True)
     trajs = list(trajs)
     summaries = [summarize_run(t) for t in trajs]
+    for s in summaries:
+        if origins and s["controller"] in origins:
+            s["made_by"] = origins[s["controller"]]
     figures = []
     for pace in dict.fromkeys(t.pace for t in trajs):
         first_seed: dict[tuple, Trajectory] = {}

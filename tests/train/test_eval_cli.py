@@ -232,17 +232,23 @@ def test_pace_table_alone_runs_each_controller_at_each_pace_and_writes_its_bar(t
 def test_the_comparison_gives_each_controller_its_ratio_and_a_policy_the_share_it_learned():
     from snaketrack.train.report import controller_comparison
 
-    def run(controller, track, ate):
-        return {"controller": controller, "track": track, "seed": 1, "pace": "authors", "ate": ate}
+    def run(controller, track, ate, made_by=None):
+        return {"controller": controller, "track": track, "seed": 1, "pace": "authors", "ate": ate,
+                **({"made_by": made_by} if made_by else {})}  # fmt: skip
 
     summaries = [
         run("gait_equation", "line", 0.010), run("gait_equation", "wave", 0.020),
         run("paced_gait", "line", 0.003), run("paced_gait", "wave", 0.006),
-        run("policy:a", "line", 0.002), run("policy:a", "wave", 0.004),
-        run("policy:b", "line", 0.004), run("policy:b", "wave", 0.010),
+        run("policy:a", "line", 0.002, "clone"), run("policy:a", "wave", 0.004, "clone"),
+        run("policy:b", "line", 0.004, "clone"), run("policy:b", "wave", 0.010, "clone"),
+        run("policy:c", "line", 0.005, "learned"), run("policy:c", "wave", 0.010, "learned"),
     ]  # fmt: skip
     rows = {r["controller"]: r for r in controller_comparison(summaries)}
-    assert set(rows) == {"paced_gait", "policy:a", "policy:b"}
+    assert set(rows) == {"paced_gait", "policy:a", "policy:b", "policy:c"}
+    assert [rows[c]["made_by"] for c in sorted(rows)] == ["hand-made", "clone", "clone", "learned"]
+    # c, learned from scratch: all of its gain (ratio 0.5) is learned, though the paced controller does better
+    assert rows["policy:c"]["learning_share"] == 1.0
+    assert rows["policy:c"]["beyond_paced"] == pytest.approx((0.3 - 0.5) / 0.5)
     assert (
         rows["paced_gait"]["mean_ratio"] == pytest.approx(0.3) and "learning_share" not in rows["paced_gait"]
     )
@@ -253,7 +259,23 @@ def test_the_comparison_gives_each_controller_its_ratio_and_a_policy_the_share_i
     # b: ratios 0.4 and 0.5, worse than the paced controller: learning brings nothing
     assert rows["policy:b"]["learning_share"] == pytest.approx((0.3 - 0.45) / 0.55)
     assert rows["policy:b"]["runs_at_most_0.4x"] == 1
+    assert rows["policy:b"]["beyond_paced"] == rows["policy:b"]["learning_share"]
     assert controller_comparison([r for r in summaries if r["controller"] != "gait_equation"]) == []
+
+
+def test_a_policy_file_says_how_it_was_made():
+    import json
+
+    from snaketrack.policy_file import SHIPPED_POLICY, load_policy_metadata, policy_origin
+
+    def meta(**train):
+        return {"train_config": json.dumps(train)}
+
+    assert policy_origin(load_policy_metadata(SHIPPED_POLICY)) == "clone"  # the behaviour clone
+    assert policy_origin(meta(bc_demonstrations="d.npz")) == "clone"
+    assert policy_origin(meta(init_onnx="a.onnx")) == policy_origin(meta(init_policy="m.zip")) == "warm start"
+    assert policy_origin(meta(resume="runs/x/checkpoints/ppo_1_steps.zip")) == "learned"  # its own weights
+    assert policy_origin(meta()) == policy_origin({"train_config": "not json"}) == "learned"
 
 
 def test_the_random_policy_is_seeded_and_spans_the_action_range():
