@@ -250,9 +250,18 @@ def _sample(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     )  # fmt: skip
 
 
+def _to_linear(bgr: np.ndarray) -> np.ndarray:
+    """sRGB-decoded BGR in [0, 255], float32 (H, W, 3): light mixes linearly here, so a blurred edge's
+    steepest point is where the ball half covers a pixel; in sRGB it lies towards the edge's darker
+    side (inside a ball darker than its surroundings, outside one brighter)."""
+    c = bgr.astype(np.float32) / 255.0
+    return 255.0 * np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+
 def _edge_strength(frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-channel x and y derivatives of the frame (sRGB, lightly smoothed), each (H, W, 3) float32."""
-    g = cv2.GaussianBlur(frame_bgr.astype(np.float32), (0, 0), 0.7)
+    g = cv2.GaussianBlur(np.asarray(frame_bgr, np.float32), (0, 0), 0.7)
     return cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8.0, cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8.0
 
 
@@ -279,13 +288,21 @@ def _circle_scores(gx, gy, cxs, cys, radii, rays: int, bx=None, by=None, smooth=
     return strength.sum(-1) / np.maximum(inside.sum(-1), 1)
 
 
+def _inside_box(cx, cy, r, box) -> np.ndarray:
+    """Whether each circle lies inside the box (x, y, w, h), half a pixel's slack."""
+    x, y, w, h = box
+    return (cx - r >= x - 0.5) & (cx + r <= x + w + 0.5) & (cy - r >= y - 0.5) & (cy + r <= y + h + 0.5)
+
+
 def circle_search(
     frame_bgr: np.ndarray, point: tuple[float, float], r_min: float = 4.0, r_max: float = 40.0,
-    reach_px: int = 14, ballness: np.ndarray | None = None,
+    reach_px: int = 14, ballness: np.ndarray | None = None, box: tuple[float, float, float, float] | None = None,
 ) -> tuple[float, float, float]:  # fmt: skip
     """The circle (cx, cy, r) around `point` along which the frame's colour changes most, on average
     over its circumference: a ball's outline, wherever its region leaked or fell short. Centres within
-    `reach_px` of the point, the point inside the circle."""
+    `reach_px` of the point, the point inside the circle, and the circle inside `box` (x, y, w, h; half
+    a pixel's slack) when one is given: the box a user drags holds the whole ball. Found in sRGB (every
+    edge counts), its radius and centre then refined in linear light (:func:`_to_linear`)."""
     gx, gy = _edge_strength(frame_bgr)
     bx = by = None
     if ballness is not None:
@@ -299,6 +316,10 @@ def circle_search(
     cx, cy = cx + 0.0 * r, cy + 0.0 * r
     score = _circle_scores(gx, gy, cx, cy, r, 48, bx, by)
     score[np.hypot(cx - point[0], cy - point[1]) >= 0.8 * r] = -1.0
+    if box is not None:
+        score[~_inside_box(cx, cy, r, box)] = -1.0
+    if (score < 0).all():
+        return float(point[0]), float(point[1]), float(r_min)
     i = np.unravel_index(int(np.argmax(score)), score.shape)
     best_x, best_y, br = float(cx[i]), float(cy[i]), float(r[i])
     # finer around the best
@@ -307,7 +328,10 @@ def circle_search(
     cx = best_x + fo[:, None, None] + 0.0 * fo[None, :, None] + 0.0 * fr[None, None, :]
     cy = best_y + fo[None, :, None] + 0.0 * fo[:, None, None] + 0.0 * fr[None, None, :]
     r = fr[None, None, :] + 0.0 * cx
+    gx, gy = _edge_strength(_to_linear(frame_bgr))
     score = _circle_scores(gx, gy, cx, cy, r, 96, bx, by, smooth=True)
+    if box is not None:
+        score[~_inside_box(cx, cy, r, box)] = -1.0
     i = np.unravel_index(int(np.argmax(score)), score.shape)
     return float(cx[i]), float(cy[i]), float(r[i])
 
@@ -348,8 +372,14 @@ def ball_disc(
     ballness = hsv[..., 1] / 255.0 * hsv[..., 2] / 255.0 * closeness
     r_lo = max(4.0, 0.6 * r)
     r_hi = min(max(3.0 * r, r_lo + 8), 0.25 * min(h, w))
+    box = None
+    if within is not None:
+        ys, xs = np.nonzero(within)
+        box = (float(xs.min()), float(ys.min()), float(xs.max() - xs.min() + 1), float(ys.max() - ys.min() + 1))
+        r_hi = min(r_hi, 0.5 * min(box[2], box[3]) + 0.5)
+        r_lo = min(r_lo, r_hi - 1)
     cx, cy, r = circle_search(
-        frame_bgr, point, r_lo, max(r_hi, r_lo + 1), reach_px=settings.reach_px, ballness=ballness
+        frame_bgr, point, r_lo, max(r_hi, r_lo + 1), reach_px=settings.reach_px, ballness=ballness, box=box
     )
     gy, gx = np.mgrid[0:h, 0:w]
     disc = (gx + 0.5 - cx) ** 2 + (gy + 0.5 - cy) ** 2 < r**2

@@ -64,12 +64,15 @@ def test_a_ball_red_motorcycle_is_refused_by_frame_with_figures():
     assert "--accept-below-bar" in message
 
 
-POINT_WITHIN_A_POINT = ("astronaut", "cat", "rocket", "tissue")
-"""Scenes accepted with point labels whose figures are within 1 point of the truth (measured: at most
-0.6 points apart)."""
-POINT_MISSES = {"coffee_wood": 0.016, "astronaut_suit": 0.18}
-"""The worst accepted scene and the worst refused one, with the most their found share may be off the
-truth (measured: 1.5 and 17.4 points; with the grown region as the target 2.8 and 23.8)."""
+POINT_WITHIN_A_POINT = ("astronaut", "cat", "coffee_wood", "hopper", "hubble", "rocket")
+"""Scenes whose point-label figures are within 1 point of the truth (measured: at most 0.84 points
+apart, `hubble`; 0.12 on `coffee_wood`, 1.5 when the disc was refined in sRGB)."""
+POINT_ACCEPTED = {"astronaut", "cat", "coffee_wood", "hubble", "rocket"}
+"""Of the scenes checked, those accepted with point labels (`hopper` and the misses are refused)."""
+POINT_MISSES = {"workshop_shelves": 0.035, "astronaut_suit": 0.18}
+"""Refused scenes whose found share is more than 1 point off the truth, with the most it may be off
+(measured: 3.3 and 17.6 points: the circle takes the outline of a thing of nearly the ball's colour
+that it touches in one and three frames)."""
 
 
 def test_point_label_figures_against_the_truth():
@@ -79,7 +82,6 @@ def test_point_label_figures_against_the_truth():
     outline is lost against a thing of nearly the ball's colour (POINT_MISSES)."""
     for scene in POINT_WITHIN_A_POINT + tuple(POINT_MISSES):
         r = evaluate(scene, "points")
-        # the ball touches the orange suit in every frame: refused
-        assert r.accepted == (scene != "astronaut_suit") and (not r.accepted or meets(r.true_test)), r
+        assert r.accepted == (scene in POINT_ACCEPTED) and (not r.accepted or meets(r.true_test)), r
         assert abs(r.reported[0] - r.true_calibration[0]) <= POINT_MISSES.get(scene, 0.01), r
         assert abs(r.reported[1] - r.true_calibration[1]) <= 0.0005, r
