@@ -4,7 +4,7 @@
   8 joint targets), 16 envs over 2 workers, 2,048 steps a rollout, 5 epochs, and after every update the
   behaviour-cloning anchor's 20 Adam steps of 512 demonstrations (a 150,000-sample file of the right shape;
   its content does not change the cost);
-- ``learned``: the learned recipe's stage: the gait interface (53 inputs, 2 actions through the gait
+- ``learned``: the learned recipe's stage: the gait interface (85 inputs, 2 actions through the gait
   generator), the same envs, rollout and epochs, no anchor.
 
 Each runs the product's ``snaketrack.train.ppo.train`` on the stage's own config (evaluation and checkpoints

@@ -17,7 +17,7 @@ code_version         snaketrack version (and git commit when known)
 exported_at          ISO 8601 UTC time of export
 ===================  ======================================================================
 
-Graph contract: one input ``obs`` (float32, batch x obs_size: 49; 58 for the speed-loop interface; 53 for the
+Graph contract: one input ``obs`` (float32, batch x obs_size: 49; 58 for the speed-loop interface; 85 for the
 gait interface), one output ``actions`` (float32, batch x 8, joint targets in radians), with normalization,
 deterministic mean, clipping and scaling (or the gait generator) inside; a gait-interface graph also has the
 output ``gait_command`` (float32, batch x 2: the gait's level and bias, fed back as runner state).

@@ -54,7 +54,7 @@ def make_policy_file(
 
 
 def make_gait_policy_file(path, seed: int = 0, rate: float = 0.8):
-    """A random-weight 2x16 tanh MLP obs (batch, 53) -> 2 actions (the level's rate offset by `rate`, so
+    """A random-weight 2x16 tanh MLP obs (batch, 85) -> 2 actions (the level's rate offset by `rate`, so
     that the gait starts), through the exporter's gait generator: outputs ``actions`` (batch, 8) rad and
     ``gait_command`` (batch, 2), with the exporter's metadata."""
     import torch

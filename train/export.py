@@ -3,7 +3,7 @@
 Inside the graph: the observation normalization with the run's VecNormalize statistics, the deterministic
 action (the Gaussian's mean), clipping to the action range, scaling to joint radians, and the interface's
 deadband where it has one; for the gait interface, the gait generator instead of the scaling. Input ``obs``
-(batch x the interface's observation count: 49 for the paper's, 58 for the speed-loop one, 53 for the gait
+(batch x the interface's observation count: 49 for the paper's, 58 for the speed-loop one, 85 for the gait
 one), output ``actions`` (batch x 8 joint targets, rad); the gait interface's graph also outputs
 ``gait_command`` (batch x 2, the gait's new level and bias), which the runner feeds back. The metadata
 (:mod:`snaketrack.policy_file`) carries the interface and its hash, the env id, the control period, the
@@ -71,7 +71,7 @@ def normalization_inv_std(vecnormalize) -> np.ndarray:
 
 
 def gait_module(interface: PolicyInterface):
-    """A torch module (obs (B, 53), mean action (B, 2)) -> (joint targets (B, 8) rad, level and bias (B, 2)):
+    """A torch module (obs (B, 85), mean action (B, 2)) -> (joint targets (B, 8) rad, level and bias (B, 2)):
     :meth:`snaketrack.interface.GaitGenerator.command` and ``joint_targets`` on the observation's phase
     (sin, cos) and previous level, as :class:`snaketrack.interface.GaitRunner` runs them in the env."""
     import torch

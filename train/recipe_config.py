@@ -225,6 +225,6 @@ RECIPES["learned-smoke"] = Recipe(
 teacher with its wave at 0.55 rad, the speed-loop interface (58 inputs, the rollouts feeding back the
 policy's mean action), anchored PPO stages of 1.0M and 0.5M steps, and a selection that holds a standing
 target on 20 validation tracks. ``learned``: PPO from scratch through the gait generator (the gait
-interface, 53 inputs and 2 actions; 3M env steps), no demonstrations, no clone, no hand-made controller,
+interface, 85 inputs and 2 actions; 3M env steps), no demonstrations, no clone, no hand-made controller,
 with the same selection. ``smoke`` and ``learned-smoke``: the two pipelines on a few thousand steps, to
 check that they run end to end (tests, a new machine); their policies do not track."""

@@ -89,8 +89,8 @@ class TrainConfig:
     interface: Literal["paper", "speed-loop", "gait"] = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
-    memory, with a deadband on its joint targets; or "gait", 53 inputs: the 49, the gait's phase and its
-    previous level and bias, and 2 actions that drive the gait generator. The exported file says which, and
+    memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the gait's
+    phase and its previous level and bias, and 2 actions that drive the gait generator. The exported file says which, and
     deploy supplies it."""
     command_memory: Literal["executed", "mean"] = "executed"
     """With an interface that observes the previous command, what that input holds in PPO's rollouts:
