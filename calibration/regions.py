@@ -258,7 +258,6 @@ def _to_linear(bgr: np.ndarray) -> np.ndarray:
     return 255.0 * np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
-
 def _edge_strength(frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-channel x and y derivatives of the frame (sRGB, lightly smoothed), each (H, W, 3) float32."""
     g = cv2.GaussianBlur(np.asarray(frame_bgr, np.float32), (0, 0), 0.7)
@@ -375,7 +374,12 @@ def ball_disc(
     box = None
     if within is not None:
         ys, xs = np.nonzero(within)
-        box = (float(xs.min()), float(ys.min()), float(xs.max() - xs.min() + 1), float(ys.max() - ys.min() + 1))
+        box = (
+            float(xs.min()),
+            float(ys.min()),
+            float(xs.max() - xs.min() + 1),
+            float(ys.max() - ys.min() + 1),
+        )
         r_hi = min(r_hi, 0.5 * min(box[2], box[3]) + 0.5)
         r_lo = min(r_lo, r_hi - 1)
     cx, cy, r = circle_search(

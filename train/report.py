@@ -239,8 +239,8 @@ HAND_MADE_CONTROLLERS = (BASELINE_CONTROLLER, PACED_CONTROLLER, RANDOM_CONTROLLE
 def controller_comparison(summaries: list[dict]) -> list[dict]:
     """Per controller other than the baseline, its ATE against the tuned baseline's on the same runs
     (protocol, track, seed): the ratios' mean, min and max, and how many runs are at most 0.4x; ``made_by``,
-    how it was made (a hand-made controller, or a policy's :func:`snaketrack.policy_file.policy_origin`, from
-    its runs' ``made_by``). For each policy, with the paced hand-made controller among the runs,
+    how it was made (a hand-made controller, random actions, or a policy's
+    :func:`snaketrack.policy_file.policy_origin`, from its runs' ``made_by``). For each policy, with the paced hand-made controller among the runs,
     ``beyond_paced``: the share of the policy's improvement over the baseline (1 - its mean ratio) that the
     paced controller does not already get, (paced ratio - policy ratio) / (1 - policy ratio), 0 or below when
     it does no better than the best hand-made controller; and ``learning_share``, the share of its
@@ -255,7 +255,9 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
         if not ratios:
             continue
         made_by = next((r.get("made_by") for r in summaries if r["controller"] == c), None)
-        out.append({"controller": c, "made_by": "hand-made" if c in HAND_MADE_CONTROLLERS else made_by or "?",
+        if c in HAND_MADE_CONTROLLERS:
+            made_by = "random actions" if c == RANDOM_CONTROLLER else "hand-made"
+        out.append({"controller": c, "made_by": made_by or "?",
                     "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
                     "min_ratio": float(np.min(ratios)), "max_ratio": float(np.max(ratios)),
                     "runs_at_most_0.4x": int(sum(x <= TEST_BAR_MAX_ATE_RATIO for x in ratios))})  # fmt: skip
@@ -316,11 +318,12 @@ def _summary_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
 
 
 COMPARISON_TEXT = (
-    "Every controller against the tuned baseline on the same runs. Made by: hand-made, or how a policy was "
-    "trained (learned: PPO from random weights, no demonstrations; clone: from demonstrations of a hand-made "
-    "controller). The gain beyond the paced controller: of a policy's improvement over the baseline, the part "
-    "the paced hand-made controller does not already get (0% or below: no better than the best controller "
-    "made by hand). The share of the gain learned: all of it for a learned policy, that part for a clone."
+    "Every controller against the tuned baseline on the same runs. Made by: hand-made, random actions, or"
+    " how a policy was trained (learned: PPO from random weights, no demonstrations; clone: from "
+    "demonstrations of a hand-made controller). The gain beyond the paced controller: of a policy's "
+    "improvement over the baseline, the part the paced hand-made controller does not already get (0% or "
+    "below: no better than the best controller made by hand). The share of the gain learned: all of it "
+    "for a learned policy, that part for a clone."
 )
 
 

@@ -242,10 +242,13 @@ def test_the_comparison_gives_each_controller_its_ratio_and_a_policy_the_share_i
         run("policy:a", "line", 0.002, "clone"), run("policy:a", "wave", 0.004, "clone"),
         run("policy:b", "line", 0.004, "clone"), run("policy:b", "wave", 0.010, "clone"),
         run("policy:c", "line", 0.005, "learned"), run("policy:c", "wave", 0.010, "learned"),
+        run("random", "line", 0.100), run("random", "wave", 0.300),
     ]  # fmt: skip
     rows = {r["controller"]: r for r in controller_comparison(summaries)}
-    assert set(rows) == {"paced_gait", "policy:a", "policy:b", "policy:c"}
-    assert [rows[c]["made_by"] for c in sorted(rows)] == ["hand-made", "clone", "clone", "learned"]
+    assert set(rows) == {"paced_gait", "policy:a", "policy:b", "policy:c", "random"}
+    made_by = [rows[c]["made_by"] for c in sorted(rows)]
+    assert made_by == ["hand-made", "clone", "clone", "learned", "random actions"]
+    assert rows["random"]["mean_ratio"] == pytest.approx(12.5) and "learning_share" not in rows["random"]
     # c, learned from scratch: all of its gain (ratio 0.5) is learned, though the paced controller does better
     assert rows["policy:c"]["learning_share"] == 1.0
     assert rows["policy:c"]["beyond_paced"] == pytest.approx((0.3 - 0.5) / 0.5)

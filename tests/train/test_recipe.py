@@ -150,7 +150,8 @@ def test_bad_recipe_arguments_exit_2(argv, message, capsys):
 def test_an_unknown_recipe_exits_2_naming_the_recipes(capsys):
     assert recipe_cli.main(["fast"]) == 2
     err = " ".join(capsys.readouterr().err.split())
-    assert "invalid choice 'fast'" in err and "'default', 'smoke'" in err
+    assert "invalid choice 'fast'" in err
+    assert all(f"'{name}'" in err for name in ("default", "learned", "smoke", "learned-smoke"))
 
 
 @pytest.mark.slow
@@ -184,7 +185,7 @@ def test_the_default_recipes_settings_reach_every_stage_and_the_exported_file(tm
 
 
 def test_the_default_recipe_fits_the_3m_step_budget():
-    assert sorted(RECIPES) == ["default", "smoke"]
+    assert sorted(RECIPES) == ["default", "learned", "learned-smoke", "smoke"]
     assert RECIPES["default"].env_steps == 150_000 + 1_000_000 + 100_000 + 500_000 <= 3_000_000
     assert RECIPES["default"].task.head_speed == "kinematic"
     from snaketrack.interface import INTERFACES, SPEED_LOOP_INTERFACE
