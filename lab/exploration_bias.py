@@ -38,10 +38,11 @@ class Args:
     steps: int = 1200
     """Steps per run; the figures skip the first `settle` steps."""
     settle: int = 300
+    """Steps left out of the figures: the start from rest."""
 
 
 def run(env, model, norm, seed: int, deterministic: bool, steps: int, settle: int) -> dict:
-    """One run's tracking figures after `settle` steps, and the mean |level| action."""
+    """One run's tracking figures after `settle` steps, and its mean level action (clipped to -1..1)."""
     import torch
 
     torch.manual_seed(seed)

@@ -233,14 +233,19 @@ def _ate_rows(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
 
 PACED_CONTROLLER = "paced_gait"
 RANDOM_CONTROLLER = "random"
-HAND_MADE_CONTROLLERS = (BASELINE_CONTROLLER, PACED_CONTROLLER, RANDOM_CONTROLLER)
+CONTROLLERS_MADE_BY = {
+    BASELINE_CONTROLLER: "hand-made",
+    PACED_CONTROLLER: "hand-made",
+    RANDOM_CONTROLLER: "random actions",
+}
+"""How each controller that is not a policy file was made (a policy's ``made_by`` comes from its file)."""
 
 
 def controller_comparison(summaries: list[dict]) -> list[dict]:
     """Per controller other than the baseline, its ATE against the tuned baseline's on the same runs
     (protocol, track, seed): the ratios' mean, min and max, and how many runs are at most 0.4x; ``made_by``,
-    how it was made (a hand-made controller, random actions, or a policy's
-    :func:`snaketrack.policy_file.policy_origin`, from its runs' ``made_by``). For each policy, with the paced hand-made controller among the runs,
+    how it was made (:data:`CONTROLLERS_MADE_BY`, or a policy's :func:`snaketrack.policy_file.policy_origin`,
+    from its runs' ``made_by``). For each policy, with the paced hand-made controller among the runs,
     ``beyond_paced``: the share of the policy's improvement over the baseline (1 - its mean ratio) that the
     paced controller does not already get, (paced ratio - policy ratio) / (1 - policy ratio), 0 or below when
     it does no better than the best hand-made controller; and ``learning_share``, the share of its
@@ -254,16 +259,16 @@ def controller_comparison(summaries: list[dict]) -> list[dict]:
                   if c in runs and BASELINE_CONTROLLER in runs and runs[BASELINE_CONTROLLER]["ate"] > 0]  # fmt: skip
         if not ratios:
             continue
-        made_by = next((r.get("made_by") for r in summaries if r["controller"] == c), None)
-        if c in HAND_MADE_CONTROLLERS:
-            made_by = "random actions" if c == RANDOM_CONTROLLER else "hand-made"
+        made_by = CONTROLLERS_MADE_BY.get(c) or next(
+            (r.get("made_by") for r in summaries if r["controller"] == c), None
+        )
         out.append({"controller": c, "made_by": made_by or "?",
                     "runs": len(ratios), "mean_ratio": float(np.mean(ratios)),
                     "min_ratio": float(np.min(ratios)), "max_ratio": float(np.max(ratios)),
                     "runs_at_most_0.4x": int(sum(x <= TEST_BAR_MAX_ATE_RATIO for x in ratios))})  # fmt: skip
     paced = next((row for row in out if row["controller"] == PACED_CONTROLLER), None)
     for row in out:
-        if paced is not None and row["controller"] not in HAND_MADE_CONTROLLERS and row["mean_ratio"] < 1:
+        if paced is not None and row["controller"] not in CONTROLLERS_MADE_BY and row["mean_ratio"] < 1:
             row["beyond_paced"] = (paced["mean_ratio"] - row["mean_ratio"]) / (1 - row["mean_ratio"])
             row["learning_share"] = 1.0 if row["made_by"] == ORIGIN_LEARNED else row["beyond_paced"]
     return out

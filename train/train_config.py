@@ -89,9 +89,9 @@ class TrainConfig:
     interface: Literal["paper", "speed-loop", "gait"] = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
-    memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the gait's
-    phase and its previous level and bias, and 2 actions that drive the gait generator. The exported file says which, and
-    deploy supplies it."""
+    memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
+    gait's phase and its previous level and bias, and 2 actions that drive the gait generator. The exported
+    file says which, and deploy supplies it."""
     command_memory: Literal["executed", "mean"] = "executed"
     """With an interface that observes the previous command, what that input holds in PPO's rollouts:
     "executed" (the sampled action the env was stepped with, exploration noise included) or "mean" (the
@@ -225,8 +225,9 @@ def _check_demonstrations(path: Path, I) -> None:  # noqa: E741 - the interface,
             "make one with `python -m snaketrack.train.pretrain`"
         ) from err
     if len(obs) != 2 or obs[1] != I.obs_size or actions != (obs[0], I.num_joints):
+        hint = _interface_hint(I, joint_actions=True)
         raise UsageError(f"--bc-demonstrations {str(path)!r} holds obs {obs} and actions {actions}; "
-                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})" + _interface_hint(I, joint_actions=True))  # fmt: skip
+                         f"expected (N, {I.obs_size}) and (N, {I.num_joints})" + hint)  # fmt: skip
 
 
 def check_config(cfg: TrainConfig) -> None:
