@@ -28,9 +28,11 @@ runner and the deploy loop run it with the network.
 
 The learned recipe's policy (:data:`GAIT_INTERFACE`, 85 values) does not set the joint targets itself: its 2
 actions drive a gait generator (:class:`GaitGenerator`, the serpenoid gait equation at a fixed frequency),
-and it observes the row's exponential average, the gait's phase and its own previous level and bias. That
-state is the runner's (:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and
-the deploy loop; the generator itself is inside the exported graph.
+and it observes the row's exponential average, the gait's phase and its own previous level and bias. The
+learned recipe's (:data:`GAIT_INTEGRAL_INTERFACE`) gives the level an integral part, observed in place of the
+previous level, so that holding a pace needs no distance error. That state is the runner's
+(:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and the deploy loop; the
+generator itself is inside the exported graph.
 
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs. ``snaketrack train
@@ -97,17 +99,18 @@ class GaitGenerator:
 
     The policy's action is 2 values in [-1, 1]: ``u_level`` sets the gait's amplitude *level* l (in [-1, 1],
     -1 a still body, +1 :attr:`amplitude_max`), or with an :attr:`amplitude_rate` moves it by up to that share
-    of its range per second, and ``u_bias`` sets the steering bias C = :attr:`bias_max` * u_bias (rad). The joint targets are the gait
-    equation
+    of its range per second, and ``u_bias`` sets the steering bias C = :attr:`bias_max` * u_bias (rad). The
+    joint targets are the gait equation
 
         alpha_m = (m / M x + y) A sin(phi - lambda m) + C,    A = amplitude_max (l + 1) / 2,    m = 0..M-1
 
     clipped to the joint limit, with a phase phi that advances by :attr:`omega` every second. With a rate the
-    level is an integrator in the action: a steady rate law holds any pace with no steady-state distance
-    error. No tracking gain is in here: how fast, where and when to move is the policy's.
+    level is an integrator in the action; with an :attr:`integral_rate` it is the action plus the action's
+    integral (l = clip(I + u_level, -1, 1)), which holds any pace with the action back at 0. No tracking gain
+    is in here: how fast, where and when to move is the policy's.
 
-    The runner state (phase, level and bias) is :class:`GaitRunner`'s, used alike by the training env, the
-    ONNX runner and the deploy loop; the exported graph computes the joint targets from the observation's
+    The runner state (phase, level state and bias) is :class:`GaitRunner`'s, used alike by the training env,
+    the ONNX runner and the deploy loop; the exported graph computes the joint targets from the observation's
     phase and previous level (:meth:`command` and :meth:`joint_targets` in torch).
     """
 
@@ -124,6 +127,12 @@ class GaitGenerator:
     amplitude_rate: float = 0.0
     """Share of the level's range (2) crossed per second at u_level = +-1 (0.5: 2 s from still to full
     amplitude); 0: u_level is the level itself."""
+    integral_rate: float = 0.0
+    """With a rate > 0 the level has two parts, l = clip(I + u_level, -1, 1), the action itself and its
+    integral I, which moves by up to this share of its range (2) per second at u_level = +-1 and is the
+    runner state fed back (started at 0). The policy acts at once through u_level, as with the level set
+    directly, and holds a pace with u_level back at 0 on average: a steady state has no distance error that
+    grows with the pace. 0: no integral part (the field is then left out of the interface's hash)."""
     shape_x: float = -0.2274
     """x: amplitude growth along the body (the gait equation's envelope, the tuned baseline's)."""
     shape_y: float = 1.0
@@ -136,15 +145,35 @@ class GaitGenerator:
         m = np.arange(num_joints)
         return (m + 1) / num_joints * self.shape_x + self.shape_y
 
+    def __post_init__(self):
+        if self.amplitude_rate < 0 or self.integral_rate < 0:
+            raise ValueError("the gait's amplitude_rate and integral_rate must be >= 0")
+        if self.amplitude_rate > 0 and self.integral_rate > 0:
+            raise ValueError("the gait's level integrates its action (amplitude_rate) or has an integral part "
+                             "(integral_rate), not both")  # fmt: skip
+
+    @property
+    def initial_state(self) -> float:
+        """The fed-back level state at a reset: -1 (a still body) for the level, 0 for an integral part."""
+        return 0.0 if self.integral_rate > 0 else -1.0
+
     def command(self, level_prev: float, action, dt: float) -> tuple[float, float]:
-        """(level, bias), each in [-1, 1], after `action` (u_level, u_bias; each clipped to [-1, 1]) over one
-        control period `dt` (s) from level `level_prev`."""
+        """(level state, bias), each in [-1, 1], after `action` (u_level, u_bias; each clipped to [-1, 1]) over
+        one control period `dt` (s) from level state `level_prev`. The level state is what the runner feeds
+        back: the level itself, or with an :attr:`integral_rate` the level's integral part
+        (:meth:`level`)."""
         u_level = min(max(float(action[0]), -1.0), 1.0)
         u_bias = min(max(float(action[1]), -1.0), 1.0)
-        if self.amplitude_rate == 0:
+        rate = self.amplitude_rate or self.integral_rate
+        if rate == 0:
             return u_level, u_bias
-        level = min(max(level_prev + 2.0 * self.amplitude_rate * dt * u_level, -1.0), 1.0)
-        return level, u_bias
+        return min(max(level_prev + 2.0 * rate * dt * u_level, -1.0), 1.0), u_bias
+
+    def level(self, state: float, action) -> float:
+        """The level in [-1, 1] the joints take, from the new level state (:meth:`command`) and `action`."""
+        if self.integral_rate == 0:
+            return state
+        return min(max(state + min(max(float(action[0]), -1.0), 1.0), -1.0), 1.0)
 
     def joint_targets(self, phase: float, level: float, bias: float, num_joints: int, limit_rad: float):
         """The gait equation's joint targets (rad), float64 (num_joints,), head to tail."""
@@ -218,6 +247,12 @@ class PolicyInterface:
                 "a gait interface carries its own memory; it takes no previous command or deadband"
             )
 
+    @property
+    def _gait_command_description(self) -> str:
+        if self.gait is not None and self.gait.integral_rate > 0:
+            return "the integral part of the gait's level and its steering bias last tick"
+        return "the gait's level and steering bias last tick"
+
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
         n = self.num_joints
@@ -255,7 +290,7 @@ class PolicyInterface:
             + (
                 (
                     ObservationField("gait_phase", 2, "1", "sin and cos of the gait's phase this tick"),
-                    ObservationField("gait_command", 2, "1", "the gait's level and steering bias last tick"),
+                    ObservationField("gait_command", 2, "1", self._gait_command_description),
                 )
                 if self.gait is not None
                 else ()
@@ -361,6 +396,8 @@ class PolicyInterface:
             del d["wave_deadband_rad"]
         if d["gait"] is None:
             del d["gait"]
+        elif not d["gait"]["integral_rate"]:
+            del d["gait"]["integral_rate"]
         if not d["row_average_s"]:
             del d["row_average_s"]
         d["fields"] = [asdict(f) for f in self.fields]
@@ -398,10 +435,22 @@ GAIT_INTERFACE = PolicyInterface(gait=GaitGenerator(), row_average_s=ROW_AVERAGE
 previous level and bias (85 observations); 2 actions, the gait's amplitude level and its steering bias,
 through :class:`GaitGenerator`."""
 
+GAIT_INTEGRAL_RATE = 0.2
+"""The integral part's rate of :data:`GAIT_INTEGRAL_INTERFACE` (share of the level's range per second at
+u_level = 1): 5 s from a still body's integral to full amplitude, an integral time of 1 / (2 x 0.2) = 2.5 s
+against the proportional part."""
+
+GAIT_INTEGRAL_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(integral_rate=GAIT_INTEGRAL_RATE), row_average_s=ROW_AVERAGE_S
+)
+"""The learned recipe's: :data:`GAIT_INTERFACE` with an integral part in the gait's level (85 observations, the
+last two the integral part and the bias; 2 actions)."""
+
 INTERFACES: dict[str, PolicyInterface] = {
     "paper": PAPER_INTERFACE,
     "speed-loop": SPEED_LOOP_INTERFACE,
     "gait": GAIT_INTERFACE,
+    "gait-integral": GAIT_INTEGRAL_INTERFACE,
 }
 """The supported interfaces by the name ``snaketrack train --interface`` takes."""
 
@@ -434,7 +483,8 @@ RETIRED_INTERFACES: dict[str, str] = {
 
 
 class GaitRunner:
-    """The runner state of a :class:`GaitGenerator` policy: the gait's phase, level and bias.
+    """The runner state of a :class:`GaitGenerator` policy: the gait's phase, level state (the level, or its
+    integral part with :attr:`GaitGenerator.integral_rate`) and bias.
 
     One tick, alike in the training env, the ONNX runner and the deploy loop: the observation takes
     :meth:`observation_parts` (this tick's phase, the previous level and bias); the joint targets come from
@@ -453,8 +503,9 @@ class GaitRunner:
         self.reset()
 
     def reset(self) -> None:
-        """A still body (level -1, bias 0) at phase 0."""
-        self.phase, self.level, self.bias = 0.0, -1.0, 0.0
+        """Phase 0, bias 0 and the generator's initial level state: a still body (level -1), or an integral
+        part at 0 (:attr:`GaitGenerator.initial_state`)."""
+        self.phase, self.level, self.bias = 0.0, self.gait.initial_state, 0.0
 
     def observation_parts(self) -> dict:
         """The observation's ``gait_phase`` (sin, cos of this tick's phase) and ``gait_command`` (the previous
@@ -467,10 +518,11 @@ class GaitRunner:
         }
 
     def act(self, action):
-        """Joint targets (rad), float64 (num_joints,), for the raw action (u_rate, u_bias) at this tick's phase;
-        records the new level and bias."""
+        """Joint targets (rad), float64 (num_joints,), for the raw action (u_level, u_bias) at this tick's
+        phase; records the new level state and bias."""
         self.level, self.bias = self.gait.command(self.level, action, self.dt)
-        return self.gait.joint_targets(self.phase, self.level, self.bias, self.num_joints, self.limit_rad)
+        level = self.gait.level(self.level, action)
+        return self.gait.joint_targets(self.phase, level, self.bias, self.num_joints, self.limit_rad)
 
     def commanded(self, level: float, bias: float) -> None:
         """Record the level and bias the exported graph computed this tick."""

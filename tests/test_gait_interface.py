@@ -12,6 +12,7 @@ from testkit import make_policy_file
 
 from snaketrack.controller import Sensed
 from snaketrack.interface import (
+    GAIT_INTEGRAL_INTERFACE,
     GAIT_INTERFACE,
     INTERFACES,
     PAPER_INTERFACE,
@@ -75,6 +76,44 @@ def test_the_level_is_the_action_or_with_a_rate_integrates_it_and_both_are_clipp
         level, _ = rate.command(level, [3.0, 0.0], DT)  # clipped to 1 per tick, then to the level's range
     assert level == 1.0
     assert rate.command(0.3, [0.0, -7.0], DT) == (0.3, -1.0)
+
+
+def test_an_integral_part_moves_at_its_rate_and_the_level_adds_the_action_to_it():
+    g = GAIT_INTEGRAL_INTERFACE.gait
+    assert g.integral_rate == 0.2 and g.initial_state == 0.0 and G.initial_state == -1.0
+    # the state moves by 2 x 0.2 x 0.05 = 0.02 a tick at u_level = 1; the level is that state plus u_level
+    state, bias = g.command(0.0, [1.0, 0.3], DT)
+    assert (state, bias) == (pytest.approx(0.02), 0.3)
+    assert g.level(state, [1.0, 0.3]) == 1.0  # clipped to the level's range
+    assert g.level(0.5, [-0.25, 0.0]) == pytest.approx(0.25)
+    state = 0.0
+    for _ in range(25):
+        state, _ = g.command(state, [-4.0, 0.0], DT)  # u clipped to -1: 25 ticks = half the range
+    assert state == pytest.approx(-0.5)
+    for _ in range(100):
+        state, _ = g.command(state, [-1.0, 0.0], DT)
+    assert state == -1.0 and g.level(state, [-1.0, 0.0]) == -1.0
+    # a steady state holds any level with the action back at 0: no offset that grows with the pace
+    assert g.command(0.37, [0.0, 0.0], DT)[0] == 0.37 and g.level(0.37, [0.0, 0.0]) == 0.37
+    with pytest.raises(ValueError, match="not both"):
+        GaitGenerator(amplitude_rate=0.5, integral_rate=0.2)
+    with pytest.raises(ValueError, match=">= 0"):
+        GaitGenerator(integral_rate=-0.1)
+
+
+def test_the_integral_part_is_in_its_interface_hash_and_out_of_the_plain_gait_one():
+    # the plain gait interface keeps the hash its committed file was made with
+    assert I.hash == "57e065edb847e019" and "integral_rate" not in I.to_dict()["gait"]
+    J = GAIT_INTEGRAL_INTERFACE
+    assert J.to_dict()["gait"]["integral_rate"] == 0.2 and J.hash != I.hash
+    assert INTERFACES["gait-integral"] is J and SUPPORTED_INTERFACES[J.hash] is J
+    assert J.obs_size == 85 and J.action_size == 2
+    assert "integral part" in J.fields[-1].description and "integral" not in I.fields[-1].description
+    r = GaitRunner(J)
+    np.testing.assert_array_equal(r.observation_parts()["gait_command"], [0.0, 0.0])
+    targets = r.act([0.5, 0.0])  # level 0.02 x 0.5 + 0.5 at once, the state only 0.01
+    assert r.level == pytest.approx(0.01)
+    np.testing.assert_allclose(targets, J.gait.joint_targets(0.0, 0.51, 0.0, 8, J.joint_limit_rad))
 
 
 def test_the_row_average_starts_at_the_first_row_and_follows_with_its_time_constant():
@@ -144,9 +183,10 @@ def test_the_env_steps_through_the_runner_and_observes_its_state():
 # -- the exported file -------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def gait_run(tmp_path_factory):
-    """A 256-step gait run (its model, vecnormalize and config) and its exported file."""
+@pytest.fixture(scope="module", params=["gait", "gait-integral"])
+def gait_run(request, tmp_path_factory):
+    """A 256-step run of each gait interface (its model, vecnormalize and config), its exported file and its
+    interface."""
     import io
 
     from snaketrack.train.export import export_onnx
@@ -154,10 +194,11 @@ def gait_run(tmp_path_factory):
     from snaketrack.train.train_config import TrainConfig
 
     run = tmp_path_factory.mktemp("gait_run")
-    train(TrainConfig(run_dir=str(run), interface="gait", total_steps=256, n_envs=2, workers=1, n_steps=128,
-                      max_episode_steps=60, eval_every=10_000, final_eval_seeds=(), progress_bar=False),
+    train(TrainConfig(run_dir=str(run), interface=request.param, total_steps=256, n_envs=2, workers=1,
+                      n_steps=128, max_episode_steps=60, eval_every=10_000, final_eval_seeds=(),
+                      progress_bar=False),
           progress_stream=io.StringIO())  # fmt: skip
-    return run, export_onnx(run / "model.zip", run / "policy.onnx")
+    return run, export_onnx(run / "model.zip", run / "policy.onnx"), INTERFACES[request.param]
 
 
 def test_the_onnx_runner_and_the_env_agree_along_a_rollout(gait_run):
@@ -170,13 +211,13 @@ def test_the_onnx_runner_and_the_env_agree_along_a_rollout(gait_run):
     from snaketrack.onnx_policy import OnnxPolicyController
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
-    run, path = gait_run
+    run, path, interface = gait_run
     model = PPO.load(str(run / "model.zip"), device="cpu")
     with open(run / "vecnormalize.pkl", "rb") as f:
         norm = pickle.load(f)
     policy = OnnxPolicyController(path)
-    assert policy.interface is I and policy.gait is not None
-    env = SnakeTrackingEnv(EnvConfig(interface=I, max_steps=80, track_seed=3, head_speed="kinematic"))
+    assert policy.interface is interface and policy.gait is not None
+    env = SnakeTrackingEnv(EnvConfig(interface=interface, max_steps=80, track_seed=3, head_speed="kinematic"))
     obs, _ = env.reset(seed=3)
     policy.reset()
     moved = 0.0
@@ -186,7 +227,7 @@ def test_the_onnx_runner_and_the_env_agree_along_a_rollout(gait_run):
         targets = policy.act(sensed)
         np.testing.assert_allclose(policy.last_obs, obs, atol=1e-5)
         action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
-        expected = GaitRunner(I)
+        expected = GaitRunner(interface)
         expected.phase, expected.level, expected.bias = env._gait.phase, env._gait.level, env._gait.bias
         np.testing.assert_allclose(targets, expected.act(action), atol=1e-5)
         moved = max(moved, float(np.ptp(targets)))

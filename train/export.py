@@ -88,23 +88,26 @@ def gait_module(interface: PolicyInterface):
             self.register_buffer("sin_lag", torch.as_tensor(np.sin(g.spatial_freq * m), dtype=torch.float32))
             phase, command = interface.obs_slice("gait_phase"), interface.obs_slice("gait_command")
             self.sin_at, self.cos_at, self.level_at = phase.start, phase.start + 1, command.start
-            self.step = 2.0 * g.amplitude_rate * interface.control_period_s
+            self.step = 2.0 * (g.amplitude_rate or g.integral_rate) * interface.control_period_s
+            self.integral_part = g.integral_rate > 0
             self.limit = interface.joint_limit_rad
 
         def forward(self, obs, mean_action):
             u = torch.clamp(mean_action, -1.0, 1.0)
-            if self.step > 0:  # the level integrates the action
-                level = torch.clamp(
+            if self.step > 0:  # the level state integrates the action
+                state = torch.clamp(
                     obs[:, self.level_at : self.level_at + 1] + self.step * u[:, 0:1], -1.0, 1.0
                 )
             else:
-                level = u[:, 0:1]
+                state = u[:, 0:1]
+            # with an integral part the level is that part plus the action; otherwise the state itself
+            level = torch.clamp(state + u[:, 0:1], -1.0, 1.0) if self.integral_part else state
             bias = u[:, 1:2]
             amplitude = g.amplitude_max * (level + 1.0) / 2.0
             s, c = obs[:, self.sin_at : self.sin_at + 1], obs[:, self.cos_at : self.cos_at + 1]
             wave = self.envelope * amplitude * (s * self.cos_lag - c * self.sin_lag)
             targets = torch.clamp(wave + g.bias_max * bias, -self.limit, self.limit)
-            return targets, torch.cat([level, bias], dim=-1)
+            return targets, torch.cat([state, bias], dim=-1)
 
     return Gait()
 

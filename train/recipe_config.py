@@ -189,7 +189,7 @@ RECIPES = {
     ),
     "learned": Recipe(
         "learned",
-        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1),
+        task=TaskSettings(interface="gait-integral", keep_weight=0.3, bearing_weight=0.1),
         learned=LEARNED_PPO,
         select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
     ),
@@ -215,7 +215,7 @@ RECIPES = {
 }
 RECIPES["learned-smoke"] = Recipe(
     "learned-smoke",
-    task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1, max_episode_steps=100, n_envs=1,
+    task=TaskSettings(interface="gait-integral", keep_weight=0.3, bearing_weight=0.1, max_episode_steps=100, n_envs=1,
                       workers=1),
     learned=_smoke_ppo(critic_warmup_steps=0),
     select=RECIPES["smoke"].select,

@@ -86,12 +86,13 @@ class TrainConfig:
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
-    interface: Literal["paper", "speed-loop", "gait"] = "paper"
+    interface: Literal["paper", "speed-loop", "gait", "gait-integral"] = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
     memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
-    gait's phase and its previous level and bias, and 2 actions that drive the gait generator. The exported
-    file says which, and deploy supplies it."""
+    gait's phase and its previous level and bias, and 2 actions that drive the gait generator; or
+    "gait-integral", the same with an integral part in the gait's level (its state observed in place of the
+    previous level). The exported file says which, and deploy supplies it."""
     command_memory: Literal["executed", "mean"] = "executed"
     """With an interface that observes the previous command, what that input holds in PPO's rollouts:
     "executed" (the sampled action the env was stepped with, exploration noise included) or "mean" (the

@@ -396,8 +396,9 @@ def test_ray_starts_an_instance_of_its_own_unless_told_where(monkeypatch):
 @pytest.mark.slow
 def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(tmp_path):
     """``learned-smoke``: one PPO stage from scratch (no demonstrations, no clone, no start file), its
-    checkpoints selected on validation runs, the chosen file evaluated; the file speaks the gait interface."""
-    from snaketrack.interface import GAIT_INTERFACE
+    checkpoints selected on validation runs, the chosen file evaluated; the file speaks the gait interface
+    with the level's integral part."""
+    from snaketrack.interface import GAIT_INTEGRAL_INTERFACE
     from snaketrack.policy_file import load_policy_metadata
 
     recipe = RECIPES["learned-smoke"]
@@ -408,14 +409,16 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     assert list(manifest["stages"]) == ["learned", "select", "evaluate"]
     assert manifest["env_steps"] == manifest["budget_env_steps"] == recipe.env_steps == 512
     config = json.loads((run_dir / "learned" / "config.json").read_text())["train"]
-    assert config["interface"] == "gait" and config["bc_demonstrations"] is None
+    assert config["interface"] == "gait-integral" and config["bc_demonstrations"] is None
     assert config["init_policy"] is None and config["init_onnx"] is None and config["resume"] is None
     assert (config["gamma"], config["gae_lambda"], config["freeze_log_std"]) == (0.99, 0.95, True)  # smoke's
     scored = [s["policy"] for s in json.loads((run_dir / "selection.json").read_text())["scores"]]
     assert scored and all("/learned/" in p for p in scored)
-    assert load_policy_metadata(run_dir / "policy.onnx")["interface_hash"] == GAIT_INTERFACE.hash
+    assert load_policy_metadata(run_dir / "policy.onnx")["interface_hash"] == GAIT_INTEGRAL_INTERFACE.hash
     assert (run_dir / "evaluate" / "report.md").is_file()
     # the full recipe's settings: from scratch, long horizon, learned std
     full = RECIPES["learned"]
-    assert full.learned.bc_steps == 0 and full.task.interface == "gait" and full.env_steps == 3_000_000
+    assert (
+        full.learned.bc_steps == 0 and full.task.interface == "gait-integral" and full.env_steps == 3_000_000
+    )
     assert (full.learned.gamma, full.learned.gae_lambda, full.learned.freeze_log_std) == (0.999, 0.98, False)
