@@ -28,9 +28,9 @@ runner and the deploy loop run it with the network.
 
 The learned recipe's policy (:data:`GAIT_INTERFACE`, 85 values) does not set the joint targets itself: its 2
 actions drive a gait generator (:class:`GaitGenerator`, the serpenoid gait equation at a fixed frequency),
-and it observes the row's exponential average, the gait's phase and its own previous level and bias. The
-learned recipe's (:data:`GAIT_INTEGRAL_INTERFACE`) gives the level an integral part, observed in place of the
-previous level, so that holding a pace needs no distance error. That state is the runner's
+and it observes the row's exponential average, the gait's phase and its own previous level and bias.
+:data:`GAIT_INTEGRAL_INTERFACE` gives the level an integral part, observed in place of the previous level,
+so that holding a pace needs no distance error (an option; the learned recipe does not use it). That state is the runner's
 (:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and the deploy loop; the
 generator itself is inside the exported graph.
 

@@ -6,7 +6,7 @@ one by name. ``docs/training.md`` describes each stage and its settings.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS
 
@@ -24,6 +24,10 @@ class TaskSettings:
     """The target takes a new pace every U(lo, hi) s."""
     stop_share: float = 0.2
     """Share of those segments in which it stands still."""
+    missed_share: tuple[float, float] = (0.0, 0.3)
+    """Range of the perception randomization's missed share (``snaketrack train --missed-share``): the
+    upper bound of the coverage a step's row loses. The loss is one-sided, a quarter of the bound on
+    average."""
     head_speed: str = "kinematic"
     """The head-speed observation: the robot's own estimate from joint motion."""
     interface: str = "paper"
@@ -189,7 +193,7 @@ RECIPES = {
     ),
     "learned": Recipe(
         "learned",
-        task=TaskSettings(interface="gait-integral", keep_weight=0.3, bearing_weight=0.1),
+        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1, missed_share=(0.0, 0.1)),
         learned=LEARNED_PPO,
         select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
     ),
@@ -215,8 +219,7 @@ RECIPES = {
 }
 RECIPES["learned-smoke"] = Recipe(
     "learned-smoke",
-    task=TaskSettings(interface="gait-integral", keep_weight=0.3, bearing_weight=0.1, max_episode_steps=100, n_envs=1,
-                      workers=1),
+    task=replace(RECIPES["learned"].task, max_episode_steps=100, n_envs=1, workers=1),
     learned=_smoke_ppo(critic_warmup_steps=0),
     select=RECIPES["smoke"].select,
     evaluate=RECIPES["smoke"].evaluate,

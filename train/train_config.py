@@ -83,6 +83,11 @@ class TrainConfig:
     --target-speed each time (None: one speed per episode)."""
     stop_share: float = 0.0
     """With --pace-segment-s: the share of segments in which the target stops."""
+    missed_share: tuple[float, float] = (0.0, 0.3)
+    """Under randomization, the range the episode's missed share is drawn from: each step the target's
+    covered cells lose a share U(0, missed share) of their coverage (snaketrack.train.perception_noise). The
+    loss is one-sided, so a policy trained with it sees the target smaller on average, by a quarter of the
+    upper bound (7.5% at 0.3), than a camera that misses nothing."""
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
@@ -130,6 +135,7 @@ def env_config(cfg: TrainConfig):
     episode)."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, RewardConfig
+    from snaketrack.train.perception_noise import PerceptionRandomization
     from snaketrack.train.randomization import DomainRandomization
 
     return EnvConfig(
@@ -139,7 +145,10 @@ def env_config(cfg: TrainConfig):
         max_steps=cfg.max_episode_steps,
         lost_after_s=cfg.lost_after_s,
         randomization=DomainRandomization(
-            target_speed=cfg.target_speed, pace_segment_s=cfg.pace_segment_s, stop_share=cfg.stop_share
+            target_speed=cfg.target_speed,
+            pace_segment_s=cfg.pace_segment_s,
+            stop_share=cfg.stop_share,
+            perception=PerceptionRandomization(missed_share=cfg.missed_share),
         )
         if cfg.randomize
         else None,
@@ -272,6 +281,9 @@ def check_config(cfg: TrainConfig) -> None:
             raise UsageError(f"--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got {lo} {hi}")
     if not 0 <= cfg.stop_share <= 1:
         raise UsageError(f"--stop-share must be in [0, 1], got {cfg.stop_share}")
+    lo, hi = cfg.missed_share
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi < 1):
+        raise UsageError(f"--missed-share LOW HIGH must satisfy 0 <= LOW <= HIGH < 1, got {lo} {hi}")
     if cfg.head_speed not in HEAD_SPEED_SOURCES:
         raise UsageError(
             f"unknown --head-speed {cfg.head_speed!r}; choose one of {', '.join(HEAD_SPEED_SOURCES)}"

@@ -7,6 +7,7 @@ default recipe's measured figures)."""
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -398,7 +399,7 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     """``learned-smoke``: one PPO stage from scratch (no demonstrations, no clone, no start file), its
     checkpoints selected on validation runs, the chosen file evaluated; the file speaks the gait interface
     with the level's integral part."""
-    from snaketrack.interface import GAIT_INTEGRAL_INTERFACE
+    from snaketrack.interface import GAIT_INTERFACE
     from snaketrack.policy_file import load_policy_metadata
 
     recipe = RECIPES["learned-smoke"]
@@ -409,16 +410,26 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     assert list(manifest["stages"]) == ["learned", "select", "evaluate"]
     assert manifest["env_steps"] == manifest["budget_env_steps"] == recipe.env_steps == 512
     config = json.loads((run_dir / "learned" / "config.json").read_text())["train"]
-    assert config["interface"] == "gait-integral" and config["bc_demonstrations"] is None
+    assert config["interface"] == "gait" and config["bc_demonstrations"] is None
+    assert config["missed_share"] == [0.0, 0.1]  # the learned recipe's, not the default 0.3
     assert config["init_policy"] is None and config["init_onnx"] is None and config["resume"] is None
     assert (config["gamma"], config["gae_lambda"], config["freeze_log_std"]) == (0.99, 0.95, True)  # smoke's
     scored = [s["policy"] for s in json.loads((run_dir / "selection.json").read_text())["scores"]]
     assert scored and all("/learned/" in p for p in scored)
-    assert load_policy_metadata(run_dir / "policy.onnx")["interface_hash"] == GAIT_INTEGRAL_INTERFACE.hash
+    assert load_policy_metadata(run_dir / "policy.onnx")["interface_hash"] == GAIT_INTERFACE.hash
     assert (run_dir / "evaluate" / "report.md").is_file()
     # the full recipe's settings: from scratch, long horizon, learned std
     full = RECIPES["learned"]
-    assert (
-        full.learned.bc_steps == 0 and full.task.interface == "gait-integral" and full.env_steps == 3_000_000
-    )
+    assert full.learned.bc_steps == 0 and full.task.interface == "gait" and full.env_steps == 3_000_000
     assert (full.learned.gamma, full.learned.gae_lambda, full.learned.freeze_log_std) == (0.999, 0.98, False)
+
+
+def test_the_missed_share_reaches_the_training_envs_perception_randomization():
+    from snaketrack.train.recipe_learn import train_config
+    from snaketrack.train.train_config import TrainConfig, env_config
+
+    learned = env_config(train_config(RECIPES["learned"], RECIPES["learned"].learned, Path("unused"), seed=1))
+    default = env_config(TrainConfig(randomize=True))
+    assert learned.randomization.perception.missed_share == (0.0, 0.1)
+    assert default.randomization.perception.missed_share == (0.0, 0.3)
+    assert learned.randomization.perception.blur == default.randomization.perception.blur  # only that term

@@ -78,6 +78,10 @@ def fake_checkpoint(tmp_path):
             "--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got 0.0 5.0",
         ),
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
+        (
+            ["--missed-share", "0.2", "0.1"],
+            "--missed-share LOW HIGH must satisfy 0 <= LOW <= HIGH < 1, got 0.2 0.1",
+        ),
         (["--workers", "0"], "--workers must be >= 1, got 0"),
         (
             ["--command-memory", "mean"],
