@@ -93,8 +93,10 @@ class RowCorruptor:
         if d.missed_share > 0:
             out[covered] *= 1.0 - rng.uniform(0.0, d.missed_share)
         if d.blur > 0:
-            padded = np.pad(out, 1)
-            out = (1 - d.blur) * out + d.blur / 2 * (padded[:-2] + padded[2:])
+            neighbours = np.zeros_like(out)  # left + right neighbour, 0 beyond the ends
+            neighbours[1:] = out[:-1]
+            neighbours[:-1] += out[1:]
+            out = (1 - d.blur) * out + d.blur / 2 * neighbours
             covered = out > 0
         if d.coverage_noise_std > 0:
             out[covered] += rng.normal(0.0, d.coverage_noise_std, int(covered.sum()))

@@ -52,6 +52,14 @@ def test_blur_spreads_coverage_to_the_neighbours_and_keeps_the_total():
     assert out.sum() == pytest.approx(0.8)
 
 
+def test_blur_at_the_rows_ends_loses_what_spreads_beyond_them():
+    (out,) = corrupt(PerceptionDraw(blur=0.4), [ball_row(centre=0)])
+    np.testing.assert_allclose(out[:3], [0.6 * 0.4 + 0.2 * 0.4, 0.6 * 0.4 + 0.2 * 0.4, 0.2 * 0.4])
+    assert out.sum() == pytest.approx(0.8 - 0.2 * 0.4)  # a fifth of cell 0's share went beyond the edge
+    (out,) = corrupt(PerceptionDraw(blur=0.4), [ball_row(centre=30)])
+    np.testing.assert_allclose(out[29:], [0.2 * 0.4, 0.6 * 0.4 + 0.2 * 0.4, 0.6 * 0.4 + 0.2 * 0.4])
+
+
 def test_noise_touches_covered_cells_only():
     out = np.array(corrupt(PerceptionDraw(coverage_noise_std=0.03), [ball_row()] * 300))
     assert (out[:, :15] == 0).all() and (out[:, 17:] == 0).all()
