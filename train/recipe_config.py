@@ -193,7 +193,7 @@ RECIPES = {
     ),
     "learned": Recipe(
         "learned",
-        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1, missed_share=(0.0, 0.1)),
+        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1),
         learned=LEARNED_PPO,
         select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
     ),

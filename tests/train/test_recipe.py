@@ -411,7 +411,7 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     assert manifest["env_steps"] == manifest["budget_env_steps"] == recipe.env_steps == 512
     config = json.loads((run_dir / "learned" / "config.json").read_text())["train"]
     assert config["interface"] == "gait" and config["bc_demonstrations"] is None
-    assert config["missed_share"] == [0.0, 0.1]  # the learned recipe's, not the default 0.3
+    assert config["missed_share"] == [0.0, 0.3]
     assert config["init_policy"] is None and config["init_onnx"] is None and config["resume"] is None
     assert (config["gamma"], config["gae_lambda"], config["freeze_log_std"]) == (0.99, 0.95, True)  # smoke's
     scored = [s["policy"] for s in json.loads((run_dir / "selection.json").read_text())["scores"]]
@@ -424,12 +424,13 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     assert (full.learned.gamma, full.learned.gae_lambda, full.learned.freeze_log_std) == (0.999, 0.98, False)
 
 
-def test_the_missed_share_reaches_the_training_envs_perception_randomization():
+def test_a_recipes_missed_share_reaches_the_training_envs_perception_randomization():
     from snaketrack.train.recipe_learn import train_config
     from snaketrack.train.train_config import TrainConfig, env_config
 
-    learned = env_config(train_config(RECIPES["learned"], RECIPES["learned"].learned, Path("unused"), seed=1))
+    recipe = replace(RECIPES["learned"], task=replace(RECIPES["learned"].task, missed_share=(0.0, 0.1)))
+    narrow = env_config(train_config(recipe, recipe.learned, Path("unused"), seed=1))
     default = env_config(TrainConfig(randomize=True))
-    assert learned.randomization.perception.missed_share == (0.0, 0.1)
+    assert narrow.randomization.perception.missed_share == (0.0, 0.1)
     assert default.randomization.perception.missed_share == (0.0, 0.3)
-    assert learned.randomization.perception.blur == default.randomization.perception.blur  # only that term
+    assert narrow.randomization.perception.blur == default.randomization.perception.blur  # only that term
