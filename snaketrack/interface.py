@@ -30,9 +30,9 @@ The learned recipe's policy (:data:`GAIT_INTERFACE`, 85 values) does not set the
 actions drive a gait generator (:class:`GaitGenerator`, the serpenoid gait equation at a fixed frequency),
 and it observes the row's exponential average, the gait's phase and its own previous level and bias.
 :data:`GAIT_INTEGRAL_INTERFACE` gives the level an integral part, observed in place of the previous level,
-so that holding a pace needs no distance error (an option; the learned recipe does not use it). That state is the runner's
-(:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and the deploy loop; the
-generator itself is inside the exported graph.
+so that holding a pace needs no distance error (an option; the learned recipe does not use it). That state
+is the runner's (:class:`GaitRunner`, :class:`RowAverage`), kept alike by the env, the ONNX runner and the
+deploy loop; the generator itself is inside the exported graph.
 
 A policy file says in its metadata which of the :data:`SUPPORTED_INTERFACES` it speaks, and whoever runs it
 (the env, the ONNX runner, the deploy loop) supplies that interface's inputs. ``snaketrack train
@@ -443,8 +443,9 @@ against the proportional part."""
 GAIT_INTEGRAL_INTERFACE = PolicyInterface(
     gait=GaitGenerator(integral_rate=GAIT_INTEGRAL_RATE), row_average_s=ROW_AVERAGE_S
 )
-"""The learned recipe's: :data:`GAIT_INTERFACE` with an integral part in the gait's level (85 observations, the
-last two the integral part and the bias; 2 actions)."""
+""":data:`GAIT_INTERFACE` with an integral part in the gait's level (85 observations, the last two the
+integral part and the bias; 2 actions). An option of ``snaketrack train --interface gait-integral``: the
+learned recipe uses :data:`GAIT_INTERFACE`, which held the target better (``docs/learned_policy.md``)."""
 
 INTERFACES: dict[str, PolicyInterface] = {
     "paper": PAPER_INTERFACE,
