@@ -288,6 +288,15 @@ def _grown(hsv: np.ndarray, blob: np.ndarray, search: np.ndarray, settings: FitS
     return region
 
 
+def label_seed(label: Label, shape: tuple[int, int]) -> tuple[tuple[float, float], np.ndarray | None]:
+    """Where to grow the ball's region from a point or box label in a frame of shape (H, W): the seed pixel
+    (x, y) and the pixels the region must stay within (H, W) bool, None for a point (anywhere)."""
+    if label.point is not None:
+        return label.point, None
+    x, y, w, h = label.box
+    return (x + w / 2, y + h / 2), _roi_mask(shape, label.box)
+
+
 def detect_from_label(
     frame_bgr: np.ndarray, label: Label, settings: FitSettings = FitSettings()
 ) -> TargetDetection | None:
@@ -299,11 +308,7 @@ def detect_from_label(
     if label.mask is not None:
         return _detection(label.mask, settings, source="mask", label=label)
     hsv = hsv_of(frame_bgr)
-    if label.point is not None:
-        point, within = label.point, None
-    else:
-        x, y, w, h = label.box
-        point, within = (x + w / 2, y + h / 2), _roi_mask(hsv.shape[:2], label.box)
+    point, within = label_seed(label, hsv.shape[:2])
     region = grow_from_point(hsv, point, within, settings.grow)
     if region is None or region.sum() < settings.min_target_area_px:
         return None

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "calibrat
 from calibration_scenes import shrink  # noqa: E402
 from photo_set import box_label, point_label, scenes  # noqa: E402
 
-from snaketrack.calibration.fit import FitSettings, _roi_mask  # noqa: E402
+from snaketrack.calibration.fit import FitSettings, label_seed  # noqa: E402
 from snaketrack.calibration.regions import ball_disc, grow_from_point  # noqa: E402
 from snaketrack.colour_model import hsv_of  # noqa: E402
 
@@ -39,11 +39,7 @@ def main() -> int:
         for f in frames:
             label = point_label(f) if mode == "points" else box_label(f)
             hsv = hsv_of(f.bgr)
-            if label.point is not None:
-                point, within = label.point, None
-            else:
-                x, y, w, h = label.box
-                point, within = (x + w / 2, y + h / 2), _roi_mask(hsv.shape[:2], label.box)
+            point, within = label_seed(label, hsv.shape[:2])
             region = grow_from_point(hsv, point, within, s.grow)
             if region is None:
                 rows.append((scene, f.name, float("nan"), 0, 0, 0, 0))
