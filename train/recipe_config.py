@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from snaketrack.train.pace_table import PACE_TABLE_SPEEDS
+from snaketrack.train.perception_noise import PerceptionRandomization
 
 TEST_TRACK_KINDS = ("line", "wave", "zigzag", "random")
 """The kinds of the paper's test tracks."""
@@ -24,7 +25,7 @@ class TaskSettings:
     """The target takes a new pace every U(lo, hi) s."""
     stop_share: float = 0.2
     """Share of those segments in which it stands still."""
-    missed_share: tuple[float, float] = (0.0, 0.3)
+    missed_share: tuple[float, float] = PerceptionRandomization.missed_share
     """Range of the perception randomization's missed share (``snaketrack train --missed-share``): the
     upper bound of the coverage a step's row loses. The loss is one-sided, a quarter of the bound on
     average."""

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from snaketrack.task import TASK
+from snaketrack.train.perception_noise import PerceptionRandomization
 from snaketrack.train.run_folder import holds_run, vecnormalize_beside
 from snaketrack.train.select_policy import VALIDATION_SEEDS
 from snaketrack.usage import UsageError
@@ -83,7 +84,7 @@ class TrainConfig:
     --target-speed each time (None: one speed per episode)."""
     stop_share: float = 0.0
     """With --pace-segment-s: the share of segments in which the target stops."""
-    missed_share: tuple[float, float] = (0.0, 0.3)
+    missed_share: tuple[float, float] = PerceptionRandomization.missed_share
     """Under randomization, the range the episode's missed share is drawn from: each step the target's
     covered cells lose a share U(0, missed share) of their coverage (snaketrack.train.perception_noise). The
     loss is one-sided, so a policy trained with it sees the target smaller on average, by a quarter of the
@@ -135,7 +136,6 @@ def env_config(cfg: TrainConfig):
     episode)."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, RewardConfig
-    from snaketrack.train.perception_noise import PerceptionRandomization
     from snaketrack.train.randomization import DomainRandomization
 
     return EnvConfig(
