@@ -225,6 +225,11 @@ def report(result: FitResult, names: list[str]) -> str:
         f"background wrongly taken:    {s.background_taken:7.3%} of {s.background_pixels} "
         f"(worst frame {s.worst_frame_background_taken:.3%})",
     ]
+    if s.disc_band_low == s.disc_band_low:  # not NaN: some figures are measured on discs fitted to labels
+        lines.append(
+            f"  on the ball's discs fitted to the points or boxes; with every disc half a pixel smaller or "
+            f"larger: {s.disc_band_low:.2%} to {s.disc_band_high:.2%} (masks measure it exactly)"
+        )
     if s.held_out_frames:
         lines.append(
             f"held back (cross-validation, {s.held_out_frames} frames): target {s.held_out_target_found:.2%}, "

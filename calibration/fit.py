@@ -54,8 +54,9 @@ from snaketrack.calibration.lut_fit import LutSettings, fit_lut
 from snaketrack.calibration.regions import (
     DiscSettings,
     GrowSettings,
-    ball_disc,
+    ball_circle,
     convex_fill,
+    disc_mask,
     fill_holes,
     grow_from_point,
     roundness,
@@ -130,6 +131,14 @@ class TargetDetection:
     the grown region, while the figures are measured on the ball's fitted disc); None: `inner`."""
     fit_background: np.ndarray | None = None
     """Background the classifier is fitted to when it is not `background`; None: `background`."""
+    circle: tuple[float, float, float] | None = None
+    """The ball's fitted circle (x, y, radius; pixels, centres at +0.5) when `target` is its disc (from a
+    point or a box), else None."""
+    within: np.ndarray | None = None
+    """The box the disc is kept inside (H, W) bool, for a box label; None: the whole frame."""
+    disc_agreement: float = 1.0
+    """With a fitted disc: its overlap (intersection over union) with the region grown from the label.
+    Below :data:`DISC_AGREEMENT_MIN` the disc likely took the outline of a thing beside the ball."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +165,9 @@ class FrameReport:
     """Share of the inner pixels found by the classifier fitted without this frame's group (NaN: none)."""
     held_out_taken: float = float("nan")
     """Share of the background taken by the classifier fitted without this frame's group."""
+    disc_band: tuple[int, int, int, int] | None = None
+    """With a fitted disc: (inner pixels found, inner pixels) with its radius half a pixel smaller, then
+    the same half a pixel larger (:func:`disc_band_counts`); None otherwise."""
 
 
 @dataclass(frozen=True)
@@ -314,10 +326,13 @@ def detect_from_label(
         return None
     grown = _detection(region, settings, source=label.kind, label=label)
     if settings.disc is not None:
-        disc = ball_disc(frame_bgr, region, point, within, settings.disc)
+        circle = ball_circle(frame_bgr, region, point, within, settings.disc)
+        disc = None if circle is None else disc_mask(region.shape, circle, within)
         if disc is not None and disc.sum() >= settings.min_target_area_px:
+            agreement = float((disc & region).sum()) / max(int((disc | region).sum()), 1)
             return _detection(disc, settings, source=label.kind, label=label, fit_inner=grown.inner,
-                              fit_background=grown.background)  # fmt: skip
+                              fit_background=grown.background, circle=circle, within=within,
+                              disc_agreement=agreement)  # fmt: skip
     return grown
 
 
@@ -330,6 +345,29 @@ def frame_separation(
     wrong = taken & detection.background
     share = float(wrong.sum()) / max(int(detection.background.sum()), 1)
     return found, share, hsv[wrong]
+
+
+DISC_AGREEMENT_MIN = 0.5
+"""A fitted disc that overlaps the region grown from its label by less than this is warned about. On the
+photographic test set this marks every disc that overlaps the true ball by less than half (7 of 197
+frames), and 2 good ones where the region grew over the ball's highlight only."""
+
+DISC_BAND_PX = 0.5
+"""How far the report moves a fitted disc's radius each way to show what the found share depends on it."""
+
+
+def disc_band_counts(taken: np.ndarray, detection: TargetDetection) -> tuple[int, int, int, int] | None:
+    """With the detection's disc `DISC_BAND_PX` smaller and then larger in radius: (inner pixels the
+    classifier mask `taken` (H, W) bool takes, inner pixels) of each, the inner pixels being the disc
+    eroded by one pixel as in :func:`_detection`; None for a detection without a fitted circle."""
+    if detection.circle is None:
+        return None
+    out = []
+    for grow in (-DISC_BAND_PX, DISC_BAND_PX):
+        disc = disc_mask(taken.shape, detection.circle, detection.within, grow).astype(np.uint8)
+        inner = cv2.erode(disc, _SQUARE, borderValue=0).astype(bool)
+        out += [int(taken[inner].sum()), int(inner.sum())]
+    return tuple(out)
 
 
 def frame_warnings(frame_bgr: np.ndarray, settings: FitSettings = FitSettings()) -> list[str]:
@@ -611,8 +649,10 @@ def score_model(
     inner_total = sum(r.inner_pixels for r in scored)
     background_total = sum(r.background_pixels for r in scored)
     held_found, held_taken = _pooled(held) if held else (float("nan"), float("nan"))
+    found = sum(r.found * r.inner_pixels for r in with_inner) / max(inner_total, 1)
+    band_low, band_high = _pooled_band(with_inner, found)
     sep = Separation(
-        target_found=sum(r.found * r.inner_pixels for r in with_inner) / max(inner_total, 1),
+        target_found=found,
         background_taken=sum(r.taken * r.background_pixels for r in scored) / max(background_total, 1),
         worst_frame_target_found=min((r.found for r in with_inner), default=0.0),
         worst_frame_background_taken=max((r.taken for r in scored), default=0.0),
@@ -625,8 +665,25 @@ def score_model(
         held_out_target_found=held_found,
         held_out_background_taken=held_taken,
         held_out_frames=len(held),
+        disc_band_low=band_low,
+        disc_band_high=band_high,
     )
     return reports, sep
+
+
+def _pooled_band(reports: Sequence[FrameReport], found: float) -> tuple[float, float]:
+    """(lowest, highest) pooled share of inner pixels found: `found` (the discs as fitted), with every
+    fitted disc half a pixel smaller, or every one half a pixel larger (a mask-labelled frame counts as it
+    is); NaNs without a fitted disc."""
+    if not any(r.disc_band for r in reports):
+        return float("nan"), float("nan")
+    found_small = inner_small = found_large = inner_large = 0
+    for r in reports:
+        fs, ns, fl, nl = r.disc_band or (round(r.found * r.inner_pixels), r.inner_pixels) * 2
+        found_small, inner_small = found_small + fs, inner_small + ns
+        found_large, inner_large = found_large + fl, inner_large + nl
+    shares = (found, found_small / max(inner_small, 1), found_large / max(inner_large, 1))
+    return min(shares), max(shares)
 
 
 def _frame_report(
@@ -651,6 +708,12 @@ def _frame_report(
         warns.append(f"left out: {detection.ambiguous}")
         return FrameReport(index, False, 0, 0, nan, nan, mean, tuple(warns))
     found, taken, wrong = frame_separation(model, hsv, detection)
+    if detection.disc_agreement < DISC_AGREEMENT_MIN:
+        warns.append(
+            f"the ball's disc fitted to the {detection.source} overlaps the region grown from it by only "
+            f"{detection.disc_agreement:.0%}: it may have taken the outline of a thing beside the ball, so this "
+            "frame's figures may be off; check the overlay, or label this frame with a mask"
+        )
     bar = settings.search
     if found < bar.target_share:  # NaN (no inner pixels) compares False
         warns.append(f"finds only {found:.1%} of the target's inner pixels (bar {bar.target_share:.0%})")
@@ -665,7 +728,8 @@ def _frame_report(
     inner, background = int(detection.inner.sum()), int(detection.background.sum())
     missed = found < bar.target_share or taken > bar.background_budget
     hf, ht = (held[0], held[1]) if held is not None else (nan, nan)
-    return FrameReport(index, True, inner, background, found, taken, mean, tuple(warns), missed, hf, ht)
+    band = disc_band_counts(mask_of_hsv(hsv, model).astype(bool), detection)
+    return FrameReport(index, True, inner, background, found, taken, mean, tuple(warns), missed, hf, ht, band)
 
 
 def _refusal(candidates, hsvs, detections, used, names, settings: FitSettings, measured: str) -> FitError:

@@ -335,18 +335,39 @@ def circle_search(
     return float(cx[i]), float(cy[i]), float(r[i])
 
 
+def disc_mask(
+    shape: tuple[int, int], circle: tuple[float, float, float], within: np.ndarray | None = None,
+    grow_px: float = 0.0,
+) -> np.ndarray:  # fmt: skip
+    """The pixels (H, W) bool whose centre lies inside `circle` (x, y, radius; pixels, centres at +0.5)
+    with its radius grown by `grow_px` (negative: shrunk), and inside `within` when given."""
+    cx, cy, r = circle
+    gy, gx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    disc = (gx + 0.5 - cx) ** 2 + (gy + 0.5 - cy) ** 2 < max(r + grow_px, 0.0) ** 2
+    return disc & within if within is not None else disc
+
+
 def ball_disc(
     frame_bgr: np.ndarray, region: np.ndarray, point: tuple[float, float], within: np.ndarray | None = None,
     settings: DiscSettings = DiscSettings(),
 ) -> np.ndarray | None:  # fmt: skip
     """The ball's disc, (H, W) bool (pixels whose centre lies inside it), from a region grown from
-    `point`, or None when the region is empty or too thin for a disc: the circle around the point along
-    which the colour changes most (:func:`circle_search`), its radius from 0.6 to 3 times the region's
-    own (that of the disc inscribed in it at the point, or of its area where it is round), a highlight's
-    rim counting a fifth. A ball is round, so the disc is taken over the grown region's outline: the
-    region is off by a pixel at a blurred rim, and the report's figures are measured on it."""
+    `point`, or None when the region is empty or too thin for a disc (:func:`ball_circle`)."""
+    circle = ball_circle(frame_bgr, region, point, within, settings)
+    return None if circle is None else disc_mask(region.shape, circle, within)
+
+
+def ball_circle(
+    frame_bgr: np.ndarray, region: np.ndarray, point: tuple[float, float], within: np.ndarray | None = None,
+    settings: DiscSettings = DiscSettings(),
+) -> tuple[float, float, float] | None:  # fmt: skip
+    """The ball's circle (x, y, radius; pixels, centres at +0.5) from a region grown from `point`, or None
+    when the region is empty: the circle around the point along which the colour changes most
+    (:func:`circle_search`), its radius from 0.6 to 3 times the region's own (that of the disc inscribed
+    in it at the point, or of its area where it is round), a highlight's rim counting a fifth. A ball is
+    round, so the disc is taken over the grown region's outline: the region is off by a pixel at a
+    blurred rim, and the report's figures are measured on it."""
     h, w = region.shape
-    inside = within if within is not None else np.ones((h, w), bool)
     if not region.any():
         return None
     # the disc inscribed in the region at the point: a leak's neck is narrower than the ball
@@ -382,9 +403,6 @@ def ball_disc(
         )
         r_hi = min(r_hi, 0.5 * min(box[2], box[3]) + 0.5)
         r_lo = min(r_lo, r_hi - 1)
-    cx, cy, r = circle_search(
+    return circle_search(
         frame_bgr, point, r_lo, max(r_hi, r_lo + 1), reach_px=settings.reach_px, ballness=ballness, box=box
     )
-    gy, gx = np.mgrid[0:h, 0:w]
-    disc = (gx + 0.5 - cx) ** 2 + (gy + 0.5 - cy) ** 2 < r**2
-    return disc & inside

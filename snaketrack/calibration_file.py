@@ -1,9 +1,9 @@
 """The calibration file: a camera's colour model with where, when and from what it was made (TOML).
 
-Format version 3::
+Format version 4::
 
     format = "snaketrack-colour-calibration"
-    version = 3
+    version = 4
 
     [colour_model]            # the per-pixel target classifier (OpenCV HSV units)
     kind = "hsv-box"          # "hsv-box" (snaketrack.colour_model.ColourModel) or "colour-table" (ColourLut)
@@ -43,11 +43,13 @@ Format version 3::
     held_out_target_found = 0.98  # cross-validation: each group of frames scored by a fit without it
     held_out_background_taken = 0.0001
     held_out_frames = 24
+    disc_band_low = 0.975     # with point or box labels: found with the fitted discs 0.5 px smaller ...
+    disc_band_high = 0.992    # ... or larger (nan with masks)
     ...
 
-A reader of version 3 refuses an unknown version and any unknown field, since a field it does not know
-could change what the colour model means. Version 2 files (an HSV box, no choice, no held-back figures)
-are read as they are. Version 1 files held a redness threshold and full scale (the row was red intensity,
+A reader refuses an unknown version and any unknown field, since a field it does not know
+could change what the colour model means. Version 3 files (no disc band) and version 2 files (an
+HSV box, no choice, no held-back figures) are read as they are. Version 1 files held a redness threshold and full scale (the row was red intensity,
 which confounds light with distance); they are refused with a message that says how to recalibrate.
 """
 
@@ -74,8 +76,8 @@ import numpy as np
 from snaketrack.colour_model import Classifier, ColourLut, ColourModel
 
 FORMAT = "snaketrack-colour-calibration"
-VERSION = 3
-READS = (2, 3)
+VERSION = 4
+READS = (2, 3, 4)
 """Format versions this reader takes."""
 KINDS = ("hsv-box", "colour-table")
 """The classifier kinds a file may hold: :class:`ColourModel`, :class:`ColourLut`."""
@@ -159,6 +161,12 @@ class Separation:
     """Cross-validation: share of background taken on held-back frames, pooled."""
     held_out_frames: int = 0
     """Frames scored held back."""
+    disc_band_low: float = float("nan")
+    """With point or box labels the target is the ball's disc fitted to the frame: the lowest pooled share
+    of target pixels found, with the discs as fitted or with every disc's radius half a pixel smaller or
+    larger (NaN: no fitted disc)."""
+    disc_band_high: float = float("nan")
+    """... and the highest. How far the figure depends on the discs' precision."""
 
 
 @dataclass(frozen=True)
@@ -290,8 +298,9 @@ class _Reader:
         return _Reader(self.path, table, f"{self.prefix}{key}.")
 
 
-_SEPARATION_V3 = {"measured_against", "held_out_target_found", "held_out_background_taken", "held_out_frames"}
-"""Separation fields new in format version 3."""
+_SEPARATION_SINCE = {"measured_against": 3, "held_out_target_found": 3, "held_out_background_taken": 3,
+                     "held_out_frames": 3, "disc_band_low": 4, "disc_band_high": 4}  # fmt: skip
+"""Separation fields newer than format version 2, with the version they came in."""
 
 
 def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibration:
@@ -385,7 +394,7 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
         labels=made.text("labels") if "labels" in made.table else None,
     )
 
-    fields = [f for f in dataclasses.fields(Separation) if version >= 3 or f.name not in _SEPARATION_V3]
+    fields = [f for f in dataclasses.fields(Separation) if version >= _SEPARATION_SINCE.get(f.name, 2)]
     sep = root.sub("separation", {f.name for f in fields})
     sep_values = {}
     for f in fields:
@@ -394,7 +403,7 @@ def parse_calibration(doc: dict, path: str | Path = "<calibration>") -> Calibrat
         elif f.type in ("int", int):
             sep_values[f.name] = sep.count(f.name)
         elif (
-            f.name.startswith("held_out")
+            f.name.startswith(("held_out", "disc_band"))
             and isinstance(sep.table.get(f.name), float)
             and math.isnan(sep.table[f.name])
         ):

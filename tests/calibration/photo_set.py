@@ -126,6 +126,10 @@ class SceneResult:
     """Truth on the calibration frames."""
     true_test: tuple[float, float]
     """Truth on the test frames."""
+    reported_band: tuple[float, float] = (float("nan"), float("nan"))
+    """The tool's found share with every fitted disc half a pixel smaller or larger (NaN with masks)."""
+    disc_warned: tuple[str, ...] = ()
+    """Calibration frames warned about for a disc that disagrees with the region grown from the label."""
 
     @property
     def separated(self) -> bool:
@@ -155,6 +159,8 @@ def evaluate(scene: str, mode: str, settings: FitSettings = DEFAULT) -> SceneRes
         scene, mode, accepted and result.meets_bar, refusal, result.choice.kind,
         (sep.target_found, sep.background_taken), (sep.held_out_target_found, sep.held_out_background_taken),
         truth_scores(masks_cal, cal), truth_scores(masks_test, test),
+        (sep.disc_band_low, sep.disc_band_high),
+        tuple(cal[r.index].name for r in result.frames if any("disc fitted" in w for w in r.warnings)),
     )  # fmt: skip
 
 

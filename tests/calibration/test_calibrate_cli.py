@@ -3,6 +3,7 @@ each bad input (exit code 2)."""
 
 from __future__ import annotations
 
+import math
 import re
 import shutil
 import time
@@ -212,6 +213,8 @@ def test_masks_beside_the_frames_measure_against_the_labels(tmp_path, capsys):
     assert main([str(folder / "*"), "--masks", "beside", "--out", str(out)]) == 0  # the masks are not frames
     printed = capsys.readouterr().out
     assert "from 6 frames" in printed and "figures measured against your labels" in printed
+    assert "half a pixel" not in printed  # masks are measured exactly: no disc band
+    assert math.isnan(load_calibration(out).separation.disc_band_low)
     assert (
         "chosen: colour table (the HSV box misses the bar (" in printed
         and "the colour table meets it" in printed
@@ -251,7 +254,12 @@ def test_labels_files_through_the_command(tmp_path, capsys, kind):
     printed = capsys.readouterr().out
     assert "figures measured against your labels" in printed
     assert ("[point]" if kind == "csv points" else "[box]") in printed
-    assert load_calibration(out).made.labels == f"labels:{labels}"
+    cal = load_calibration(out)
+    assert cal.made.labels == f"labels:{labels}"
+    # the figures' dependence on the fitted discs, printed and kept in the file
+    sep = cal.separation
+    assert sep.disc_band_low <= sep.target_found <= sep.disc_band_high < sep.disc_band_low + 0.03
+    assert f"half a pixel smaller or larger: {sep.disc_band_low:.2%} to {sep.disc_band_high:.2%}" in printed
 
 
 def test_below_the_bar_against_labels_exits_2_unless_accepted(tmp_path, capsys):

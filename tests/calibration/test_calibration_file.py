@@ -37,7 +37,7 @@ def make_calibration(**model) -> Calibration:
             roi=(10, 20, 30, 40),
         ),
         separation=Separation(
-            0.995, 0.0002, 0.97, 0.0008, 1234, 567890, 11, 12, 1, "labels", 0.99, 0.0003, 11
+            0.995, 0.0002, 0.97, 0.0008, 1234, 567890, 11, 12, 1, "labels", 0.99, 0.0003, 11, 0.981, 0.997
         ),
         choice=ModelChoice("hsv-box", "the HSV box is enough"),
     )
@@ -58,7 +58,7 @@ def test_round_trip(tmp_path):
     path = save_calibration(cal, tmp_path / "cam.toml")
     assert load_calibration(path) == cal
     text = path.read_text()
-    assert 'format = "snaketrack-colour-calibration"' in text and "version = 3" in text
+    assert 'format = "snaketrack-colour-calibration"' in text and "version = 4" in text
     assert (
         '[colour_model]\nkind = "hsv-box"\nhue_low = 172\nhue_high = 8\nmin_saturation = 120\nmin_value = 25\n'
         in text
@@ -85,12 +85,25 @@ def test_colour_table_round_trip_classifies_the_same(tmp_path):
     assert np.array_equal(target_mask(frame, back.colour_model), target_mask(frame, lut))
 
 
+def test_version_3_files_are_read_without_the_disc_band(tmp_path):
+    doc = good_doc()
+    doc["version"] = 3
+    for key in ("disc_band_low", "disc_band_high"):
+        doc["separation"].pop(key)
+    sep = load_calibration(write_doc(tmp_path, doc)).separation
+    assert sep.held_out_frames == 11 and np.isnan(sep.disc_band_low) and np.isnan(sep.disc_band_high)
+    doc["separation"]["disc_band_low"] = 0.9  # a version 4 field in a version 3 file
+    with pytest.raises(CalibrationFileError, match=r"'separation' has unknown fields \['disc_band_low'\]"):
+        load_calibration(write_doc(tmp_path, doc))
+
+
 def test_version_2_files_are_read(tmp_path):
     doc = good_doc()
     doc["version"] = 2
     doc["colour_model"].pop("kind")
     doc.pop("choice")
-    for key in ("measured_against", "held_out_target_found", "held_out_background_taken", "held_out_frames"):
+    for key in ("measured_against", "held_out_target_found", "held_out_background_taken", "held_out_frames",
+                "disc_band_low", "disc_band_high"):  # fmt: skip
         doc["separation"].pop(key)
     cal = load_calibration(write_doc(tmp_path, doc))
     assert cal.version == 2 and cal.colour_model == ColourModel(172, 8, 120, 25) and cal.choice is None
@@ -155,7 +168,7 @@ def test_malformed_toml(tmp_path):
     ("change", "message"),
     [
         (lambda d: d.update(format="something-else"), "not a snaketrack colour calibration file"),
-        (lambda d: d.update(version=4), "version 4 is newer"),
+        (lambda d: d.update(version=5), "version 5 is newer"),
         (lambda d: d["colour_model"].update(kind="neural-net"), r"'colour_model.kind' should be one of"),
         (lambda d: d["colour_model"].update(kind="colour-table"), "'colour_table' is missing"),
         (

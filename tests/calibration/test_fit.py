@@ -19,7 +19,9 @@ from snaketrack.calibration.fit import (
     FitError,
     FitSettings,
     Inseparable,
+    TargetDetection,
     detect_target,
+    disc_band_counts,
     fit_colour_model,
     frame_warnings,
 )
@@ -285,3 +287,24 @@ def test_rendered_frame_with_the_target_out_of_view():
 def test_settings_are_the_bar():
     s = FitSettings().search
     assert (s.target_share, s.background_budget) == (0.95, 0.001)
+
+
+def test_the_disc_band_moves_the_fitted_disc_half_a_pixel_each_way():
+    """A classifier that takes a disc of radius 6.5 px, scored on a fitted circle of radius 8 px: shrunk by
+    half a pixel its inner pixels (eroded by one) are all taken; grown by half a pixel its rim is not."""
+    h, w = 40, 40
+    ys, xs = np.mgrid[0:h, 0:w]
+
+    def disc(r):
+        return (xs + 0.5 - 20.0) ** 2 + (ys + 0.5 - 20.0) ** 2 < r**2
+
+    taken = disc(6.5)
+    detection = TargetDetection(disc(8.0), shrink(disc(8.0), 1), ~grow(disc(8.0), 2), (12, 12, 16, 16),
+                                (20.0, 20.0), source="point", circle=(20.0, 20.0, 8.0))  # fmt: skip
+    found_small, inner_small, found_large, inner_large = disc_band_counts(taken, detection)
+    assert inner_small == shrink(disc(7.5), 1).sum() and found_small == inner_small
+    assert inner_large == shrink(disc(8.5), 1).sum() and found_large == (shrink(disc(8.5), 1) & taken).sum()
+    assert (found_small, inner_small, found_large, inner_large) == (120, 120, 124, 156)
+    mask_labelled = TargetDetection(disc(8.0), shrink(disc(8.0), 1), ~grow(disc(8.0), 2), (12, 12, 16, 16),
+                                    (20.0, 20.0), source="mask")  # fmt: skip
+    assert disc_band_counts(taken, mask_labelled) is None

@@ -69,10 +69,17 @@ POINT_WITHIN_A_POINT = ("astronaut", "cat", "coffee_wood", "hopper", "hubble", "
 apart, `hubble`; 0.12 on `coffee_wood`, 1.5 when the disc was refined in sRGB)."""
 POINT_ACCEPTED = {"astronaut", "cat", "coffee_wood", "hubble", "rocket"}
 """Of the scenes checked, those accepted with point labels (`hopper` and the misses are refused)."""
-POINT_MISSES = {"workshop_shelves": 0.035, "astronaut_suit": 0.18}
+POINT_MISSES = {"workshop_shelves": 0.035, "astronaut_suit": 0.18, "hopper_flag": 0.017}
 """Refused scenes whose found share is more than 1 point off the truth, with the most it may be off
 (measured: 3.3 and 17.6 points: the circle takes the outline of a thing of nearly the ball's colour
-that it touches in one and three frames)."""
+that it touches in one and three frames; 1.6 points: small balls' discs a pixel off, within the
+report's half-pixel band)."""
+
+
+POINT_MISSES_WARNED = {"workshop_shelves": {"workshop_shelves/f8.jpg"},
+                       "astronaut_suit": {"astronaut_suit/f4.jpg", "astronaut_suit/f8.jpg"}}  # fmt: skip
+"""The frames of POINT_MISSES whose disc the report warns about (measured: overlapping the true ball by
+0.44, 0.28 and 0.42; the third wrong disc of `astronaut_suit`, f10, overlaps it by 0.55 and is not)."""
 
 
 def test_point_label_figures_against_the_truth():
@@ -85,3 +92,7 @@ def test_point_label_figures_against_the_truth():
         assert r.accepted == (scene in POINT_ACCEPTED) and (not r.accepted or meets(r.true_test)), r
         assert abs(r.reported[0] - r.true_calibration[0]) <= POINT_MISSES.get(scene, 0.01), r
         assert abs(r.reported[1] - r.true_calibration[1]) <= 0.0005, r
+        low, high = r.reported_band
+        assert set(r.disc_warned) == POINT_MISSES_WARNED.get(scene, set()), r
+        if not r.disc_warned:  # measured: the truth lies within the half-pixel band on 14 of the 16 scenes
+            assert low <= r.true_calibration[0] <= high and low <= r.reported[0] <= high, r
