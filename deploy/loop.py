@@ -434,6 +434,9 @@ class DeployLoop:
         if self.interface.row_average_s > 0:  # the average as of the last row the policy saw
             last = self.controller.row_average.value
             parts["row_average"] = row if last is None else last
+        if self.interface.row_trend_s > 0:
+            last = self.controller.row_average_slow.value
+            parts["row_average_slow"] = row if last is None else last
         if self.interface.gait is not None:  # the gait's state as the policy left it
             parts.update(self.controller.gait.observation_parts())
         return self.interface.pack_observation(parts)

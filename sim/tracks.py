@@ -298,10 +298,14 @@ class TargetPacer:
         p, h = self.track.pose(self.s)
         return self.origin + p, h
 
+    def speed(self) -> float:
+        """The pace (m/s) the target moves at from now: the rule's, or the profile's at the pacer's time."""
+        return self.rule.speed if self.profile is None else self.profile.speed_at(self.t)
+
     def advance(self, dt: float, head_xy: np.ndarray) -> None:
         """Move the target for `dt` seconds given the robot head's position (2,) in m."""
         rule = self.rule
-        speed = rule.speed if self.profile is None else self.profile.speed_at(self.t)
+        speed = self.speed()
         self.t = round(self.t + dt, 9)  # whole control periods stay exact: a pace change lands on its tick
         step = speed * dt
         if rule.mode == "constant":

@@ -218,6 +218,11 @@ class PolicyInterface:
     followers (:class:`RowAverage`): the per-tick row of a real camera flickers (missed pixels, blur, false
     blobs), and its average says how far the ball is better than one tick's row. Left out of :meth:`to_dict`
     when 0."""
+    row_trend_s: float = 0.0
+    """With a row average: also observe a slower exponential average of the row with this time constant
+    (s), field ``row_average_slow`` after ``row_average``. The two averages lag a growing or shrinking ball
+    by different times, so their difference is the ball's trend: whether the target pulls away or comes
+    closer, which one tick's distance does not say. Left out of :meth:`to_dict` when 0."""
     gait: GaitGenerator | None = None
     """The policy drives this gait generator (2 actions) instead of setting the joint targets itself, and
     observes the gait's phase and its previous level and bias after the row (:class:`GaitRunner`). Left out
@@ -242,6 +247,11 @@ class PolicyInterface:
             raise ValueError("a speed loop is named only together with the loop integral")
         if self.row_average_s < 0:
             raise ValueError(f"row_average_s must be >= 0 s, got {self.row_average_s!r}")
+        if self.row_trend_s and not self.row_trend_s > self.row_average_s > 0:
+            raise ValueError(
+                f"row_trend_s ({self.row_trend_s!r} s) needs a row average and must be longer than it "
+                f"({self.row_average_s!r} s)"
+            )
         if self.gait is not None and (self.previous_command or self.wave_deadband_rad > 0):
             raise ValueError(
                 "a gait interface carries its own memory; it takes no previous command or deadband"
@@ -285,6 +295,18 @@ class PolicyInterface:
                     ),
                 )  # fmt: skip
                 if self.row_average_s > 0
+                else ()
+            )
+            + (
+                (
+                    ObservationField(
+                        "row_average_slow",
+                        self.camera.width,
+                        "1",
+                        f"the target row's exponential average, time constant {self.row_trend_s} s",
+                    ),
+                )  # fmt: skip
+                if self.row_trend_s > 0
                 else ()
             )
             + (
@@ -400,6 +422,8 @@ class PolicyInterface:
             del d["gait"]["integral_rate"]
         if not d["row_average_s"]:
             del d["row_average_s"]
+        if not d["row_trend_s"]:
+            del d["row_trend_s"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -447,11 +471,23 @@ GAIT_INTEGRAL_INTERFACE = PolicyInterface(
 integral part and the bias; 2 actions). An option of ``snaketrack train --interface gait-integral``: the
 learned recipe uses :data:`GAIT_INTERFACE`, which held the target better (``docs/learned_policy.md``)."""
 
+ROW_TREND_S = 2.0
+"""The slower row average's time constant (s) of :data:`GAIT_TREND_INTERFACE`: 40 ticks, lagging a ball
+that grows or shrinks 1.5 s more than the 0.5-s average."""
+
+GAIT_TREND_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(), row_average_s=ROW_AVERAGE_S, row_trend_s=ROW_TREND_S
+)
+""":data:`GAIT_INTERFACE` with a second, slower row average (117 observations): the difference of the two
+averages tells a target that pulls away from one that stands, the pace the policy must match. An option of
+``snaketrack train --interface gait-trend``."""
+
 INTERFACES: dict[str, PolicyInterface] = {
     "paper": PAPER_INTERFACE,
     "speed-loop": SPEED_LOOP_INTERFACE,
     "gait": GAIT_INTERFACE,
     "gait-integral": GAIT_INTEGRAL_INTERFACE,
+    "gait-trend": GAIT_TREND_INTERFACE,
 }
 """The supported interfaces by the name ``snaketrack train --interface`` takes."""
 
@@ -539,10 +575,13 @@ class RowAverage:
     average, a = a + (1 - exp(-dt / tau)) (row - a), started at the first row after :meth:`reset`. The env, the
     ONNX runner and the deploy loop each call :meth:`update` once a tick with the row the policy sees."""
 
-    def __init__(self, interface: PolicyInterface):
-        if interface.row_average_s <= 0:
+    def __init__(self, interface: PolicyInterface, time_constant_s: float | None = None):
+        """The interface's row average, or with `time_constant_s` (s) another it observes (its
+        :attr:`PolicyInterface.row_trend_s`)."""
+        tau = interface.row_average_s if time_constant_s is None else time_constant_s
+        if interface.row_average_s <= 0 or tau <= 0:
             raise ValueError(f"interface {interface.hash} observes no row average")
-        self.alpha = 1.0 - math.exp(-interface.control_period_s / interface.row_average_s)
+        self.alpha = 1.0 - math.exp(-interface.control_period_s / tau)
         self.value = None
         """The latest average, float32 (camera width,), None before the first row."""
 

@@ -99,9 +99,13 @@ class OnnxPolicyController:
         self._previous_command = np.zeros(interface.num_joints, dtype=np.float32)
         self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
         self.gait = GaitRunner(interface) if interface.gait is not None else None
+        """The gait generator's runner state (phase, level, bias) of a gait-interface file, else None."""
         self.row_average = RowAverage(interface) if interface.row_average_s > 0 else None
         """The row average's runner state of a file that observes it, else None."""
-        """The gait generator's runner state (phase, level, bias) of a gait-interface file, else None."""
+        self.row_average_slow = (
+            RowAverage(interface, interface.row_trend_s) if interface.row_trend_s else None
+        )
+        """The slower row average's runner state of a file that observes it, else None."""
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
@@ -149,6 +153,8 @@ class OnnxPolicyController:
             self.gait.reset()
         if self.row_average is not None:
             self.row_average.reset()
+        if self.row_average_slow is not None:
+            self.row_average_slow.reset()
 
     @property
     def loop_integral(self) -> float:
@@ -182,6 +188,8 @@ class OnnxPolicyController:
             parts["loop_integral"] = self._loop_integral.update(row)
         if self.row_average is not None:
             parts["row_average"] = self.row_average.update(row)
+        if self.row_average_slow is not None:
+            parts["row_average_slow"] = self.row_average_slow.update(row)
         if self.gait is not None:
             parts.update(self.gait.observation_parts())
         return self.interface.pack_observation(parts)

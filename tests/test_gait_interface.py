@@ -133,6 +133,28 @@ def test_the_row_average_starts_at_the_first_row_and_follows_with_its_time_const
         RowAverage(PAPER_INTERFACE)
 
 
+def test_the_trend_interface_adds_a_slower_row_average_that_the_runners_keep():
+    from snaketrack.interface import GAIT_TREND_INTERFACE as T
+
+    assert [f.name for f in T.fields][-4:] == [
+        "row_average",
+        "row_average_slow",
+        "gait_phase",
+        "gait_command",
+    ]
+    assert T.obs_size == 117 and T.to_dict()["row_trend_s"] == 2.0 and "row_trend_s" not in I.to_dict()
+    assert INTERFACES["gait-trend"] is T and SUPPORTED_INTERFACES[T.hash] is T
+    slow, fast = RowAverage(T, T.row_trend_s), RowAverage(T)
+    ramp = [np.full(32, 0.01 * k, np.float32) for k in range(200)]  # coverage growing 0.2 a second
+    for row in ramp:
+        a, b = fast.update(row), slow.update(row)
+    # on a ramp an exponential average lags by its time constant: the difference is the rate x 1.5 s
+    assert float(a[0] - b[0]) == pytest.approx(0.2 * 1.5, rel=0.05)
+    for bad in ({"row_trend_s": 2.0}, {"row_average_s": 0.5, "row_trend_s": 0.4}):
+        with pytest.raises(ValueError, match="row_trend_s"):
+            PolicyInterface(gait=GaitGenerator(), **bad)
+
+
 def test_the_joint_targets_are_the_gait_equation():
     n, lim = I.num_joints, I.joint_limit_rad
     # still: the bias alone, a bent body
@@ -183,7 +205,7 @@ def test_the_env_steps_through_the_runner_and_observes_its_state():
 # -- the exported file -------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module", params=["gait", "gait-integral"])
+@pytest.fixture(scope="module", params=["gait", "gait-integral", "gait-trend"])
 def gait_run(request, tmp_path_factory):
     """A 256-step run of each gait interface (its model, vecnormalize and config), its exported file and its
     interface."""

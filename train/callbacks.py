@@ -165,10 +165,15 @@ def format_duration(seconds: float) -> str:
 
 
 def validation_env(
-    seed: int, max_steps: int, head_speed: str = "velocimeter", interface: PolicyInterface = PAPER_INTERFACE
+    seed: int,
+    max_steps: int,
+    head_speed: str = "velocimeter",
+    interface: PolicyInterface = PAPER_INTERFACE,
+    critic_inputs: bool = False,
 ):
     """The deterministic evaluation's env: random track `seed`, target at constant pace, no randomization,
-    the head speed from the source the policy trains on, observing the policy's `interface`."""
+    the head speed from the source the policy trains on, observing the policy's `interface` (and, for a
+    model with a privileged critic, the critic's inputs after it, which its actor does not read)."""
     from snaketrack.sim.tracks import PaceRule
     from snaketrack.train.env import EnvConfig, SnakeTrackingEnv
 
@@ -180,7 +185,12 @@ def validation_env(
         head_speed=head_speed,
         interface=interface,
     )
-    return SnakeTrackingEnv(config)
+    env = SnakeTrackingEnv(config)
+    if critic_inputs:
+        from snaketrack.train.privileged_critic import CriticInputs
+
+        return CriticInputs(env)
+    return env
 
 
 def run_deterministic(env, model, normalize_obs, seed: int) -> dict:
@@ -218,7 +228,10 @@ def evaluate_saved(
     model = PPO.load(str(model_zip), device="cpu")
     with open(vecnormalize_beside(Path(model_zip)), "rb") as f:
         norm = pickle.load(f)
-    size = model.observation_space.shape[0]
+    from snaketrack.train.privileged_critic import critic_inputs_of
+
+    critic = critic_inputs_of(model)
+    size = model.observation_space.shape[0] - critic
     if size != interface.obs_size:
         raise ValueError(
             f"{model_zip} observes {size} values, but its interface {interface.hash} has {interface.obs_size}; "
@@ -226,7 +239,7 @@ def evaluate_saved(
         )
     runs = {}
     for seed in seeds:
-        env = validation_env(seed, max_steps, head_speed, interface)
+        env = validation_env(seed, max_steps, head_speed, interface, critic_inputs=critic > 0)
         runs[seed] = run_deterministic(env, model, norm.normalize_obs, seed)
         env.close()
     keys = ("mean_distance_error_m", "distance_std_m", "time_in_view", "ate")
@@ -369,7 +382,7 @@ def deterministic_eval_callback(cfg: TrainConfig, venv, progress: TerminalProgre
         def _init_callback(self):
             self._env = validation_env(
                 VALIDATION_TRACK_SEED, cfg.max_episode_steps, cfg.head_speed,
-                INTERFACES[cfg.interface],
+                INTERFACES[cfg.interface], critic_inputs=cfg.privileged_critic,
             )  # fmt: skip
             self._next = 0
             self._best = None

@@ -170,6 +170,9 @@ class SnakeTrackingEnv(gym.Env):
         self.dt = interface.control_period_s
         self._gait = GaitRunner(interface) if interface.gait is not None else None
         self._row_average = RowAverage(interface) if interface.row_average_s > 0 else None
+        self._row_average_slow = (
+            RowAverage(interface, interface.row_trend_s) if interface.row_trend_s else None
+        )
         low, high = (-1.0, 1.0) if self._gait is not None else (interface.action_low, interface.action_high)
         self.action_space = gym.spaces.Box(low, high, shape=(interface.action_size,), dtype=np.float32)
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
@@ -233,6 +236,8 @@ class SnakeTrackingEnv(gym.Env):
             self._gait.reset()
         if self._row_average is not None:
             self._row_average.reset()
+        if self._row_average_slow is not None:
+            self._row_average_slow.reset()
         self.robot.set_target(self.pacer.pose()[0])
         for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
             self.robot.step()
@@ -331,9 +336,23 @@ class SnakeTrackingEnv(gym.Env):
             parts["loop_integral"] = self._loop_integral.update(self._last_row)
         if self._row_average is not None:
             parts["row_average"] = self._row_average.update(self._last_row)
+        if self._row_average_slow is not None:
+            parts["row_average_slow"] = self._row_average_slow.update(self._last_row)
         if self._gait is not None:
             parts.update(self._gait.observation_parts())
         return self.interface.pack_observation(parts)
+
+    def critic_state(self) -> np.ndarray:
+        """What an asymmetric critic sees beyond the policy's inputs, float32 (5,), in the order of
+        :data:`snaketrack.train.privileged_critic.CRITIC_STATE`: the true distance minus d_t (m), the true
+        bearing (rad), the target's pace (m/s), the simulator's head speed (m/s) and the episode's missed
+        share. The robot measures none of these; the actor never sees them."""
+        distance, bearing = self.robot.distance_and_bearing()
+        return np.array(
+            [distance - self.config.reward.target_distance, bearing, self.pacer.speed(),
+             self.robot.head_speed(), self.draw.perception.missed_share],
+            dtype=np.float32,
+        )  # fmt: skip
 
     def _info(self, distance: float, bearing: float) -> dict:
         """The info of the current state, given its :meth:`SimRobot.distance_and_bearing` (m, rad)."""

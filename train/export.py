@@ -123,10 +123,12 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERF
             policy = model.policy
             self.features = policy.mlp_extractor.policy_net
             self.action_net = policy.action_net
-            rms = vecnormalize.obs_rms
-            self.register_buffer("mean", torch.as_tensor(rms.mean, dtype=torch.float32))
+            rms, n = vecnormalize.obs_rms, interface.obs_size
+            # a privileged critic's inputs follow the interface's; the actor, all that is exported, reads
+            # only the interface's (snaketrack.train.privileged_critic)
+            self.register_buffer("mean", torch.as_tensor(rms.mean[:n], dtype=torch.float32))
             self.register_buffer(
-                "inv_std", torch.as_tensor(normalization_inv_std(vecnormalize), dtype=torch.float32)
+                "inv_std", torch.as_tensor(normalization_inv_std(vecnormalize)[:n], dtype=torch.float32)
             )
             self.clip_obs = float(vecnormalize.clip_obs)
             self.low, self.high, self.scale = (
@@ -164,8 +166,10 @@ def load_checkpoint(checkpoint: Path):
         raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
     run_config = run_config_for(checkpoint)
     interface = check_run_interface(run_config)
+    from snaketrack.train.privileged_critic import critic_inputs_of
+
     model = PPO.load(str(checkpoint), device="cpu")
-    n_obs = model.observation_space.shape[0]
+    n_obs = model.observation_space.shape[0] - critic_inputs_of(model)
     if n_obs != interface.obs_size:
         raise PolicyInterfaceMismatch(
             f"checkpoint takes {n_obs} observations, the interface has {interface.obs_size}"

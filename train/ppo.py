@@ -50,7 +50,7 @@ INTERRUPTED_EXIT = 130
 saved, but a script or make that runs later stages (export, selection) should stop, not go on."""
 
 
-def _make_env(env_cfg, rank: int, seed: int):
+def _make_env(env_cfg, rank: int, seed: int, critic_inputs: bool = False):
     def thunk():
         import multiprocessing
         import signal
@@ -62,7 +62,12 @@ def _make_env(env_cfg, rank: int, seed: int):
         if multiprocessing.parent_process() is not None:
             # a worker: Ctrl-C reaches the whole process group, and the main process handles it (it saves)
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-        env = Monitor(SnakeTrackingEnv(env_cfg))
+        env = SnakeTrackingEnv(env_cfg)
+        if critic_inputs:
+            from snaketrack.train.privileged_critic import CriticInputs
+
+            env = CriticInputs(env)
+        env = Monitor(env)
         env.reset(seed=seed + 1000 * rank)
         return env
 
@@ -75,7 +80,7 @@ def make_vec_env(cfg: TrainConfig):
     from snaketrack.train.vec_env import GroupedSubprocVecEnv
 
     env_cfg = env_config(cfg)
-    thunks = [_make_env(env_cfg, i, cfg.seed) for i in range(cfg.n_envs)]
+    thunks = [_make_env(env_cfg, i, cfg.seed, cfg.privileged_critic) for i in range(cfg.n_envs)]
     workers = worker_count(cfg)
     if workers == 1:
         return DummyVecEnv(thunks)
@@ -83,16 +88,22 @@ def make_vec_env(cfg: TrainConfig):
 
 
 def new_ppo(cfg: TrainConfig, venv):
-    """A fresh PPO model with the config's hyperparameters and network on `venv`."""
+    """A fresh PPO model with the config's hyperparameters and network on `venv` (with --privileged-critic,
+    an :class:`~snaketrack.train.privileged_critic.AsymmetricActorCritic`)."""
     import torch
     from stable_baselines3 import PPO
 
+    policy, extra = "MlpPolicy", {}
+    if cfg.privileged_critic:
+        from snaketrack.train.privileged_critic import AsymmetricActorCritic
+
+        policy, extra = AsymmetricActorCritic, {"actor_inputs": policy_interface(cfg).obs_size}
     return PPO(
-        "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
         ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=cfg.seed, device="cpu", verbose=0,
         policy_kwargs=dict(net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
-                           log_std_init=cfg.log_std_init, activation_fn=torch.nn.Tanh),
+                           log_std_init=cfg.log_std_init, activation_fn=torch.nn.Tanh, **extra),
     )  # fmt: skip
 
 

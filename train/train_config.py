@@ -92,13 +92,18 @@ class TrainConfig:
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
-    interface: Literal["paper", "speed-loop", "gait", "gait-integral"] = "paper"
+    interface: Literal["paper", "speed-loop", "gait", "gait-integral", "gait-trend"] = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
     memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
     gait's phase and its previous level and bias, and 2 actions that drive the gait generator; or
     "gait-integral", the same with an integral part in the gait's level (its state observed in place of the
-    previous level). The exported file says which, and deploy supplies it."""
+    previous level); or "gait-trend", the gait's with a second, slower row average (117 inputs). The exported
+    file says which, and deploy supplies it."""
+    privileged_critic: bool = False
+    """An asymmetric critic (snaketrack.train.privileged_critic): the value network also sees the true
+    distance, bearing, target pace, head speed and the episode's missed share. The actor, and so the exported
+    file, sees only the interface's inputs."""
     command_memory: Literal["executed", "mean"] = "executed"
     """With an interface that observes the previous command, what that input holds in PPO's rollouts:
     "executed" (the sampled action the env was stepped with, exploration noise included) or "mean" (the
@@ -177,9 +182,16 @@ def worker_count(cfg: TrainConfig) -> int:
     return max(1, min(cfg.n_envs, os.cpu_count() or 1))
 
 
-def _check_checkpoint(option: str, path: Path, interface) -> None:
+def observation_size(cfg: TrainConfig) -> int:
+    """Values in the training observation: the interface's, then the critic's own with --privileged-critic."""
+    from snaketrack.train.privileged_critic import CRITIC_STATE
+
+    return policy_interface(cfg).obs_size + (len(CRITIC_STATE) if cfg.privileged_critic else 0)
+
+
+def _check_checkpoint(option: str, path: Path, interface, size: int) -> None:
     """A model .zip from `snaketrack train` with its vecnormalize .pkl beside it, both readable, for a run on
-    `interface` (a PolicyInterface)."""
+    `interface` (a PolicyInterface) whose observations hold `size` values."""
     import pickle
     import zipfile
 
@@ -202,9 +214,10 @@ def _check_checkpoint(option: str, path: Path, interface) -> None:
         raise UsageError(
             f"{option}: {stats} is not a readable VecNormalize file ({type(err).__name__})"
         ) from err
-    if shape != (interface.obs_size,):
-        raise UsageError(f"{option}: {stats} normalizes {shape} observations, this run's policy has "
-                         f"({interface.obs_size},)" + _interface_hint(interface))  # fmt: skip
+    if shape != (size,):
+        critic = " (with the privileged critic's inputs)" if size != interface.obs_size else ""
+        raise UsageError(f"{option}: {stats} normalizes {shape} observations, this run's has ({size},)"
+                         + critic + _interface_hint(interface))  # fmt: skip
 
 
 def _interface_hint(interface, joint_actions: bool = False) -> str:
@@ -320,9 +333,16 @@ def check_config(cfg: TrainConfig) -> None:
             if files[option]:
                 raise UsageError(f"{option} gives joint-target actions; a --interface gait policy acts through "
                                  "the gait generator and trains from scratch (or --resume / --init-policy)")  # fmt: skip
+    if cfg.privileged_critic:
+        for option in ("--bc-demonstrations", "--init-onnx"):
+            if files[option]:
+                raise UsageError(f"{option} does not go with --privileged-critic: it starts or anchors a "
+                                 "critic of the interface's inputs alone")  # fmt: skip
+        if cfg.command_memory != "executed":
+            raise UsageError("--command-memory mean does not go with --privileged-critic")
     for option in ("--resume", "--init-policy"):
         if files[option]:
-            _check_checkpoint(option, Path(files[option]), interface)
+            _check_checkpoint(option, Path(files[option]), interface, observation_size(cfg))
     if cfg.init_onnx:
         from snaketrack.policy_file import PolicyFileError
         from snaketrack.train.onnx_init import policy_weights
