@@ -340,7 +340,13 @@ def frame_separation(
     model: Classifier, hsv: np.ndarray, detection: TargetDetection
 ) -> tuple[float, float, np.ndarray]:
     """(share of inner pixels taken, share of background taken, HSV rows (N, 3) of the background taken)."""
-    taken = mask_of_hsv(hsv, model).astype(bool)
+    return _separation_of(mask_of_hsv(hsv, model).astype(bool), hsv, detection)
+
+
+def _separation_of(
+    taken: np.ndarray, hsv: np.ndarray, detection: TargetDetection
+) -> tuple[float, float, np.ndarray]:
+    """:func:`frame_separation` of the classifier's mask `taken` (H, W) bool."""
     found = float(taken[detection.inner].mean()) if detection.inner.any() else float("nan")
     wrong = taken & detection.background
     share = float(wrong.sum()) / max(int(detection.background.sum()), 1)
@@ -707,7 +713,8 @@ def _frame_report(
     if detection.ambiguous:
         warns.append(f"left out: {detection.ambiguous}")
         return FrameReport(index, False, 0, 0, nan, nan, mean, tuple(warns))
-    found, taken, wrong = frame_separation(model, hsv, detection)
+    taken_mask = mask_of_hsv(hsv, model).astype(bool)
+    found, taken, wrong = _separation_of(taken_mask, hsv, detection)
     if detection.disc_agreement < DISC_AGREEMENT_MIN:
         warns.append(
             f"the ball's disc fitted to the {detection.source} overlaps the region grown from it by only "
@@ -728,7 +735,7 @@ def _frame_report(
     inner, background = int(detection.inner.sum()), int(detection.background.sum())
     missed = found < bar.target_share or taken > bar.background_budget
     hf, ht = (held[0], held[1]) if held is not None else (nan, nan)
-    band = disc_band_counts(mask_of_hsv(hsv, model).astype(bool), detection)
+    band = disc_band_counts(taken_mask, detection)
     return FrameReport(index, True, inner, background, found, taken, mean, tuple(warns), missed, hf, ht, band)
 
 

@@ -431,12 +431,8 @@ class DeployLoop:
         if self.interface.loop_integral:
             # the policy's, as of the last row it saw (the search runs while the target is out of view)
             parts["loop_integral"] = self.controller.loop_integral
-        if self.interface.row_average_s > 0:  # the average as of the last row the policy saw
-            last = self.controller.row_average.value
-            parts["row_average"] = row if last is None else last
-        if self.interface.row_trend_s > 0:
-            last = self.controller.row_average_slow.value
-            parts["row_average_slow"] = row if last is None else last
+        if self.interface.row_average_time_constants:  # the averages as of the last row the policy saw
+            parts.update(self.controller.row_averages.latest(row))
         if self.interface.gait is not None:  # the gait's state as the policy left it
             parts.update(self.controller.gait.observation_parts())
         return self.interface.pack_observation(parts)

@@ -263,6 +263,12 @@ class PolicyInterface:
             return "the integral part of the gait's level and its steering bias last tick"
         return "the gait's level and steering bias last tick"
 
+    @property
+    def row_average_time_constants(self) -> dict[str, float]:
+        """The row averages observed, field name to time constant (s), in the layout's order."""
+        pairs = (("row_average", self.row_average_s), ("row_average_slow", self.row_trend_s))
+        return {name: tau for name, tau in pairs if tau > 0}
+
     @functools.cached_property
     def fields(self) -> tuple[ObservationField, ...]:
         n = self.num_joints
@@ -285,29 +291,14 @@ class PolicyInterface:
                 if self.loop_integral
                 else ()
             )
-            + (
-                (
-                    ObservationField(
-                        "row_average",
-                        self.camera.width,
-                        "1",
-                        f"the target row's exponential average, time constant {self.row_average_s} s",
-                    ),
-                )  # fmt: skip
-                if self.row_average_s > 0
-                else ()
-            )
-            + (
-                (
-                    ObservationField(
-                        "row_average_slow",
-                        self.camera.width,
-                        "1",
-                        f"the target row's exponential average, time constant {self.row_trend_s} s",
-                    ),
-                )  # fmt: skip
-                if self.row_trend_s > 0
-                else ()
+            + tuple(
+                ObservationField(
+                    name,
+                    self.camera.width,
+                    "1",
+                    f"the target row's exponential average, time constant {tau} s",
+                )
+                for name, tau in self.row_average_time_constants.items()
             )
             + (
                 (
@@ -597,3 +588,28 @@ class RowAverage:
             row.copy() if self.value is None else self.value + np.float32(self.alpha) * (row - self.value)
         )
         return self.value
+
+
+class RowAverages:
+    """The runner state of every row average an interface observes
+    (:attr:`PolicyInterface.row_average_time_constants`): one :class:`RowAverage` per field. The env, the
+    ONNX runner and the deploy loop each keep one."""
+
+    def __init__(self, interface: PolicyInterface):
+        self.averages = {
+            name: RowAverage(interface, tau) for name, tau in interface.row_average_time_constants.items()
+        }
+        """Field name to its :class:`RowAverage` (empty for an interface that observes none)."""
+
+    def reset(self) -> None:
+        for average in self.averages.values():
+            average.reset()
+
+    def update(self, row) -> dict:
+        """Each average after this tick's `row` (coverage, (camera width,)), by field name."""
+        return {name: average.update(row) for name, average in self.averages.items()}
+
+    def latest(self, row) -> dict:
+        """Each average as of the last row it was updated with (`row` for one not updated yet), by field
+        name, without updating: for a tick the policy did not act on."""
+        return {name: row if a.value is None else a.value for name, a in self.averages.items()}

@@ -24,7 +24,7 @@ import numpy as np
 from snaketrack.calibration_file import default_colour_model
 from snaketrack.colour_model import ColourModel, coverage_row, extract_target_row
 from snaketrack.controller import PacedLoopIntegral, Sensed
-from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, GaitRunner, PolicyInterface, RowAverage
+from snaketrack.interface import PAPER_INTERFACE, RETIRED_INTERFACES, GaitRunner, PolicyInterface, RowAverages
 from snaketrack.policy_file import (
     GAIT_OUTPUT_NAME,
     INPUT_NAME,
@@ -100,12 +100,8 @@ class OnnxPolicyController:
         self._loop_integral = PacedLoopIntegral(interface) if interface.loop_integral else None
         self.gait = GaitRunner(interface) if interface.gait is not None else None
         """The gait generator's runner state (phase, level, bias) of a gait-interface file, else None."""
-        self.row_average = RowAverage(interface) if interface.row_average_s > 0 else None
-        """The row average's runner state of a file that observes it, else None."""
-        self.row_average_slow = (
-            RowAverage(interface, interface.row_trend_s) if interface.row_trend_s else None
-        )
-        """The slower row average's runner state of a file that observes it, else None."""
+        self.row_averages = RowAverages(interface)
+        """The runner state of the row averages the file observes (none for most interfaces)."""
 
     def _check_signature(self) -> None:
         n_obs, n_act = self.interface.obs_size, self.interface.num_joints
@@ -151,10 +147,7 @@ class OnnxPolicyController:
             self._loop_integral.reset()
         if self.gait is not None:
             self.gait.reset()
-        if self.row_average is not None:
-            self.row_average.reset()
-        if self.row_average_slow is not None:
-            self.row_average_slow.reset()
+        self.row_averages.reset()
 
     @property
     def loop_integral(self) -> float:
@@ -186,10 +179,7 @@ class OnnxPolicyController:
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(row)
-        if self.row_average is not None:
-            parts["row_average"] = self.row_average.update(row)
-        if self.row_average_slow is not None:
-            parts["row_average_slow"] = self.row_average_slow.update(row)
+        parts.update(self.row_averages.update(row))
         if self.gait is not None:
             parts.update(self.gait.observation_parts())
         return self.interface.pack_observation(parts)

@@ -40,7 +40,7 @@ from snaketrack.colour_model import ColourModel, coverage_row, target_mask
 from snaketrack.controller import PacedLoopIntegral
 from snaketrack.hardware.head_speed import KinematicHeadSpeed
 from snaketrack.hardware.robot_description import SnakeSpec
-from snaketrack.interface import PAPER_INTERFACE, GaitRunner, PolicyInterface, RowAverage
+from snaketrack.interface import PAPER_INTERFACE, GaitRunner, PolicyInterface, RowAverages
 from snaketrack.sim.robot import SimRobot
 from snaketrack.sim.scene import SceneSpec
 from snaketrack.sim.tracks import PaceRule, TargetPacer, make_track, start_point
@@ -169,10 +169,7 @@ class SnakeTrackingEnv(gym.Env):
         self._viewer = None
         self.dt = interface.control_period_s
         self._gait = GaitRunner(interface) if interface.gait is not None else None
-        self._row_average = RowAverage(interface) if interface.row_average_s > 0 else None
-        self._row_average_slow = (
-            RowAverage(interface, interface.row_trend_s) if interface.row_trend_s else None
-        )
+        self._row_averages = RowAverages(interface)
         low, high = (-1.0, 1.0) if self._gait is not None else (interface.action_low, interface.action_high)
         self.action_space = gym.spaces.Box(low, high, shape=(interface.action_size,), dtype=np.float32)
         low = np.full(interface.obs_size, -np.inf, dtype=np.float32)
@@ -234,10 +231,7 @@ class SnakeTrackingEnv(gym.Env):
             self._loop_integral.reset()
         if self._gait is not None:
             self._gait.reset()
-        if self._row_average is not None:
-            self._row_average.reset()
-        if self._row_average_slow is not None:
-            self._row_average_slow.reset()
+        self._row_averages.reset()
         self.robot.set_target(self.pacer.pose()[0])
         for _ in range(round(cfg.settle_s / self.dt)):  # the servos hold q0, the target stands
             self.robot.step()
@@ -334,10 +328,7 @@ class SnakeTrackingEnv(gym.Env):
             parts["previous_command"] = self._previous_command
         if self._loop_integral is not None:
             parts["loop_integral"] = self._loop_integral.update(self._last_row)
-        if self._row_average is not None:
-            parts["row_average"] = self._row_average.update(self._last_row)
-        if self._row_average_slow is not None:
-            parts["row_average_slow"] = self._row_average_slow.update(self._last_row)
+        parts.update(self._row_averages.update(self._last_row))
         if self._gait is not None:
             parts.update(self._gait.observation_parts())
         return self.interface.pack_observation(parts)

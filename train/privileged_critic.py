@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import create_mlp
 
 CRITIC_STATE = (
     "distance_error_m",  # true distance minus the distance to keep (m)
@@ -41,11 +42,8 @@ class CriticInputs(gym.ObservationWrapper):
 
 
 def _mlp(inputs: int, sizes: list[int], activation) -> tuple[torch.nn.Sequential, int]:
-    layers, width = [], inputs
-    for size in sizes:
-        layers += [torch.nn.Linear(width, size), activation()]
-        width = size
-    return torch.nn.Sequential(*layers), width
+    """SB3's hidden layers (``create_mlp`` without an output layer) and their output width."""
+    return torch.nn.Sequential(*create_mlp(inputs, -1, sizes, activation)), (sizes[-1] if sizes else inputs)
 
 
 class SplitMlpExtractor(torch.nn.Module):
