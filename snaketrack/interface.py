@@ -462,6 +462,20 @@ GAIT_INTEGRAL_INTERFACE = PolicyInterface(
 integral part and the bias; 2 actions). An option of ``snaketrack train --interface gait-integral``: the
 learned recipe uses :data:`GAIT_INTERFACE`, which held the target better (``docs/learned_policy.md``)."""
 
+GAIT_INTEGRAL_SLOW_RATE = 0.03
+"""The integral part's rate of :data:`GAIT_INTEGRAL_SLOW_INTERFACE`: an integral time of 1 / (2 x 0.03) =
+17 s against the proportional part (:data:`GAIT_INTEGRAL_RATE`: 2.5 s). The paced controller's gains put
+its integral time at kp / ki = 0.478 / 0.0122 = 39 s."""
+
+GAIT_INTEGRAL_SLOW_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(integral_rate=GAIT_INTEGRAL_SLOW_RATE), row_average_s=ROW_AVERAGE_S
+)
+""":data:`GAIT_INTEGRAL_INTERFACE` with an integral part 7 times slower (85 observations; 2 actions): a
+policy that needs a distance error to hold a pace builds the level that pace needs over tens of seconds,
+as the paced controller's small integral gain does, while its exploration noise hardly moves the
+integral. An option of ``snaketrack train --interface gait-integral-slow``: the learned recipe uses
+:data:`GAIT_INTERFACE`, which kept fast targets better (``docs/learned_policy.md``)."""
+
 ROW_TREND_S = 2.0
 """The slower row average's time constant (s) of :data:`GAIT_TREND_INTERFACE`: 40 ticks, lagging a ball
 that grows or shrinks 1.5 s more than the 0.5-s average."""
@@ -473,12 +487,28 @@ GAIT_TREND_INTERFACE = PolicyInterface(
 averages tells a target that pulls away from one that stands, the pace the policy must match. An option of
 ``snaketrack train --interface gait-trend``."""
 
+ROW_SLOW_S = 10.0
+"""The slower row average's time constant (s) of :data:`GAIT_SLOW_INTERFACE`: 200 ticks, about one pace of
+the learned recipe's target (10-30 s)."""
+
+GAIT_SLOW_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(), row_average_s=ROW_AVERAGE_S, row_trend_s=ROW_SLOW_S
+)
+""":data:`GAIT_INTERFACE` with a second row average 20 times slower than the first (117 observations): the
+distance kept over the last seconds, which a policy can weigh more than the last half second's without
+reacting to its noise. A proportional policy needs a distance error to hold a pace; one that also reads
+this slow average could hold the pace with a smaller error, as a lag compensator does. An option of
+``snaketrack train --interface gait-slow``: the learned recipe uses :data:`GAIT_INTERFACE`, which did not
+oscillate (``docs/learned_policy.md``)."""
+
 INTERFACES: dict[str, PolicyInterface] = {
     "paper": PAPER_INTERFACE,
     "speed-loop": SPEED_LOOP_INTERFACE,
     "gait": GAIT_INTERFACE,
     "gait-integral": GAIT_INTEGRAL_INTERFACE,
     "gait-trend": GAIT_TREND_INTERFACE,
+    "gait-slow": GAIT_SLOW_INTERFACE,
+    "gait-integral-slow": GAIT_INTEGRAL_SLOW_INTERFACE,
 }
 """The supported interfaces by the name ``snaketrack train --interface`` takes."""
 

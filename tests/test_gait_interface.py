@@ -107,6 +107,10 @@ def test_the_integral_part_is_in_its_interface_hash_and_out_of_the_plain_gait_on
     J = GAIT_INTEGRAL_INTERFACE
     assert J.to_dict()["gait"]["integral_rate"] == 0.2 and J.hash != I.hash
     assert INTERFACES["gait-integral"] is J and SUPPORTED_INTERFACES[J.hash] is J
+    # the slow integral: the same fields, 2 x 0.03 x 0.05 = 0.003 a tick at u_level = 1, its own hash
+    K = INTERFACES["gait-integral-slow"]
+    assert K.gait.integral_rate == 0.03 and K.hash not in (I.hash, J.hash) and K.obs_size == 85
+    assert K.gait.command(0.0, [1.0, 0.0], DT)[0] == pytest.approx(0.003)
     assert J.obs_size == 85 and J.action_size == 2
     assert "integral part" in J.fields[-1].description and "integral" not in I.fields[-1].description
     r = GaitRunner(J)
@@ -150,6 +154,14 @@ def test_the_trend_interface_adds_a_slower_row_average_that_the_runners_keep():
         a, b = fast.update(row), slow.update(row)
     # on a ramp an exponential average lags by its time constant: the difference is the rate x 1.5 s
     assert float(a[0] - b[0]) == pytest.approx(0.2 * 1.5, rel=0.05)
+    # the slow interface: the same fields, a 10-s second average (20 times the first's), its own hash
+    S = INTERFACES["gait-slow"]
+    assert [f.name for f in S.fields] == [f.name for f in T.fields] and S.obs_size == 117
+    assert (
+        S.to_dict()["row_trend_s"] == 10.0
+        and S.hash not in (T.hash, I.hash)
+        and SUPPORTED_INTERFACES[S.hash] is S
+    )
     for bad in ({"row_trend_s": 2.0}, {"row_average_s": 0.5, "row_trend_s": 0.4}):
         with pytest.raises(ValueError, match="row_trend_s"):
             PolicyInterface(gait=GaitGenerator(), **bad)

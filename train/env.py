@@ -19,8 +19,9 @@ One control step, in this order (docs/reference.md section 6):
 3. the joint targets are applied (after the episode's control latency) and the physics steps;
 4. ``d_after`` is measured, the camera row is taken.
 
-So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion. Two
-optional shaping terms (:class:`RewardConfig`, off by default) pay for small distance and bearing errors.
+So the reward ``(|d_t - d_before| - |d_t - d_after|) / d_r`` credits only the robot's own motion. Three
+optional shaping terms (:class:`RewardConfig`, off by default) pay for small distance and bearing errors,
+and for a distance held within a few tenths of a metre of d_t.
 
 ``terminated``: the target has not covered any cell of the sampled row (before perception noise) for
 ``lost_after_s`` seconds. ``truncated``: the step limit.
@@ -73,6 +74,16 @@ class RewardConfig:
     """Weight of reward_bearing = 1 - |bearing error| / bearing_max per step."""
     bearing_max_deg: float = 60.0
     """phi_max (deg), as in the paper's ATE."""
+    hold_weight: float = 0.0
+    """Weight of reward_hold = exp(-((d_after - d_t) / hold_width_m)^2 / 2) per step: a term that pays
+    little beyond a few tenths of a metre from d_t and much at d_t, where the keep term's slope is the same
+    at every distance. The learned recipe leaves it at 0 (``docs/learned_policy.md``)."""
+    hold_width_m: float = 0.25
+    """sigma (m) of the hold term's Gaussian."""
+
+    def __post_init__(self):
+        if not self.hold_width_m > 0.0:
+            raise ValueError(f"hold_width_m must be > 0 m, got {self.hold_width_m}")
 
 
 @dataclass(frozen=True)
@@ -144,6 +155,7 @@ def reward_terms(
         "reward_distance": (abs(dt - d_before) - abs(dt - d_after)) / dr,
         "reward_keep": cfg.keep_weight * (1.0 - abs(d_after - dt) / dr),
         "reward_bearing": cfg.bearing_weight * (1.0 - abs(bearing_after) / math.radians(cfg.bearing_max_deg)),
+        "reward_hold": cfg.hold_weight * math.exp(-0.5 * ((d_after - dt) / cfg.hold_width_m) ** 2),
     }
 
 

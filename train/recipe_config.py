@@ -47,6 +47,8 @@ class TaskSettings:
     from the first step to the last, so it does not say where to stay; this term does."""
     bearing_weight: float = 0.02
     """The per-step bearing term."""
+    hold_weight: float = 0.0
+    """The per-step hold term, a Gaussian of the distance error (0: off)."""
     n_envs: int = 16
     """Envs per PPO stage; each stage's ``n_steps`` is per env, so a rollout is ``n_envs x n_steps``."""
     workers: int = 2

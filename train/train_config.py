@@ -73,6 +73,10 @@ class TrainConfig:
     """Weight of the distance-keeping shaping term (0: the paper's reward)."""
     bearing_weight: float = 0.0
     """Weight of the bearing shaping term (0: the paper's reward)."""
+    hold_weight: float = 0.0
+    """Weight of the hold term, a Gaussian of the distance error of width --hold-width-m (0: off)."""
+    hold_width_m: float = 0.25
+    """Width (sigma, m) of the hold term."""
     randomize: bool = True
     """Domain randomization on (the default DomainRandomization ranges)."""
     pace: str = "authors"
@@ -92,14 +96,17 @@ class TrainConfig:
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
-    interface: Literal["paper", "speed-loop", "gait", "gait-integral", "gait-trend"] = "paper"
+    interface: Literal[
+        "paper", "speed-loop", "gait", "gait-integral", "gait-trend", "gait-slow", "gait-integral-slow"
+    ] = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
     memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
     gait's phase and its previous level and bias, and 2 actions that drive the gait generator; or
     "gait-integral", the same with an integral part in the gait's level (its state observed in place of the
-    previous level); or "gait-trend", the gait's with a second, slower row average (117 inputs). The exported
-    file says which, and deploy supplies it."""
+    previous level); or "gait-trend", the gait's with a second, slower row average (117 inputs, 2 s); or
+    "gait-slow", the same with a 10-s second average. The exported file says which, and deploy supplies
+    it."""
     privileged_critic: bool = False
     """An asymmetric critic (snaketrack.train.privileged_critic): the value network also sees the true
     distance, bearing, target pace, head speed and the episode's missed share. The actor, and so the exported
@@ -157,7 +164,12 @@ def env_config(cfg: TrainConfig):
         )
         if cfg.randomize
         else None,
-        reward=RewardConfig(keep_weight=cfg.keep_weight, bearing_weight=cfg.bearing_weight),
+        reward=RewardConfig(
+            keep_weight=cfg.keep_weight,
+            bearing_weight=cfg.bearing_weight,
+            hold_weight=cfg.hold_weight,
+            hold_width_m=cfg.hold_width_m,
+        ),
         head_speed=cfg.head_speed,
         interface=policy_interface(cfg),
     )

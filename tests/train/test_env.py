@@ -75,12 +75,24 @@ def test_observation_layout_matches_the_interface():
 def test_reward_is_the_sum_of_its_terms_and_the_papers_formula():
     # hand-computed: d_t = 4, d_r = 2; from 5.0 m to 4.6 m the error shrinks by 0.4 m -> 0.2
     paper = reward_terms(5.0, 4.6, 0.3, RewardConfig())
-    assert paper == {"reward_distance": pytest.approx(0.2), "reward_keep": 0.0, "reward_bearing": 0.0}
+    assert paper == {
+        "reward_distance": pytest.approx(0.2),
+        "reward_keep": 0.0,
+        "reward_bearing": 0.0,
+        "reward_hold": 0.0,
+    }
     # overshooting from 4.2 to 3.6 grows the error from 0.2 to 0.4 -> -0.1
     assert reward_terms(4.2, 3.6, 0.0, RewardConfig())["reward_distance"] == pytest.approx(-0.1)
     # shaping: 0.6 m off at weight 0.1 -> 0.1 * (1 - 0.6 / 2); 30 deg off at weight 0.2 -> 0.2 * (1 - 0.5)
     shaped = reward_terms(4.2, 3.4, -math.radians(30), RewardConfig(keep_weight=0.1, bearing_weight=0.2))
     assert shaped["reward_keep"] == pytest.approx(0.07) and shaped["reward_bearing"] == pytest.approx(0.1)
+    # hold: weight 0.5, sigma 0.25 m; at d_t the whole weight, 0.25 m off exp(-1/2), 0.5 m off exp(-2)
+    hold = RewardConfig(hold_weight=0.5, hold_width_m=0.25)
+    assert reward_terms(4.2, 4.0, 0.0, hold)["reward_hold"] == pytest.approx(0.5)
+    assert reward_terms(4.2, 4.25, 0.0, hold)["reward_hold"] == pytest.approx(0.5 * math.exp(-0.5))
+    assert reward_terms(4.2, 3.5, 0.0, hold)["reward_hold"] == pytest.approx(0.5 * math.exp(-2.0))
+    with pytest.raises(ValueError, match="hold_width_m"):
+        RewardConfig(hold_weight=0.5, hold_width_m=0.0)
     env = SnakeTrackingEnv(EnvConfig(reward=RewardConfig(keep_weight=0.01, bearing_weight=0.01)))
     env.reset(seed=2)
     for _ in range(30):
