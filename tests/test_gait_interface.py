@@ -107,10 +107,6 @@ def test_the_integral_part_is_in_its_interface_hash_and_out_of_the_plain_gait_on
     J = GAIT_INTEGRAL_INTERFACE
     assert J.to_dict()["gait"]["integral_rate"] == 0.2 and J.hash != I.hash
     assert INTERFACES["gait-integral"] is J and SUPPORTED_INTERFACES[J.hash] is J
-    # the slow integral: the same fields, 2 x 0.03 x 0.05 = 0.003 a tick at u_level = 1, its own hash
-    K = INTERFACES["gait-integral-slow"]
-    assert K.gait.integral_rate == 0.03 and K.hash not in (I.hash, J.hash) and K.obs_size == 85
-    assert K.gait.command(0.0, [1.0, 0.0], DT)[0] == pytest.approx(0.003)
     assert J.obs_size == 85 and J.action_size == 2
     assert "integral part" in J.fields[-1].description and "integral" not in I.fields[-1].description
     r = GaitRunner(J)
@@ -118,6 +114,10 @@ def test_the_integral_part_is_in_its_interface_hash_and_out_of_the_plain_gait_on
     targets = r.act([0.5, 0.0])  # level 0.02 x 0.5 + 0.5 at once, the state only 0.01
     assert r.level == pytest.approx(0.01)
     np.testing.assert_allclose(targets, J.gait.joint_targets(0.0, 0.51, 0.0, 8, J.joint_limit_rad))
+    # the slow integral: the same fields, 2 x 0.03 x 0.05 = 0.003 a tick at u_level = 1, its own hash
+    K = INTERFACES["gait-integral-slow"]
+    assert K.gait.integral_rate == 0.03 and K.hash not in (I.hash, J.hash) and K.obs_size == 85
+    assert K.gait.command(0.0, [1.0, 0.0], DT)[0] == pytest.approx(0.003)
 
 
 def test_the_row_average_starts_at_the_first_row_and_follows_with_its_time_constant():

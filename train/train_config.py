@@ -12,11 +12,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from snaketrack.interface import INTERFACES
 from snaketrack.task import TASK
 from snaketrack.train.perception_noise import PerceptionRandomization
 from snaketrack.train.run_folder import holds_run, vecnormalize_beside
 from snaketrack.train.select_policy import VALIDATION_SEEDS
 from snaketrack.usage import UsageError
+
+InterfaceName = Literal[tuple(INTERFACES)]
+"""The names ``--interface`` takes: those of :data:`snaketrack.interface.INTERFACES`."""
 
 
 @dataclass(frozen=True)
@@ -96,17 +100,15 @@ class TrainConfig:
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
-    interface: Literal[
-        "paper", "speed-loop", "gait", "gait-integral", "gait-trend", "gait-slow", "gait-integral-slow"
-    ] = "paper"
+    interface: InterfaceName = "paper"
     """What the policy observes and does (snaketrack.interface's INTERFACES): "paper", the paper's 49 inputs
     and 8 joint targets; "speed-loop", 58 inputs: those, its previous command and the paced speed loop's
     memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
     gait's phase and its previous level and bias, and 2 actions that drive the gait generator; or
     "gait-integral", the same with an integral part in the gait's level (its state observed in place of the
-    previous level); or "gait-trend", the gait's with a second, slower row average (117 inputs, 2 s); or
-    "gait-slow", the same with a 10-s second average. The exported file says which, and deploy supplies
-    it."""
+    previous level); "gait-integral-slow", with a slower integral part; or "gait-trend", the gait's with a
+    second, slower row average (117 inputs, 2 s); or "gait-slow", the same with a 10-s second average. The
+    exported file says which, and deploy supplies it."""
     privileged_critic: bool = False
     """An asymmetric critic (snaketrack.train.privileged_critic): the value network also sees the true
     distance, bearing, target pace, head speed and the episode's missed share. The actor, and so the exported
@@ -177,8 +179,6 @@ def env_config(cfg: TrainConfig):
 
 def policy_interface(cfg: TrainConfig):
     """The :class:`snaketrack.interface.PolicyInterface` that `cfg` trains a policy of."""
-    from snaketrack.interface import INTERFACES
-
     return INTERFACES[cfg.interface]
 
 
@@ -235,8 +235,6 @@ def _check_checkpoint(option: str, path: Path, interface, size: int) -> None:
 def _interface_hint(interface, joint_actions: bool = False) -> str:
     """What to pass when a file's observation count is another supported interface's (with `joint_actions`,
     only those whose actions are joint targets: a demonstrations file's)."""
-    from snaketrack.interface import INTERFACES
-
     others = [f"--interface {name} ({i.obs_size} inputs)" for name, i in INTERFACES.items()
               if i != interface and not (joint_actions and i.gait is not None)]  # fmt: skip
     return "; is it a run of " + " or ".join(others) + "?"
@@ -282,8 +280,6 @@ def check_config(cfg: TrainConfig) -> None:
         raise UsageError("--n-steps x --n-envs must be >= 2 (PPO normalizes advantages over a rollout)")
     if not cfg.learning_rate > 0 or not math.isfinite(cfg.learning_rate):
         raise UsageError(f"--learning-rate must be > 0, got {cfg.learning_rate}")
-    from snaketrack.interface import INTERFACES
-
     if cfg.interface not in INTERFACES:
         raise UsageError(f"unknown --interface {cfg.interface!r}; choose one of {', '.join(INTERFACES)}")
     if cfg.command_memory not in COMMAND_MEMORIES:
