@@ -223,6 +223,12 @@ class PolicyInterface:
     (s), field ``row_average_slow`` after ``row_average``. The two averages lag a growing or shrinking ball
     by different times, so their difference is the ball's trend: whether the target pulls away or comes
     closer, which one tick's distance does not say. Left out of :meth:`to_dict` when 0."""
+    actor_fields: tuple[str, ...] = ()
+    """The observation fields the actor network reads, in the layout's order (empty: all of them). The rest
+    still reach the file: a gait's fed-back level state and bias are read by the gait in the graph, the
+    others by no one. A policy that cannot read what reveals its own speed (the joints' motion, the head
+    speed, its level) nor an integral part of its level cannot cancel that part, so a steady pace needs its
+    mean action at 0. Left out of the hash when empty."""
     gait: GaitGenerator | None = None
     """The policy drives this gait generator (2 actions) instead of setting the joint targets itself, and
     observes the gait's phase and its previous level and bias after the row (:class:`GaitRunner`). Left out
@@ -255,6 +261,11 @@ class PolicyInterface:
         if self.gait is not None and (self.previous_command or self.wave_deadband_rad > 0):
             raise ValueError(
                 "a gait interface carries its own memory; it takes no previous command or deadband"
+            )
+        names = [f.name for f in self.fields]
+        if self.actor_fields and [n for n in names if n in self.actor_fields] != list(self.actor_fields):
+            raise ValueError(
+                f"actor_fields {self.actor_fields!r} must be observation fields in the layout's order {names!r}"
             )
 
     @property
@@ -313,6 +324,19 @@ class PolicyInterface:
     @functools.cached_property
     def obs_size(self) -> int:
         return sum(f.size for f in self.fields)
+
+    @functools.cached_property
+    def actor_index(self) -> tuple[int, ...]:
+        """Indices into the observation of the values the actor network reads, in the layout's order: every
+        one, or those of :attr:`actor_fields`."""
+        if not self.actor_fields:
+            return tuple(range(self.obs_size))
+        return tuple(i for name in self.actor_fields for i in range(self.obs_size)[self.obs_slice(name)])
+
+    @property
+    def actor_obs_size(self) -> int:
+        """How many observation values the actor network reads (:attr:`actor_fields`)."""
+        return len(self.actor_index)
 
     def obs_slice(self, name: str) -> slice:
         """The slice of the observation vector that holds field `name`."""
@@ -415,6 +439,8 @@ class PolicyInterface:
             del d["row_average_s"]
         if not d["row_trend_s"]:
             del d["row_trend_s"]
+        if not d["actor_fields"]:
+            del d["actor_fields"]
         d["fields"] = [asdict(f) for f in self.fields]
         d["action_scale"] = self.action_scale
         return d
@@ -476,6 +502,31 @@ as the paced controller's small integral gain does, while its exploration noise 
 integral. An option of ``snaketrack train --interface gait-integral-slow``: the learned recipe uses
 :data:`GAIT_INTERFACE`, which kept fast targets better (``docs/learned_policy.md``)."""
 
+GAIT_INTEGRAL_HIDDEN_RATE = 0.1
+"""The integral part's rate of :data:`GAIT_INTEGRAL_HIDDEN_INTERFACE`: an integral time of 1 / (2 x 0.1) =
+5 s, 10 s from a still body's integral to full amplitude at u_level = 1."""
+
+GAIT_INTEGRAL_HIDDEN_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(integral_rate=GAIT_INTEGRAL_HIDDEN_RATE),
+    row_average_s=ROW_AVERAGE_S,
+    actor_fields=("joint_pos", "joint_vel", "head_speed", "target_row", "row_average", "gait_phase"),
+)
+""":data:`GAIT_INTEGRAL_INTERFACE` at a 5-s integral time, with the integral part and the bias fed to the
+gait but not to the actor (85 observations, 83 of them the actor's; 2 actions). A policy that reads its
+integral can cancel it and act as a proportional one again; this one cannot read it. An option of
+``snaketrack train --interface gait-integral-hidden``."""
+
+GAIT_ROW_INTEGRAL_INTERFACE = PolicyInterface(
+    gait=GaitGenerator(integral_rate=GAIT_INTEGRAL_HIDDEN_RATE),
+    row_average_s=ROW_AVERAGE_S,
+    actor_fields=("target_row", "row_average", "gait_phase"),
+)
+""":data:`GAIT_INTEGRAL_HIDDEN_INTERFACE` whose actor reads only the camera: the row, its average and the
+gait's phase (85 observations, 66 of them the actor's; 2 actions). With the joints' motion and the head
+speed hidden too, nothing the actor reads says how fast the robot goes, so the action cannot depend on
+the pace except through the row: a steady pace needs the mean action at 0, and the distance at which the
+row gives 0 is the same at every pace. An option of ``snaketrack train --interface gait-row-integral``."""
+
 ROW_TREND_S = 2.0
 """The slower row average's time constant (s) of :data:`GAIT_TREND_INTERFACE`: 40 ticks, lagging a ball
 that grows or shrinks 1.5 s more than the 0.5-s average."""
@@ -509,6 +560,8 @@ INTERFACES: dict[str, PolicyInterface] = {
     "gait-trend": GAIT_TREND_INTERFACE,
     "gait-slow": GAIT_SLOW_INTERFACE,
     "gait-integral-slow": GAIT_INTEGRAL_SLOW_INTERFACE,
+    "gait-integral-hidden": GAIT_INTEGRAL_HIDDEN_INTERFACE,
+    "gait-row-integral": GAIT_ROW_INTEGRAL_INTERFACE,
 }
 """The supported interfaces by the name ``snaketrack train --interface`` takes."""
 

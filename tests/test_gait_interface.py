@@ -118,6 +118,22 @@ def test_the_integral_part_is_in_its_interface_hash_and_out_of_the_plain_gait_on
     K = INTERFACES["gait-integral-slow"]
     assert K.gait.integral_rate == 0.03 and K.hash not in (I.hash, J.hash) and K.obs_size == 85
     assert K.gait.command(0.0, [1.0, 0.0], DT)[0] == pytest.approx(0.003)
+    # the hidden integral: 0.01 a tick, the same 85 inputs of which the actor reads the first 83
+    H = INTERFACES["gait-integral-hidden"]
+    assert H.gait.integral_rate == 0.1 and H.gait.command(0.0, [1.0, 0.0], DT)[0] == pytest.approx(0.01)
+    assert H.obs_size == 85 and H.actor_obs_size == 83 and H.fields[-1].name == "gait_command"
+    assert "gait_command" not in H.to_dict()["actor_fields"] and H.hash not in (I.hash, J.hash, K.hash)
+    assert H.actor_index == tuple(range(83))
+    # the camera-only actor: the row, its average and the phase, 66 of the 85
+    R = INTERFACES["gait-row-integral"]
+    assert R.actor_fields == ("target_row", "row_average", "gait_phase") and R.gait == H.gait
+    assert R.actor_index == tuple(range(17, 83)) and R.actor_obs_size == 66 and R.hash != H.hash
+    others = [i for i in INTERFACES.values() if i not in (H, R)]
+    assert all(i.actor_obs_size == i.obs_size and "actor_fields" not in i.to_dict() for i in others)
+    with pytest.raises(ValueError, match="layout's order"):
+        PolicyInterface(gait=GaitGenerator(), row_average_s=0.5, actor_fields=("target_row", "joint_pos"))
+    with pytest.raises(ValueError, match="observation fields"):
+        PolicyInterface(actor_fields=("row_average",))  # the paper's interface has no average
 
 
 def test_the_row_average_starts_at_the_first_row_and_follows_with_its_time_constant():
@@ -217,7 +233,10 @@ def test_the_env_steps_through_the_runner_and_observes_its_state():
 # -- the exported file -------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module", params=["gait", "gait-integral", "gait-trend"])
+@pytest.fixture(
+    scope="module",
+    params=["gait", "gait-integral", "gait-trend", "gait-integral-hidden", "gait-row-integral"],
+)
 def gait_run(request, tmp_path_factory):
     """A 256-step run of each gait interface (its model, vecnormalize and config), its exported file and its
     interface."""
@@ -267,6 +286,76 @@ def test_the_onnx_runner_and_the_env_agree_along_a_rollout(gait_run):
         moved = max(moved, float(np.ptp(targets)))
         obs, *_ = env.step(action)
     assert moved > 0.0  # not a still body all the way: the comparison saw the wave
+
+
+def test_an_actor_that_reads_some_fields_ignores_the_others_in_the_file(gait_run):
+    """A file whose actor reads only its ``actor_fields``: other values in the hidden fields leave its
+    action as it is (the bias out is the same), and the gait adds that same action to whatever integral
+    part the observation holds."""
+    import onnxruntime as ort
+
+    run, path, interface = gait_run
+    if not interface.actor_fields:
+        pytest.skip("this interface's actor reads the whole observation")
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    name = session.get_inputs()[0].name
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(0.0, 0.5, (1, interface.obs_size)).astype(np.float32)
+    at = interface.obs_slice("gait_command")
+    step = 2.0 * interface.gait.integral_rate * DT
+    hidden = [f.name for f in interface.fields if f.name not in interface.actor_fields]
+    _, command0 = session.run(None, {name: obs})
+    u_level = (command0[0, 0] - obs[0, at][0]) / step
+    for _ in range(3):
+        x = obs.copy()
+        for field in hidden:
+            x[0, interface.obs_slice(field)] = rng.uniform(-1.0, 1.0, interface.obs_slice(field).stop
+                                                           - interface.obs_slice(field).start)  # fmt: skip
+        _, command = session.run(None, {name: x})
+        assert command[0, 1] == pytest.approx(command0[0, 1], abs=1e-5)  # the bias: the same action
+        assert command[0, 0] == pytest.approx(np.clip(x[0, at][0] + step * u_level, -1, 1), abs=1e-5)
+    x = obs.copy()
+    x[0, interface.obs_slice("target_row")] += 0.3  # what the actor does read moves its action
+    assert not np.allclose(session.run(None, {name: x})[1], command0)
+
+
+def test_gsde_holds_its_noise_for_its_sample_period_and_the_file_is_the_mean(tmp_path):
+    """With --sde-sample-freq the exploration noise is gSDE's: the same observation gets the same noisy
+    action until the noise is drawn again; the exported file computes the deterministic (mean) action."""
+    import io
+    import pickle
+
+    import onnxruntime as ort
+    import torch
+    from stable_baselines3 import PPO
+
+    from snaketrack.train.export import export_onnx
+    from snaketrack.train.ppo import train
+    from snaketrack.train.train_config import TrainConfig
+
+    run = tmp_path / "run"
+    train(TrainConfig(run_dir=str(run), interface="gait", total_steps=256, n_envs=2, workers=1, n_steps=128,
+                      max_episode_steps=60, eval_every=10_000, final_eval_seeds=(), progress_bar=False,
+                      sde_sample_freq=8, log_std_init=-3.0),
+          progress_stream=io.StringIO())  # fmt: skip
+    model = PPO.load(str(run / "model.zip"), device="cpu")
+    assert model.use_sde and model.sde_sample_freq == 8
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        norm = pickle.load(f)
+    obs = np.random.default_rng(1).uniform(0.0, 0.5, (1, I.obs_size)).astype(np.float32)
+    x = torch.as_tensor(norm.normalize_obs(obs))
+    with torch.no_grad():
+        model.policy.reset_noise(1)
+        first, again = model.policy(x)[0], model.policy(x)[0]
+        model.policy.reset_noise(1)
+        redrawn = model.policy(x)[0]
+    np.testing.assert_allclose(first.numpy(), again.numpy())  # the same noise until it is drawn again
+    assert not np.allclose(first.numpy(), redrawn.numpy())
+    mean, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    assert not np.allclose(first.numpy(), mean)  # the noise is there
+    session = ort.InferenceSession(str(export_onnx(run / "model.zip", run / "p.onnx")))
+    _, command = session.run(None, {session.get_inputs()[0].name: obs})
+    np.testing.assert_allclose(command[0], np.clip(mean[0], -1, 1), atol=1e-5)  # level and bias: the mean
 
 
 def test_a_gait_file_without_its_gait_output_is_refused(tmp_path):

@@ -60,9 +60,11 @@ def test_the_layout_adds_the_previous_command_and_the_loop_memory_after_the_row(
 
 def test_the_interfaces_keep_their_hashes_and_are_the_only_ones_supported():
     from snaketrack.interface import (
+        GAIT_INTEGRAL_HIDDEN_INTERFACE,
         GAIT_INTEGRAL_INTERFACE,
         GAIT_INTEGRAL_SLOW_INTERFACE,
         GAIT_INTERFACE,
+        GAIT_ROW_INTEGRAL_INTERFACE,
         GAIT_SLOW_INTERFACE,
         GAIT_TREND_INTERFACE,
     )
@@ -72,13 +74,17 @@ def test_the_interfaces_keep_their_hashes_and_are_the_only_ones_supported():
     assert INTERFACES == {"paper": PAPER_INTERFACE, "speed-loop": I, "gait": GAIT_INTERFACE,
                           "gait-integral": GAIT_INTEGRAL_INTERFACE, "gait-trend": GAIT_TREND_INTERFACE,
                           "gait-slow": GAIT_SLOW_INTERFACE,
-                          "gait-integral-slow": GAIT_INTEGRAL_SLOW_INTERFACE}  # fmt: skip
+                          "gait-integral-slow": GAIT_INTEGRAL_SLOW_INTERFACE,
+                          "gait-integral-hidden": GAIT_INTEGRAL_HIDDEN_INTERFACE,
+                          "gait-row-integral": GAIT_ROW_INTEGRAL_INTERFACE}  # fmt: skip
     assert SUPPORTED_INTERFACES == {PAPER_HASH: PAPER_INTERFACE, SPEED_LOOP_HASH: I,
                                     GAIT_INTERFACE.hash: GAIT_INTERFACE,
                                     GAIT_INTEGRAL_INTERFACE.hash: GAIT_INTEGRAL_INTERFACE,
                                     GAIT_TREND_INTERFACE.hash: GAIT_TREND_INTERFACE,
                                     GAIT_SLOW_INTERFACE.hash: GAIT_SLOW_INTERFACE,
-                                    GAIT_INTEGRAL_SLOW_INTERFACE.hash: GAIT_INTEGRAL_SLOW_INTERFACE}  # fmt: skip
+                                    GAIT_INTEGRAL_SLOW_INTERFACE.hash: GAIT_INTEGRAL_SLOW_INTERFACE,
+                                    GAIT_INTEGRAL_HIDDEN_INTERFACE.hash: GAIT_INTEGRAL_HIDDEN_INTERFACE,
+                                    GAIT_ROW_INTEGRAL_INTERFACE.hash: GAIT_ROW_INTEGRAL_INTERFACE}  # fmt: skip
     d = I.to_dict()
     assert d["speed_loop"] == 2 and d["wave_deadband_rad"] == WAVE_DEADBAND_RAD
     assert d["previous_command"] is True and d["loop_integral"] is True

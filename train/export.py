@@ -125,7 +125,7 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERF
             self.action_net = policy.action_net
             rms, n = vecnormalize.obs_rms, interface.obs_size
             # a privileged critic's inputs follow the interface's; the actor, all that is exported, reads
-            # only the interface's (snaketrack.train.privileged_critic)
+            # only the interface's, and of those its actor_fields (snaketrack.train.privileged_critic)
             self.register_buffer("mean", torch.as_tensor(rms.mean[:n], dtype=torch.float32))
             self.register_buffer(
                 "inv_std", torch.as_tensor(normalization_inv_std(vecnormalize)[:n], dtype=torch.float32)
@@ -137,10 +137,17 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERF
                 interface.action_scale,
             )
             self.deadband = interface.wave_deadband_rad
+            # an interface whose actor reads some of its fields (actor_fields): their indices
+            index = (
+                torch.as_tensor(interface.actor_index, dtype=torch.long) if interface.actor_fields else None
+            )
+            self.register_buffer("actor_index", index)
             self.gait = gait_module(interface) if interface.gait is not None else None
 
         def forward(self, obs):
             x = torch.clamp((obs - self.mean) * self.inv_std, -self.clip_obs, self.clip_obs)
+            if self.actor_index is not None:
+                x = x.index_select(1, self.actor_index)
             mean_action = self.action_net(self.features(x))
             if self.gait is not None:
                 return self.gait(obs, mean_action)

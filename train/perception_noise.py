@@ -46,6 +46,16 @@ class PerceptionRandomization:
     """Per-step probability of a false-positive blob."""
 
 
+NO_PERCEPTION_NOISE = PerceptionRandomization(
+    frame_latency_steps=(0, 0),
+    missed_share=(0.0, 0.0),
+    blur=(0.0, 0.0),
+    coverage_noise_std=(0.0, 0.0),
+    spurious_blob_rate=(0.0, 0.0),
+)
+"""Every perception range at 0: the clean ray-cast row (``snaketrack train --no-perception-noise``)."""
+
+
 @dataclass(frozen=True)
 class PerceptionDraw:
     """One episode's perception values; the defaults change nothing (no randomization)."""

@@ -88,20 +88,24 @@ def make_vec_env(cfg: TrainConfig):
 
 
 def new_ppo(cfg: TrainConfig, venv):
-    """A fresh PPO model with the config's hyperparameters and network on `venv` (with --privileged-critic,
-    an :class:`~snaketrack.train.privileged_critic.AsymmetricActorCritic`)."""
+    """A fresh PPO model with the config's hyperparameters and network on `venv`: with --privileged-critic, or
+    an interface whose actor reads only some of its fields, an
+    :class:`~snaketrack.train.privileged_critic.AsymmetricActorCritic`."""
     import torch
     from stable_baselines3 import PPO
 
     policy, extra = "MlpPolicy", {}
-    if cfg.privileged_critic:
+    interface = policy_interface(cfg)
+    if cfg.privileged_critic or interface.actor_fields:
         from snaketrack.train.privileged_critic import AsymmetricActorCritic
 
-        policy, extra = AsymmetricActorCritic, {"actor_inputs": policy_interface(cfg).obs_size}
+        index = list(interface.actor_index) if interface.actor_fields else None
+        policy, extra = AsymmetricActorCritic, {"actor_inputs": interface.obs_size, "actor_index": index}
     return PPO(
         policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
         ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=cfg.seed, device="cpu", verbose=0,
+        use_sde=cfg.sde_sample_freq > 0, sde_sample_freq=cfg.sde_sample_freq if cfg.sde_sample_freq > 0 else -1,
         policy_kwargs=dict(net_arch=dict(pi=list(cfg.hidden_sizes), vf=list(cfg.hidden_sizes)),
                            log_std_init=cfg.log_std_init, activation_fn=torch.nn.Tanh, **extra),
     )  # fmt: skip

@@ -51,36 +51,54 @@ class SplitMlpExtractor(torch.nn.Module):
 
     ``policy_net`` takes (B, actor_inputs) and ``value_net`` (B, critic_inputs), as export reads them."""
 
-    def __init__(self, actor_inputs: int, critic_inputs: int, net_arch: dict, activation_fn):
+    def __init__(
+        self, actor_inputs: int, critic_inputs: int, net_arch: dict, activation_fn, actor_index=None
+    ):
         super().__init__()
         self.actor_inputs = actor_inputs
-        self.policy_net, self.latent_dim_pi = _mlp(actor_inputs, list(net_arch["pi"]), activation_fn)
+        # the actor reads these of its first actor_inputs values (None: all of them)
+        index = None if actor_index is None else torch.as_tensor(actor_index, dtype=torch.long)
+        self.register_buffer("actor_index", index, persistent=False)
+        width = actor_inputs if actor_index is None else len(actor_index)
+        self.policy_net, self.latent_dim_pi = _mlp(width, list(net_arch["pi"]), activation_fn)
         self.value_net, self.latent_dim_vf = _mlp(critic_inputs, list(net_arch["vf"]), activation_fn)
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.forward_actor(features), self.forward_critic(features)
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
-        return self.policy_net(features[..., : self.actor_inputs])
+        x = features[..., : self.actor_inputs]
+        if self.actor_index is not None:
+            x = x.index_select(-1, self.actor_index)
+        return self.policy_net(x)
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
         return self.value_net(features)
 
 
 class AsymmetricActorCritic(ActorCriticPolicy):
-    """SB3's MlpPolicy with a :class:`SplitMlpExtractor`; `net_arch` must be a dict with "pi" and "vf"."""
+    """SB3's MlpPolicy with a :class:`SplitMlpExtractor`; `net_arch` must be a dict with "pi" and "vf".
 
-    def __init__(self, *args, actor_inputs: int, **kwargs):
+    `actor_inputs`: the policy interface's observation values, first in the training observation (a
+    privileged critic's follow them); `actor_index`: those of them the actor reads (None: all; the
+    interface's :attr:`~snaketrack.interface.PolicyInterface.actor_index`)."""
+
+    def __init__(self, *args, actor_inputs: int, actor_index: list[int] | None = None, **kwargs):
         self.actor_inputs = actor_inputs
+        self.actor_index = actor_index
         super().__init__(*args, **kwargs)
 
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = SplitMlpExtractor(
-            self.actor_inputs, self.features_dim, self.net_arch, self.activation_fn
+            self.actor_inputs, self.features_dim, self.net_arch, self.activation_fn, self.actor_index
         )
 
     def _get_constructor_parameters(self) -> dict:
-        return {**super()._get_constructor_parameters(), "actor_inputs": self.actor_inputs}
+        return {
+            **super()._get_constructor_parameters(),
+            "actor_inputs": self.actor_inputs,
+            "actor_index": self.actor_index,
+        }
 
 
 def critic_inputs_of(model) -> int:

@@ -14,7 +14,7 @@ from typing import Literal
 
 from snaketrack.interface import INTERFACES
 from snaketrack.task import TASK
-from snaketrack.train.perception_noise import PerceptionRandomization
+from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE, PerceptionRandomization
 from snaketrack.train.run_folder import holds_run, vecnormalize_beside
 from snaketrack.train.select_policy import VALIDATION_SEEDS
 from snaketrack.usage import UsageError
@@ -61,6 +61,13 @@ class TrainConfig:
     """Keep the exploration std at log_std_init instead of learning it. A learned std on this task can grow
     into the gait itself: the noisy policy slithers while its mean (the deployed, deterministic policy)
     stands still."""
+    sde_sample_freq: int = 0
+    """0: the exploration noise is drawn anew every tick (SB3's Gaussian policy). N > 0: generalized
+    state-dependent exploration (gSDE, SB3's use_sde): the noise is a linear function of the actor's
+    last hidden layer whose weights are drawn anew every N ticks, so it stays correlated over N ticks. The
+    body takes seconds to answer a change of the gait's level; noise drawn every tick (50 ms) averages out
+    before it moves the body. With gSDE, --log-std-init is the log std of those weights, not of the
+    action."""
     target_kl: float | None = None
     """Stop an update's epochs early when the policy's KL divergence exceeds this (None: never)."""
     log_std_init: float = -1.6
@@ -97,6 +104,10 @@ class TrainConfig:
     covered cells lose a share U(0, missed share) of their coverage (snaketrack.train.perception_noise). The
     loss is one-sided, so a policy trained with it sees the target smaller on average, by a quarter of the
     upper bound (7.5% at 0.3), than a camera that misses nothing."""
+    perception_noise: bool = True
+    """Under randomization, also randomize what the camera and classifier do to the row (missed coverage,
+    blur, noise, false blobs, a frame's latency; snaketrack.train.perception_noise). --no-perception-noise
+    keeps the physics and sensor randomization and gives the policy the clean ray-cast row."""
     head_speed: Literal["kinematic", "velocimeter"] = "kinematic"
     """The head-speed observation: "kinematic" (the robot's own estimate from joint motion, what deploy
     computes on hardware) or "velocimeter" (the simulator's sensor, which the robot does not have)."""
@@ -106,7 +117,9 @@ class TrainConfig:
     memory, with a deadband on its joint targets; or "gait", 85 inputs: the 49, the row's average, the
     gait's phase and its previous level and bias, and 2 actions that drive the gait generator; or
     "gait-integral", the same with an integral part in the gait's level (its state observed in place of the
-    previous level); "gait-integral-slow", with a slower integral part; or "gait-trend", the gait's with a
+    previous level); "gait-integral-slow", with a slower integral part; "gait-integral-hidden", with an
+    integral part (5 s) that the actor does not read (83 of the 85 are its inputs); "gait-row-integral",
+    the same with an actor that reads only the row, its average and the phase; or "gait-trend", the gait's with a
     second, slower row average (117 inputs, 2 s); or "gait-slow", the same with a 10-s second average. The
     exported file says which, and deploy supplies it."""
     privileged_critic: bool = False
@@ -162,7 +175,9 @@ def env_config(cfg: TrainConfig):
             target_speed=cfg.target_speed,
             pace_segment_s=cfg.pace_segment_s,
             stop_share=cfg.stop_share,
-            perception=PerceptionRandomization(missed_share=cfg.missed_share),
+            perception=PerceptionRandomization(missed_share=cfg.missed_share)
+            if cfg.perception_noise
+            else NO_PERCEPTION_NOISE,
         )
         if cfg.randomize
         else None,
@@ -300,6 +315,14 @@ def check_config(cfg: TrainConfig) -> None:
         lo, hi = cfg.pace_segment_s
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
             raise UsageError(f"--pace-segment-s LOW HIGH must satisfy 0 < LOW <= HIGH (s), got {lo} {hi}")
+    if not cfg.perception_noise and not cfg.randomize:
+        raise UsageError("--no-perception-noise applies only with --randomize (without it the row is clean)")
+    if not cfg.perception_noise and tuple(cfg.missed_share) != PerceptionRandomization.missed_share:
+        raise UsageError("--missed-share is a perception noise; it cannot be set with --no-perception-noise")
+    if cfg.sde_sample_freq < 0:
+        raise UsageError(
+            f"--sde-sample-freq must be >= 0 ticks (0: noise drawn every tick), got {cfg.sde_sample_freq}"
+        )
     if not 0 <= cfg.stop_share <= 1:
         raise UsageError(f"--stop-share must be in [0, 1], got {cfg.stop_share}")
     lo, hi = cfg.missed_share

@@ -82,3 +82,20 @@ def test_draws_stay_in_their_ranges():
     assert {d.frame_latency_steps for d in draws} == {0, 1}
     assert all(0 <= d.missed_share <= 0.3 and 0 <= d.blur <= 0.4 for d in draws)
     assert all(0 <= d.coverage_noise_std <= 0.03 and 0 <= d.spurious_blob_rate <= 0.03 for d in draws)
+
+
+def test_training_without_perception_noise_draws_the_clean_row_and_keeps_the_physics():
+    from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE
+    from snaketrack.train.train_config import TrainConfig, env_config
+
+    randomization = env_config(TrainConfig(randomize=True, perception_noise=False)).randomization
+    assert randomization.perception == NO_PERCEPTION_NOISE
+    assert randomization.wheel_friction[0] < randomization.wheel_friction[1]  # the physics still drawn
+    rng = np.random.default_rng(2)
+    rows = [ball_row(centre=c) for c in (3, 15, 28)] * 20
+    for _ in range(5):
+        draw = sample_perception(NO_PERCEPTION_NOISE, rng)
+        assert draw == PerceptionDraw()
+        np.testing.assert_array_equal(np.stack(corrupt(draw, rows)), np.stack(rows))
+    default = env_config(TrainConfig(randomize=True)).randomization.perception
+    assert default.missed_share == (0.0, 0.3) and default.spurious_blob_rate[1] > 0

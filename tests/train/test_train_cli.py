@@ -79,6 +79,10 @@ def fake_checkpoint(tmp_path):
         ),
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
         (
+            ["--sde-sample-freq", "-1"],
+            "--sde-sample-freq must be >= 0 ticks (0: noise drawn every tick), got -1",
+        ),
+        (
             ["--missed-share", "0.2", "0.1"],
             "--missed-share LOW HIGH must satisfy 0 <= LOW <= HIGH < 1, got 0.2 0.1",
         ),
