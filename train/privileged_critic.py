@@ -49,7 +49,8 @@ def _mlp(inputs: int, sizes: list[int], activation) -> tuple[torch.nn.Sequential
 class SplitMlpExtractor(torch.nn.Module):
     """SB3's MlpExtractor with the actor on the first `actor_inputs` features and the critic on all of them.
 
-    ``policy_net`` takes (B, actor_inputs) and ``value_net`` (B, critic_inputs), as export reads them."""
+    With `actor_index` the actor reads only those of its first `actor_inputs` values. ``policy_net`` takes
+    (B, actor_inputs), or (B, len(actor_index)), and ``value_net`` (B, critic_inputs), as export reads them."""
 
     def __init__(
         self, actor_inputs: int, critic_inputs: int, net_arch: dict, activation_fn, actor_index=None
