@@ -23,9 +23,9 @@ import numpy as np
 import tyro
 
 from snaketrack.controller import PacedGaitController, PacedSpeedLoop
-from snaketrack.sim.robot import SnakeSpec
 from snaketrack.sim.tracks import PaceRule
-from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE
+from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE, PerceptionRandomization
+from snaketrack.train.perception_terms import nominal_world
 from snaketrack.train.randomization import DomainRandomization
 
 PACES = (0.0, 0.15, 0.3, 0.45)
@@ -40,12 +40,7 @@ def world(name: str, pace: float) -> DomainRandomization | None:
     if name == "physics":
         return DomainRandomization(target_speed=(pace, pace), perception=NO_PERCEPTION_NOISE)
     if name == "perception":
-        friction = SnakeSpec().wheel_friction
-        return DomainRandomization(
-            target_speed=(pace, pace), wheel_friction=(friction, friction), module_mass_scale=(1, 1),
-            actuator_gain_scale=(1, 1), force_limit_scale=(1, 1), joint_damping_scale=(1, 1),
-            latency_steps=(0, 0), joint_pos_noise=0.0, joint_vel_noise=0.0, head_speed_noise=0.0,
-        )  # fmt: skip
+        return nominal_world(PerceptionRandomization(), pace)
     raise ValueError(f"unknown world {name!r}; choose clean, full, physics or perception")
 
 

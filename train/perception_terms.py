@@ -10,7 +10,7 @@ range (``none``: no term), on the same random tracks at constant pace::
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,27 +20,32 @@ from snaketrack import metrics
 from snaketrack.hardware.robot_description import SnakeSpec
 from snaketrack.policy_file import SHIPPED_POLICY
 from snaketrack.task import TASK
-from snaketrack.train.perception_noise import PerceptionRandomization
+from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE, PerceptionRandomization
 from snaketrack.train.randomization import DomainRandomization
 
 SETTLE_STEPS = TASK.settle_steps
 """Steps left out of the mean distance: the start from rest."""
 
 
-def one_term(name: str | None) -> DomainRandomization:
-    """Nominal physics and world; perception: only the term `name` (None: none), at its training maximum."""
-    nominal_friction = SnakeSpec().wheel_friction
-    full = PerceptionRandomization()
-    off = {f.name: (0, 0) if f.name == "frame_latency_steps" else (0.0, 0.0) for f in fields(full)}
-    if name is not None:
-        hi = getattr(full, name)[1]
-        off[name] = (hi, hi)
+def nominal_world(perception: PerceptionRandomization, target_speed_m_s: float) -> DomainRandomization:
+    """A randomization with the nominal robot and world (no physics, sensor, light or colour draws), the
+    target at a constant `target_speed_m_s` (m/s), and `perception`'s ranges for the row."""
+    friction = SnakeSpec().wheel_friction
     return DomainRandomization(
-        wheel_friction=(nominal_friction, nominal_friction), module_mass_scale=(1, 1), actuator_gain_scale=(1, 1),
+        wheel_friction=(friction, friction), module_mass_scale=(1, 1), actuator_gain_scale=(1, 1),
         force_limit_scale=(1, 1), joint_damping_scale=(1, 1), latency_steps=(0, 0), joint_pos_noise=0.0,
         joint_vel_noise=0.0, head_speed_noise=0.0, brightness_scale=(1, 1), colour_jitter=0.0,
-        target_speed=(TASK.target_speed_m_s, TASK.target_speed_m_s), perception=PerceptionRandomization(**off),
+        target_speed=(target_speed_m_s, target_speed_m_s), perception=perception,
     )  # fmt: skip
+
+
+def one_term(name: str | None) -> DomainRandomization:
+    """Nominal physics and world; perception: only the term `name` (None: none), at its training maximum."""
+    perception = NO_PERCEPTION_NOISE
+    if name is not None:
+        hi = getattr(PerceptionRandomization(), name)[1]
+        perception = replace(perception, **{name: (hi, hi)})
+    return nominal_world(perception, TASK.target_speed_m_s)
 
 
 def term_figures(make_controller, name: str | None, seeds, steps: int) -> dict:
