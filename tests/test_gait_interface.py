@@ -309,8 +309,8 @@ def test_an_actor_that_reads_some_fields_ignores_the_others_in_the_file(gait_run
     for _ in range(3):
         x = obs.copy()
         for field in hidden:
-            x[0, interface.obs_slice(field)] = rng.uniform(-1.0, 1.0, interface.obs_slice(field).stop
-                                                           - interface.obs_slice(field).start)  # fmt: skip
+            at_field = interface.obs_slice(field)
+            x[0, at_field] = rng.uniform(-1.0, 1.0, x[0, at_field].shape)
         _, command = session.run(None, {name: x})
         assert command[0, 1] == pytest.approx(command0[0, 1], abs=1e-5)  # the bias: the same action
         assert command[0, 0] == pytest.approx(np.clip(x[0, at][0] + step * u_level, -1, 1), abs=1e-5)

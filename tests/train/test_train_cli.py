@@ -79,6 +79,14 @@ def fake_checkpoint(tmp_path):
         ),
         (["--stop-share", "1.5"], "--stop-share must be in [0, 1], got 1.5"),
         (
+            ["--no-randomize", "--no-perception-noise"],
+            "--no-perception-noise applies only with --randomize (without it the row is clean)",
+        ),
+        (
+            ["--no-perception-noise", "--missed-share", "0", "0.1"],
+            "--missed-share is a perception noise; it cannot be set with --no-perception-noise",
+        ),
+        (
             ["--sde-sample-freq", "-1"],
             "--sde-sample-freq must be >= 0 ticks (0: noise drawn every tick), got -1",
         ),
