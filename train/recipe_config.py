@@ -29,6 +29,10 @@ class TaskSettings:
     """Range of the perception randomization's missed share (``snaketrack train --missed-share``): the
     upper bound of the coverage a step's row loses. The loss is one-sided, a quarter of the bound on
     average."""
+    perception_noise: bool = True
+    """The perception randomization on the training row (blur, noise, false blobs, missed coverage, a frame's
+    latency; ``snaketrack train --no-perception-noise``). False: a clean row, the physics and sensor
+    randomization still drawn."""
     head_speed: str = "kinematic"
     """The head-speed observation: the robot's own estimate from joint motion."""
     interface: str = "paper"
@@ -196,7 +200,13 @@ RECIPES = {
     ),
     "learned": Recipe(
         "learned",
-        task=TaskSettings(interface="gait", keep_weight=0.3, bearing_weight=0.1),
+        task=TaskSettings(
+            interface="gait",
+            keep_weight=0.3,
+            bearing_weight=0.1,
+            pace_segment_s=(30.0, 60.0),  # steady paces: the body needs 10-15 s to reach speed
+            perception_noise=False,  # a clean row (docs/learned_policy.md)
+        ),
         learned=LEARNED_PPO,
         select=SelectStage(standing_seeds=tuple(range(2005, 2021))),
     ),
@@ -232,5 +242,6 @@ teacher with its wave at 0.55 rad, the speed-loop interface (58 inputs, the roll
 policy's mean action), anchored PPO stages of 1.0M and 0.5M steps, and a selection that holds a standing
 target on 20 validation tracks. ``learned``: PPO from scratch through the gait generator (the gait
 interface, 85 inputs and 2 actions; 3M env steps), no demonstrations, no clone, no hand-made controller,
-with the same selection. ``smoke`` and ``learned-smoke``: the two pipelines on a few thousand steps, to
+in a world with the physics and sensors randomized, a clean row and a new pace every 30-60 s, with the same
+selection. ``smoke`` and ``learned-smoke``: the two pipelines on a few thousand steps, to
 check that they run end to end (tests, a new machine); their policies do not track."""

@@ -28,6 +28,7 @@ def train_config(recipe: Recipe, stage: PPOStage, run_dir: Path, seed: int, **ex
         keep_weight=t.keep_weight, bearing_weight=t.bearing_weight, hold_weight=t.hold_weight, pace=t.pace,
         target_speed=t.target_speed,
         pace_segment_s=t.pace_segment_s, stop_share=t.stop_share, missed_share=t.missed_share,
+        perception_noise=t.perception_noise,
         head_speed=t.head_speed,
         interface=t.interface, command_memory=t.command_memory,
         eval_every=stage.eval_every, checkpoint_every=stage.checkpoint_every, final_eval_seeds=(),

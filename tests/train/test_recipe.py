@@ -412,6 +412,7 @@ def test_the_learned_recipe_trains_from_scratch_through_the_gait_and_records_it(
     config = json.loads((run_dir / "learned" / "config.json").read_text())["train"]
     assert config["interface"] == "gait" and config["bc_demonstrations"] is None
     assert config["missed_share"] == [0.0, 0.3]
+    assert config["perception_noise"] is False and config["pace_segment_s"] == [30.0, 60.0]  # the clean row
     assert config["init_policy"] is None and config["init_onnx"] is None and config["resume"] is None
     assert (config["gamma"], config["gae_lambda"], config["freeze_log_std"]) == (0.99, 0.95, True)  # smoke's
     scored = [s["policy"] for s in json.loads((run_dir / "selection.json").read_text())["scores"]]
@@ -428,9 +429,26 @@ def test_a_recipes_missed_share_reaches_the_training_envs_perception_randomizati
     from snaketrack.train.recipe_learn import train_config
     from snaketrack.train.train_config import TrainConfig, env_config
 
-    recipe = replace(RECIPES["learned"], task=replace(RECIPES["learned"].task, missed_share=(0.0, 0.1)))
+    noisy_task = replace(RECIPES["learned"].task, perception_noise=True, missed_share=(0.0, 0.1))
+    recipe = replace(RECIPES["learned"], task=noisy_task)
     narrow = env_config(train_config(recipe, recipe.learned, Path("unused"), seed=1))
     default = env_config(TrainConfig(randomize=True))
     assert narrow.randomization.perception.missed_share == (0.0, 0.1)
     assert default.randomization.perception.missed_share == (0.0, 0.3)
     assert narrow.randomization.perception.blur == default.randomization.perception.blur  # only that term
+
+
+def test_the_learned_recipe_trains_on_a_clean_row_with_the_physics_randomized():
+    from snaketrack.train.perception_noise import NO_PERCEPTION_NOISE
+    from snaketrack.train.recipe_learn import train_config
+    from snaketrack.train.train_config import TrainConfig, env_config
+
+    recipe = RECIPES["learned"]
+    learned = env_config(train_config(recipe, recipe.learned, Path("unused"), seed=1))
+    full = env_config(TrainConfig(randomize=True))
+    assert learned.randomization.perception == NO_PERCEPTION_NOISE
+    assert learned.randomization.perception != full.randomization.perception
+    assert learned.randomization.pace_segment_s == (30.0, 60.0)
+    pace = {"target_speed": (0.0, 0.45), "pace_segment_s": None, "stop_share": 0.2}
+    same_physics = replace(learned.randomization, perception=full.randomization.perception, **pace)
+    assert same_physics == replace(full.randomization, **pace)  # masses, friction, servos, sensors: drawn
