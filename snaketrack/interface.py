@@ -326,17 +326,18 @@ class PolicyInterface:
         return sum(f.size for f in self.fields)
 
     @functools.cached_property
-    def actor_index(self) -> tuple[int, ...]:
-        """Indices into the observation of the values the actor network reads, in the layout's order: every
-        one, or those of :attr:`actor_fields`."""
+    def actor_index(self) -> tuple[int, ...] | None:
+        """Indices into the observation of the values the actor network reads, in the layout's order: those
+        of :attr:`actor_fields`, or None when the actor reads every value (the training policy and the
+        exported graph then select nothing)."""
         if not self.actor_fields:
-            return tuple(range(self.obs_size))
+            return None
         return tuple(i for name in self.actor_fields for i in range(self.obs_size)[self.obs_slice(name)])
 
     @property
     def actor_obs_size(self) -> int:
         """How many observation values the actor network reads (:attr:`actor_fields`)."""
-        return len(self.actor_index)
+        return self.obs_size if self.actor_index is None else len(self.actor_index)
 
     def obs_slice(self, name: str) -> slice:
         """The slice of the observation vector that holds field `name`."""

@@ -138,10 +138,10 @@ def policy_module(model, vecnormalize, interface: PolicyInterface = PAPER_INTERF
             )
             self.deadband = interface.wave_deadband_rad
             # an interface whose actor reads some of its fields (actor_fields): their indices
-            index = (
-                torch.as_tensor(interface.actor_index, dtype=torch.long) if interface.actor_fields else None
+            index = interface.actor_index
+            self.register_buffer(
+                "actor_index", None if index is None else torch.as_tensor(index, dtype=torch.long)
             )
-            self.register_buffer("actor_index", index)
             self.gait = gait_module(interface) if interface.gait is not None else None
 
         def forward(self, obs):

@@ -99,8 +99,8 @@ def new_ppo(cfg: TrainConfig, venv):
     if cfg.privileged_critic or interface.actor_fields:
         from snaketrack.train.privileged_critic import AsymmetricActorCritic
 
-        index = list(interface.actor_index) if interface.actor_fields else None
-        policy, extra = AsymmetricActorCritic, {"actor_inputs": interface.obs_size, "actor_index": index}
+        policy = AsymmetricActorCritic
+        extra = {"actor_inputs": interface.obs_size, "actor_index": interface.actor_index}
     return PPO(
         policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,

@@ -12,6 +12,8 @@ Training and its SB3-side evaluation wrap the env in :class:`CriticInputs`, whic
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import gymnasium as gym
 import numpy as np
 import torch
@@ -84,7 +86,7 @@ class AsymmetricActorCritic(ActorCriticPolicy):
     privileged critic's follow them); `actor_index`: those of them the actor reads (None: all; the
     interface's :attr:`~snaketrack.interface.PolicyInterface.actor_index`)."""
 
-    def __init__(self, *args, actor_inputs: int, actor_index: list[int] | None = None, **kwargs):
+    def __init__(self, *args, actor_inputs: int, actor_index: Sequence[int] | None = None, **kwargs):
         self.actor_inputs = actor_inputs
         self.actor_index = actor_index
         super().__init__(*args, **kwargs)
